@@ -1,0 +1,64 @@
+# Two-scale FEM x DEM driver: one interpreter (Debian's, the one YADE is built for), Debian packages only.
+PYTHON ?= /usr/bin/python3
+RUFF_VERSION ?= 0.17.7
+TOOLS_VENV ?= .tools/venv
+# Every Debian package the project needs, in one list (later issues add theirs here).
+DEBS := yade python3-numpy python3-scipy python3-meshio python3-h5py python3-matplotlib \
+        python3-mpi4py openmpi-bin python3-pytest python3-venv iproute2
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+PYTEST := $(PYTHON) -m pytest
+export OMP_NUM_THREADS ?= 1
+export MPLBACKEND ?= Agg
+
+.PHONY: help deps test test-slow run figures bench batch lint clean
+
+help:
+	@echo "make run        run the default case and print where its figures are"
+	@echo "make test       install missing Debian packages, then run the fast test suite"
+	@echo "make test-slow  the fast suite plus the long checks"
+	@echo "make figures    reproduce the paper's figures at the paper's sizes, with a report"
+	@echo "make bench      run the benchmarks in bench/ (they print measured ratios)"
+	@echo "make batch      run cases/paper.table with yade-batch (ports kept on loopback)"
+	@echo "make lint       ruff, from a project-local tools venv"
+	@echo "make deps       install the Debian packages that are missing (apt-get only if needed)"
+
+deps:
+	@missing=""; for p in $(DEBS); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -z "$$missing" ]; then \
+	  echo "make deps: all $(words $(DEBS)) Debian packages are installed; nothing to do"; \
+	else \
+	  echo "make deps: installing missing Debian packages:$$missing"; \
+	  $(SUDO) apt-get update -q && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends $$missing; \
+	fi
+
+test: deps
+	$(PYTEST) -m "not slow" tests
+
+test-slow: deps
+	$(PYTEST) tests
+
+run: deps
+	$(PYTHON) -m cases run biaxial-drained-lubricated --preset quick --out runs/default
+
+figures: deps
+	$(PYTHON) -m cases figures --out runs/paper
+
+bench: deps
+	@for b in bench/bench_*.py; do echo "== $$b"; $(PYTHON) $$b || exit 1; done
+
+batch: deps
+	$(PYTHON) -m cases batch cases/paper.table --out runs/batch
+
+$(TOOLS_VENV)/bin/ruff:
+	$(PYTHON) -m venv $(TOOLS_VENV)
+	$(TOOLS_VENV)/bin/pip install -q ruff==$(RUFF_VERSION)
+
+lint: deps $(TOOLS_VENV)/bin/ruff
+	$(TOOLS_VENV)/bin/ruff check .
+	$(TOOLS_VENV)/bin/ruff format --check .
+
+clean:
+	rm -rf .pytest_cache .tools .cache runs

@@ -1,0 +1,102 @@
+"""The project's foundation: one interpreter, YADE found from plain Python, one-way imports."""
+
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("yade_rev", "fem", "coupling", "cases")
+# Who may import whom (cases -> coupling -> {fem, yade_rev}); only yade_rev touches yade.
+ALLOWED = {
+    "fem": set(),
+    "yade_rev": {"yade"},
+    "coupling": {"fem", "yade_rev"},
+    "cases": {"coupling", "fem", "yade_rev"},
+}
+
+
+def _imported_top_levels(package: str) -> dict[str, set[str]]:
+    """Top-level names imported by each module of ``package`` (static, from the AST)."""
+    found: dict[str, set[str]] = {}
+    for path in sorted((ROOT / package).rglob("*.py")):
+        names: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                names.update(alias.name.split(".")[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+        found[str(path.relative_to(ROOT))] = names
+    return found
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_import_graph_points_one_way(package):
+    forbidden = ({"yade", *PACKAGES} - {package}) - ALLOWED[package]
+    offenders = {
+        module: sorted(names & forbidden)
+        for module, names in _imported_top_levels(package).items()
+        if names & forbidden
+    }
+    assert not offenders, f"{package} may import only {sorted(ALLOWED[package])}, found {offenders}"
+
+
+def _run(code: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120
+    )
+
+
+def test_fem_loads_without_yade_or_coupling():
+    probe = _run(
+        "import sys, fem, fem.mesh, fem.solver, fem.materials\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in {'yade', 'yade_rev', 'coupling', 'cases'})\n"
+        "print(','.join(bad))"
+    )
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.strip() == "", f"importing fem loaded {probe.stdout.strip()}"
+
+
+def test_interpreter_is_debians():
+    assert sys.executable.startswith("/usr/bin/python3"), (
+        f"tests must run under Debian's /usr/bin/python3 (the one YADE is built for), got {sys.executable}"
+    )
+
+
+def test_all_packages_import_under_plain_python():
+    probe = _run("import yade_rev, fem, coupling, cases; yade_rev.yade(); print('ok')")
+    assert probe.returncode == 0 and probe.stdout.strip().endswith("ok"), probe.stderr
+
+
+def test_missing_yade_names_the_fix(tmp_path):
+    env = {**os.environ, "YADE_PY_PATH": str(tmp_path / "nowhere")}
+    probe = _run("import yade_rev", env=env)
+    assert probe.returncode != 0
+    assert "YadeNotFoundError" in probe.stderr
+    assert "make deps" in probe.stderr and str(tmp_path / "nowhere") in probe.stderr
+
+
+def test_one_yade_thread_by_default():
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "YADE_REV_THREADS")}
+    probe = _run("import yade_rev; print(yade_rev.yade().Omega().numThreads)", env=env)
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.strip().splitlines()[-1] == "1"
+
+
+def test_yade_launcher_imports_yade_rev():
+    launcher = "/usr/bin/yade"
+    if not os.path.exists(launcher):
+        pytest.fail("the yade launcher is missing: run `make deps`")
+    script = ROOT / ".pytest_cache" / "launcher_probe.py"
+    script.parent.mkdir(exist_ok=True)
+    script.write_text("import yade_rev, fem, coupling\nprint('launcher-ok', yade_rev.yade().Omega().numThreads)\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run(
+        [launcher, "-n", "-x", str(script)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120
+    )
+    assert "launcher-ok 1" in out.stdout, out.stdout + out.stderr
