@@ -1,0 +1,146 @@
+"""Vectorised total-Lagrangian kernels over (element, Gauss point) and sparse global assembly.
+
+Global DOF numbering: dof = 2 * node + component. Element arrays put (element, Gauss point) first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy import ndarray
+
+from .elements import edge_shape_functions, gauss_legendre_1d, gauss_rule_quad, shape_functions
+from .mesh import Mesh
+
+IDENTITY = np.eye(2)
+
+
+def det2(M: ndarray) -> ndarray:
+    """Determinants of (..., 2, 2) matrices, closed form."""
+    return M[..., 0, 0] * M[..., 1, 1] - M[..., 0, 1] * M[..., 1, 0]
+
+
+def inv2(M: ndarray) -> ndarray:
+    """Inverses of (..., 2, 2) matrices, closed form (no check: callers test det2 first)."""
+    inverse = np.empty_like(M)
+    inverse[..., 0, 0] = M[..., 1, 1]
+    inverse[..., 1, 1] = M[..., 0, 0]
+    inverse[..., 0, 1] = -M[..., 0, 1]
+    inverse[..., 1, 0] = -M[..., 1, 0]
+    return inverse / det2(M)[..., None, None]
+
+
+def cauchy_from(F: ndarray, P: ndarray) -> ndarray:
+    """Cauchy stress sigma = P F^T / J, (n, 2, 2)."""
+    return np.einsum("giJ,gjJ->gij", P, F) / det2(F)[:, None, None]
+
+
+def reference_gradients(mesh: Mesh, points: ndarray) -> tuple[ndarray, ndarray, ndarray]:
+    """Shape functions and their reference-configuration gradients at element points.
+
+    Returns N (n_q, n_en), G (n_el, n_q, n_en, 2) = dN_a / dX_I, detJ (n_el, n_q).
+    """
+    N, dN = shape_functions(mesh.element_type, points)
+    X = mesh.nodes[mesh.elements]
+    J = np.einsum("eaI,qaj->eqIj", X, dN)
+    detJ = det2(J)
+    G = np.einsum("qaj,eqjI->eqaI", dN, inv2(J))
+    return N, G, detJ
+
+
+@dataclass
+class Assembler:
+    """Precomputed geometry and sparsity pattern of one mesh.
+
+    Attributes:
+        G: (n_el, n_q, n_en, 2) reference gradients of the shape functions at the Gauss points.
+        weights: (n_el, n_q) Gauss weight times det J (reference area per Gauss point).
+        element_dofs: (n_el, 2 * n_en) global DOFs of each element, node-major (2a + i).
+    """
+
+    mesh: Mesh
+
+    def __post_init__(self):
+        mesh = self.mesh
+        ref = mesh.reference
+        _, self.G, detJ = reference_gradients(mesh, ref.points)
+        self.weights = detJ * ref.weights
+        self.n_dofs = 2 * mesh.n_nodes
+        self.element_dofs = (2 * mesh.elements[:, :, None] + np.arange(2)).reshape(mesh.n_elements, -1)
+        n_ed = self.element_dofs.shape[1]
+        rows = np.repeat(self.element_dofs, n_ed, axis=1).ravel()
+        cols = np.tile(self.element_dofs, (1, n_ed)).ravel()
+        keys, self._scatter = np.unique(rows * self.n_dofs + cols, return_inverse=True)
+        self._indices = (keys % self.n_dofs).astype(np.int64)
+        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(keys // self.n_dofs, minlength=self.n_dofs))])
+
+    @property
+    def reference_area(self) -> float:
+        return float(self.weights.sum())
+
+    def deformation_gradient(self, u: ndarray) -> ndarray:
+        """F = I + Grad u at every Gauss point, (n_gp, 2, 2), from nodal displacements u (n_nodes, 2)."""
+        ue = u[self.mesh.elements]
+        grad = np.einsum("eai,eqaJ->eqiJ", ue, self.G)
+        return (IDENTITY + grad).reshape(-1, 2, 2)
+
+    def internal_force(self, P: ndarray) -> ndarray:
+        """f_int[a i] = sum_q P_iJ dN_a/dX_J w, as a flat vector (n_dofs,), from P (n_gp, 2, 2)."""
+        Pe = P.reshape(*self.weights.shape, 2, 2)
+        fe = np.einsum("eqiJ,eqaJ,eq->eai", Pe, self.G, self.weights)
+        return np.bincount(self.element_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs)
+
+    def stiffness(self, A: ndarray) -> sp.csr_matrix:
+        """K[a i, b k] = sum_q dN_a/dX_J A_iJkL dN_b/dX_L w, sparse (n_dofs, n_dofs), from A (n_gp,2,2,2,2)."""
+        Ae = A.reshape(*self.weights.shape, 2, 2, 2, 2)
+        weighted = self.G * self.weights[..., None, None]
+        half = np.einsum("eqaJ,eqiJkL->eqaikL", weighted, Ae, optimize=True)
+        Ke = np.einsum("eqaikL,eqbL->eaibk", half, self.G, optimize=True)
+        data = np.bincount(self._scatter, weights=Ke.ravel(), minlength=len(self._indices))
+        return sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n_dofs, self.n_dofs))
+
+    def body_force(self, b: ndarray) -> ndarray:
+        """Consistent nodal forces (n_dofs,) of a body force per unit reference area b (n_gp, 2)."""
+        be = b.reshape(*self.weights.shape, 2)
+        fe = np.einsum("qa,eqi,eq->eai", self.mesh.reference.N, be, self.weights)
+        return np.bincount(self.element_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs)
+
+    def current_area(self, u: ndarray, order: int = 6) -> float:
+        """Area of the current configuration, integrated with an order x order rule (exact for polynomials)."""
+        points, weights = gauss_rule_quad(order)
+        _, dN = shape_functions(self.mesh.element_type, points)
+        x = (self.mesh.nodes + u)[self.mesh.elements]
+        return float(np.einsum("eq,q->", det2(np.einsum("eai,qaj->eqij", x, dN)), weights))
+
+
+def pressure_load(mesh: Mesh, edges: ndarray, x: ndarray, pressure: float) -> tuple[ndarray, sp.csr_matrix]:
+    """Follower pressure on current edges: nodal forces and their derivative with respect to u.
+
+    The traction on the current boundary is -p n (p > 0 pushes into the body); with the edge tangent
+    t = dx/ds and the body on the left, n da = R t ds with R = [[0, 1], [-1, 0]].
+
+    Args:
+        edges: (n_edges, 2|3) node indices (start, end, middle); x: (n_nodes, 2) current coordinates.
+
+    Returns:
+        f_ext (n_dofs,) and K_load = d f_ext / d u, sparse (n_dofs, n_dofs), not symmetric in general.
+    """
+    n_dofs = 2 * mesh.n_nodes
+    if len(edges) == 0 or pressure == 0.0:
+        return np.zeros(n_dofs), sp.csr_matrix((n_dofs, n_dofs))
+    n_edge_nodes = edges.shape[1]
+    s, w = gauss_legendre_1d(n_edge_nodes)
+    N, dN = edge_shape_functions(n_edge_nodes, s)
+    R = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    tangent = np.einsum("qa,nai->nqi", dN, x[edges])  # (n_edges, q, 2)
+    fe = -pressure * np.einsum("q,qa,ij,nqj->nai", w, N, R, tangent)
+    dofs = (2 * edges[:, :, None] + np.arange(2)).reshape(len(edges), -1)
+    f_ext = np.bincount(dofs.ravel(), weights=fe.ravel(), minlength=n_dofs)
+    Ke = -pressure * np.einsum("q,qa,ik,qb->naibk", w, N, R, dN) * np.ones((len(edges), 1, 1, 1, 1))
+    n_ed = dofs.shape[1]
+    rows = np.repeat(dofs, n_ed, axis=1).ravel()
+    cols = np.tile(dofs, (1, n_ed)).ravel()
+    K_load = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs))
+    return f_ext, K_load

@@ -1,0 +1,317 @@
+"""Meshes: a frozen dataclass of plain arrays, structured rectangles, and any 2D mesh meshio reads.
+
+Gauss points are numbered element-major: global Gauss point g = e * n_gauss_per_element + q, with q the
+eta-major index of the tensor-product rule (see ``fem.elements.gauss_rule_quad``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from numpy import ndarray
+
+from .elements import (
+    DEFAULT_GAUSS_ORDER,
+    ELEMENT_EDGES,
+    NODES_PER_EDGE,
+    NODES_PER_ELEMENT,
+    ReferenceElement,
+    check_element_type,
+)
+from .errors import MeshError, unknown_name
+
+logger = logging.getLogger(__name__)
+
+MESHIO_QUADS = {"quad": "Q4", "quad8": "Q8", "quad9": "Q9"}
+MESHIO_LINES = {"line": 2, "line3": 3}
+IGNORED_CELLS = {"vertex"}
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A 2D mesh of one quadrilateral type.
+
+    Attributes:
+        nodes: (n_nodes, 2) reference coordinates X.
+        elements: (n_elements, n_nodes_per_element) node indices, order as in ``fem.elements``.
+        element_type: "Q4" | "Q8" | "Q9".
+        node_sets: named node sets, each an int array (n_set_nodes,).
+        edge_sets: named boundary edges, each (n_edges, 2) for Q4 or (n_edges, 3) for Q8/Q9,
+            ordered (start, end, middle) with the body on the left (counter-clockwise).
+        gauss_order: Gauss points per direction; None takes the element's default (Q4: 2, Q8: 2, Q9: 3).
+    """
+
+    nodes: ndarray
+    elements: ndarray
+    element_type: str = "Q8"
+    node_sets: dict[str, ndarray] = field(default_factory=dict)
+    edge_sets: dict[str, ndarray] = field(default_factory=dict)
+    gauss_order: int | None = None
+
+    def __post_init__(self):
+        check_element_type(self.element_type)
+        nodes = np.asarray(self.nodes, dtype=float)
+        if nodes.ndim != 2 or nodes.shape[1] != 2:
+            raise MeshError(f"nodes must have shape (n_nodes, 2), got {nodes.shape}")
+        elements = np.asarray(self.elements)
+        n_en = NODES_PER_ELEMENT[self.element_type]
+        if elements.ndim != 2 or elements.shape[1] != n_en:
+            raise MeshError(
+                f"{self.element_type} elements must have shape (n_elements, {n_en}), got {elements.shape}"
+            )
+        if not np.issubdtype(elements.dtype, np.integer):
+            raise MeshError(f"elements must be integer node indices, got dtype {elements.dtype}")
+        if elements.size and (elements.min() < 0 or elements.max() >= len(nodes)):
+            raise MeshError(
+                f"element node indices must lie in [0, {len(nodes) - 1}], "
+                f"got [{elements.min()}, {elements.max()}]"
+            )
+        object.__setattr__(self, "nodes", nodes)
+        object.__setattr__(self, "elements", elements.astype(np.int64))
+        node_sets = {}
+        for name, members in self.node_sets.items():
+            members = np.asarray(members, dtype=np.int64).ravel()
+            if members.size and (members.min() < 0 or members.max() >= len(nodes)):
+                raise MeshError(f"node set {name!r} holds indices outside [0, {len(nodes) - 1}]")
+            node_sets[name] = members
+        edge_sets = {}
+        n_edge_nodes = NODES_PER_EDGE[self.element_type]
+        for name, edges in self.edge_sets.items():
+            edges = np.asarray(edges, dtype=np.int64).reshape(-1, n_edge_nodes) if np.size(edges) else None
+            if edges is None:
+                edges = np.zeros((0, n_edge_nodes), dtype=np.int64)
+            edge_sets[name] = edges
+        object.__setattr__(self, "node_sets", node_sets)
+        object.__setattr__(self, "edge_sets", edge_sets)
+        if self.gauss_order is None:
+            object.__setattr__(self, "gauss_order", DEFAULT_GAUSS_ORDER[self.element_type])
+        self._check_jacobians()
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.nodes)
+
+    @property
+    def n_elements(self) -> int:
+        return len(self.elements)
+
+    @property
+    def n_nodes_per_element(self) -> int:
+        return self.elements.shape[1]
+
+    @property
+    def n_gauss_per_element(self) -> int:
+        return self.gauss_order**2
+
+    @property
+    def n_gauss_points(self) -> int:
+        return self.n_elements * self.n_gauss_per_element
+
+    @cached_property
+    def reference(self) -> ReferenceElement:
+        """Shape functions and weights at this mesh's Gauss points."""
+        return ReferenceElement.build(self.element_type, self.gauss_order)
+
+    def node_set(self, name: str) -> ndarray:
+        """The node set ``name``; a clear error listing the known sets otherwise."""
+        if name not in self.node_sets:
+            raise MeshError(unknown_name("node set", name, self.node_sets))
+        return self.node_sets[name]
+
+    def edge_set(self, name: str) -> ndarray:
+        """The edge set ``name``; a clear error listing the known sets otherwise."""
+        if name not in self.edge_sets:
+            raise MeshError(unknown_name("edge set", name, self.edge_sets))
+        return self.edge_sets[name]
+
+    def _check_jacobians(self) -> None:
+        """Raise MeshError naming the inverted or degenerate elements (det J <= 0 at a Gauss point or node)."""
+        if self.n_elements == 0:
+            raise MeshError("a mesh needs at least one element, got 0")
+        from .elements import REFERENCE_NODES, shape_functions
+
+        points = np.vstack([self.reference.points, REFERENCE_NODES[self.element_type][:4] * 0.999])
+        _, dN = shape_functions(self.element_type, points)
+        X = self.nodes[self.elements]  # (e, a, I)
+        J = np.einsum("eaI,qaj->eqIj", X, dN)
+        det = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
+        size = np.ptp(X, axis=1).max(axis=1)  # element size (e,)
+        bad = np.flatnonzero((det <= 1e-12 * size[:, None] ** 2).any(axis=1))
+        if bad.size:
+            raise MeshError(
+                f"{bad.size} inverted or degenerate element(s) (det J <= 0; nodes must be counter-clockwise): "
+                f"element ids {bad[:10].tolist()}{' ...' if bad.size > 10 else ''}"
+            )
+
+
+def gauss_points(mesh: Mesh) -> ndarray:
+    """Reference coordinates of all Gauss points, (n_gp, 2), element-major."""
+    X = mesh.nodes[mesh.elements]
+    return np.einsum("qa,eaI->eqI", mesh.reference.N, X).reshape(-1, 2)
+
+
+def rectangle(
+    width: float,
+    height: float,
+    nx: int,
+    ny: int,
+    element: str = "Q8",
+    origin: tuple[float, float] = (0.0, 0.0),
+    gauss_order: int | None = None,
+) -> Mesh:
+    """A structured nx x ny mesh of [x0, x0 + width] x [y0, y0 + height].
+
+    Node and edge sets: "left", "right", "bottom", "top" (corners belong to both adjacent sides).
+    """
+    check_element_type(element)
+    for name, value in (("nx", nx), ("ny", ny)):
+        if not isinstance(value, int | np.integer) or value < 1:
+            raise MeshError(f"{name} must be an integer >= 1, got {value!r}")
+    for name, value in (("width", width), ("height", height)):
+        if not np.isfinite(value) or value <= 0:
+            raise MeshError(f"{name} must be finite and > 0, got {value!r}")
+    quadratic = element != "Q4"
+    m = 2 if quadratic else 1
+    gx, gy = m * nx + 1, m * ny + 1
+    xs = origin[0] + np.linspace(0.0, width, gx)
+    ys = origin[1] + np.linspace(0.0, height, gy)
+    grid = np.arange(gx * gy).reshape(gy, gx)  # grid[j, i]
+    coords = np.column_stack([np.tile(xs, gy), np.repeat(ys, gx)])
+    i0 = m * np.arange(nx)[None, :].repeat(ny, 0).ravel()
+    j0 = m * np.arange(ny)[:, None].repeat(nx, 1).ravel()
+    if quadratic:
+        offsets = [(0, 0), (2, 0), (2, 2), (0, 2), (1, 0), (2, 1), (1, 2), (0, 1), (1, 1)]
+    else:
+        offsets = [(0, 0), (1, 0), (1, 1), (0, 1)]
+    offsets = offsets[: NODES_PER_ELEMENT[element]]
+    elements = np.column_stack([grid[j0 + dj, i0 + di] for di, dj in offsets])
+
+    def side(indices: ndarray) -> tuple[ndarray, ndarray]:
+        nodes_along = indices
+        if quadratic:
+            edges = np.column_stack([nodes_along[:-2:2], nodes_along[2::2], nodes_along[1:-1:2]])
+        else:
+            edges = np.column_stack([nodes_along[:-1], nodes_along[1:]])
+        return nodes_along, edges
+
+    sides = {
+        "bottom": side(grid[0, :]),
+        "right": side(grid[:, -1]),
+        "top": side(grid[-1, ::-1]),
+        "left": side(grid[::-1, 0]),
+    }
+    used = np.unique(elements)
+    renumber = np.full(gx * gy, -1, dtype=np.int64)
+    renumber[used] = np.arange(used.size)
+    node_sets = {name: np.sort(renumber[nodes_along]) for name, (nodes_along, _) in sides.items()}
+    edge_sets = {name: renumber[edges] for name, (_, edges) in sides.items()}
+    return Mesh(
+        nodes=coords[used],
+        elements=renumber[elements],
+        element_type=element,
+        node_sets=node_sets,
+        edge_sets=edge_sets,
+        gauss_order=gauss_order,
+    )
+
+
+def _orient_edges(nodes: ndarray, elements: ndarray, edges: ndarray) -> ndarray:
+    """Flip edges (n_edges, 2|3) so that the element owning each edge lies on its left."""
+    if len(edges) == 0:
+        return edges
+    n_el, n_en = elements.shape
+    incidence = sp.csr_matrix(
+        (np.ones(elements.size), (np.repeat(np.arange(n_el), n_en), elements.ravel())),
+        shape=(n_el, len(nodes)),
+    ).T.tocsr()  # (n_nodes, n_el)
+    both = incidence[edges[:, 0]].multiply(incidence[edges[:, 1]]).tocsr()
+    has_owner = np.diff(both.indptr) > 0
+    if not has_owner.all():
+        bad = np.flatnonzero(~has_owner)[:10].tolist()
+        raise MeshError(f"boundary edges {bad} do not belong to any element of the mesh")
+    owner = np.asarray(both.argmax(axis=1)).ravel()
+    centroid = nodes[elements[owner]].mean(axis=1)
+    start, end = nodes[edges[:, 0]], nodes[edges[:, 1]]
+    tangent = end - start
+    outward = np.column_stack([tangent[:, 1], -tangent[:, 0]])  # right of the direction start -> end
+    flip = np.einsum("ni,ni->n", outward, 0.5 * (start + end) - centroid) < 0
+    oriented = edges.copy()
+    oriented[flip, 0], oriented[flip, 1] = edges[flip, 1], edges[flip, 0]
+    return oriented
+
+
+def read(path: str | Path, element: str | None = None, gauss_order: int | None = None) -> Mesh:
+    """Read any 2D quadrilateral mesh meshio reads (gmsh .msh included).
+
+    gmsh physical groups become named sets: 1D groups give edge sets and the node sets of their nodes,
+    0D groups give node sets. Nodes not used by any element are dropped (and sets renumbered).
+
+    Args:
+        element: "Q4" | "Q8" | "Q9" to pick one cell block when the file holds several quad types.
+    """
+    import meshio
+
+    try:
+        raw = meshio.read(path)
+    except meshio.ReadError as error:
+        raise MeshError(f"meshio cannot read {path}: {error}") from error
+    if raw.points.shape[1] == 3 and np.any(raw.points[:, 2] != 0.0):
+        raise MeshError(f"{path}: the mesh is not plane (non-zero z coordinates); expected a 2D mesh")
+    points = raw.points[:, :2]
+    kinds = {block.type for block in raw.cells}
+    unsupported = kinds - set(MESHIO_QUADS) - set(MESHIO_LINES) - IGNORED_CELLS
+    if unsupported:
+        raise MeshError(
+            f"{path}: unsupported cell types {sorted(unsupported)}; supported: "
+            f"{sorted(MESHIO_QUADS)} (elements), {sorted(MESHIO_LINES)} (boundary edges), vertex"
+        )
+    quads = sorted({MESHIO_QUADS[k] for k in kinds if k in MESHIO_QUADS})
+    if element is None:
+        if len(quads) != 1:
+            raise MeshError(f"{path}: expected one quadrilateral type, found {quads}; pass element=")
+        element = quads[0]
+    check_element_type(element)
+    meshio_type = {v: k for k, v in MESHIO_QUADS.items()}[element]
+    if element not in quads:
+        raise MeshError(f"{path}: no {meshio_type} cells; the file has {sorted(kinds)}")
+    elements = np.vstack([b.data for b in raw.cells if b.type == meshio_type])
+    used = np.unique(elements)
+    renumber = np.full(len(points), -1, dtype=np.int64)
+    renumber[used] = np.arange(used.size)
+    nodes = points[used]
+    elements = renumber[elements]
+
+    physical = raw.cell_data.get("gmsh:physical")
+    names = {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
+    node_sets: dict[str, ndarray] = {}
+    edge_sets: dict[str, list] = {}
+    n_edge_nodes = NODES_PER_EDGE[element]
+    for index, block in enumerate(raw.cells):
+        if physical is None or block.type not in (*MESHIO_LINES, "vertex"):
+            continue
+        tags = np.asarray(physical[index]).ravel()
+        for tag in np.unique(tags):
+            name = names.get(int(tag), (f"physical_{int(tag)}", 0))[0]
+            members = renumber[block.data[tags == tag]]
+            if np.any(members < 0):
+                raise MeshError(f"{path}: physical group {name!r} uses nodes outside the {element} elements")
+            if block.type == "vertex":
+                node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
+                continue
+            if members.shape[1] != n_edge_nodes:
+                raise MeshError(
+                    f"{path}: physical group {name!r} has {block.type} edges ({members.shape[1]} nodes) "
+                    f"but {element} elements need {n_edge_nodes}-node edges"
+                )
+            edge_sets.setdefault(name, []).append(members)
+            node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
+    oriented = {name: _orient_edges(nodes, elements, np.vstack(parts)) for name, parts in edge_sets.items()}
+    logger.info(
+        "read %s: %d %s elements, %d nodes, sets %s", path, len(elements), element, len(nodes), sorted(node_sets)
+    )
+    return Mesh(nodes, elements, element, node_sets, oriented, gauss_order)

@@ -1,0 +1,38 @@
+"""The Material protocol: the seam between ``fem`` and any constitutive model (hyperelastic, DEM REV)."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+from numpy import ndarray
+
+
+@runtime_checkable
+class Material(Protocol):
+    """A material seen by the solver at every Gauss point.
+
+    Path dependence lives behind this protocol: ``evaluate`` computes a trial response measured from
+    the last committed state, ``commit`` makes the last evaluated F the committed state, ``revert``
+    forgets every trial since the last commit (step cutting).
+    """
+
+    def evaluate(self, F: ndarray, tangent: bool = True) -> tuple[ndarray, ndarray | None]:
+        """Trial first Piola-Kirchhoff stress for total deformation gradients F.
+
+        Args:
+            F: (n_gp, 2, 2) total deformation gradients, F[g, i, J] = dx_i / dX_J.
+            tangent: also return the two-point tangent.
+
+        Returns:
+            P (n_gp, 2, 2) and A (n_gp, 2, 2, 2, 2) with A[g, i, J, k, L] = dP_iJ / dF_kL
+            (no symmetry assumed), or None instead of A when tangent is False.
+        """
+        ...
+
+    def commit(self) -> None:
+        """The last evaluated F becomes the committed state."""
+        ...
+
+    def revert(self) -> None:
+        """Forget trial states; back to the committed state."""
+        ...
