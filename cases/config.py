@@ -277,8 +277,15 @@ class CaseConfig:
 
     @property
     def homogeneous(self) -> bool:
-        """True when the boundary conditions give a homogeneous field (it has a direct-DEM twin)."""
-        return self.direct.path != "none"
+        """True when the boundary conditions give a homogeneous field, so that the direct DEM is its twin.
+
+        A face both displaced (platen) and held in the other component (a rough platen) is not
+        homogeneous; neither is a mesh read from a file.
+        """
+        if self.direct.path == "none" or self.mesh.file is not None:
+            return False
+        platen_sets = {b.set for b in self.boundary if b.platen is not None}
+        return not any(b.fix is not None and b.set in platen_sets for b in self.boundary)
 
     def platen(self) -> BoundaryConfig:
         return next(b for b in self.boundary if b.platen is not None)
