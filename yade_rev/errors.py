@@ -1,0 +1,26 @@
+"""The exceptions of yade_rev (one module, as in meshio's ``_exceptions``).
+
+Every message names the bad value and what was expected.
+"""
+
+from __future__ import annotations
+
+
+class RevError(Exception):
+    """Base class of every error raised by yade_rev."""
+
+
+class SpecError(RevError, ValueError):
+    """An invalid REV or quasi-static specification."""
+
+
+class DeformationError(RevError, ValueError):
+    """An increment of the deformation gradient that cannot be applied (bad shape, inverts the cell)."""
+
+
+class StateError(RevError):
+    """A state that cannot be restored: corrupt bytes, a foreign file, or a state of another spec."""
+
+
+class RelaxationError(RevError):
+    """Relaxation or consolidation did not reach its tolerance within its step budget."""

@@ -1,0 +1,284 @@
+"""The REV handle: prepared reference sample, exact imposed increments of F, states to switch between.
+
+YADE's ``Omega`` is a process-wide singleton with one live scene. A :class:`Rev` holds no scene of its
+own: every :meth:`Rev.advance` restores the given :class:`RevState` into the live scene first, applies
+the increment, relaxes and saves. Always restoring first makes results bitwise reproducible whatever
+happened before in the process (YADE-NOTES, Determinism: restored runs all follow one trajectory, a
+never-saved live scene another one, ~1e-14 apart).
+
+Imposing F exactly (YADE-NOTES, "Imposing F through Cell.velGrad"): each step YADE applies
+``trsf <- (I + L dt) trsf`` with the velGrad assigned *before the previous* step. For the relative
+increment ``dF_rel = F_new F^-1`` over n steps, ``L = (dF_rel^(1/n) - I) / dt`` (principal real
+fractional power), and the protocol ``velGrad = L; n steps; velGrad = 0; 1 step`` applies L exactly
+n times, so the cell's F equals the target to round-off.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import fractional_matrix_power
+
+from yade_rev import inspection, prepare, scene
+from yade_rev.errors import DeformationError, StateError
+from yade_rev.spec import QuasiStatic, RevSpec
+from yade_rev.state import DeformResult, PreparationReport, RevState, atomic_write
+
+log = logging.getLogger(__name__)
+
+ENV_CACHE = "FEMXDEM_CACHE"
+RELAX_CHECK_EVERY = 10
+
+
+def default_cache_dir() -> Path:
+    """``$FEMXDEM_CACHE`` or ``<repo>/.cache/rev``."""
+    env = os.environ.get(ENV_CACHE)
+    return Path(env) if env else Path(__file__).resolve().parents[1] / ".cache" / "rev"
+
+
+def first_piola(F: np.ndarray, cauchy: np.ndarray) -> np.ndarray:
+    """P = J sigma F^-T."""
+    return np.linalg.det(F) * cauchy @ np.linalg.inv(F).T
+
+
+def _check_tensor(name: str, a: object) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.shape != (2, 2):
+        raise DeformationError(f"{name}: expected a (2, 2) array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise DeformationError(f"{name} = {arr.tolist()}: expected finite entries")
+    return arr
+
+
+def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
+    """L such that (I + L dt)^n = dF_rel exactly (to round-off)."""
+    root = fractional_matrix_power(dF_rel, 1.0 / n)
+    if np.iscomplexobj(root):
+        if np.max(np.abs(root.imag)) > 1e-12 * max(1.0, np.max(np.abs(root.real))):
+            raise DeformationError(
+                f"the relative increment {dF_rel.tolist()} has no real {n}-th root (a rotation of "
+                "about pi or more in one increment): expected a smaller increment"
+            )
+        root = root.real
+    return (root - np.eye(2)) / dt
+
+
+class Rev:
+    """The process-wide handle on YADE's Omega for one REV spec: many states, one live scene.
+
+    ``reference`` (the consolidated sample, F = I, P ~ -sigma0 I) is built on first access, or loaded
+    from ``cache_dir`` (keyed by ``spec.key()``, written atomically).
+    """
+
+    def __init__(self, spec: RevSpec, cache_dir: Path | str | None = None) -> None:
+        if not isinstance(spec, RevSpec):
+            raise TypeError(f"spec: expected a RevSpec, got {type(spec).__name__}")
+        self.spec = spec
+        self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        self._reference: RevState | None = None
+        self._report: PreparationReport | None = None
+
+    # -- preparation and cache ---------------------------------------------------------------------
+    @property
+    def cache_path(self) -> Path:
+        return self.cache_dir / f"rev-{self.spec.key()}.state"
+
+    @property
+    def reference(self) -> RevState:
+        if self._reference is None:
+            self._prepare_or_load()
+        return self._reference
+
+    @property
+    def report(self) -> PreparationReport:
+        if self._report is None:
+            self._prepare_or_load()
+        return self._report
+
+    def _prepare_or_load(self) -> None:
+        state_path, report_path = self.cache_path, self.cache_path.with_suffix(".json")
+        if state_path.is_file() and report_path.is_file():
+            try:
+                state = RevState.load(state_path)
+                meta = json.loads(report_path.read_text())
+                if state.spec_key != self.spec.key() or meta.get("key") != self.spec.key():
+                    raise StateError(f"{state_path}: cached state of another spec")
+                report = dict(meta["report"], from_cache=True)
+                self._reference, self._report = state, PreparationReport.from_dict(report)
+                log.info("loaded the prepared REV %s from %s", self.spec.key(), state_path)
+                return
+            except (StateError, ValueError, KeyError, TypeError) as exc:
+                log.warning("ignoring the unusable cache entry %s (%s): rebuilding", state_path, exc)
+        info = prepare.prepare(self.spec)
+        state = self.save()
+        sigma = state.cauchy
+        report = PreparationReport(
+            n_discs=self.spec.n_discs,
+            porosity=inspection.porosity(),
+            void_ratio=inspection.void_ratio(),
+            coordination=inspection.coordination_number(),
+            rattlers=inspection.rattler_fraction(),
+            unbalanced=scene.unbalanced(),
+            pressure=float(-0.5 * np.trace(sigma)),
+            sigma=sigma,
+            isotropy_error=float(np.max(np.abs(sigma + self.spec.sigma0 * np.eye(2)))) / self.spec.sigma0,
+            steps=int(info["steps"]),
+            wall_time=float(info["wall_time"]),
+            timestep=self.spec.timestep,
+        )
+        # The state first, then the report that validates the entry: a crash leaves no usable half.
+        state.save(state_path)
+        payload = {"key": self.spec.key(), "spec": self.spec.to_dict(), "report": report.to_dict()}
+        atomic_write(report_path, json.dumps(payload, indent=1).encode())
+        self._reference, self._report = state, report
+
+    # -- state switching -----------------------------------------------------------------------------
+    def restore(self, state: RevState) -> float:
+        """Make ``state`` the live scene; returns the time it took (s)."""
+        if not isinstance(state, RevState):
+            raise StateError(f"expected a RevState, got {type(state).__name__}")
+        if state.spec_key != self.spec.key():
+            raise StateError(
+                f"state of spec {state.spec_key!r} cannot be restored into a Rev of spec {self.spec.key()!r}"
+            )
+        t0 = time.perf_counter()
+        scene.omega().stringToScene(state.payload)
+        return time.perf_counter() - t0
+
+    def save(self) -> RevState:
+        """Snapshot the live scene."""
+        O = scene.omega()
+        F = scene.deformation_gradient()
+        sigma = scene.cauchy_stress()
+        return RevState(F=F, P=first_piola(F, sigma), cauchy=sigma, spec_key=self.spec.key(),
+                        payload=bytes(O.sceneToString()), iteration=int(O.iter))
+
+    # -- imposed deformation ---------------------------------------------------------------------------
+    def deform(
+        self,
+        dF: np.ndarray,
+        *,
+        n_steps: int | None = None,
+        quasi_static: QuasiStatic | None = None,
+        relax: bool = True,
+    ) -> DeformResult:
+        """Apply ``F_new = F + dF`` to the live scene (dF w.r.t. the reference), relax, read the stress."""
+        t0 = time.perf_counter()
+        qs = quasi_static or self.spec.quasi_static
+        dF = _check_tensor("dF", dF)
+        F_old = scene.deformation_gradient()
+        F_new = F_old + dF
+        det = float(np.linalg.det(F_new))
+        if not det > 0:
+            raise DeformationError(
+                f"dF = {dF.tolist()} gives F = {F_new.tolist()} with det F = {det:.3e}: expected det F > 0 "
+                "(the increment would invert the cell)"
+            )
+        dF_rel = F_new @ np.linalg.inv(F_old)
+        n = qs.n_steps(dF_rel) if n_steps is None else n_steps
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise DeformationError(f"n_steps = {n!r}: expected a positive int")
+        n = int(n)
+        O = scene.omega()
+        L = velocity_gradient(dF_rel, n, O.dt)
+        step = O.step
+        t_step = time.perf_counter()
+        scene.set_velgrad(L)
+        for _ in range(n):
+            step()
+        scene.set_velgrad(np.zeros((2, 2)))
+        step()
+        relax_steps = 0
+        unb = float("nan")
+        if relax:
+            for _ in range(qs.min_relax_steps):
+                step()
+            relax_steps = qs.min_relax_steps
+            unb = scene.unbalanced()
+            while unb > qs.relax_tolerance and relax_steps < qs.max_relax_steps:
+                for _ in range(RELAX_CHECK_EVERY):
+                    step()
+                relax_steps += RELAX_CHECK_EVERY
+                unb = scene.unbalanced()
+            if unb > qs.relax_tolerance:
+                log.warning("relaxation stopped at max_relax_steps = %d with unbalanced %.2e > %.2e",
+                            qs.max_relax_steps, unb, qs.relax_tolerance)
+        step_time = time.perf_counter() - t_step
+        F = scene.deformation_gradient()
+        sigma = scene.cauchy_stress()
+        return DeformResult(F=F, cauchy=sigma, P=first_piola(F, sigma), dem_steps=n + 1,
+                            relax_steps=relax_steps, unbalanced=unb, wall_time=time.perf_counter() - t0,
+                            step_time=step_time)
+
+    def advance(
+        self,
+        state: RevState,
+        dF: np.ndarray,
+        *,
+        keep_state: bool = True,
+        n_steps: int | None = None,
+        quasi_static: QuasiStatic | None = None,
+    ) -> tuple[DeformResult, RevState | None]:
+        """Restore ``state``, apply ``F_new = state.F + dF``, relax; the result and (if keep_state) the new state.
+
+        Always restoring first gives bitwise reproducible results. ``n_steps`` overrides the quasi-static
+        step count (tangent perturbations reuse the main run's n).
+        """
+        t0 = time.perf_counter()
+        restore_time = self.restore(state)
+        result = self.deform(dF, n_steps=n_steps, quasi_static=quasi_static)
+        new_state, save_time = None, 0.0
+        if keep_state:
+            t_save = time.perf_counter()
+            new_state = self.save()
+            save_time = time.perf_counter() - t_save
+        result = DeformResult(
+            F=result.F, cauchy=result.cauchy, P=result.P, dem_steps=result.dem_steps,
+            relax_steps=result.relax_steps, unbalanced=result.unbalanced,
+            wall_time=time.perf_counter() - t0, step_time=result.step_time,
+            restore_time=restore_time, save_time=save_time,
+        )
+        return result, new_state
+
+    # -- the live scene --------------------------------------------------------------------------------
+    def deformation_gradient(self) -> np.ndarray:
+        return scene.deformation_gradient()
+
+    def cauchy_stress(self) -> np.ndarray:
+        return scene.cauchy_stress()
+
+    def first_piola(self) -> np.ndarray:
+        return first_piola(scene.deformation_gradient(), scene.cauchy_stress())
+
+    def unbalanced(self) -> float:
+        return scene.unbalanced()
+
+    def engine_names(self) -> list[str]:
+        return scene.engine_names()
+
+    def porosity(self) -> float:
+        return inspection.porosity()
+
+    def void_ratio(self) -> float:
+        return inspection.void_ratio()
+
+    def coordination_number(self) -> float:
+        return inspection.coordination_number()
+
+    def fabric_tensor(self) -> np.ndarray:
+        return inspection.fabric_tensor()
+
+    def contacts(self) -> inspection.Contacts:
+        return inspection.contacts()
+
+    def discs(self) -> tuple[np.ndarray, np.ndarray]:
+        return inspection.discs()
+
+    def plot_force_chains(self, path: Path | str, *, periodic_images: bool = True) -> Path:
+        return inspection.plot_force_chains(Path(path), periodic_images=periodic_images,
+                                            sigma0=self.spec.sigma0)
