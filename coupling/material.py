@@ -1,0 +1,217 @@
+"""DemMaterial: one YADE REV per Gauss point, seen by fem as a Material.
+
+``evaluate(F)`` sends each Gauss point its increment dF = F - F_committed; the worker owning the
+point restores its committed state, applies dF quasi-statically, relaxes and returns P; with a
+tangent it also runs the strategy's perturbed increments from the committed state (paper eq. 6).
+``commit`` makes the last evaluated trials the committed states; ``revert`` drops them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coupling import tangent as tangents
+from coupling.pools import Pool, make_pool, owner_of
+from coupling.protocol import CallStats, Evaluate, Setup
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class MaterialStats:
+    """Cumulative cost of a DemMaterial, in total and per worker, plus the last call's."""
+
+    total: CallStats = field(default_factory=CallStats)
+    last: CallStats = field(default_factory=CallStats)
+    per_worker: list[CallStats] = field(default_factory=list)
+    evaluations: int = 0
+    wall_time: float = 0.0
+
+    def as_dict(self) -> dict:
+        return {
+            "total": self.total.as_dict(),
+            "per_worker": [w.as_dict() for w in self.per_worker],
+            "evaluations": self.evaluations,
+            "wall_time": self.wall_time,
+        }
+
+
+class DemMaterial:
+    """The DEM constitutive module (a ``fem`` Material): one REV state per Gauss point.
+
+    spec: a ``yade_rev.RevSpec``; n_gauss_points: number of points (element-major, as fem numbers
+    them); tangent: "forward" (paper eq. 6, default), "central", "modified" (forward perturbation
+    at the first tangent of a step only), or "elastic" (YADE's contact stiffness, no extra run);
+    delta: perturbation of F for the finite-difference tangents; pool: "process" or "inprocess",
+    or a ready Pool; seeds: one REV seed per Gauss point for a heterogeneous field (default: all
+    points start from the spec's sample); dedupe: identical (state, increment) pairs run once.
+    """
+
+    def __init__(
+        self,
+        spec,
+        n_gauss_points: int,
+        *,
+        tangent: str = "forward",
+        delta: float | None = None,
+        pool: str | Pool = "process",
+        workers: int | None = None,
+        dedupe: bool = True,
+        seeds: list[int] | np.ndarray | None = None,
+        cache_dir=None,
+        threads: int = 1,
+        states: tuple[dict[int, str], dict[str, bytes]] | None = None,
+        committed_F: np.ndarray | None = None,
+    ):
+        if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
+            raise ValueError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
+        self.strategy = tangents.check_strategy(tangent)
+        self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
+        if not np.isfinite(self.delta) or self.delta <= 0:
+            raise ValueError(f"delta must be a positive finite number, got {delta!r}")
+        self.spec = spec
+        self.n_gauss_points = int(n_gauss_points)
+        self.dedupe = bool(dedupe)
+        if seeds is not None:
+            seeds = [int(s) for s in np.asarray(seeds).ravel()]
+            if len(seeds) != self.n_gauss_points:
+                raise ValueError(f"{len(seeds)} seeds given for {self.n_gauss_points} Gauss points")
+        self.seeds = seeds
+        self.pool: Pool = make_pool(pool, workers, threads) if isinstance(pool, str) else pool
+        self._owner = owner_of(np.arange(self.n_gauss_points), self.pool.n_workers)
+        self._points = [np.flatnonzero(self._owner == w) for w in range(self.pool.n_workers)]
+        self.committed_F = np.tile(np.eye(2), (self.n_gauss_points, 1, 1))
+        if committed_F is not None:
+            self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
+        self._trial_F: np.ndarray | None = None
+        self._step_tangent: np.ndarray | None = None
+        self.committed_P: np.ndarray | None = None
+        self.void_ratio = np.full(self.n_gauss_points, np.nan)
+        self._trial_void_ratio: np.ndarray | None = None
+        self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
+        self._setup(cache_dir, threads, states)
+
+    def _setup(self, cache_dir, threads: int, states) -> None:
+        spec_dict = self.spec.to_dict()
+        messages = []
+        for points in self._points:
+            keys = None if states is None else {int(g): states[0][int(g)] for g in points}
+            shipped = None if states is None else {k: states[1][k] for k in set(keys.values())}
+            messages.append(
+                Setup(
+                    gauss_points=tuple(int(g) for g in points),
+                    spec=spec_dict,
+                    seeds=None if self.seeds is None else tuple(self.seeds[g] for g in points),
+                    cache_dir=None if cache_dir is None else str(cache_dir),
+                    keys=keys,
+                    states=shipped,
+                    threads=threads,
+                )
+            )
+        started = time.perf_counter()
+        self.pool.setup(messages)
+        log.info(
+            "DemMaterial: %d Gauss points on %d %s worker(s), tangent %s (delta %.1e), set up in %.1f s",
+            self.n_gauss_points, self.pool.n_workers, getattr(self.pool, "kind", "custom"),
+            self.strategy, self.delta, time.perf_counter() - started,
+        )
+
+    # -- the Material protocol ------------------------------------------------------------------
+    def evaluate(self, F: np.ndarray, tangent: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """P (n_gp, 2, 2) and, if asked, A (n_gp, 2, 2, 2, 2) at deformation gradients F (n_gp, 2, 2)."""
+        F = np.asarray(F, dtype=float)
+        if F.shape != (self.n_gauss_points, 2, 2):
+            raise ValueError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
+        started = time.perf_counter()
+        increments = F - self.committed_F
+        run_offsets = tangent and (self.strategy != "modified" or self._step_tangent is None)
+        offsets = tangents.offsets(self.strategy, self.delta) if run_offsets else np.zeros((0, 2, 2))
+        want_stiffness = tangent and self.strategy == "elastic"
+        messages = [
+            Evaluate(
+                gauss_points=tuple(int(g) for g in points),
+                increments=increments[points],
+                offsets=offsets,
+                stiffness=want_stiffness,
+                dedupe=self.dedupe,
+            )
+            if len(points)
+            else None
+            for points in self._points
+        ]
+        replies = self.pool.evaluate(messages)
+        P = np.empty((self.n_gauss_points, 2, 2))
+        perturbed = np.empty((self.n_gauss_points, len(offsets), 2, 2))
+        stiffness = np.empty((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
+        void_ratio = np.empty(self.n_gauss_points)
+        call = CallStats()
+        for worker, (points, reply) in enumerate(zip(self._points, replies, strict=True)):
+            if reply is None:
+                continue
+            P[points] = reply.stress
+            perturbed[points] = reply.perturbed
+            void_ratio[points] = reply.void_ratio
+            if want_stiffness:
+                stiffness[points] = reply.stiffness
+            call.add(dataclasses.replace(reply.stats, wall_time=0.0))
+            self.stats.per_worker[worker].add(reply.stats)
+        call.wall_time = time.perf_counter() - started
+        self.stats.last = call
+        self.stats.total.add(call)
+        self.stats.evaluations += 1
+        self._trial_F = F.copy()
+        self._trial_void_ratio = void_ratio
+        A = None
+        if tangent:
+            if want_stiffness:
+                cauchy = np.einsum("gij,gkj->gik", P, F) / np.linalg.det(F)[:, None, None]
+                A = tangents.from_spatial_stiffness(F, cauchy, stiffness)
+            elif run_offsets:
+                A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
+                if self.strategy == "modified":
+                    self._step_tangent = A
+            else:
+                # modified Newton: the tangent of the step's first iteration
+                A = self._step_tangent
+        return P, A
+
+    def commit(self) -> None:
+        """The last evaluated trial of every Gauss point becomes its committed state."""
+        if self._trial_F is None:
+            raise RuntimeError("commit() without a preceding evaluate()")
+        self.pool.commit()
+        self.committed_F = self._trial_F
+        self.void_ratio = self._trial_void_ratio
+        self._trial_F = None
+        self._step_tangent = None
+
+    def revert(self) -> None:
+        """Forget the trials; every Gauss point is back at its committed state."""
+        self.pool.revert()
+        self._trial_F = None
+        self._step_tangent = None
+
+    # -- checkpoints and life cycle -------------------------------------------------------------
+    def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
+        """Committed state key per Gauss point and each distinct state's bytes (for checkpoints)."""
+        keys: dict[int, str] = {}
+        states: dict[str, bytes] = {}
+        for reply in self.pool.export_states():
+            keys.update(reply.keys)
+            states.update(reply.states)
+        return keys, states
+
+    def close(self) -> None:
+        """Stop the workers."""
+        self.pool.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

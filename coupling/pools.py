@@ -1,0 +1,247 @@
+"""Worker pools behind one interface: in-process (tests, debugging) and local worker processes.
+
+Gauss point ``g`` lives in worker ``g % n_workers`` for the whole run and its REV states stay
+there. A call sends each worker the ids and increments of its points and waits for every reply;
+all workers compute at the same time. Every REV run starts from a restored state, so the
+results do not depend on which worker ran what: 1 and N workers give bitwise-equal results.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+import traceback
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from coupling.errors import ProtocolError, WorkerError
+from coupling.protocol import (
+    Ack,
+    Commit,
+    Evaluate,
+    EvaluateReply,
+    ExportStates,
+    Failure,
+    Revert,
+    Setup,
+    Shutdown,
+    StatesReply,
+    check_version,
+)
+from coupling.store import GaussPointStore
+
+log = logging.getLogger(__name__)
+
+
+def owner_of(gauss_points: np.ndarray, n_workers: int) -> np.ndarray:
+    """Worker index owning each Gauss point (round robin: neighbours go to different workers)."""
+    return np.asarray(gauss_points) % n_workers
+
+
+class Pool(Protocol):
+    """What DemMaterial needs from a pool; every method addresses all workers at once."""
+
+    n_workers: int
+
+    def setup(self, messages: list[Setup]) -> None: ...
+    def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]: ...
+    def commit(self) -> None: ...
+    def revert(self) -> None: ...
+    def export_states(self) -> list[StatesReply]: ...
+    def close(self) -> None: ...
+
+
+def handle(store: GaussPointStore, message):
+    """Carry out one message on a store and return the reply (shared by every pool)."""
+    check_version(message)
+    if isinstance(message, Evaluate):
+        return store.evaluate(message)
+    if isinstance(message, Setup):
+        store.setup(message)
+    elif isinstance(message, Commit):
+        store.commit()
+    elif isinstance(message, Revert):
+        store.revert()
+    elif isinstance(message, ExportStates):
+        return store.export_states()
+    else:
+        raise ProtocolError(f"unknown message {type(message).__name__}")
+    return Ack(store.worker)
+
+
+class InProcessPool:
+    """Workers as plain objects in this process, one after the other (tests and debugging)."""
+
+    kind = "inprocess"
+
+    def __init__(self, n_workers: int = 1):
+        if n_workers < 1:
+            raise ValueError(f"n_workers must be >= 1, got {n_workers}")
+        self.n_workers = n_workers
+        self._stores = [GaussPointStore(worker) for worker in range(n_workers)]
+
+    def _all(self, messages: list) -> list:
+        return [None if m is None else handle(store, m) for store, m in zip(self._stores, messages, strict=True)]
+
+    def setup(self, messages: list[Setup]) -> None:
+        self._all(messages)
+
+    def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]:
+        return self._all(messages)
+
+    def commit(self) -> None:
+        self._all([Commit()] * self.n_workers)
+
+    def revert(self) -> None:
+        self._all([Revert()] * self.n_workers)
+
+    def export_states(self) -> list[StatesReply]:
+        return self._all([ExportStates()] * self.n_workers)
+
+    def close(self) -> None:
+        self._stores = []
+
+
+def serve(worker: int, connection) -> None:
+    """A worker's loop: a store, and one reply for every pickled message until Shutdown."""
+    store = GaussPointStore(worker)
+    while True:
+        try:
+            message = connection.recv()
+        except EOFError:
+            return
+        if isinstance(message, Shutdown):
+            connection.send(Ack(worker))
+            return
+        try:
+            reply = handle(store, message)
+        except Exception as error:  # the FEM side raises it, with the worker's traceback
+            reply = Failure(worker, f"{type(error).__name__}: {error}", traceback.format_exc())
+        connection.send(reply)
+
+
+class ProcessPool:
+    """Local worker processes, each a fresh ``python3 -m coupling.worker`` with one YADE thread.
+
+    Workers are plain subprocesses talking over a pair of pipes (not multiprocessing's spawn,
+    which re-runs the parent's main script: wrong under the yade launcher and yade-batch).
+    """
+
+    kind = "process"
+
+    def __init__(self, n_workers: int | None = None, threads: int = 1):
+        n_workers = n_workers or os.cpu_count() or 1
+        if n_workers < 1:
+            raise ValueError(f"n_workers must be >= 1, got {n_workers}")
+        self.n_workers = n_workers
+        root = str(Path(__file__).resolve().parents[1])
+        env = {
+            **os.environ,
+            "OMP_NUM_THREADS": str(threads),
+            "YADE_REV_THREADS": str(threads),
+            "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])),
+        }
+        self._connections: list[Connection] = []
+        self._processes: list[subprocess.Popen] = []
+        for worker in range(n_workers):
+            to_worker_r, to_worker_w = os.pipe()
+            from_worker_r, from_worker_w = os.pipe()
+            process = subprocess.Popen(
+                [sys.executable, "-m", "coupling.worker", str(worker), str(to_worker_r), str(from_worker_w)],
+                pass_fds=(to_worker_r, from_worker_w),
+                env=env,
+                stdout=subprocess.DEVNULL,
+                cwd=root,
+            )
+            os.close(to_worker_r)
+            os.close(from_worker_w)
+            self._connections.append(_Duplex(Connection(to_worker_w, readable=False), Connection(from_worker_r, writable=False)))
+            self._processes.append(process)
+
+    def _exchange(self, messages: list) -> list:
+        for connection, message in zip(self._connections, messages, strict=True):
+            if message is not None:
+                connection.send(message)
+        replies = []
+        for worker, (connection, message) in enumerate(zip(self._connections, messages, strict=True)):
+            if message is None:
+                replies.append(None)
+                continue
+            try:
+                reply = connection.recv()
+            except EOFError:
+                raise WorkerError(worker, f"died (exit code {self._processes[worker].poll()})") from None
+            replies.append(reply)
+        failures = [reply for reply in replies if isinstance(reply, Failure)]
+        if failures:
+            first = failures[0]
+            raise WorkerError(first.worker, f"{first.error}\n--- worker traceback ---\n{first.traceback}")
+        return replies
+
+    def setup(self, messages: list[Setup]) -> None:
+        # The first worker prepares (or loads) the shared sample alone, so the others find it cached.
+        self._exchange([messages[0]] + [None] * (self.n_workers - 1))
+        self._exchange([None, *messages[1:]])
+
+    def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]:
+        return self._exchange(messages)
+
+    def commit(self) -> None:
+        self._exchange([Commit()] * self.n_workers)
+
+    def revert(self) -> None:
+        self._exchange([Revert()] * self.n_workers)
+
+    def export_states(self) -> list[StatesReply]:
+        return self._exchange([ExportStates()] * self.n_workers)
+
+    def close(self) -> None:
+        for connection, process in zip(self._connections, self._processes, strict=True):
+            if process.poll() is None:
+                try:
+                    connection.send(Shutdown())
+                    connection.recv()
+                except (BrokenPipeError, EOFError, OSError):
+                    pass
+            connection.close()
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        self._connections, self._processes = [], []
+
+    def __del__(self):
+        if getattr(self, "_processes", None):
+            self.close()
+
+
+class _Duplex:
+    """Two one-way connections (to and from a worker) as one send/recv object."""
+
+    def __init__(self, outgoing: Connection, incoming: Connection):
+        self._outgoing, self._incoming = outgoing, incoming
+
+    def send(self, message) -> None:
+        self._outgoing.send(message)
+
+    def recv(self):
+        return self._incoming.recv()
+
+    def close(self) -> None:
+        self._outgoing.close()
+        self._incoming.close()
+
+
+def make_pool(kind: str = "process", workers: int | None = None, threads: int = 1) -> Pool:
+    """A pool by name: "process" (default, one worker per core unless told) or "inprocess"."""
+    if kind == "process":
+        return ProcessPool(workers, threads=threads)
+    if kind == "inprocess":
+        return InProcessPool(workers or 1)
+    raise ValueError(f"unknown pool kind {kind!r}, expected 'process' or 'inprocess'")

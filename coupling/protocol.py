@@ -1,0 +1,156 @@
+"""Messages between the FEM side and the workers that own Gauss-point REV states.
+
+Every message is a small frozen dataclass that pickles to a few kilobytes: Gauss-point ids and
+small arrays travel, REV states do not (except in `Setup` when resuming and in `StatesReply`
+for checkpoints). Each message carries the protocol version; a worker refuses any other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coupling.errors import ProtocolError
+
+PROTOCOL_VERSION = 1
+
+
+def check_version(message) -> None:
+    """Raise ProtocolError unless ``message`` speaks this protocol version."""
+    version = getattr(message, "version", None)
+    if version != PROTOCOL_VERSION:
+        raise ProtocolError(
+            f"{type(message).__name__} has protocol version {version!r}, expected {PROTOCOL_VERSION}"
+        )
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Create the committed states of the Gauss points a worker owns.
+
+    spec: ``RevSpec.to_dict()``; seeds: one REV seed per owned Gauss point (heterogeneous field)
+    or None (every point starts from the spec's sample); keys/states: committed state keys per
+    point and the state bytes by key, when resuming from a checkpoint (then seeds are ignored).
+    """
+
+    gauss_points: tuple[int, ...]
+    spec: dict
+    seeds: tuple[int, ...] | None = None
+    cache_dir: str | None = None
+    keys: dict[int, str] | None = None
+    states: dict[str, bytes] | None = None
+    threads: int = 1
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class Evaluate:
+    """Trial runs for some owned Gauss points.
+
+    increments: (n, 2, 2) dF of each point from its committed F; offsets: (m, 2, 2) added to
+    each increment for the tangent runs (m = 0, 4 or 8); stiffness: also return YADE's elastic
+    contact stiffness after the main run; dedupe: compute identical (state, increment) pairs once.
+    """
+
+    gauss_points: tuple[int, ...]
+    increments: np.ndarray
+    offsets: np.ndarray
+    stiffness: bool = False
+    dedupe: bool = True
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass
+class CallStats:
+    """What a call cost: REV runs done and saved, DEM steps, and where the wall time went (s)."""
+
+    runs: int = 0
+    saved_runs: int = 0
+    dem_steps: int = 0
+    relax_steps: int = 0
+    wall_time: float = 0.0
+    step_time: float = 0.0
+    restore_time: float = 0.0
+    save_time: float = 0.0
+
+    def add(self, other: CallStats) -> None:
+        """Accumulate ``other`` into this record."""
+        for name in self.__dataclass_fields__:
+            setattr(self, name, getattr(self, name) + getattr(other, name))
+
+    def as_dict(self) -> dict:
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class EvaluateReply:
+    """Results for the points of an `Evaluate`, in its order.
+
+    stress: (n, 2, 2) first Piola-Kirchhoff P after the main run; perturbed: (n, m, 2, 2) P after
+    each offset run; stiffness: (n, 2, 2, 2, 2) spatial elastic stiffness, or None.
+    """
+
+    worker: int
+    stress: np.ndarray
+    perturbed: np.ndarray
+    stiffness: np.ndarray | None
+    void_ratio: np.ndarray
+    stats: CallStats = field(default_factory=CallStats)
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class Commit:
+    """The last evaluated trial of every owned point becomes its committed state."""
+
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class Revert:
+    """Forget every trial; back to the committed states (step cutting)."""
+
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class ExportStates:
+    """Ask for the committed states (for a checkpoint): they leave the worker only here."""
+
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class StatesReply:
+    """Committed state key of each owned point and the state bytes by key (shared states once)."""
+
+    worker: int
+    keys: dict[int, str]
+    states: dict[str, bytes]
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class Ack:
+    """A worker's answer to Setup, Commit and Revert."""
+
+    worker: int
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class Shutdown:
+    """Stop the worker."""
+
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A worker could not carry out a request: the exception's type, text and traceback."""
+
+    worker: int
+    error: str
+    traceback: str
+    version: int = PROTOCOL_VERSION

@@ -1,0 +1,226 @@
+"""The worker side: the REV states of the Gauss points one worker owns, and the runs on them.
+
+States are addressed by key, not by Gauss point: a key names a state by its history (the
+sample it started from and every increment committed since), so points whose keys are equal
+hold bitwise-identical states (YADE is deterministic with one thread when every run starts from
+a restored state). Points sharing a key and an increment are computed once (dedupe), and a trial
+evaluated again within a step (a repeated Newton iterate, a line search) is not run again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coupling.errors import ProtocolError
+from coupling.protocol import (
+    CallStats,
+    Evaluate,
+    EvaluateReply,
+    Setup,
+    StatesReply,
+    check_version,
+)
+
+log = logging.getLogger(__name__)
+
+
+def state_key(*parts: bytes | str) -> str:
+    """A short stable digest naming a state by what produced it."""
+    digest = hashlib.blake2b(digest_size=16)
+    for part in parts:
+        digest.update(part.encode() if isinstance(part, str) else part)
+        digest.update(b"\x00")
+    return digest.hexdigest()
+
+
+@dataclass
+class _Trial:
+    """What is known of one trial (committed state + increment) within the current step."""
+
+    key: str
+    stress: np.ndarray
+    n_steps: int
+    void_ratio: float
+    perturbed: dict[bytes, np.ndarray] = field(default_factory=dict)
+    stiffness: np.ndarray | None = None
+
+
+class GaussPointStore:
+    """Committed and trial REV states of a set of Gauss points, living in one process."""
+
+    def __init__(self, worker: int = 0):
+        self.worker = worker
+        self._revs: dict[str, object] = {}
+        self._states: dict[str, object] = {}
+        self._committed: dict[int, str] = {}
+        self._trial_of: dict[int, str] = {}
+        self._trials: dict[str, _Trial] = {}
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def setup(self, message: Setup) -> None:
+        """Create (or, when resuming, load) the committed state of every owned Gauss point."""
+        check_version(message)
+        from yade_rev import RevSpec, RevState, set_threads
+
+        set_threads(message.threads)
+        spec = RevSpec.from_dict(message.spec)
+        seeds = message.seeds if message.seeds is not None else (spec.seed,) * len(message.gauss_points)
+        if len(seeds) != len(message.gauss_points):
+            raise ProtocolError(f"{len(seeds)} seeds for {len(message.gauss_points)} Gauss points")
+        # One Rev handle per distinct sample; it prepares (or loads) its sample only when asked.
+        revs = [self._rev(spec if seed == spec.seed else dataclasses.replace(spec, seed=seed), message.cache_dir) for seed in seeds]
+        if message.keys is not None:
+            if message.states is None:
+                raise ProtocolError("Setup with committed keys needs the state bytes too")
+            missing = sorted({message.keys[gp] for gp in message.gauss_points} - set(message.states))
+            if missing:
+                raise ProtocolError(f"Setup names states it does not carry: {missing[:3]}")
+            for key, blob in message.states.items():
+                self._states[key] = RevState.from_bytes(blob)
+            for gp in message.gauss_points:
+                self._committed[gp] = message.keys[gp]
+            return
+        for gp, rev in zip(message.gauss_points, revs, strict=True):
+            key = state_key("reference", rev.spec.key())
+            self._states.setdefault(key, rev.reference)
+            self._committed[gp] = key
+
+    def _rev(self, spec, cache_dir=None):
+        from yade_rev import Rev
+
+        key = spec.key()
+        if key not in self._revs:
+            self._revs[key] = Rev(spec, cache_dir=cache_dir)
+        return self._revs[key]
+
+    def _rev_for(self, state):
+        try:
+            return self._revs[state.spec_key]
+        except KeyError:
+            raise ProtocolError(
+                f"worker {self.worker} holds a state of sample {state.spec_key}, which no Setup described"
+            ) from None
+
+    # -- trials ---------------------------------------------------------------------------------
+    def evaluate(self, message: Evaluate) -> EvaluateReply:
+        """Run the main increment (and the offset runs) of each requested Gauss point."""
+        check_version(message)
+        started = time.perf_counter()
+        stats = CallStats()
+        n_points, n_offsets = len(message.gauss_points), len(message.offsets)
+        if message.increments.shape != (n_points, 2, 2):
+            raise ProtocolError(
+                f"increments have shape {message.increments.shape}, expected ({n_points}, 2, 2)"
+            )
+        stress = np.empty((n_points, 2, 2))
+        perturbed = np.empty((n_points, n_offsets, 2, 2))
+        stiffness = np.empty((n_points, 2, 2, 2, 2)) if message.stiffness else None
+        void_ratio = np.empty(n_points)
+        for row, (gp, increment) in enumerate(zip(message.gauss_points, message.increments, strict=True)):
+            committed_key = self._committed_key(gp)
+            increment = np.ascontiguousarray(increment, dtype=float)
+            owner = b"" if message.dedupe else f"gp{gp}".encode()
+            trial_key = state_key(committed_key, increment.tobytes(), owner)
+            trial = self._trials.get(trial_key)
+            live = False
+            if trial is None:
+                trial = self._main_run(committed_key, trial_key, increment, stats)
+                live = True
+            else:
+                stats.saved_runs += 1
+            for column, offset in enumerate(message.offsets):
+                offset_key = np.ascontiguousarray(offset, dtype=float).tobytes()
+                if offset_key not in trial.perturbed:
+                    trial.perturbed[offset_key] = self._offset_run(committed_key, trial, increment + offset, stats)
+                    live = False
+                else:
+                    stats.saved_runs += 1
+                perturbed[row, column] = trial.perturbed[offset_key]
+            if message.stiffness:
+                if trial.stiffness is None:
+                    trial.stiffness = self._stiffness(trial, live, stats)
+                stiffness[row] = trial.stiffness
+            stress[row] = trial.stress
+            void_ratio[row] = trial.void_ratio
+            self._trial_of[gp] = trial_key
+        stats.wall_time = time.perf_counter() - started
+        return EvaluateReply(self.worker, stress, perturbed, stiffness, void_ratio, stats)
+
+    def _committed_key(self, gp: int) -> str:
+        try:
+            return self._committed[gp]
+        except KeyError:
+            raise ProtocolError(
+                f"worker {self.worker} does not own Gauss point {gp} (owns {sorted(self._committed)[:8]}...)"
+            ) from None
+
+    def _account(self, result, stats: CallStats) -> None:
+        stats.runs += 1
+        stats.dem_steps += result.dem_steps
+        stats.relax_steps += result.relax_steps
+        stats.step_time += result.step_time
+        stats.restore_time += result.restore_time
+        stats.save_time += result.save_time
+
+    def _main_run(self, committed_key: str, trial_key: str, increment: np.ndarray, stats: CallStats) -> _Trial:
+        committed = self._states[committed_key]
+        rev = self._rev_for(committed)
+        result, state = rev.advance(committed, increment, keep_state=True)
+        self._account(result, stats)
+        self._states[trial_key] = state
+        # dem_steps counts the n loading steps plus the one that completes the deferred velGrad.
+        trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.void_ratio())
+        self._trials[trial_key] = trial
+        return trial
+
+    def _offset_run(self, committed_key: str, trial: _Trial, increment: np.ndarray, stats: CallStats) -> np.ndarray:
+        committed = self._states[committed_key]
+        rev = self._rev_for(committed)
+        # Same number of loading steps as the main run: the difference measures the material,
+        # not a change of loading rate.
+        result, _ = rev.advance(committed, increment, keep_state=False, n_steps=trial.n_steps)
+        self._account(result, stats)
+        return result.P
+
+    def _stiffness(self, trial: _Trial, live: bool, stats: CallStats) -> np.ndarray:
+        state = self._states[trial.key]
+        rev = self._rev_for(state)
+        if not live:
+            started = time.perf_counter()
+            rev.restore(state)
+            stats.restore_time += time.perf_counter() - started
+        return rev.elastic_stiffness()
+
+    # -- step control ---------------------------------------------------------------------------
+    def commit(self) -> None:
+        """Each evaluated point's last trial becomes its committed state."""
+        self._committed.update(self._trial_of)
+        self._forget_trials()
+
+    def revert(self) -> None:
+        """Drop every trial; committed states stay as they were."""
+        self._forget_trials()
+
+    def _forget_trials(self) -> None:
+        self._trial_of.clear()
+        self._trials.clear()
+        alive = set(self._committed.values())
+        for key in [key for key in self._states if key not in alive]:
+            del self._states[key]
+
+    def export_states(self) -> StatesReply:
+        """The committed key of every owned point and each committed state's bytes, once."""
+        keys = dict(self._committed)
+        states = {key: self._states[key].to_bytes() for key in sorted(set(keys.values()))}
+        return StatesReply(self.worker, keys, states)
+
+    @property
+    def n_states(self) -> int:
+        """REV states held in memory (committed and trial)."""
+        return len(self._states)

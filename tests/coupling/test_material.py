@@ -1,0 +1,154 @@
+"""DemMaterial against the REV driven directly: stress, tangent, commit/revert, dedupe, pools."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from coupling import DemMaterial, InProcessPool
+from coupling.errors import ProtocolError
+from coupling.protocol import Evaluate
+from coupling.store import GaussPointStore
+
+
+def _material(spec, cache, n_gp=1, **options):
+    options.setdefault("pool", "inprocess")
+    return DemMaterial(spec, n_gp, cache_dir=cache, **options)
+
+
+def test_stress_equals_the_rev_driven_directly(small_spec, rev_cache, compression):
+    from yade_rev import Rev
+
+    rev = Rev(small_spec, cache_dir=rev_cache)
+    direct, _ = rev.advance(rev.reference, compression, keep_state=False)
+    with _material(small_spec, rev_cache) as material:
+        P, A = material.evaluate((np.eye(2) + compression)[None])
+    assert np.array_equal(P[0], direct.P), "DemMaterial and the REV driven directly must agree bitwise"
+    assert A.shape == (1, 2, 2, 2, 2) and np.all(np.isfinite(A))
+
+
+def test_forward_tangent_agrees_with_central_differences(small_spec, rev_cache, compression):
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache, tangent="forward") as forward:
+        _, A_forward = forward.evaluate(F)
+    with _material(small_spec, rev_cache, tangent="central") as central:
+        _, A_central = central.evaluate(F)
+    scale = np.abs(A_central).max()
+    # Forward and central differences differ by the curvature of the response over delta and by
+    # the DEM stress noise; both measured here below 2 % of the largest modulus (see README).
+    assert np.abs(A_forward - A_central).max() < 0.02 * scale
+    # The tangent of a confined granular sample: positive normal moduli, order kappa * sigma0 / 10.
+    moduli = np.array([A_forward[0, 0, 0, 0, 0], A_forward[0, 1, 1, 1, 1]])
+    assert np.all(moduli > 10 * small_spec.sigma0) and np.all(moduli < small_spec.kappa * small_spec.sigma0)
+
+
+def test_tangent_matches_fem_check_tangent(small_spec, rev_cache, compression):
+    from fem.tangent_check import check_tangent
+
+    with _material(small_spec, rev_cache, tangent="central") as material:
+        report = check_tangent(material, (np.eye(2) + compression)[None], step=1.0e-5)
+    assert report.max_relative_error < 0.02, report
+
+
+def test_revert_then_reevaluate_is_bitwise_and_commit_moves_on(small_spec, rev_cache, compression):
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache) as material:
+        P1, A1 = material.evaluate(F)
+        material.revert()
+        P2, A2 = material.evaluate(F)
+        assert np.array_equal(P1, P2) and np.array_equal(A1, A2)
+        material.commit()
+        assert np.array_equal(material.committed_F, F)
+        # From the committed state a zero increment only relaxes: the stress barely moves.
+        P3, _ = material.evaluate(F, tangent=False)
+        assert np.abs(P3 - P1).max() < 1e-2 * small_spec.sigma0
+        # Twice the increment from the reference differs from the committed path's first step.
+        P4, _ = material.evaluate(F + compression[None], tangent=False)
+        assert not np.array_equal(P4, P1)
+
+
+def test_dedupe_runs_each_distinct_increment_once(small_spec, rev_cache, compression):
+    F = np.tile(np.eye(2) + compression, (4, 1, 1))
+    results = {}
+    for dedupe in (True, False):
+        with _material(small_spec, rev_cache, n_gp=4, dedupe=dedupe) as material:
+            P, A = material.evaluate(F)
+            material.commit()
+            P2, A2 = material.evaluate(F + compression[None])
+            results[dedupe] = (P, A, P2, A2, material.stats.total.runs, material.stats.total.saved_runs)
+    on, off = results[True], results[False]
+    for a, b in zip(on[:4], off[:4], strict=True):
+        assert np.array_equal(a, b), "dedupe must not change results"
+    assert on[4] * 4 == off[4] == 2 * 4 * 5, f"REV runs with dedupe {on[4]}, without {off[4]}"
+    assert on[5] == 3 * 2 * 5
+
+
+def test_modified_newton_runs_perturbations_once_per_step(small_spec, rev_cache, compression):
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache, tangent="modified") as material:
+        _, A1 = material.evaluate(F)
+        runs = material.stats.total.runs
+        _, A2 = material.evaluate(F + 0.5 * compression[None])
+        assert material.stats.total.runs == runs + 1, "later iterations reuse the step's tangent"
+        assert A2 is A1
+        material.commit()
+        material.evaluate(F + compression[None])
+        assert material.stats.total.runs == runs + 1 + 5
+
+
+def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compression):
+    rng = np.random.default_rng(5)
+    F = np.eye(2) + compression + rng.uniform(-3e-5, 3e-5, size=(4, 2, 2))
+    outputs = []
+    for workers in (1, 2):
+        with DemMaterial(small_spec, 4, pool="process", workers=workers, cache_dir=rev_cache) as material:
+            P, A = material.evaluate(F)
+            material.commit()
+            P2, A2 = material.evaluate(F + compression[None])
+            split = [w.runs for w in material.stats.per_worker]
+            outputs.append((P, A, P2, A2, split))
+    for a, b in zip(outputs[0][:4], outputs[1][:4], strict=True):
+        assert np.array_equal(a, b), "1 and 2 workers must give bitwise-identical results"
+    assert outputs[0][4] == [40] and outputs[1][4] == [20, 20], outputs[1][4]
+
+
+def test_in_process_and_worker_processes_agree_bitwise(small_spec, rev_cache, compression):
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache) as local, _material(small_spec, rev_cache, pool="process", workers=1) as remote:
+        assert all(np.array_equal(a, b) for a, b in zip(local.evaluate(F), remote.evaluate(F), strict=True))
+
+
+def test_messages_are_small_and_versioned(small_spec, rev_cache, compression):
+    message = Evaluate(gauss_points=tuple(range(16)), increments=np.zeros((16, 2, 2)), offsets=np.zeros((4, 2, 2)))
+    assert len(pickle.dumps(message)) < 2000
+    store = GaussPointStore()
+    with pytest.raises(ProtocolError, match="protocol version 0, expected 1"):
+        store.evaluate(Evaluate(gauss_points=(0,), increments=np.zeros((1, 2, 2)), offsets=np.zeros((0, 2, 2)), version=0))
+
+
+def test_bad_input_is_refused(small_spec, rev_cache):
+    with pytest.raises(ValueError, match="unknown tangent strategy 'secant'"):
+        _material(small_spec, rev_cache, tangent="secant")
+    with pytest.raises(ValueError, match="delta must be a positive"):
+        _material(small_spec, rev_cache, delta=-1.0)
+    with pytest.raises(ValueError, match="3 seeds given for 4 Gauss points"):
+        _material(small_spec, rev_cache, n_gp=4, seeds=[1, 2, 3])
+    with _material(small_spec, rev_cache) as material, pytest.raises(ValueError, match=r"expected \(1, 2, 2\)"):
+        material.evaluate(np.eye(2))
+
+
+def test_states_export_and_resume_bitwise(small_spec, rev_cache, compression):
+    F = np.tile(np.eye(2) + compression, (2, 1, 1))
+    with _material(small_spec, rev_cache, n_gp=2) as material:
+        material.evaluate(F)
+        material.commit()
+        keys, states = material.export_states()
+        assert len(states) == 1, "two identical points share one committed state"
+        P_next, A_next = material.evaluate(F + compression[None])
+    with DemMaterial(
+        small_spec, 2, pool=InProcessPool(1), cache_dir=rev_cache, states=(keys, states), committed_F=F
+    ) as resumed:
+        P_resumed, A_resumed = resumed.evaluate(F + compression[None])
+    assert np.array_equal(P_next, P_resumed) and np.array_equal(A_next, A_resumed)
