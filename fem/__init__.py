@@ -1,4 +1,12 @@
 """fem: a standalone NumPy/SciPy quasi-static finite-strain (total Lagrangian) FEM.
 
-It never imports YADE or ``coupling``: materials are arguments honouring the Material protocol.
+It never imports YADE or ``coupling``: materials are arguments honouring the Material protocol
+(``fem.protocol.Material``). Modules: ``elements`` (Q4/Q8/Q9, Gauss rules), ``mesh``, ``assembly``
+(vectorised kernels), ``boundary`` (conditions and loads), ``materials`` (verification materials),
+``solver`` (Newton with step cutting), ``tangent_check``, ``output`` (XDMF).
 """
+
+from .errors import ConvergenceError, FemError
+from .tangent_check import TangentCheck, check_tangent
+
+__all__ = ["ConvergenceError", "FemError", "TangentCheck", "check_tangent"]

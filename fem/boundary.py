@@ -1,0 +1,257 @@
+"""Boundary conditions and loads, and their compilation into DOF constraints.
+
+Values grow with the load factor lam in [0, 1] unless said. DOF numbering: dof = 2 * node + component.
+Dirichlet DOFs are eliminated; ties and linear constraints are enforced with Lagrange multipliers
+(the multipliers are the constraint forces, reported as reactions).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from numpy import ndarray
+
+from .errors import BoundaryError, MeshError
+from .mesh import Mesh
+
+# Two Dirichlet conditions on one DOF agree when their values agree at these load factors.
+PROBE_LOAD_FACTORS = (0.37, 1.0)
+
+Value = float | Callable[[float], float] | ndarray
+
+
+def _check_component(component: int, where: str) -> None:
+    if component not in (0, 1):
+        raise BoundaryError(f"{where}: component must be 0 (x) or 1 (y), got {component!r}")
+
+
+@dataclass(frozen=True)
+class Dirichlet:
+    """Prescribed displacement component on a node set.
+
+    u_component = value * lam for a float; value(lam) for a callable (nonlinear programmes); for an
+    array (n_set_nodes,) in the order of the node set, value[n] * lam on each node.
+    """
+
+    node_set: str
+    component: int
+    value: Value = 0.0
+
+    def __post_init__(self):
+        _check_component(self.component, f"Dirichlet({self.node_set!r})")
+        if not callable(self.value) and not np.all(np.isfinite(np.asarray(self.value, dtype=float))):
+            raise BoundaryError(f"Dirichlet({self.node_set!r}): value must be finite, got {self.value!r}")
+
+    def values(self, lam: float, n_nodes: int) -> ndarray:
+        """Prescribed values (n_nodes,) at load factor lam."""
+        if callable(self.value):
+            return np.full(n_nodes, float(self.value(lam)))
+        value = np.asarray(self.value, dtype=float)
+        return np.broadcast_to(value * lam, (n_nodes,)).copy()
+
+
+@dataclass(frozen=True)
+class Pressure:
+    """Follower pressure p(lam) = initial + lam * increment on an edge set, positive = compressive
+    (pushes into the body); acts on the current boundary, its load stiffness enters the tangent."""
+
+    edge_set: str
+    initial: float = 0.0
+    increment: float = 0.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.initial) and np.isfinite(self.increment)):
+            raise BoundaryError(f"Pressure({self.edge_set!r}): initial and increment must be finite")
+
+    def value(self, lam: float) -> float:
+        return self.initial + lam * self.increment
+
+
+@dataclass(frozen=True)
+class Tie:
+    """All nodes of the set share one displacement in ``component`` (rigid platen)."""
+
+    node_set: str
+    component: int
+
+    def __post_init__(self):
+        _check_component(self.component, f"Tie({self.node_set!r})")
+
+
+@dataclass(frozen=True)
+class LinearConstraint:
+    """sum_terms coefficient * u[node, component] = rhs (a float scaled by lam, or rhs(lam))."""
+
+    terms: tuple[tuple[int, int, float], ...]
+    rhs: float | Callable[[float], float] = 0.0
+
+    def __post_init__(self):
+        if len(self.terms) == 0:
+            raise BoundaryError("LinearConstraint needs at least one (node, component, coefficient) term")
+        for term in self.terms:
+            if len(term) != 3:
+                raise BoundaryError(f"LinearConstraint term must be (node, component, coefficient), got {term}")
+            _check_component(term[1], "LinearConstraint")
+
+    def value(self, lam: float) -> float:
+        return float(self.rhs(lam)) if callable(self.rhs) else float(self.rhs) * lam
+
+
+Condition = Dirichlet | Pressure | Tie | LinearConstraint
+
+
+@dataclass(frozen=True)
+class IsochoricTop:
+    """v(lam) = -axial_strain * height * lam (a picklable callable)."""
+
+    axial_strain: float
+    height: float
+
+    def __call__(self, lam: float) -> float:
+        return -self.axial_strain * self.height * lam
+
+
+@dataclass(frozen=True)
+class IsochoricSide:
+    """u(lam) such that (W + u)(H + v(lam)) = W H exactly."""
+
+    axial_strain: float
+    width: float
+    height: float
+
+    def __call__(self, lam: float) -> float:
+        current_height = self.height * (1.0 - self.axial_strain * lam)
+        return self.width * self.height / current_height - self.width
+
+
+def isochoric_rectangle(
+    mesh: Mesh, top: str = "top", right: str = "right", axial_strain: float = 0.1
+) -> list[Condition]:
+    """Undrained (isochoric) programme of a rectangle whose left and bottom sides the caller holds
+    (u_x = 0 on the left, u_y = 0 at the bottom): the top is displaced down by axial_strain * H * lam,
+    the right side is tied in x and moved out so that (W + u)(H + v) = W H exactly."""
+    if not np.isfinite(axial_strain) or not 0.0 <= axial_strain < 1.0:
+        raise BoundaryError(f"axial_strain must lie in [0, 1), got {axial_strain!r}")
+    width, height = np.ptp(mesh.nodes, axis=0)
+    master = int(mesh.node_set(right)[0])
+    return [
+        Dirichlet(top, 1, IsochoricTop(axial_strain, float(height))),
+        Tie(right, 0),
+        LinearConstraint(((master, 0, 1.0),), rhs=IsochoricSide(axial_strain, float(width), float(height))),
+    ]
+
+
+@dataclass
+class CompiledConditions:
+    """Conditions resolved to DOFs.
+
+    Attributes:
+        fixed: (n_fixed,) Dirichlet DOFs, sorted; free: (n_free,) the others.
+        C: (n_constraints, n_dofs) sparse constraint matrix of ties and linear constraints.
+        pressures: (edges (n_edges, 2|3), Pressure) pairs.
+    """
+
+    n_dofs: int
+    fixed: ndarray
+    free: ndarray
+    dirichlet: list[tuple[ndarray, Dirichlet]]
+    C: sp.csr_matrix
+    rhs_parts: list[Callable[[float], ndarray]] = field(default_factory=list)
+    pressures: list[tuple[ndarray, Pressure]] = field(default_factory=list)
+
+    def prescribed(self, lam: float) -> ndarray:
+        """Full-length vector (n_dofs,) holding the Dirichlet values at lam (zero elsewhere)."""
+        g = np.zeros(self.n_dofs)
+        for dofs, condition in self.dirichlet:
+            g[dofs] = condition.values(lam, len(dofs))
+        return g
+
+    def constraint_rhs(self, lam: float) -> ndarray:
+        """Right-hand sides (n_constraints,) of C u = d(lam)."""
+        if not self.rhs_parts:
+            return np.zeros(0)
+        return np.concatenate([part(lam) for part in self.rhs_parts])
+
+
+def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledConditions:
+    """Resolve named sets to DOFs and check for contradictions (two Dirichlet on one DOF, etc.)."""
+    n_dofs = 2 * mesh.n_nodes
+    set_by = np.full(n_dofs, -1)
+    probed = np.zeros((len(PROBE_LOAD_FACTORS), n_dofs))
+    dirichlet: list[tuple[ndarray, Dirichlet]] = []
+    rows: list[sp.csr_matrix] = []
+    rhs_parts: list[Callable[[float], ndarray]] = []
+    pressures: list[tuple[ndarray, Pressure]] = []
+
+    def nodes_of(name: str) -> ndarray:
+        try:
+            return mesh.node_set(name)
+        except MeshError as error:
+            raise BoundaryError(str(error)) from None
+
+    for index, condition in enumerate(conditions):
+        if isinstance(condition, Dirichlet):
+            nodes = nodes_of(condition.node_set)
+            value = condition.value
+            if not callable(value) and np.ndim(value) == 1 and len(value) != len(nodes):
+                raise BoundaryError(
+                    f"Dirichlet({condition.node_set!r}): {len(value)} values for {len(nodes)} nodes"
+                )
+            dofs = 2 * nodes + condition.component
+            probe = np.stack([condition.values(lam, len(dofs)) for lam in PROBE_LOAD_FACTORS])
+            taken = set_by[dofs] >= 0
+            clash = taken & np.any(~np.isclose(probe, probed[:, dofs], rtol=1e-12, atol=1e-14), axis=0)
+            if clash.any():
+                dof = int(dofs[np.argmax(clash)])
+                raise BoundaryError(
+                    f"contradictory Dirichlet conditions on node {dof // 2} component {dof % 2}: "
+                    f"{conditions[set_by[dof]]} and {condition}"
+                )
+            set_by[dofs] = index
+            probed[:, dofs] = probe
+            dirichlet.append((dofs, condition))
+        elif isinstance(condition, Pressure):
+            try:
+                edges = mesh.edge_set(condition.edge_set)
+            except MeshError as error:
+                raise BoundaryError(str(error)) from None
+            pressures.append((edges, condition))
+        elif isinstance(condition, Tie):
+            nodes = nodes_of(condition.node_set)
+            if len(nodes) < 2:
+                continue
+            dofs = 2 * nodes + condition.component
+            n = len(dofs) - 1
+            data = np.concatenate([np.ones(n), -np.ones(n)])
+            r = np.concatenate([np.arange(n), np.arange(n)])
+            c = np.concatenate([dofs[1:], np.full(n, dofs[0])])
+            rows.append(sp.csr_matrix((data, (r, c)), shape=(n, n_dofs)))
+            rhs_parts.append(lambda lam, n=n: np.zeros(n))
+        elif isinstance(condition, LinearConstraint):
+            nodes = np.array([t[0] for t in condition.terms])
+            if np.any((nodes < 0) | (nodes >= mesh.n_nodes)):
+                raise BoundaryError(f"LinearConstraint nodes {nodes.tolist()} outside [0, {mesh.n_nodes - 1}]")
+            dofs = 2 * nodes + np.array([t[1] for t in condition.terms])
+            coefficients = np.array([t[2] for t in condition.terms], dtype=float)
+            rows.append(sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, n_dofs)))
+            rhs_parts.append(lambda lam, condition=condition: np.array([condition.value(lam)]))
+        else:
+            raise BoundaryError(
+                f"unknown condition {condition!r}; expected Dirichlet, Pressure, Tie or LinearConstraint"
+            )
+    fixed = np.flatnonzero(set_by >= 0)
+    free = np.setdiff1d(np.arange(n_dofs), fixed)
+    C = sp.vstack(rows).tocsr() if rows else sp.csr_matrix((0, n_dofs))
+    compiled = CompiledConditions(n_dofs, fixed, free, dirichlet, C, rhs_parts, pressures)
+    if C.shape[0]:
+        # A constraint on Dirichlet DOFs only is either redundant or contradictory: refuse both.
+        only_fixed = np.flatnonzero(np.diff(C[:, free].tocsr().indptr) == 0)
+        if only_fixed.size:
+            raise BoundaryError(
+                f"constraint rows {only_fixed[:10].tolist()} act on Dirichlet DOFs only "
+                "(a Tie or LinearConstraint over nodes that are all prescribed): remove one of them"
+            )
+    return compiled
