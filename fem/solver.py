@@ -253,7 +253,8 @@ class StepRecord:
 
 @dataclass
 class StepFields:
-    """Fields of one converged step: F, P, cauchy (n_gp, 2, 2) at the Gauss points, u (n_nodes, 2)."""
+    """Fields of one converged step: F, P, cauchy (n_gp, 2, 2) at the Gauss points, u (n_nodes, 2),
+    and the SolverState to checkpoint (restart with ``solve(..., start=fields.state)``)."""
 
     step: int
     load_factor: float
@@ -261,6 +262,7 @@ class StepFields:
     P: ndarray
     cauchy: ndarray
     displacement: ndarray
+    state: SolverState | None = None
 
 
 @dataclass
@@ -601,7 +603,9 @@ def solve(
             evaluations=disc.evaluations - evaluations_before,
             increment=float(increment),
         )
-        step_fields = StepFields(state.step, state.load_factor, ev.F, ev.P, cauchy_from(ev.F, ev.P), state.displacement)
+        step_fields = StepFields(
+            state.step, state.load_factor, ev.F, ev.P, cauchy_from(ev.F, ev.P), state.displacement, _copy_state(state)
+        )
         logger.info(
             "step %d lam=%.6g: %d iterations, residual %.2e, energy %.2e, %d cut(s)",
             record.step, record.load_factor, record.iterations, record.residuals[-1], record.energies[-1], cuts,

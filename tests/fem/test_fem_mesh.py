@@ -1,0 +1,125 @@
+"""Elements, meshes, mesh files, and clear errors on bad meshes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import meshio
+import numpy as np
+import pytest
+
+from fem.elements import REFERENCE_NODES, shape_functions
+from fem.errors import MeshError
+from fem.mesh import Mesh, gauss_points, read, rectangle
+
+ELEMENTS = ("Q4", "Q8", "Q9")
+
+
+@pytest.mark.parametrize("element", ELEMENTS)
+def test_kronecker_property_and_partition_of_unity(element):
+    N, dN = shape_functions(element, REFERENCE_NODES[element])
+    np.testing.assert_allclose(N, np.eye(len(N)), atol=1e-15)
+    points = np.random.default_rng(1).uniform(-1, 1, (20, 2))
+    N, dN = shape_functions(element, points)
+    np.testing.assert_allclose(N.sum(axis=1), 1.0, atol=1e-14)
+    np.testing.assert_allclose(dN.sum(axis=1), 0.0, atol=1e-14)
+    # Linear completeness: sum_a N_a xi_a = xi.
+    np.testing.assert_allclose(N @ REFERENCE_NODES[element], points, atol=1e-14)
+
+
+@pytest.mark.parametrize("element", ELEMENTS)
+def test_rectangle_sets_area_and_gauss_points(element):
+    mesh = rectangle(2.0, 1.0, 4, 3, element, origin=(1.0, -1.0))
+    assert mesh.n_gauss_points == 12 * mesh.n_gauss_per_element
+    assert sorted(mesh.node_sets) == ["bottom", "left", "right", "top"]
+    np.testing.assert_allclose(mesh.nodes[mesh.node_sets["left"], 0], 1.0)
+    np.testing.assert_allclose(mesh.nodes[mesh.node_sets["top"], 1], 0.0)
+    X = gauss_points(mesh)
+    assert X.shape == (mesh.n_gauss_points, 2)
+    assert X[:, 0].min() > 1.0 and X[:, 1].max() < 0.0
+    # Edges are counter-clockwise: the outward normal (t_y, -t_x) of the top points up.
+    top = mesh.edge_sets["top"]
+    t = mesh.nodes[top[:, 1]] - mesh.nodes[top[:, 0]]
+    assert np.all(-t[:, 0] > 0)
+
+
+def test_gauss_order_is_configurable():
+    assert rectangle(1, 1, 2, 2, "Q8").n_gauss_per_element == 4  # the paper's 2x2
+    assert rectangle(1, 1, 2, 2, "Q9").n_gauss_per_element == 9
+    assert rectangle(1, 1, 2, 2, "Q8", gauss_order=3).n_gauss_points == 36
+
+
+def test_inverted_and_degenerate_elements_are_named():
+    mesh = rectangle(1.0, 1.0, 3, 2, "Q4")
+    elements = mesh.elements.copy()
+    elements[4] = elements[4, ::-1]  # clockwise: inverted
+    with pytest.raises(MeshError, match=r"element ids \[4\]"):
+        Mesh(mesh.nodes, elements, "Q4")
+    nodes = mesh.nodes.copy()
+    nodes[mesh.elements[0, 2]] = nodes[mesh.elements[0, 0]]  # collapse element 0 (and its neighbours share it)
+    with pytest.raises(MeshError, match=r"element ids \[0"):
+        Mesh(nodes, mesh.elements, "Q4")
+
+
+def test_wrong_shapes_are_reported():
+    with pytest.raises(MeshError, match=r"shape \(n_nodes, 2\), got \(4, 3\)"):
+        Mesh(np.zeros((4, 3)), np.array([[0, 1, 2, 3]]), "Q4")
+    with pytest.raises(MeshError, match=r"\(n_elements, 8\), got \(1, 4\)"):
+        Mesh(np.zeros((4, 2)), np.array([[0, 1, 2, 3]]), "Q8")
+    with pytest.raises(MeshError, match=r"\[0, 3\], got \[0, 7\]"):
+        Mesh(np.zeros((4, 2)), np.array([[0, 1, 2, 7]]), "Q4")
+    with pytest.raises(MeshError, match="unknown node set 'nope'; known node sets: \\['bottom', 'left'"):
+        rectangle(1, 1, 1, 1).node_set("nope")
+
+
+def _write_gmsh(path, mesh: Mesh, flip_top: bool) -> None:
+    top = mesh.edge_sets["top"][:, [1, 0, 2]] if flip_top else mesh.edge_sets["top"]
+    left = mesh.edge_sets["left"]
+    lines = np.vstack([top, left])
+    tags = np.concatenate([np.full(len(top), 11), np.full(len(left), 12)])
+    corner = np.array([[mesh.node_sets["bottom"][0]]])
+    written = meshio.Mesh(
+        np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)]),
+        [("quad8", mesh.elements), ("line3", lines), ("vertex", corner)],
+        cell_data={
+            "gmsh:physical": [np.full(mesh.n_elements, 1), tags, np.array([13])],
+            "gmsh:geometrical": [np.full(mesh.n_elements, 1), tags, np.array([13])],
+        },
+        field_data={"body": np.array([1, 2]), "top": np.array([11, 1]), "left": np.array([12, 1]),
+                    "origin": np.array([13, 0])},
+    )  # fmt: skip
+    meshio.write(path, written, file_format="gmsh22", binary=False)
+
+
+def test_gmsh_round_trip_with_physical_groups(tmp_path):
+    mesh = rectangle(2.0, 1.0, 3, 2, "Q8")
+    path = tmp_path / "block.msh"
+    _write_gmsh(path, mesh, flip_top=True)  # top edges written clockwise: read() must orient them
+    back = read(path)
+    assert back.element_type == "Q8" and back.n_elements == mesh.n_elements
+    np.testing.assert_array_equal(back.nodes, mesh.nodes)  # every node is used, order kept
+    np.testing.assert_array_equal(back.elements, mesh.elements)
+    for name in ("top", "left"):
+        np.testing.assert_array_equal(back.node_sets[name], mesh.node_sets[name])
+        np.testing.assert_array_equal(back.edge_sets[name], mesh.edge_sets[name])
+    np.testing.assert_array_equal(back.node_sets["origin"], [mesh.node_sets["bottom"][0]])
+
+
+def test_unsupported_cells_and_mixed_files(tmp_path):
+    triangles = meshio.Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float), [("triangle", np.array([[0, 1, 2]]))])
+    path = tmp_path / "tri.msh"
+    meshio.write(path, triangles, file_format="gmsh22", binary=False)
+    with pytest.raises(MeshError, match=r"unsupported cell types \['triangle'\]"):
+        read(path)
+    q8 = rectangle(1, 1, 1, 1, "Q8")
+    path = tmp_path / "q8.vtu"
+    meshio.write(path, meshio.Mesh(np.column_stack([q8.nodes, np.zeros(q8.n_nodes)]), [("quad8", q8.elements)]))
+    with pytest.raises(MeshError, match="no quad cells"):
+        read(path, element="Q4")
+    assert read(path).n_elements == 1
+
+
+def test_mesh_is_a_frozen_value():
+    mesh = rectangle(1, 1, 2, 2, "Q4")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        mesh.element_type = "Q8"
