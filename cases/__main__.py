@@ -1,0 +1,7 @@
+"""``python3 -m cases``: see cases/cli.py."""
+
+import sys
+
+from cases.cli import main
+
+sys.exit(main())

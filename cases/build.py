@@ -1,0 +1,157 @@
+"""From a validated case to the objects of fem: mesh, boundary conditions, problem, stepping, Newton.
+
+Conventions (the case format's, see cases.config):
+
+- ``fix = "y"`` on a set: u_y = 0 (sliding; ``"xy"`` blocks both);
+- ``platen = "y"``: u_y = -axial_strain * H0 * lambda (H0 the mesh's extent in y), lambda in [0, 1];
+- ``pressure = r``: follower pressure r * sigma0, constant (it balances the consolidated prestress);
+- ``isochoric = "x"``: u_x(lambda) on the set such that the rectangle's area stays A0 exactly,
+  moving outward (away from the mesh centre), for a homogeneous field (the undrained test).
+
+The reference state carries the consolidated REV's stress, Cauchy = -sigma0 I (tension positive).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from cases.config import COMPONENTS, CaseConfig, CaseError, check_boundaries
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class IsochoricSide:
+    """u(lambda) on a side such that (W + |u|)(H - eps H lambda) = W H; sign = the outward direction."""
+
+    axial_strain: float
+    width: float
+    height: float
+    sign: float
+
+    def __call__(self, lam: float) -> float:
+        current = self.height * (1.0 - self.axial_strain * lam)
+        return self.sign * (self.width * self.height / current - self.width)
+
+
+def make_mesh(case: CaseConfig):
+    """The case's mesh (a rectangle, or a gmsh file whose physical groups name the sets)."""
+    from fem import mesh as fem_mesh  # noqa: PLC0415
+    from fem.errors import FemError  # noqa: PLC0415
+
+    m = case.mesh
+    try:
+        if m.file is None:
+            return fem_mesh.rectangle(m.width, m.height, m.nx, m.ny, element=m.element)
+        path = Path(m.file)
+        if not path.is_absolute() and case.source:
+            candidate = Path(case.source).parent / path
+            path = candidate if candidate.exists() else path
+        if not path.is_file():
+            raise CaseError(f"mesh.file = {m.file!r}: no such file")
+        return fem_mesh.read(path)
+    except FemError as exc:
+        raise CaseError(f"mesh: {exc}") from exc
+
+
+def check_mesh_sets(case: CaseConfig, mesh) -> None:
+    """Every boundary names a set of the mesh (edge sets for pressures)."""
+    check_boundaries(case, available_sets=mesh.node_sets.keys())
+    for bc in case.boundary:
+        if bc.pressure is not None and bc.set not in mesh.edge_sets:
+            raise CaseError(
+                f"boundary set {bc.set!r} carries a pressure but the mesh has no such edge set: "
+                f"expected one of {', '.join(sorted(mesh.edge_sets)) or '(none)'}"
+            )
+
+
+def conditions(case: CaseConfig, mesh) -> list:
+    """The fem boundary conditions of a case."""
+    from fem import boundary as fb  # noqa: PLC0415
+
+    sigma0 = case.sigma0
+    extent = np.ptp(mesh.nodes, axis=0)
+    centre = mesh.nodes.min(axis=0) + extent / 2
+    platen = case.platen()
+    out: list = []
+    for bc in case.boundary:
+        if bc.fix is not None:
+            out.extend(fb.Dirichlet(bc.set, COMPONENTS[c], 0.0) for c in bc.fix)
+        elif bc.platen is not None:
+            c = COMPONENTS[bc.platen]
+            out.append(fb.Dirichlet(bc.set, c, -case.loading.axial_strain * float(extent[c])))
+        elif bc.pressure is not None:
+            out.append(fb.Pressure(bc.set, initial=bc.pressure * sigma0, increment=0.0))
+        elif bc.isochoric is not None:
+            c = COMPONENTS[bc.isochoric]
+            set_centre = mesh.nodes[mesh.node_set(bc.set), c].mean()
+            sign = 1.0 if set_centre > centre[c] else -1.0
+            pc = COMPONENTS[platen.platen]
+            out.append(
+                fb.Dirichlet(
+                    bc.set, c, IsochoricSide(case.loading.axial_strain, float(extent[c]), float(extent[pc]), sign)
+                )
+            )
+    return out
+
+
+def initial_stress(case: CaseConfig, n_gauss_points: int) -> np.ndarray:
+    """The consolidated REV's Cauchy stress at every Gauss point, -sigma0 I (n_gp, 2, 2)."""
+    return np.broadcast_to(-case.sigma0 * np.eye(2), (n_gauss_points, 2, 2)).copy()
+
+
+def _settings(cls, table: dict, where: str, **fixed):
+    names = {f.name for f in fields(cls)}
+    kwargs = {k: v for k, v in table.items() if k in names}
+    kwargs.update({k: v for k, v in fixed.items() if k in names})
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise CaseError(f"[{where}] {exc}") from exc
+
+
+def stepping(case: CaseConfig):
+    from fem import solver  # noqa: PLC0415
+
+    return _settings(solver.Stepping, case.solver.get("stepping", {}), "solver.stepping",
+                     n_steps=case.loading.n_steps)
+
+
+def newton(case: CaseConfig):
+    from fem import solver  # noqa: PLC0415
+
+    return _settings(solver.NewtonSettings, {k: v for k, v in case.solver.items() if k != "stepping"}, "solver")
+
+
+def problem(case: CaseConfig, material, mesh=None):
+    """The fem Problem of a case with the given material (DemMaterial, or a verification material)."""
+    from fem import solver  # noqa: PLC0415
+    from fem.errors import FemError  # noqa: PLC0415
+
+    mesh = mesh if mesh is not None else make_mesh(case)
+    check_mesh_sets(case, mesh)
+    try:
+        return solver.Problem(mesh, material, conditions(case, mesh), initial_stress(case, mesh.n_gauss_points))
+    except FemError as exc:
+        raise CaseError(f"boundary conditions: {exc}") from exc
+
+
+def prepare(case: CaseConfig):
+    """Everything that can be checked before a run folder exists: mesh, sets, conditions, settings."""
+    from fem import boundary as fb  # noqa: PLC0415
+    from fem.errors import FemError  # noqa: PLC0415
+
+    mesh = make_mesh(case)
+    check_mesh_sets(case, mesh)
+    conds = conditions(case, mesh)
+    try:
+        fb.compile_conditions(mesh, conds)
+    except FemError as exc:
+        raise CaseError(f"boundary conditions: {exc}") from exc
+    stepping(case)
+    newton(case)
+    return mesh

@@ -1,0 +1,69 @@
+"""Direct-DEM references: the element test's loading path on one periodic REV, in YADE alone.
+
+The path kinds (``[direct] path``) are those of ``yade_rev.direct.run_path``: ``oedometer``
+(F = diag(1, 1 - eps)), ``drained`` (axial strain imposed, lateral stress held at
+``lateral_stress * sigma0`` by YADE's stress control), ``undrained`` (isochoric, det F = 1).
+The result goes to ``direct.h5`` in the run folder: per record the axial strain, F (n, 2, 2) and
+the Cauchy stress (n, 2, 2), record 0 being the consolidated reference.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cases.config import CaseConfig, build_rev_spec
+
+logger = logging.getLogger(__name__)
+FILE = "direct.h5"
+
+
+def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
+    """Run the case's direct-DEM path; returns the arrays and the run's figures (wall time, REV runs)."""
+    import yade_rev  # noqa: PLC0415
+    from yade_rev import direct as yade_direct  # noqa: PLC0415
+
+    spec = build_rev_spec(case.rev)
+    t0 = time.perf_counter()
+    rev = yade_rev.Rev(spec, cache_dir=cache_dir)
+    lateral = case.direct.lateral_stress * case.sigma0 if case.direct.path == "drained" else None
+    kwargs = {"lateral_stress": lateral} if lateral is not None else {}
+    logger.info(
+        "direct DEM: %s path to axial strain %g in %d records, %d discs",
+        case.direct.path, case.loading.axial_strain, case.direct.n_records, spec.n_discs,
+    )
+    result = yade_direct.run_path(rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, **kwargs)
+    wall = time.perf_counter() - t0
+    out = {
+        "axial_strain": np.asarray(result.axial_strain, dtype=float),
+        "F": np.asarray(result.F, dtype=float),
+        "cauchy": np.asarray(result.cauchy, dtype=float),
+        "wall_time": wall,
+        "path": case.direct.path,
+        "n_discs": spec.n_discs,
+    }
+    for name in ("dem_steps", "void_ratio"):
+        value = getattr(result, name, None)
+        if value is not None:
+            out[name] = np.asarray(value)
+    logger.info("direct DEM done in %.1f s", wall)
+    return out
+
+
+def save(data: dict, folder: Path) -> Path:
+    """Write direct.h5 (atomically: a temporary name, then rename)."""
+    import h5py  # noqa: PLC0415
+
+    path = Path(folder) / FILE
+    tmp = path.with_suffix(".h5.tmp")
+    with h5py.File(tmp, "w") as h5:
+        for key, value in data.items():
+            if isinstance(value, np.ndarray):
+                h5.create_dataset(key, data=value)
+            else:
+                h5.attrs[key] = value
+    tmp.replace(path)
+    return path

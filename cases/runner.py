@@ -1,0 +1,219 @@
+"""Run one case into its own folder: config.toml, run.h5, direct.h5, XDMF, PNG figures, run.log.
+
+Everything is checked (case, mesh, sets, boundary conditions, settings) before the folder exists.
+A run writes into ``OUT.partial`` and renames it to ``OUT`` once complete, so ``OUT`` is never
+half written; a run that fails or is killed leaves ``OUT.partial`` with its last checkpoint, and
+``--resume`` continues it (bitwise identical to an uninterrupted run, see coupling.run).
+An existing finished ``OUT`` is replaced only when the new run has completed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import shutil
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from cases import build
+from cases.config import CaseConfig, build_rev_spec, dumps, resolved_table
+from cases.errors import CaseError, RunFolderError
+
+logger = logging.getLogger(__name__)
+CONFIG = "config.toml"
+LOG = "run.log"
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+
+
+def staging_dir(out: Path) -> Path:
+    return out.with_name(out.name + ".partial")
+
+
+@contextlib.contextmanager
+def log_to(path: Path):
+    """Send every log record of this process to ``path`` too (the run's run.log)."""
+    handler = logging.FileHandler(path, mode="a")
+    handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    handler.setLevel(logging.INFO)
+    root = logging.getLogger()
+    previous = root.level
+    if root.level > logging.INFO or root.level == logging.NOTSET:
+        root.setLevel(logging.INFO)
+    root.addHandler(handler)
+    try:
+        yield
+    finally:
+        root.removeHandler(handler)
+        handler.close()
+        root.setLevel(previous)
+
+
+def coupling_config(case: CaseConfig) -> dict:
+    """What identifies a run's results (for resuming): the resolved case without pool and output
+    (results are bitwise equal whatever the number of workers, and output settings change no number)."""
+    table = resolved_table(case)
+    table.pop("pool", None)
+    table.pop("output", None)
+    return json.loads(json.dumps(table))
+
+
+def with_workers(case: CaseConfig, workers: int | None) -> CaseConfig:
+    if workers is None:
+        return case
+    if workers < 1:
+        raise CaseError(f"--workers {workers}: expected a positive number")
+    raw = dict(case.raw)
+    raw["pool"] = {**raw.get("pool", {}), "workers": workers}
+    return replace(case, pool=replace(case.pool, workers=workers), raw=raw)
+
+
+def _check_out(out: Path, resume: bool) -> Path:
+    stage = staging_dir(out)
+    if resume:
+        if not (stage / "run.h5").is_file():
+            if (out / "run.h5").is_file():
+                raise RunFolderError(f"--resume: {out} is a finished run; nothing to resume")
+            raise RunFolderError(f"--resume: no interrupted run at {stage} (expected {stage / 'run.h5'})")
+    elif out.exists() and not (out / CONFIG).is_file():
+        raise RunFolderError(f"--out {out} exists and is not a run folder (no {CONFIG}): choose another folder")
+    return stage
+
+
+def run_case(
+    case: CaseConfig,
+    out: Path,
+    *,
+    resume: bool = False,
+    direct_only: bool = False,
+    with_direct: bool = True,
+    plots: bool = True,
+    cache_dir: Path | None = None,
+) -> Path:
+    """Run ``case`` into ``out``; returns ``out``. Raises CaseError before anything is written."""
+    out = Path(out)
+    mesh = build.prepare(case)  # every check first: nothing exists on disk yet
+    build_rev_spec(case.rev)
+    need_direct = (direct_only or with_direct) and case.direct.path != "none"
+    if direct_only and case.direct.path == "none":
+        raise CaseError(f"--direct-dem: case {case.name!r} has no direct-DEM path (direct.path = 'none')")
+    if need_direct:
+        try:
+            from yade_rev import direct as _direct  # noqa: F401, PLC0415
+        except ImportError as exc:
+            raise CaseError(f"the direct-DEM reference needs yade_rev.direct, which is missing ({exc})") from exc
+    stage = _check_out(out, resume)
+    if stage.exists() and not resume:
+        logger.info("removing the unfinished run %s (not resumed)", stage)
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    with log_to(stage / LOG):
+        logger.info("case %s (%s) -> %s%s", case.name, case.source, out, " (resumed)" if resume else "")
+        text = f"# resolved case: {case.source}" + (f", preset {case.preset!r}" if case.preset else "") + "\n"
+        (stage / CONFIG).write_text(text + dumps(resolved_table(case)))
+        from cases import direct  # noqa: PLC0415
+
+        if need_direct and not (resume and (stage / direct.FILE).is_file()):
+            direct.save(direct.run(case, cache_dir=cache_dir), stage)
+        if not direct_only:
+            _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir)
+            _write_xdmf(stage, case)
+        if plots:
+            from cases.report import plot_run  # noqa: PLC0415
+
+            for path in plot_run(stage):
+                logger.info("figure %s", out / path.name)
+        logger.info("run finished in %.1f s", time.perf_counter() - started)
+    _publish(stage, out)
+    return out
+
+
+def _publish(stage: Path, out: Path) -> None:
+    """Rename the finished staging folder to ``out`` (replacing a previous finished run)."""
+    old = None
+    if out.exists():
+        old = out.with_name(f".{out.name}.old-{time.time_ns()}")
+        out.rename(old)
+    stage.rename(out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resume_from: Path | None = None):
+    import coupling  # noqa: PLC0415
+
+    spec = build_rev_spec(case.rev)
+    kwargs = {}
+    if case.pool.heterogeneous_seeds:
+        kwargs["seeds"] = [spec.seed + g for g in range(n_gauss_points)]
+    if resume_from is not None:
+        from coupling.run import material_arguments  # noqa: PLC0415
+
+        kwargs.update(material_arguments(resume_from))
+    return coupling.DemMaterial(
+        spec,
+        n_gauss_points,
+        tangent=case.tangent.kind,
+        delta=case.tangent.delta,
+        pool=case.pool.kind,
+        workers=case.pool.workers,
+        dedupe=case.pool.dedupe,
+        cache_dir=cache_dir,
+        **kwargs,
+    )
+
+
+def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) -> None:
+    from coupling.run import run_two_scale  # noqa: PLC0415
+
+    material = make_material(case, mesh.n_gauss_points, cache_dir=cache_dir,
+                             resume_from=stage / "run.h5" if resume else None)
+    try:
+        problem = build.problem(case, material, mesh)
+        output = run_two_scale(
+            problem, build.stepping(case), build.newton(case), stage,
+            checkpoint_every=case.output.checkpoint_every, resume=resume, config=coupling_config(case),
+        )
+        total = output.material_stats["total"]
+        logger.info(
+            "FEM x DEM: %.1f s, %d REV runs (%d shared), %d DEM steps",
+            output.wall_time, total["runs"], total["saved_runs"], total["dem_steps"],
+        )
+    finally:
+        material.close()
+
+
+def _write_xdmf(stage: Path, case: CaseConfig) -> None:
+    """An XDMF/HDF5 time series for ParaView: displacement at nodes, Gauss-point averages per element."""
+    import meshio  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
+
+    from cases.plots import shear_strain  # noqa: PLC0415
+    from cases.results import read_run  # noqa: PLC0415
+
+    run = read_run(stage / "run.h5")
+    if run.u is None:
+        return
+    mesh = build.make_mesh(case)
+    cell_type = {"Q4": "quad", "Q8": "quad8", "Q9": "quad9"}[mesh.element_type]
+    n_el, n_q = mesh.n_elements, mesh.n_gauss_per_element
+    points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
+    times = run.history.get("load_factor", np.arange(len(run.u)))
+    with meshio.xdmf.TimeSeriesWriter(stage / "fields.xdmf") as writer:
+        writer.write_points_cells(points, [(cell_type, mesh.elements)])
+        for k in range(len(run.u)):
+            cell_data = {}
+            if run.cauchy is not None:
+                s = run.cauchy[k].reshape(n_el, n_q, 2, 2).mean(axis=1)
+                cell_data["cauchy_xx"] = [s[:, 0, 0]]
+                cell_data["cauchy_yy"] = [s[:, 1, 1]]
+                cell_data["cauchy_xy"] = [s[:, 0, 1]]
+            if run.F is not None:
+                cell_data["shear_strain"] = [shear_strain(run.F[k]).reshape(n_el, n_q).mean(axis=1)]
+            if run.void_ratio is not None and np.ndim(run.void_ratio) == 2:
+                cell_data["void_ratio"] = [np.asarray(run.void_ratio[k]).reshape(n_el, n_q).mean(axis=1)]
+            u3 = np.column_stack([run.u[k], np.zeros(mesh.n_nodes)])
+            writer.write_data(float(times[k]), point_data={"u": u3}, cell_data=cell_data)
+    logger.info("wrote %s (and fields.h5) for ParaView", stage / "fields.xdmf")
