@@ -68,8 +68,9 @@ def contacts() -> Contacts:
         p2 = O.bodies[i.id2].state.pos
         shift = h3 @ np.array([i.cellDist[0], i.cellDist[1], i.cellDist[2]], dtype=float)
         branch = np.array([p2[0] - p1[0], p2[1] - p1[1]]) + shift[:2]
-        rows.append((i.id1, i.id2, n[0], n[1], fn[0], fn[1], fs[0], fs[1], branch[0], branch[1],
-                     i.geom.penetrationDepth))
+        # penetrationDepth is not serialised (NaN after a restore): the overlap from the geometry
+        overlap = i.geom.refR1 + i.geom.refR2 - float(np.linalg.norm(branch))
+        rows.append((i.id1, i.id2, n[0], n[1], fn[0], fn[1], fs[0], fs[1], branch[0], branch[1], overlap))
     a = np.array(rows, dtype=float).reshape(-1, 11)
     normal = a[:, 2:4]
     fn_vec = a[:, 4:6]

@@ -88,7 +88,7 @@ class QuasiStatic:
 
     def n_steps(self, dF_rel: np.ndarray) -> int:
         """DEM steps over which ``dF_rel`` is imposed: steps_per_strain * strain, clipped to [min, max]."""
-        n = math.ceil(self.steps_per_strain * self.strain(dF_rel))
+        n = math.ceil(self.steps_per_strain * self.strain(dF_rel) - 1e-9)  # 1 - (1 - 1e-3) is not 1e-3
         return int(min(max(n, self.min_steps), self.max_steps))
 
     def to_dict(self) -> dict[str, Any]:
