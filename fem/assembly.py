@@ -138,7 +138,9 @@ def pressure_load(mesh: Mesh, edges: ndarray, x: ndarray, pressure: float) -> tu
     fe = -pressure * np.einsum("q,qa,ij,nqj->nai", w, N, R, tangent)
     dofs = (2 * edges[:, :, None] + np.arange(2)).reshape(len(edges), -1)
     f_ext = np.bincount(dofs.ravel(), weights=fe.ravel(), minlength=n_dofs)
-    Ke = -pressure * np.einsum("q,qa,ik,qb->naibk", w, N, R, dN) * np.ones((len(edges), 1, 1, 1, 1))
+    # The load stiffness of a uniform pressure is the same on every edge in reference parametrisation.
+    Ke_edge = -pressure * np.einsum("q,qa,ik,qb->aibk", w, N, R, dN)
+    Ke = np.broadcast_to(Ke_edge, (len(edges), *Ke_edge.shape))
     n_ed = dofs.shape[1]
     rows = np.repeat(dofs, n_ed, axis=1).ravel()
     cols = np.tile(dofs, (1, n_ed)).ravel()

@@ -1,0 +1,220 @@
+"""Newton solver: patch test, quadratic convergence, closed forms, constraints, prestress, cutting, restart."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import distorted_rectangle
+from scipy.optimize import fsolve
+
+from fem.assembly import Assembler
+from fem.boundary import Dirichlet, Pressure, isochoric_rectangle
+from fem.errors import ConvergenceError, EquilibriumError
+from fem.materials import NeoHookean, Prestressed, SaintVenantKirchhoff
+from fem.mesh import rectangle
+from fem.solver import NewtonSettings, Problem, SolverState, Stepping, solve
+
+MU, LAM = 1.0, 2.0
+TIGHT = NewtonSettings(residual_tolerance=1e-13, criterion="residual", max_iterations=25)
+
+
+def asymptotic_ratios(residuals) -> list[float]:
+    """log(r_k+1) / log(r_k) where r_k < 1e-3 (asymptotic) and r_k+1 > 1e-12 (above the ~1e-15 round-off floor)."""
+    r = np.asarray(residuals)
+    return [np.log(b) / np.log(a) for a, b in zip(r[:-1], r[1:], strict=False) if a < 1e-3 and b > 1e-12]
+
+
+@pytest.mark.parametrize("element", ["Q4", "Q8", "Q9"])
+@pytest.mark.parametrize("material", [NeoHookean(MU, LAM), SaintVenantKirchhoff(E=1.0, nu=0.3)])
+def test_patch_test_on_distorted_mesh(element, material):
+    mesh = distorted_rectangle(element)
+    F0 = np.array([[1.2, 0.1], [-0.05, 0.9]])
+    boundary = mesh.node_sets["boundary"]
+    target = mesh.nodes @ (F0 - np.eye(2)).T  # u = (F0 - I) X
+    conditions = [Dirichlet("boundary", c, target[boundary, c]) for c in range(2)]
+    result = solve(Problem(mesh, material, conditions), Stepping(n_steps=2), TIGHT)
+    F = result.fields[-1].F
+    assert np.abs(F - F0).max() < 1e-12
+    assert np.abs(result.state.displacement - target).max() < 1e-12
+
+
+def _rough_compression(nx=4, strain=0.3):
+    mesh = rectangle(1.0, 1.0, nx, nx, "Q8")
+    conditions = (
+        Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 0), Dirichlet("top", 1, -strain),
+    )  # fmt: skip
+    return Problem(mesh, NeoHookean(MU, LAM), conditions)
+
+
+def test_quadratic_convergence_on_rough_compression():
+    result = solve(_rough_compression(), Stepping(n_steps=10), TIGHT)
+    assert result.state.load_factor == 1.0
+    ratios = []
+    for record in result.history:
+        assert len(record.energies) == len(record.residuals) and record.energies[0] == 1.0
+        ratios += asymptotic_ratios(record.residuals)
+    assert len(ratios) >= 8
+    assert 1.7 < min(ratios) and max(ratios) < 2.6, ratios
+    # Rough ends carry a vertical reaction only in the mean; horizontal reactions cancel by symmetry.
+    top = result.history[-1].boundary_forces["top"]
+    np.testing.assert_allclose(result.history[-1].boundary_forces["bottom"], -top, atol=1e-10)
+
+
+def test_uniaxial_stretch_with_sliding_boundaries():
+    mesh = rectangle(2.0, 1.0, 2, 2, "Q8")
+    stretch = 1.5
+    conditions = [Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("right", 0, (stretch - 1) * 2.0)]
+    result = solve(Problem(mesh, NeoHookean(MU, LAM), conditions), Stepping(n_steps=5), TIGHT)
+    # Closed form: F = diag(a, b), sigma_yy = 0 <=> mu (b^2 - 1) + lam ln(ab) = 0.
+    a = stretch
+    b = fsolve(lambda b: MU * (b**2 - 1) + LAM * np.log(a * b), 1.0, xtol=1e-12)[0]
+    P_xx = MU * (a - 1 / a) + LAM * np.log(a * b) / a
+    fields = result.fields[-1]
+    np.testing.assert_allclose(fields.F, np.broadcast_to(np.diag([a, b]), fields.F.shape), atol=1e-10)
+    np.testing.assert_allclose(fields.P[:, 0, 0], P_xx, atol=1e-10)
+    np.testing.assert_allclose(fields.P[:, [0, 1, 1], [1, 0, 1]], 0.0, atol=1e-10)
+    np.testing.assert_allclose(result.history[-1].boundary_forces["right"], [P_xx * 1.0, 0.0], atol=1e-10)
+
+
+def test_follower_pressure_matches_closed_form():
+    """Pressure p on the right side of a block sliding on left and bottom: sigma_xx = -p (current area)."""
+    mesh = rectangle(1.0, 1.0, 3, 3, "Q8")
+    p = 0.4
+    conditions = [Dirichlet("left", 0), Dirichlet("bottom", 1), Pressure("right", increment=p)]
+    result = solve(Problem(mesh, NeoHookean(MU, LAM), conditions), Stepping(n_steps=4), TIGHT)
+
+    def equations(ab):
+        a, b = ab
+        J = a * b
+        return [(MU * (a**2 - 1) + LAM * np.log(J)) / J + p, (MU * (b**2 - 1) + LAM * np.log(J)) / J]
+
+    a, b = fsolve(equations, [0.8, 1.1], xtol=1e-12)
+    fields = result.fields[-1]
+    np.testing.assert_allclose(fields.F, np.broadcast_to(np.diag([a, b]), fields.F.shape), atol=1e-10)
+    np.testing.assert_allclose(fields.cauchy[:, 0, 0], -p, atol=1e-10)
+    np.testing.assert_allclose(result.history[-1].mean_cauchy, [[-p, 0], [0, 0]], atol=1e-10)
+    # The load stiffness is in the tangent: still quadratic convergence.
+    ratios = [q for record in result.history for q in asymptotic_ratios(record.residuals)]
+    assert ratios and 1.7 < min(ratios) and max(ratios) < 2.6, ratios
+
+
+def test_isochoric_constraint_keeps_area_to_round_off():
+    mesh = rectangle(1.0, 2.0, 2, 4, "Q8")
+    conditions = [Dirichlet("left", 0), Dirichlet("bottom", 1), *isochoric_rectangle(mesh, axial_strain=0.1)]
+    result = solve(Problem(mesh, NeoHookean(MU, LAM), conditions), Stepping(n_steps=10), TIGHT)
+    assembler = Assembler(mesh)
+    areas = np.array([assembler.current_area(f.displacement) for f in result.fields])
+    assert len(areas) == 10
+    np.testing.assert_allclose(areas, 2.0, rtol=1e-13, atol=0)
+    u = result.state.displacement
+    np.testing.assert_allclose(u[mesh.node_sets["top"], 1], -0.2, atol=1e-14)
+    right = u[mesh.node_sets["right"], 0]
+    np.testing.assert_allclose(right, 1.0 / 0.9 - 1.0, atol=1e-13)  # tied and moved out exactly
+    np.testing.assert_allclose(result.fields[-1].F, np.broadcast_to(np.diag([1 / 0.9, 0.9]), (32, 2, 2)), atol=1e-12)
+
+
+def _prestressed(p0=0.1, dp=0.05, pressures=("right", "top")):
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    sigma0 = -p0 * np.eye(2)
+    material = Prestressed(NeoHookean(MU, LAM), sigma0)
+    conditions = [Dirichlet("left", 0), Dirichlet("bottom", 1)]
+    conditions += [Pressure(name, initial=p0, increment=dp if name == "top" else 0.0) for name in pressures]
+    return Problem(mesh, material, tuple(conditions), initial_stress=sigma0)
+
+
+def test_prestressed_reference_starts_in_equilibrium():
+    result = solve(_prestressed(), Stepping(load_factors=(0.0, 0.5, 1.0)), TIGHT)
+    assert result.initial_imbalance < 1e-15
+    first = result.history[0]
+    assert first.load_factor == 0.0 and first.iterations == 0 and first.residuals[0] < 1e-15
+    np.testing.assert_allclose(first.mean_cauchy, -0.1 * np.eye(2), atol=1e-15)
+    np.testing.assert_array_equal(result.fields[0].displacement, 0.0)
+    np.testing.assert_allclose(result.history[-1].mean_cauchy, np.diag([-0.1, -0.15]), atol=1e-12)
+    with pytest.raises(EquilibriumError, match="relative imbalance"):
+        solve(_prestressed(pressures=("top",)), Stepping(n_steps=1))
+
+
+class FragileMaterial:
+    """Neo-Hookean that returns NaN when a trial F departs from the committed one by more than
+    ``max_jump`` (like a REV that cannot take large increments), or when F_yy < ``floor``."""
+
+    def __init__(self, max_jump=np.inf, floor=-np.inf):
+        self.inner = NeoHookean(MU, LAM)
+        self.max_jump, self.floor = max_jump, floor
+        self.committed = None
+        self.trial = None
+        self.reverts = self.commits = 0
+
+    def evaluate(self, F, tangent=True):
+        if self.committed is None:
+            self.committed = np.broadcast_to(np.eye(2), F.shape).copy()
+        self.trial = F.copy()
+        P, A = self.inner.evaluate(F, tangent)
+        if np.abs(F - self.committed).max() > self.max_jump or F[:, 1, 1].min() < self.floor:
+            P = np.full_like(P, np.nan)
+        return P, A
+
+    def commit(self):
+        self.committed, self.commits = self.trial, self.commits + 1
+
+    def revert(self):
+        self.reverts += 1
+
+
+def test_step_cutting_reverts_and_converges():
+    problem = _rough_compression(nx=2, strain=0.2)
+    fragile = FragileMaterial(max_jump=0.06)
+    cut = solve(Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=1, min_increment=1e-3), TIGHT)
+    reference = solve(problem, Stepping(n_steps=8), TIGHT)
+    assert cut.state.load_factor == 1.0
+    assert sum(r.cuts for r in cut.history) >= 2 and fragile.reverts == sum(r.cuts for r in cut.history)
+    assert fragile.commits == len(cut.history) > 1
+    np.testing.assert_allclose(cut.state.displacement, reference.state.displacement, atol=1e-12)
+
+
+def test_unrecoverable_failure_raises_with_last_state():
+    problem = _rough_compression(nx=2, strain=0.2)
+    fragile = FragileMaterial(floor=0.9)
+    with pytest.raises(ConvergenceError, match="min_increment") as caught:
+        solve(Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=4, min_increment=1e-2), TIGHT)
+    state, history = caught.value.last_state, caught.value.history
+    assert isinstance(state, SolverState) and history
+    assert state.load_factor == history[-1].load_factor < 0.5
+    assert fragile.commits == len(history)
+    # The last state is a converged one: F_yy above the floor everywhere.
+    F = Assembler(problem.mesh).deformation_gradient(state.displacement)
+    assert F[:, 1, 1].min() >= 0.9
+
+
+def test_restart_from_state_is_bitwise_identical():
+    problem = _rough_compression(nx=3, strain=0.3)
+    stepping = Stepping(n_steps=3, min_increment=1e-3)
+    states = []
+    full = solve(problem, stepping, on_step=lambda record, fields: states.append(fields.state))
+    assert sum(r.cuts for r in full.history) >= 1  # the run cuts and grows: the state must carry that
+    checkpoint = SolverState.from_arrays(states[2].to_arrays())
+    resumed = solve(problem, stepping, start=checkpoint)
+    assert [r.step for r in resumed.history] == [r.step for r in full.history[3:]]
+    np.testing.assert_array_equal(resumed.state.displacement, full.state.displacement)
+    for a, b in zip(resumed.history, full.history[3:], strict=True):
+        assert a.load_factor == b.load_factor and a.residuals == b.residuals and a.cuts == b.cuts
+
+
+def test_extrapolating_predictor_and_line_search_converge_to_the_same_state():
+    problem = _rough_compression(nx=2, strain=0.2)
+    base = solve(problem, Stepping(n_steps=4), TIGHT)
+    for settings in (
+        NewtonSettings(residual_tolerance=1e-13, criterion="residual", predictor="extrapolate"),
+        NewtonSettings(residual_tolerance=1e-13, criterion="residual", line_search=True),
+    ):
+        other = solve(problem, Stepping(n_steps=4), settings)
+        np.testing.assert_allclose(other.state.displacement, base.state.displacement, atol=1e-12)
+    extrapolated = solve(problem, Stepping(n_steps=4), NewtonSettings(predictor="extrapolate"))
+    plain = solve(problem, Stepping(n_steps=4))
+    assert sum(r.iterations for r in extrapolated.history[1:]) < sum(r.iterations for r in plain.history[1:])
+
+
+def test_one_evaluation_per_iterate():
+    result = solve(_rough_compression(nx=2, strain=0.1), Stepping(n_steps=2))
+    for record in result.history:
+        assert record.evaluations == record.iterations + 1
