@@ -1,0 +1,47 @@
+"""Direct-DEM paths on one REV: imposed F exact at the records, the drained servo holds sigma_xx and sigma_xy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from yade_rev import QuasiStatic, SpecError
+from yade_rev.direct import run_path
+
+QS = QuasiStatic(steps_per_strain=5e5)
+
+
+@pytest.mark.parametrize("kind", ["oedometer", "undrained"])
+def test_strain_paths_hit_their_F(rev100, kind):
+    r = run_path(rev100, kind, 4e-3, 4, quasi_static=QS)
+    eps = np.linspace(0, 4e-3, 5)
+    np.testing.assert_allclose(r.axial_strain, eps, atol=1e-14)
+    lateral = np.ones(5) if kind == "oedometer" else 1 / (1 - eps)
+    np.testing.assert_allclose(r.F[:, 0, 0], lateral, atol=1e-13)
+    np.testing.assert_allclose(r.F[:, 0, 1], 0, atol=1e-15)
+    assert r.cauchy.shape == (5, 2, 2) and list(r.dem_steps) == [0, 500, 1000, 1500, 2000]
+    assert np.all(np.diff(r.cauchy[:, 1, 1]) < 0)  # axial compression grows
+    if kind == "undrained":
+        np.testing.assert_allclose(r.volumetric_strain, 0, atol=1e-13)
+    else:
+        k0 = r.cauchy[-1, 0, 0] / r.cauchy[-1, 1, 1]
+        assert 0.2 < k0 < 0.8
+
+
+def test_drained_servo_holds_the_lateral_stress(rev100):
+    s0 = rev100.spec.sigma0
+    r = run_path(rev100, "drained", 4e-3, 4, lateral_stress=s0, quasi_static=QS)
+    np.testing.assert_allclose(r.axial_strain, np.linspace(0, 4e-3, 5), atol=1e-14)
+    assert np.max(np.abs(r.cauchy[:, 0, 0] + s0)) < 0.02 * s0
+    assert np.max(np.abs(r.cauchy[:, 0, 1])) < 0.02 * s0
+    assert r.q[-1] > 0.5 * s0  # deviatoric stress built up
+    assert r.volumetric_strain[1] < 0  # contraction first
+
+
+def test_bad_path_arguments(rev100):
+    with pytest.raises(SpecError, match="kind = 'triaxial'"):
+        run_path(rev100, "triaxial", 1e-3, 1)
+    with pytest.raises(SpecError, match="axial_strain"):
+        run_path(rev100, "oedometer", -1e-3, 1)
+    with pytest.raises(SpecError, match="lateral_stress = 5.0: expected None"):
+        run_path(rev100, "oedometer", 1e-3, 1, lateral_stress=5.0)
