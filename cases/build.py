@@ -99,9 +99,9 @@ def conditions(case: CaseConfig, mesh) -> list:
     return out
 
 
-def initial_stress(case: CaseConfig, n_gauss_points: int) -> np.ndarray:
-    """The consolidated REV's Cauchy stress at every Gauss point, -sigma0 I (n_gp, 2, 2)."""
-    return np.broadcast_to(-case.sigma0 * np.eye(2), (n_gauss_points, 2, 2)).copy()
+def initial_stress(case: CaseConfig) -> np.ndarray:
+    """The consolidated REV's stress, uniform: P = Cauchy = -sigma0 I at F = I (2, 2)."""
+    return -case.sigma0 * np.eye(2)
 
 
 def _settings(cls, table: dict, where: str, **fixed):
@@ -135,7 +135,7 @@ def problem(case: CaseConfig, material, mesh=None):
     mesh = mesh if mesh is not None else make_mesh(case)
     check_mesh_sets(case, mesh)
     try:
-        return solver.Problem(mesh, material, conditions(case, mesh), initial_stress(case, mesh.n_gauss_points))
+        return solver.Problem(mesh, material, conditions(case, mesh), initial_stress(case))
     except FemError as exc:
         raise CaseError(f"boundary conditions: {exc}") from exc
 

@@ -1,0 +1,126 @@
+"""Case files load and validate; bad input is refused with one line naming the problem."""
+
+from __future__ import annotations
+
+import pytest
+
+from cases.config import CaseError, list_cases, load_case, parse_override, validate
+
+PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
+
+
+def test_the_four_paper_cases_are_shipped():
+    assert sorted(p.stem for p in list_cases()) == sorted(PAPER)
+
+
+@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("preset", [None, "quick"])
+def test_case_file_loads_and_validates(name, preset):
+    case = load_case(name, preset=preset)
+    assert case.name == name
+    assert (case.mesh.nx, case.mesh.ny, case.mesh.element) == (2, 2, "Q8")  # the paper's 4 Q8 elements
+    assert case.platen().set == "top"
+    if preset == "quick":
+        assert case.rev["n_discs"] == 100
+    else:
+        assert case.rev["n_discs"] == 400
+
+
+def test_homogeneity_follows_the_boundary_conditions():
+    assert load_case("oedometer").homogeneous
+    assert load_case("biaxial-drained-lubricated").homogeneous
+    assert load_case("biaxial-undrained").homogeneous
+    assert not load_case("biaxial-drained-rough").homogeneous
+
+
+def test_overrides_are_typed():
+    case = load_case("oedometer", overrides=["rev.n_discs=60", "tangent.kind=\"central\"", "pool.kind=inprocess"])
+    assert case.rev["n_discs"] == 60 and case.tangent.kind == "central" and case.pool.kind == "inprocess"
+    assert parse_override("output.field_steps=[1, 2]") == ("output.field_steps", [1, 2])
+
+
+BAD = [
+    (["rev.n_dics=100"], "unknown key rev.n_dics"),
+    (["loading.n_step=3"], "unknown key loading.n_step"),
+    (["nosuch.key=3"], "unknown override key 'nosuch.key'"),
+    (["loading.n_steps=\"ten\""], "loading.n_steps = 'ten'"),
+    (["loading.n_steps=2.5"], "expected int"),
+    (["rev.n_discs=-5"], "RevSpec.n_discs = -5"),
+    (["tangent.kind=secant"], "tangent.kind = 'secant'"),
+    (["mesh.element=T3"], "mesh.element = 'T3'"),
+    (["loading.axial_strain=0.9"], "loading.axial_strain = 0.9"),
+    (["noequals"], "expected KEY=VALUE"),
+]
+
+
+@pytest.mark.parametrize(("overrides", "message"), BAD)
+def test_bad_overrides_name_the_problem(overrides, message):
+    with pytest.raises(CaseError) as info:
+        load_case("biaxial-drained-lubricated", overrides=overrides)
+    text = str(info.value)
+    assert message in text and "\n" not in text
+
+
+def _table(**changes):
+    case = load_case("biaxial-drained-lubricated")
+    data = {k: v for k, v in case.raw.items()}
+    data.update(changes)
+    return data
+
+
+@pytest.mark.parametrize(
+    ("boundary", "message"),
+    [
+        ([{"set": "bottom", "fix": "y"}, {"set": "middle", "fix": "x"}, {"set": "top", "platen": "y"}],
+         "set 'middle' is not in the mesh"),
+        ([{"set": "left", "pressure": 1.0}, {"set": "left", "fix": "x"}, {"set": "top", "platen": "y"}],
+         "both pressure and fix"),
+        ([{"set": "top", "platen": "y"}, {"set": "top", "fix": "y"}], "both platen and fix"),
+        ([{"set": "bottom", "fix": "y"}], "exactly one platen"),
+        ([{"set": "top", "platen": "y", "fix": "x"}], "exactly one of fix, platen, pressure, isochoric"),
+        ([{"set": "top", "platen": "z"}], "expected 'x' or 'y'"),
+        ([{"set": "top", "platen": "y", "friction": 1}], "unknown key boundary[0].friction"),
+        ([{"set": "top", "platen": "y"}, {"set": "left", "isochoric": "y"}], "normal to the platen"),
+    ],
+)
+def test_inconsistent_boundary_conditions_are_refused(boundary, message):
+    with pytest.raises(CaseError, match=None) as info:
+        validate(_table(boundary=boundary))
+    assert message in str(info.value)
+
+
+def test_unknown_case_and_preset():
+    with pytest.raises(CaseError, match="unknown case 'triaxial'"):
+        load_case("triaxial")
+    with pytest.raises(CaseError, match="unknown preset 'slow'"):
+        load_case("oedometer", preset="slow")
+
+
+def test_resolved_config_round_trips(tmp_path):
+    from cases.config import dumps, resolved_table
+
+    case = load_case("biaxial-drained-rough", preset="quick", overrides=["rev.seed=3"])
+    path = tmp_path / "config.toml"
+    path.write_text(dumps(resolved_table(case)))
+    again = load_case(path)
+    assert again.rev == case.rev and again.boundary == case.boundary and again.loading == case.loading
+    assert again.output == case.output and again.direct == case.direct
+
+
+def test_mesh_file_without_the_named_sets(tmp_path):
+    """A gmsh file whose physical groups do not name the case's boundaries is refused."""
+    import meshio
+    import numpy as np
+
+    from cases.build import prepare
+
+    mesh_path = tmp_path / "square.msh"
+    points = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+    cells = [("quad", np.array([[0, 1, 2, 3]])), ("line", np.array([[0, 1]]))]
+    m = meshio.Mesh(points, cells, cell_data={"gmsh:physical": [np.array([1]), np.array([2])],
+                                               "gmsh:geometrical": [np.array([1]), np.array([2])]},
+                    field_data={"domain": np.array([1, 2]), "base": np.array([2, 1])})
+    meshio.write(mesh_path, m, file_format="gmsh22", binary=False)
+    case = load_case("biaxial-drained-lubricated", overrides=[f'mesh.file="{mesh_path}"', 'mesh.element="Q4"'])
+    with pytest.raises(CaseError, match="is not in the mesh: expected one of base"):
+        prepare(case)
