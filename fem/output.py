@@ -21,9 +21,9 @@ def write_xdmf(path: str | Path, mesh: Mesh, steps: Sequence, stress: str = "ele
     """Write one time step per item of ``steps`` (StepFields, time = load factor).
 
     Point data: "displacement" (n_nodes, 3) with z = 0 (ready for Warp By Vector).
-    Cell data: "cauchy" and "F" as (n_elements, 4) row-major [xx, xy, yx, yy], element averages of the
-    Gauss-point values (stress="element"), or all Gauss points (n_elements, 4 * n_gauss_per_element)
-    with stress="gauss" (Gauss point q of element e in columns 4q..4q+3).
+    Cell data: "cauchy" and "F" as ParaView tensors (n_elements, 9), row-major 3x3 with the 2D tensor in
+    the upper-left block (zz = 1 for F, 0 for cauchy), element averages of the Gauss-point values
+    (stress="element"); with stress="gauss" one pair per Gauss point q instead: "cauchy_q", "F_q".
     """
     import meshio
 
@@ -34,9 +34,13 @@ def write_xdmf(path: str | Path, mesh: Mesh, steps: Sequence, stress: str = "ele
     points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
     cells = [(MESHIO_CELL[mesh.element_type], mesh.elements)]
 
-    def per_cell(values: np.ndarray) -> np.ndarray:
-        values = np.asarray(values).reshape(mesh.n_elements, n_q, 4)
-        return values.mean(axis=1) if stress == "element" else values.reshape(mesh.n_elements, -1)
+    def tensors(name: str, values: np.ndarray, zz: float) -> dict[str, list[np.ndarray]]:
+        full = np.zeros((mesh.n_elements, n_q, 3, 3))
+        full[:, :, :2, :2] = np.asarray(values).reshape(mesh.n_elements, n_q, 2, 2)
+        full[:, :, 2, 2] = zz
+        if stress == "element":
+            return {name: [full.mean(axis=1).reshape(-1, 9)]}
+        return {f"{name}_{q}": [full[:, q].reshape(-1, 9)] for q in range(n_q)}
 
     with meshio.xdmf.TimeSeriesWriter(path) as writer:
         writer.write_points_cells(points, cells)
@@ -49,7 +53,7 @@ def write_xdmf(path: str | Path, mesh: Mesh, steps: Sequence, stress: str = "ele
             writer.write_data(
                 fields.load_factor,
                 point_data={"displacement": u},
-                cell_data={"cauchy": [per_cell(fields.cauchy)], "F": [per_cell(fields.F)]},
+                cell_data={**tensors("cauchy", fields.cauchy, 0.0), **tensors("F", fields.F, 1.0)},
             )
     logger.info("wrote %d steps to %s", len(steps), path)
     return path
