@@ -92,7 +92,7 @@ def yade() -> ModuleType:
     os.environ["OMP_NUM_THREADS"] = str(threads)
     if YADE_PATH is not None and str(YADE_PATH) not in sys.path:
         sys.path.insert(0, str(YADE_PATH))
-    import yade as yade_module  # noqa: PLC0415  (deliberately lazy: 1.1-1.5 s and 240 MB)
+    import yade as yade_module
 
     return yade_module
 

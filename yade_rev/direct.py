@@ -138,9 +138,15 @@ def run_path(
         steps.append(total)
     scene.set_velgrad(np.zeros((2, 2)))
     F = np.array(Fs)
-    return PathResult(kind=kind, axial_strain=1.0 - F[:, 1, 1], F=F, cauchy=np.array(sigmas),
-                      dem_steps=np.array(steps), wall_time=time.perf_counter() - t0,
-                      lateral_stress=None if lateral_stress is None else float(lateral_stress))
+    return PathResult(
+        kind=kind,
+        axial_strain=1.0 - F[:, 1, 1],
+        F=F,
+        cauchy=np.array(sigmas),
+        dem_steps=np.array(steps),
+        wall_time=time.perf_counter() - t0,
+        lateral_stress=None if lateral_stress is None else float(lateral_stress),
+    )
 
 
 __all__ = ["KINDS", "PathResult", "run_path"]

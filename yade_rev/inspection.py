@@ -75,9 +75,15 @@ def contacts() -> Contacts:
     normal = a[:, 2:4]
     fn_vec = a[:, 4:6]
     force = fn_vec + a[:, 6:8]
-    return Contacts(ids=a[:, :2].astype(int), normal=normal,
-                    normal_force=np.einsum("ci,ci->c", fn_vec, normal), shear_force=a[:, 6:8],
-                    force=force, branch=a[:, 8:10], overlap=a[:, 10])
+    return Contacts(
+        ids=a[:, :2].astype(int),
+        normal=normal,
+        normal_force=np.einsum("ci,ci->c", fn_vec, normal),
+        shear_force=a[:, 6:8],
+        force=force,
+        branch=a[:, 8:10],
+        overlap=a[:, 10],
+    )
 
 
 def _loaded(c: Contacts) -> np.ndarray:
@@ -128,14 +134,14 @@ def fabric_tensor() -> np.ndarray:
 
 def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float | None = None) -> Path:
     """PNG of the REV with force chains as lines of width proportional to the normal force (paper Fig. 1)."""
-    import matplotlib  # noqa: PLC0415  (only the plotting path needs it)
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
-    from matplotlib.collections import LineCollection, PatchCollection  # noqa: PLC0415
-    from matplotlib.patches import Circle, Polygon  # noqa: PLC0415
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection, PatchCollection
+    from matplotlib.patches import Circle, Polygon
 
-    from yade_rev.state import atomic_write  # noqa: PLC0415
+    from yade_rev.state import atomic_write
 
     centres, radii = discs()
     c = contacts()
@@ -151,11 +157,20 @@ def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float
         off = h @ np.array([i, j], dtype=float)
         main = (i, j) == (0, 0)
         circles = [Circle((x, y), r) for (x, y), r in zip(centres + off, radii, strict=True)]
-        ax.add_collection(PatchCollection(circles, facecolors="0.85" if main else "0.93",
-                                          edgecolors="0.6" if main else "0.8", linewidths=0.3))
+        ax.add_collection(
+            PatchCollection(
+                circles,
+                facecolors="0.85" if main else "0.93",
+                edgecolors="0.6" if main else "0.8",
+                linewidths=0.3,
+            )
+        )
         segs = np.stack([starts + off, starts + off + c.branch], axis=1)
-        ax.add_collection(LineCollection(segs, linewidths=0.3 + 4.0 * fn / fmax,
-                                         colors="k" if main else "0.45", capstyle="round"))
+        ax.add_collection(
+            LineCollection(
+                segs, linewidths=0.3 + 4.0 * fn / fmax, colors="k" if main else "0.45", capstyle="round"
+            )
+        )
     corners = np.array([[0, 0], h[:, 0], h[:, 0] + h[:, 1], h[:, 1]])
     ax.add_patch(Polygon(corners, closed=True, fill=False, edgecolor="tab:red", linewidth=1.2))
     lo, hi = corners.min(axis=0), corners.max(axis=0)

@@ -155,8 +155,14 @@ class Rev:
         O = scene.omega()
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
-        return RevState(F=F, P=first_piola(F, sigma), cauchy=sigma, spec_key=self.spec.key(),
-                        payload=bytes(O.sceneToString()), iteration=int(O.iter))
+        return RevState(
+            F=F,
+            P=first_piola(F, sigma),
+            cauchy=sigma,
+            spec_key=self.spec.key(),
+            payload=bytes(O.sceneToString()),
+            iteration=int(O.iter),
+        )
 
     # -- imposed deformation ---------------------------------------------------------------------------
     def deform(
@@ -206,14 +212,25 @@ class Rev:
                 relax_steps += RELAX_CHECK_EVERY
                 unb = scene.unbalanced()
             if unb > qs.relax_tolerance:
-                log.warning("relaxation stopped at max_relax_steps = %d with unbalanced %.2e > %.2e",
-                            qs.max_relax_steps, unb, qs.relax_tolerance)
+                log.warning(
+                    "relaxation stopped at max_relax_steps = %d with unbalanced %.2e > %.2e",
+                    qs.max_relax_steps,
+                    unb,
+                    qs.relax_tolerance,
+                )
         step_time = time.perf_counter() - t_step
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
-        return DeformResult(F=F, cauchy=sigma, P=first_piola(F, sigma), dem_steps=n + 1,
-                            relax_steps=relax_steps, unbalanced=unb, wall_time=time.perf_counter() - t0,
-                            step_time=step_time)
+        return DeformResult(
+            F=F,
+            cauchy=sigma,
+            P=first_piola(F, sigma),
+            dem_steps=n + 1,
+            relax_steps=relax_steps,
+            unbalanced=unb,
+            wall_time=time.perf_counter() - t0,
+            step_time=step_time,
+        )
 
     def advance(
         self,
@@ -224,7 +241,7 @@ class Rev:
         n_steps: int | None = None,
         quasi_static: QuasiStatic | None = None,
     ) -> tuple[DeformResult, RevState | None]:
-        """Restore ``state``, apply ``F_new = state.F + dF``, relax; the result and (if keep_state) the new state.
+        """Restore ``state``, apply ``F_new = state.F + dF``, relax; the result and the new state (or None).
 
         Always restoring first gives bitwise reproducible results. ``n_steps`` overrides the quasi-static
         step count (tangent perturbations reuse the main run's n).
@@ -238,10 +255,16 @@ class Rev:
             new_state = self.save()
             save_time = time.perf_counter() - t_save
         result = DeformResult(
-            F=result.F, cauchy=result.cauchy, P=result.P, dem_steps=result.dem_steps,
-            relax_steps=result.relax_steps, unbalanced=result.unbalanced,
-            wall_time=time.perf_counter() - t0, step_time=result.step_time,
-            restore_time=restore_time, save_time=save_time,
+            F=result.F,
+            cauchy=result.cauchy,
+            P=result.P,
+            dem_steps=result.dem_steps,
+            relax_steps=result.relax_steps,
+            unbalanced=result.unbalanced,
+            wall_time=time.perf_counter() - t0,
+            step_time=result.step_time,
+            restore_time=restore_time,
+            save_time=save_time,
         )
         return result, new_state
 
@@ -280,5 +303,6 @@ class Rev:
         return inspection.discs()
 
     def plot_force_chains(self, path: Path | str, *, periodic_images: bool = True) -> Path:
-        return inspection.plot_force_chains(Path(path), periodic_images=periodic_images,
-                                            sigma0=self.spec.sigma0)
+        return inspection.plot_force_chains(
+            Path(path), periodic_images=periodic_images, sigma0=self.spec.sigma0
+        )

@@ -94,9 +94,15 @@ def make_material(spec: RevSpec, radius: float, friction: float) -> Any:
     if spec.uses_cohfrict:
         rolling = "rolling_resistance" in spec.effects
         return w.CohFrictMat(
-            young=spec.k_n / radius, poisson=spec.kt_kn, frictionAngle=angle, density=spec.density,
-            isCohesive="cohesion" in spec.effects, normalCohesion=spec.cohesion, shearCohesion=spec.cohesion,
-            momentRotationLaw=rolling, alphaKr=spec.rolling_stiffness if rolling else 0.0,
+            young=spec.k_n / radius,
+            poisson=spec.kt_kn,
+            frictionAngle=angle,
+            density=spec.density,
+            isCohesive="cohesion" in spec.effects,
+            normalCohesion=spec.cohesion,
+            shearCohesion=spec.cohesion,
+            momentRotationLaw=rolling,
+            alphaKr=spec.rolling_stiffness if rolling else 0.0,
             etaRoll=spec.rolling_friction if rolling else -1.0,
         )
     if "normal_damping" in spec.effects:

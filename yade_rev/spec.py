@@ -161,10 +161,14 @@ class RevSpec:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SpecError(f"RevSpec.seed = {self.seed!r}: expected an int >= 0")
         if isinstance(self.effects, str) or not isinstance(self.effects, tuple | list):
-            raise SpecError(f"RevSpec.effects = {self.effects!r}: expected a tuple of names from {KNOWN_EFFECTS}")
+            raise SpecError(
+                f"RevSpec.effects = {self.effects!r}: expected a tuple of names from {KNOWN_EFFECTS}"
+            )
         unknown = [e for e in self.effects if e not in KNOWN_EFFECTS]
         if unknown:
-            raise SpecError(f"RevSpec.effects: unknown effect(s) {unknown!r}: expected names from {KNOWN_EFFECTS}")
+            raise SpecError(
+                f"RevSpec.effects: unknown effect(s) {unknown!r}: expected names from {KNOWN_EFFECTS}"
+            )
         if len(set(self.effects)) != len(self.effects):
             raise SpecError(f"RevSpec.effects = {self.effects!r}: expected each effect once")
         # Canonical order: the same set gives the same key and the same engines.

@@ -70,8 +70,17 @@ class RevState:
             raise StateError("RevState.payload: expected non-empty bytes (YADE's sceneToString output)")
 
     def __reduce__(self):  # frozen arrays pickle as writable copies otherwise; keep it explicit
-        return (RevState, (np.array(self.F), np.array(self.P), np.array(self.cauchy), self.spec_key,
-                           self.payload, self.iteration))
+        return (
+            RevState,
+            (
+                np.array(self.F),
+                np.array(self.P),
+                np.array(self.cauchy),
+                self.spec_key,
+                self.payload,
+                self.iteration,
+            ),
+        )
 
     @property
     def nbytes(self) -> int:
@@ -81,8 +90,14 @@ class RevState:
     def to_bytes(self) -> bytes:
         """MAGIC | lengths | JSON metadata | payload | sha256 of all that precedes."""
         meta = json.dumps(
-            {"F": self.F.tolist(), "P": self.P.tolist(), "cauchy": self.cauchy.tolist(),
-             "spec_key": self.spec_key, "iteration": self.iteration, "format": 1},
+            {
+                "F": self.F.tolist(),
+                "P": self.P.tolist(),
+                "cauchy": self.cauchy.tolist(),
+                "spec_key": self.spec_key,
+                "iteration": self.iteration,
+                "format": 1,
+            },
             sort_keys=True,
         ).encode()
         body = MAGIC + _LEN.pack(len(meta), len(self.payload)) + meta + self.payload
@@ -92,15 +107,20 @@ class RevState:
     def from_bytes(cls, data: bytes, *, source: str = "bytes") -> RevState:
         data = bytes(data)
         if not data.startswith(MAGIC):
-            raise StateError(f"{source}: not a yade_rev state (expected the header {MAGIC!r}, got "
-                             f"{data[: len(MAGIC)]!r})")
+            raise StateError(
+                f"{source}: not a yade_rev state (expected the header {MAGIC!r}, got {data[: len(MAGIC)]!r})"
+            )
         head = len(MAGIC) + _LEN.size
         if len(data) < head + _DIGEST:
-            raise StateError(f"{source}: truncated state ({len(data)} bytes, expected at least {head + _DIGEST})")
+            raise StateError(
+                f"{source}: truncated state ({len(data)} bytes, expected at least {head + _DIGEST})"
+            )
         n_meta, n_payload = _LEN.unpack_from(data, len(MAGIC))
         expected = head + n_meta + n_payload + _DIGEST
         if len(data) != expected:
-            raise StateError(f"{source}: state of {len(data)} bytes, expected {expected} (truncated or padded)")
+            raise StateError(
+                f"{source}: state of {len(data)} bytes, expected {expected} (truncated or padded)"
+            )
         body, digest = data[:-_DIGEST], data[-_DIGEST:]
         if hashlib.sha256(body).digest() != digest:
             raise StateError(f"{source}: checksum mismatch (the state is corrupt)")
@@ -109,8 +129,14 @@ class RevState:
         except ValueError as exc:
             raise StateError(f"{source}: unreadable metadata ({exc})") from exc
         payload = body[head + n_meta :]
-        return cls(F=meta["F"], P=meta["P"], cauchy=meta["cauchy"], spec_key=meta["spec_key"],
-                   payload=payload, iteration=int(meta.get("iteration", 0)))
+        return cls(
+            F=meta["F"],
+            P=meta["P"],
+            cauchy=meta["cauchy"],
+            spec_key=meta["spec_key"],
+            payload=payload,
+            iteration=int(meta.get("iteration", 0)),
+        )
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the state atomically (temporary file, then rename)."""

@@ -1,4 +1,4 @@
-"""Direct-DEM paths on one REV: imposed F exact at the records, the drained servo holds sigma_xx and sigma_xy."""
+"""Direct-DEM paths on one REV: F exact at the records; the drained servo holds sigma_xx, sigma_xy."""
 
 from __future__ import annotations
 
@@ -43,5 +43,5 @@ def test_bad_path_arguments(rev100):
         run_path(rev100, "triaxial", 1e-3, 1)
     with pytest.raises(SpecError, match="axial_strain"):
         run_path(rev100, "oedometer", -1e-3, 1)
-    with pytest.raises(SpecError, match="lateral_stress = 5.0: expected None"):
+    with pytest.raises(SpecError, match=r"lateral_stress = 5\.0: expected None"):
         run_path(rev100, "oedometer", 1e-3, 1, lateral_stress=5.0)

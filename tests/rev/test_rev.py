@@ -64,21 +64,54 @@ BASE = ["ForceResetter", "InsertionSortCollider", "Bo1_Sphere_Aabb", "Interactio
 @pytest.mark.parametrize(
     ("effects", "functors"),
     [
-        (("friction", "normal_damping"),
-         ["Ig2_Sphere_Sphere_ScGeom", "Ip2_FrictViscoMat_FrictViscoMat_FrictViscoPhys",
-          "Law2_ScGeom_FrictViscoPhys_CundallStrackVisco"]),
-        (("normal_damping",),
-         ["Ig2_Sphere_Sphere_ScGeom", "Ip2_FrictViscoMat_FrictViscoMat_FrictViscoPhys",
-          "Law2_ScGeom_FrictViscoPhys_CundallStrackVisco"]),
-        (("friction",),
-         ["Ig2_Sphere_Sphere_ScGeom", "Ip2_FrictMat_FrictMat_FrictPhys", "Law2_ScGeom_FrictPhys_CundallStrack"]),
-        ((), ["Ig2_Sphere_Sphere_ScGeom", "Ip2_FrictMat_FrictMat_FrictPhys", "Law2_ScGeom_FrictPhys_CundallStrack"]),
-        (("friction", "rolling_resistance"),
-         ["Ig2_Sphere_Sphere_ScGeom6D", "Ip2_CohFrictMat_CohFrictMat_CohFrictPhys",
-          "Law2_ScGeom6D_CohFrictPhys_CohesionMoment"]),
-        (("friction", "cohesion"),
-         ["Ig2_Sphere_Sphere_ScGeom6D", "Ip2_CohFrictMat_CohFrictMat_CohFrictPhys",
-          "Law2_ScGeom6D_CohFrictPhys_CohesionMoment"]),
+        (
+            ("friction", "normal_damping"),
+            [
+                "Ig2_Sphere_Sphere_ScGeom",
+                "Ip2_FrictViscoMat_FrictViscoMat_FrictViscoPhys",
+                "Law2_ScGeom_FrictViscoPhys_CundallStrackVisco",
+            ],
+        ),
+        (
+            ("normal_damping",),
+            [
+                "Ig2_Sphere_Sphere_ScGeom",
+                "Ip2_FrictViscoMat_FrictViscoMat_FrictViscoPhys",
+                "Law2_ScGeom_FrictViscoPhys_CundallStrackVisco",
+            ],
+        ),
+        (
+            ("friction",),
+            [
+                "Ig2_Sphere_Sphere_ScGeom",
+                "Ip2_FrictMat_FrictMat_FrictPhys",
+                "Law2_ScGeom_FrictPhys_CundallStrack",
+            ],
+        ),
+        (
+            (),
+            [
+                "Ig2_Sphere_Sphere_ScGeom",
+                "Ip2_FrictMat_FrictMat_FrictPhys",
+                "Law2_ScGeom_FrictPhys_CundallStrack",
+            ],
+        ),
+        (
+            ("friction", "rolling_resistance"),
+            [
+                "Ig2_Sphere_Sphere_ScGeom6D",
+                "Ip2_CohFrictMat_CohFrictMat_CohFrictPhys",
+                "Law2_ScGeom6D_CohFrictPhys_CohesionMoment",
+            ],
+        ),
+        (
+            ("friction", "cohesion"),
+            [
+                "Ig2_Sphere_Sphere_ScGeom6D",
+                "Ip2_CohFrictMat_CohFrictMat_CohFrictPhys",
+                "Law2_ScGeom6D_CohFrictPhys_CohesionMoment",
+            ],
+        ),
     ],
 )
 def test_engine_list_per_effect_set(effects, functors):
@@ -141,7 +174,11 @@ def test_many_states_do_not_interfere(rev100):
 
 def test_state_pickles_and_round_trips(rev100, tmp_path):
     s = rev100.reference
-    for other in (pickle.loads(pickle.dumps(s)), RevState.from_bytes(s.to_bytes()), RevState.load(s.save(tmp_path / "s.state"))):
+    for other in (
+        pickle.loads(pickle.dumps(s)),
+        RevState.from_bytes(s.to_bytes()),
+        RevState.load(s.save(tmp_path / "s.state")),
+    ):
         assert other.payload == s.payload and other.spec_key == s.spec_key
         np.testing.assert_array_equal(other.cauchy, s.cauchy)
         np.testing.assert_array_equal(other.F, s.F)
@@ -215,6 +252,8 @@ def test_inspection_outputs(rev100, tmp_path):
     r = rev100.discs()[1]
     sums = r[c.ids[:, 0]] + r[c.ids[:, 1]] - c.overlap
     np.testing.assert_allclose(np.linalg.norm(c.branch, axis=1), sums, rtol=1e-9)
-    np.testing.assert_allclose(np.linalg.norm(c.shear_force, axis=1) <= 0.5 * c.normal_force * (1 + 1e-9), True)
+    np.testing.assert_allclose(
+        np.linalg.norm(c.shear_force, axis=1) <= 0.5 * c.normal_force * (1 + 1e-9), True
+    )
     png = rev100.plot_force_chains(tmp_path / "chains.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000

@@ -12,7 +12,14 @@ from yade_rev import QuasiStatic, RevSpec, SpecError
 
 def test_defaults_are_the_papers():
     s = RevSpec()
-    assert (s.n_discs, s.diameter, s.diameter_ratio, s.kappa, s.kt_kn, s.friction) == (400, 1e-3, 0.5, 1000, 1, 0.5)
+    assert (s.n_discs, s.diameter, s.diameter_ratio, s.kappa, s.kt_kn, s.friction) == (
+        400,
+        1e-3,
+        0.5,
+        1000,
+        1,
+        0.5,
+    )
     assert s.k_n == 1000 * s.sigma0 and s.k_t == s.k_n
     assert s.radius_range == (2.5e-4, 5e-4)
     assert s.effects == ("friction", "normal_damping")
