@@ -74,7 +74,9 @@ class Assembler:
         cols = np.tile(self.element_dofs, (1, n_ed)).ravel()
         keys, self._scatter = np.unique(rows * self.n_dofs + cols, return_inverse=True)
         self._indices = (keys % self.n_dofs).astype(np.int64)
-        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(keys // self.n_dofs, minlength=self.n_dofs))])
+        self._indptr = np.concatenate(
+            [[0], np.cumsum(np.bincount(keys // self.n_dofs, minlength=self.n_dofs))]
+        )
 
     @property
     def reference_area(self) -> float:
@@ -93,7 +95,7 @@ class Assembler:
         return np.bincount(self.element_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs)
 
     def stiffness(self, A: ndarray) -> sp.csr_matrix:
-        """K[a i, b k] = sum_q dN_a/dX_J A_iJkL dN_b/dX_L w, sparse (n_dofs, n_dofs), from A (n_gp,2,2,2,2)."""
+        """K[a i, b k] = sum_q dN_a/dX_J A_iJkL dN_b/dX_L w, sparse (n_dofs, n_dofs); A (n_gp, 2, 2, 2, 2)."""
         Ae = A.reshape(*self.weights.shape, 2, 2, 2, 2)
         weighted = self.G * self.weights[..., None, None]
         half = np.einsum("eqaJ,eqiJkL->eqaikL", weighted, Ae, optimize=True)
@@ -108,7 +110,7 @@ class Assembler:
         return np.bincount(self.element_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs)
 
     def current_area(self, u: ndarray, order: int = 6) -> float:
-        """Area of the current configuration, integrated with an order x order rule (exact for polynomials)."""
+        """Area of the current configuration, by an order x order rule (exact for these polynomials)."""
         points, weights = gauss_rule_quad(order)
         _, dN = shape_functions(self.mesh.element_type, points)
         x = (self.mesh.nodes + u)[self.mesh.elements]

@@ -93,7 +93,9 @@ class LinearConstraint:
             raise BoundaryError("LinearConstraint needs at least one (node, component, coefficient) term")
         for term in self.terms:
             if len(term) != 3:
-                raise BoundaryError(f"LinearConstraint term must be (node, component, coefficient), got {term}")
+                raise BoundaryError(
+                    f"LinearConstraint term must be (node, component, coefficient), got {term}"
+                )
             _check_component(term[1], "LinearConstraint")
 
     def value(self, lam: float) -> float:
@@ -233,7 +235,9 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
         elif isinstance(condition, LinearConstraint):
             nodes = np.array([t[0] for t in condition.terms])
             if np.any((nodes < 0) | (nodes >= mesh.n_nodes)):
-                raise BoundaryError(f"LinearConstraint nodes {nodes.tolist()} outside [0, {mesh.n_nodes - 1}]")
+                raise BoundaryError(
+                    f"LinearConstraint nodes {nodes.tolist()} outside [0, {mesh.n_nodes - 1}]"
+                )
             dofs = 2 * nodes + np.array([t[1] for t in condition.terms])
             coefficients = np.array([t[2] for t in condition.terms], dtype=float)
             rows.append(sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, n_dofs)))

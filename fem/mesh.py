@@ -17,7 +17,6 @@ from numpy import ndarray
 
 from .elements import (
     DEFAULT_GAUSS_ORDER,
-    ELEMENT_EDGES,
     NODES_PER_EDGE,
     NODES_PER_ELEMENT,
     ReferenceElement,
@@ -130,7 +129,7 @@ class Mesh:
         return self.edge_sets[name]
 
     def _check_jacobians(self) -> None:
-        """Raise MeshError naming the inverted or degenerate elements (det J <= 0 at a Gauss point or node)."""
+        """Raise MeshError naming inverted or degenerate elements (det J <= 0 at a Gauss point or node)."""
         if self.n_elements == 0:
             raise MeshError("a mesh needs at least one element, got 0")
         from .elements import REFERENCE_NODES, shape_functions
@@ -144,7 +143,8 @@ class Mesh:
         bad = np.flatnonzero((det <= 1e-12 * size[:, None] ** 2).any(axis=1))
         if bad.size:
             raise MeshError(
-                f"{bad.size} inverted or degenerate element(s) (det J <= 0; nodes must be counter-clockwise): "
+                f"{bad.size} inverted or degenerate element(s) (det J <= 0; nodes must be counter-clockwise):"
+                " "
                 f"element ids {bad[:10].tolist()}{' ...' if bad.size > 10 else ''}"
             )
 
@@ -287,7 +287,9 @@ def read(path: str | Path, element: str | None = None, gauss_order: int | None =
     elements = renumber[elements]
 
     physical = raw.cell_data.get("gmsh:physical")
-    names = {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
+    names = (
+        {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
+    )
     node_sets: dict[str, ndarray] = {}
     edge_sets: dict[str, list] = {}
     n_edge_nodes = NODES_PER_EDGE[element]
@@ -312,6 +314,11 @@ def read(path: str | Path, element: str | None = None, gauss_order: int | None =
             node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
     oriented = {name: _orient_edges(nodes, elements, np.vstack(parts)) for name, parts in edge_sets.items()}
     logger.info(
-        "read %s: %d %s elements, %d nodes, sets %s", path, len(elements), element, len(nodes), sorted(node_sets)
+        "read %s: %d %s elements, %d nodes, sets %s",
+        path,
+        len(elements),
+        element,
+        len(nodes),
+        sorted(node_sets),
     )
     return Mesh(nodes, elements, element, node_sets, oriented, gauss_order)

@@ -10,6 +10,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import numpy as np
 import scipy.sparse as sp
@@ -69,7 +70,9 @@ class Problem:
     def __post_init__(self):
         _check(isinstance(self.mesh, Mesh), f"mesh must be a fem.mesh.Mesh, got {type(self.mesh).__name__}")
         for name in ("evaluate", "commit", "revert"):
-            _check(callable(getattr(self.material, name, None)), f"material lacks the protocol method {name}()")
+            _check(
+                callable(getattr(self.material, name, None)), f"material lacks the protocol method {name}()"
+            )
         object.__setattr__(self, "conditions", tuple(self.conditions))
         if self.initial_stress is not None:
             stress = np.asarray(self.initial_stress, dtype=float)
@@ -137,13 +140,16 @@ class Stepping:
 
     def __post_init__(self):
         _check(
-            isinstance(self.n_steps, int) and self.n_steps >= 1, f"n_steps must be an integer >= 1, got {self.n_steps!r}"
+            isinstance(self.n_steps, int) and self.n_steps >= 1,
+            f"n_steps must be an integer >= 1, got {self.n_steps!r}",
         )
         if self.load_factors is not None:
             factors = tuple(float(v) for v in self.load_factors)
-            _check(len(factors) >= 1 and all(np.isfinite(factors)), f"load_factors must be finite, got {factors}")
             _check(
-                all(a != b for a, b in zip(factors, factors[1:], strict=False)),
+                len(factors) >= 1 and all(np.isfinite(factors)), f"load_factors must be finite, got {factors}"
+            )
+            _check(
+                all(a != b for a, b in pairwise(factors)),
                 f"consecutive load_factors must differ, got {factors}",
             )
             object.__setattr__(self, "load_factors", factors)
@@ -168,7 +174,7 @@ class Stepping:
         if self.max_increment is not None:
             return float(self.max_increment)
         points = (0.0, *self.milestones)
-        spacing = max(abs(b - a) for a, b in zip(points, points[1:], strict=False))
+        spacing = max(abs(b - a) for a, b in pairwise(points))
         return max(spacing, self.min_increment)
 
 
@@ -339,14 +345,18 @@ class _Discretisation:
         if self.problem.body_force is not None:
             b = np.asarray(self.problem.body_force(self.X_gauss, lam), dtype=float)
             if b.shape != (self.mesh.n_gauss_points, 2):
-                raise SettingsError(f"body_force returned shape {b.shape}, expected {(self.mesh.n_gauss_points, 2)}")
+                raise SettingsError(
+                    f"body_force returned shape {b.shape}, expected {(self.mesh.n_gauss_points, 2)}"
+                )
             f_ext += self.assembler.body_force(b)
         return f_ext, K_load
 
     def constraint_violation(self, u: ndarray, lam: float) -> ndarray:
         return self.bc.C @ u - self.bc.constraint_rhs(lam)
 
-    def solve_linear(self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray) -> tuple[ndarray, ndarray]:
+    def solve_linear(
+        self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray
+    ) -> tuple[ndarray, ndarray]:
         """Solve [K_ff C_f^T; C_f 0] [du_f; mu] = -[R_f; c]; returns du_f and the total multipliers mu."""
         free = self.bc.free
         K_ff = K[free][:, free]
@@ -370,7 +380,7 @@ class _Discretisation:
         return np.einsum("g,giJ,gjJ->ij", w, P, F) / np.dot(w, det2(F))
 
     def initial_imbalance(self, stress: ndarray) -> float:
-        """|R_free| / |f_int| for the uniform reference stress at u = 0, lam = 0 (constraint forces removed)."""
+        """|R_free| / |f_int| of the uniform reference stress at u = 0, lam = 0, constraint forces removed."""
         n_gp = self.mesh.n_gauss_points
         f_int = self.assembler.internal_force(np.broadcast_to(stress, (n_gp, 2, 2)))
         u = np.zeros(self.assembler.n_dofs)
@@ -384,7 +394,9 @@ class _Discretisation:
         return float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
 
 
-def _converged(settings: NewtonSettings, k: int, residual: float, energy: float, constraints_ok: bool) -> bool:
+def _converged(
+    settings: NewtonSettings, k: int, residual: float, energy: float, constraints_ok: bool
+) -> bool:
     """The convergence test: pure function of the settings and the iterate's norms (see NewtonSettings)."""
     if not constraints_ok:
         return False
@@ -417,7 +429,11 @@ def _newton(
     """One load step from the converged ``state`` to load factor lam; raises _StepFailed."""
     bc = disc.bc
     u = state.displacement.reshape(-1).copy()
-    if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
+    if (
+        settings.predictor == "extrapolate"
+        and state.previous_displacement is not None
+        and state.previous_increment
+    ):
         u += (increment / state.previous_increment) * (u - state.previous_displacement.reshape(-1))
     u[bc.fixed] = bc.prescribed(lam)[bc.fixed]
     mu = state.multipliers.copy()
@@ -435,7 +451,9 @@ def _newton(
         residual = float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
         violation = disc.constraint_violation(u, lam)
         constraint_scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), 1e-300)
-        constraints_ok = np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * constraint_scale or not len(violation)
+        constraints_ok = np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * constraint_scale or not len(
+            violation
+        )
         K = disc.assembler.stiffness(ev.A)
         if K_load is not None:
             K = K - K_load
@@ -454,8 +472,14 @@ def _newton(
         if k == settings.max_iterations:
             break
         if residual > settings.residual_tolerance and residual > settings.divergence_factor * first_residual:
-            raise _StepFailed(f"diverged: residual {residual:.3e} > {settings.divergence_factor:g} x {first_residual:.3e}")
-        step_length = _line_search(disc, settings, u, mu, du, mu_new, lam, float(du @ r)) if settings.line_search else 1.0
+            raise _StepFailed(
+                f"diverged: residual {residual:.3e} > {settings.divergence_factor:g} x {first_residual:.3e}"
+            )
+        step_length = (
+            _line_search(disc, settings, u, mu, du, mu_new, lam, float(du @ r))
+            if settings.line_search
+            else 1.0
+        )
         u[bc.free] += step_length * du
         mu = mu + step_length * (mu_new - mu)
     raise _StepFailed(
@@ -487,7 +511,9 @@ def _line_search(
             continue
         f_ext, _ = disc.external(trial, lam, tangent=False)
         mu_s = mu + s * (mu_new - mu)
-        r = (disc.assembler.internal_force(ev.P) - f_ext)[bc.free] + (disc.C_free.T @ mu_s if len(mu) else 0.0)
+        r = (disc.assembler.internal_force(ev.P) - f_ext)[bc.free] + (
+            disc.C_free.T @ mu_s if len(mu) else 0.0
+        )
         g = float(du @ r)
         if abs(g) <= settings.line_search_tolerance * abs(g0):
             return s
@@ -534,15 +560,21 @@ def solve(
             logger.info("prestressed reference state: relative imbalance %.3e", imbalance)
             if imbalance > problem.equilibrium_tolerance:
                 raise EquilibriumError(
-                    f"the initial stress {problem.initial_stress.tolist()} is not balanced by the loads at lam = 0: "
-                    f"relative imbalance {imbalance:.3e} > equilibrium_tolerance {problem.equilibrium_tolerance:g}"
+                    f"the initial stress {problem.initial_stress.tolist()} is not balanced by the loads "
+                    "at lam = 0: "
+                    f"relative imbalance {imbalance:.3e} > equilibrium_tolerance "
+                    f"{problem.equilibrium_tolerance:g}"
                 )
     else:
         state = _copy_state(start)
         if state.displacement.shape != (mesh.n_nodes, 2):
-            raise SettingsError(f"start.displacement has shape {state.displacement.shape}, expected {(mesh.n_nodes, 2)}")
+            raise SettingsError(
+                f"start.displacement has shape {state.displacement.shape}, expected {(mesh.n_nodes, 2)}"
+            )
         if len(state.multipliers) != n_constraints:
-            raise SettingsError(f"start.multipliers has {len(state.multipliers)} entries, expected {n_constraints}")
+            raise SettingsError(
+                f"start.multipliers has {len(state.multipliers)} entries, expected {n_constraints}"
+            )
     history: list[StepRecord] = []
     fields: list[StepFields] = []
     while state.milestone < len(milestones):
@@ -563,12 +595,17 @@ def solve(
                 cuts += 1
                 size = abs(increment) * stepping.cut_factor
                 logger.warning(
-                    "step %d to lam=%.6g failed (%s); cutting the increment to %.3e", state.step + 1, lam, failure, size
+                    "step %d to lam=%.6g failed (%s); cutting the increment to %.3e",
+                    state.step + 1,
+                    lam,
+                    failure,
+                    size,
                 )
                 if size < stepping.min_increment or increment == 0.0:
                     raise ConvergenceError(
                         f"step {state.step + 1} from lam={state.load_factor:.6g} failed with increment "
-                        f"{abs(increment):.3e} (next {size:.3e} < min_increment {stepping.min_increment:g}): {failure}",
+                        f"{abs(increment):.3e} (next {size:.3e} < min_increment {stepping.min_increment:g}): "
+                        f"{failure}",
                         last_state=_copy_state(state),
                         history=history,
                     ) from None
@@ -604,11 +641,18 @@ def solve(
             increment=float(increment),
         )
         step_fields = StepFields(
-            state.step, state.load_factor, ev.F, ev.P, cauchy_from(ev.F, ev.P), state.displacement, _copy_state(state)
+            state.step,
+            state.load_factor,
+            ev.F,
+            ev.P,
+            cauchy_from(ev.F, ev.P),
+            state.displacement,
+            _copy_state(state),
         )
         logger.info(
             "step %d lam=%.6g: %d iterations, residual %.2e, energy %.2e, %d cut(s)",
-            record.step, record.load_factor, record.iterations, record.residuals[-1], record.energies[-1], cuts,
+            record.step, record.load_factor, record.iterations,
+            record.residuals[-1], record.energies[-1], cuts,
         )  # fmt: skip
         history.append(record)
         if keep_fields:

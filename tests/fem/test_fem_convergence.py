@@ -25,7 +25,11 @@ def exact(X, lam):
     dphi = np.pi * np.column_stack([c[:, 0] * s[:, 1], s[:, 0] * c[:, 1]])
     cross = c[:, 0] * c[:, 1]
     ddphi = np.pi**2 * np.stack([np.stack([-phi, cross], -1), np.stack([cross, -phi], -1)], -2)  # (n, L, J)
-    return a * phi[:, None] * SHAPE, a * np.einsum("k,nL->nkL", SHAPE, dphi), a * np.einsum("k,nLJ->nkLJ", SHAPE, ddphi)
+    return (
+        a * phi[:, None] * SHAPE,
+        a * np.einsum("k,nL->nkL", SHAPE, dphi),
+        a * np.einsum("k,nLJ->nkLJ", SHAPE, ddphi),
+    )
 
 
 def body_force(X, lam):
@@ -53,7 +57,9 @@ def test_l2_error_falls_at_the_element_rate(element, rate):
         names = ("left", "right", "bottom", "top")
         conditions = tuple(Dirichlet(name, c) for name in names for c in (0, 1))
         problem = Problem(mesh, MATERIAL, conditions, body_force=body_force)
-        result = solve(problem, Stepping(n_steps=2), NewtonSettings(residual_tolerance=1e-12, criterion="residual"))
+        result = solve(
+            problem, Stepping(n_steps=2), NewtonSettings(residual_tolerance=1e-12, criterion="residual")
+        )
         errors.append(l2_error(mesh, result.state.displacement))
     rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert errors[-1] < 1e-3

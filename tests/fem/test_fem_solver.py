@@ -1,6 +1,8 @@
-"""Newton solver: patch test, quadratic convergence, closed forms, constraints, prestress, cutting, restart."""
+"""Newton solver: patch test, quadratic convergence, closed forms, constraints, prestress, cuts, restart."""
 
 from __future__ import annotations
+
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -19,9 +21,9 @@ TIGHT = NewtonSettings(residual_tolerance=1e-13, criterion="residual", max_itera
 
 
 def asymptotic_ratios(residuals) -> list[float]:
-    """log(r_k+1) / log(r_k) where r_k < 1e-3 (asymptotic) and r_k+1 > 1e-12 (above the ~1e-15 round-off floor)."""
+    """log(r_k+1) / log(r_k) for r_k < 1e-3 (asymptotic) and r_k+1 > 1e-12 (above the ~1e-15 round-off)."""
     r = np.asarray(residuals)
-    return [np.log(b) / np.log(a) for a, b in zip(r[:-1], r[1:], strict=False) if a < 1e-3 and b > 1e-12]
+    return [np.log(b) / np.log(a) for a, b in pairwise(r) if a < 1e-3 and b > 1e-12]
 
 
 @pytest.mark.parametrize("element", ["Q4", "Q8", "Q9"])
@@ -110,7 +112,9 @@ def test_isochoric_constraint_keeps_area_to_round_off():
     np.testing.assert_allclose(u[mesh.node_sets["top"], 1], -0.2, atol=1e-14)
     right = u[mesh.node_sets["right"], 0]
     np.testing.assert_allclose(right, 1.0 / 0.9 - 1.0, atol=1e-13)  # tied and moved out exactly
-    np.testing.assert_allclose(result.fields[-1].F, np.broadcast_to(np.diag([1 / 0.9, 0.9]), (32, 2, 2)), atol=1e-12)
+    np.testing.assert_allclose(
+        result.fields[-1].F, np.broadcast_to(np.diag([1 / 0.9, 0.9]), (32, 2, 2)), atol=1e-12
+    )
 
 
 def _prestressed(p0=0.1, dp=0.05, pressures=("right", "top")):
@@ -164,7 +168,9 @@ class FragileMaterial:
 def test_step_cutting_reverts_and_converges():
     problem = _rough_compression(nx=2, strain=0.2)
     fragile = FragileMaterial(max_jump=0.06)
-    cut = solve(Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=1, min_increment=1e-3), TIGHT)
+    cut = solve(
+        Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=1, min_increment=1e-3), TIGHT
+    )
     reference = solve(problem, Stepping(n_steps=8), TIGHT)
     assert cut.state.load_factor == 1.0
     assert sum(r.cuts for r in cut.history) >= 2 and fragile.reverts == sum(r.cuts for r in cut.history)
@@ -176,7 +182,9 @@ def test_unrecoverable_failure_raises_with_last_state():
     problem = _rough_compression(nx=2, strain=0.2)
     fragile = FragileMaterial(floor=0.9)
     with pytest.raises(ConvergenceError, match="min_increment") as caught:
-        solve(Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=4, min_increment=1e-2), TIGHT)
+        solve(
+            Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=4, min_increment=1e-2), TIGHT
+        )
     state, history = caught.value.last_state, caught.value.history
     assert isinstance(state, SolverState) and history
     assert state.load_factor == history[-1].load_factor < 0.5

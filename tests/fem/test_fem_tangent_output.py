@@ -54,13 +54,14 @@ def test_wrong_tangent_is_caught_and_reverts_between_evaluations():
 
 
 def test_xdmf_time_series_reads_back(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # meshio 5.0's TimeSeriesReader opens the .h5 relative to the working directory
+    # meshio 5.0's TimeSeriesReader opens the .h5 relative to the working directory.
+    monkeypatch.chdir(tmp_path)
     mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
     conditions = [Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.1)]
     result = solve(Problem(mesh, NeoHookean(1.0, 2.0), conditions), Stepping(n_steps=3))
     path = write_xdmf(tmp_path / "run.xdmf", mesh, result.fields)
     with meshio.xdmf.TimeSeriesReader(path) as reader:
-        points, cells = reader.read_points_cells()
+        _, cells = reader.read_points_cells()
         assert reader.num_steps == 3
         t, point_data, cell_data = reader.read_data(2)
     assert cells[0].type == "quad8" and np.array_equal(cells[0].data, mesh.elements)
