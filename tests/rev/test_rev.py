@@ -257,3 +257,19 @@ def test_inspection_outputs(rev100, tmp_path):
     )
     png = rev100.plot_force_chains(tmp_path / "chains.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_rolling_resistance_sample_prepares_with_exact_kn(cache_dir):
+    spec = RevSpec(
+        n_discs=50,
+        effects=("friction", "rolling_resistance"),
+        rolling_stiffness=1.0,
+        rolling_friction=0.1,
+        numerical_damping=0.1,
+    )
+    rev = Rev(spec, cache_dir=cache_dir)
+    assert rev.report.pressure == pytest.approx(spec.sigma0, rel=1e-2) and rev.report.isotropy_error < 0.02
+    rev.restore(rev.reference)
+    kn = np.array([i.phys.kn for i in scene.omega().interactions if i.isReal])
+    np.testing.assert_allclose(kn, spec.k_n, rtol=1e-12)  # young = k_n / R per disc
+    assert "Law2_ScGeom6D_CohFrictPhys_CohesionMoment" in rev.engine_names()
