@@ -1,0 +1,158 @@
+"""yade-batch: run a table of cases (``cases/paper.table``), keeping every port on loopback.
+
+The table is yade's own format (``yade.utils.TableParamReader``): the first line names the
+columns, each further line is one run. Columns: ``description`` (the run folder's name),
+``case`` (a case name or file), ``preset`` (a preset name or ``'none'``), ``direct_only``
+(True: only the direct-DEM reference) and any dotted case override (``rev.n_discs``,
+``loading.n_steps``, ...). Values are Python literals, as yade reads them: strings in quotes.
+
+:func:`run_batch` starts ``yade-batch TABLE cases/batch_job.py`` with this package's
+``loopback/`` folder first on PYTHONPATH: its sitecustomize rebinds the wildcard addresses that
+yade-batch (HTTP summary, 9080+) and each job (Python prompt 9000+, XML-RPC 21000+) bind to
+127.0.0.1. Each job runs :func:`job_main` under the ``yade`` launcher: it reads its line with
+``readParamsFromTable`` (through yade_rev), turns ``yade.params.table`` into a typed
+:class:`BatchLine` at once, runs the case into ``OUT/<description>``, then ``waitIfBatch``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cases.errors import CaseError
+
+logger = logging.getLogger(__name__)
+ROOT = Path(__file__).resolve().parents[1]
+LOOPBACK_DIR = Path(__file__).resolve().parent / "loopback"
+JOB_SCRIPT = Path(__file__).resolve().parent / "batch_job.py"
+ENV_OUT = "CASES_BATCH_OUT"
+RESERVED = ("description", "case", "preset", "direct_only")
+
+
+@dataclass(frozen=True)
+class BatchLine:
+    """One table line, typed: the case, its preset and its overrides."""
+
+    description: str
+    case: str
+    preset: str | None
+    direct_only: bool
+    overrides: tuple[tuple[str, Any], ...]
+
+    @classmethod
+    def from_params(cls, params: dict, description: str) -> BatchLine:
+        case = params.get("case")
+        if not isinstance(case, str):
+            raise CaseError(f"batch column case = {case!r}: expected a quoted case name, e.g. 'oedometer'")
+        preset = params.get("preset", "none")
+        if not isinstance(preset, str):
+            raise CaseError(f"batch column preset = {preset!r}: expected a quoted preset name or 'none'")
+        direct_only = params.get("direct_only", False)
+        if not isinstance(direct_only, bool):
+            raise CaseError(f"batch column direct_only = {direct_only!r}: expected True or False")
+        overrides = tuple(sorted((k, v) for k, v in params.items() if k not in RESERVED and not k.startswith("_")))
+        return cls(description, case, None if preset == "none" else preset, direct_only, overrides)
+
+
+def loopback_env(env: dict | None = None) -> dict:
+    """The environment for yade-batch: loopback sitecustomize first, the project next, one thread."""
+    env = dict(os.environ if env is None else env)
+    parts = [str(LOOPBACK_DIR), str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env["PYTHONPATH"] = os.pathsep.join(parts)
+    env.setdefault("OMP_NUM_THREADS", "1")
+    env.setdefault("MPLBACKEND", "Agg")
+    return env
+
+
+def batch_command(table: Path, out: Path, *, jobs: int = 1, job_threads: int = 1, lines: str | None = None) -> list[str]:
+    exe = shutil.which("yade-batch")
+    if exe is None:
+        raise CaseError("yade-batch is not installed: run `make deps` (Debian package yade)")
+    cmd = [exe, f"--jobs={jobs}", f"--job-threads={job_threads}", f"--log={out / 'logs'}/@.log",
+           f"--global-log={out / 'batch.log'}", "--plot-update=0"]
+    if lines:
+        cmd.append(f"--lines={lines}")
+    return [*cmd, str(table), str(JOB_SCRIPT)]
+
+
+def run_batch(table: Path, out: Path, *, jobs: int = 1, job_threads: int = 1, lines: str | None = None,
+              popen: bool = False):
+    """Run ``table`` with yade-batch into ``out``; returns its exit status (or the Popen with popen=True)."""
+    table, out = Path(table).resolve(), Path(out).resolve()
+    if not table.is_file():
+        raise CaseError(f"batch table {table} does not exist")
+    check_table(table)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    env = loopback_env()
+    env[ENV_OUT] = str(out)
+    cmd = batch_command(table, out, jobs=jobs, job_threads=job_threads, lines=lines)
+    logger.info("yade-batch: %s (ports on loopback through %s)", " ".join(cmd), LOOPBACK_DIR / "sitecustomize.py")
+    if popen:
+        return subprocess.Popen(cmd, cwd=out, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    done = subprocess.run(cmd, cwd=out, env=env, check=False)
+    return done.returncode
+
+
+def check_table(table: Path) -> list[BatchLine]:
+    """Validate every line of a table as cases before yade-batch starts (same reader as yade's)."""
+    import ast  # noqa: PLC0415
+    import re  # noqa: PLC0415
+
+    from cases.config import load_case  # noqa: PLC0415
+
+    lines = [re.sub(r"\s*#.*", "", raw.rstrip("\n")) for raw in Path(table).read_text().splitlines()]
+    usable = [(i + 1, ln.split()) for i, ln in enumerate(lines) if ln.strip()]
+    if not usable:
+        raise CaseError(f"batch table {table}: empty")
+    heads = [h.rstrip("!") for h in usable[0][1]]
+    parsed = []
+    for number, values in usable[1:]:
+        if len(values) != len(heads):
+            raise CaseError(f"{table}:{number}: {len(values)} values for {len(heads)} columns")
+        params = {}
+        for h, v in zip(heads, values, strict=True):
+            if h == "description":  # yade keeps it as text
+                params[h] = v
+                continue
+            try:
+                params[h] = ast.literal_eval(v)
+            except (ValueError, SyntaxError) as exc:
+                raise CaseError(f"{table}:{number}: column {h} = {v}: expected a Python literal (quote strings)") from exc
+        line = BatchLine.from_params(params, str(params.get("description", f"line{number}")))
+        load_case(line.case, preset=line.preset, overrides=line.overrides)
+        parsed.append(line)
+    return parsed
+
+
+def job_main() -> int:
+    """One yade-batch job (run by the yade launcher through cases/batch_job.py)."""
+    import yade_rev  # noqa: PLC0415
+
+    from cases.runner import run_case  # noqa: PLC0415
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stdout)
+    utils = yade_rev.yade().utils
+    utils.readParamsFromTable(noTableOk=False, unknownOk=True, case="biaxial-drained-lubricated", preset="none",
+                              direct_only=False)
+    table = yade_rev.yade().params.table
+    description = str(yade_rev.yade().Omega().tags["description"])
+    params = {k: v for k, v in vars(table).items() if not k.startswith("__") and k != "__all__"}
+    line = BatchLine.from_params(params, description)  # typed at once
+    from cases.config import load_case  # noqa: PLC0415
+
+    out = Path(os.environ.get(ENV_OUT, "runs/batch")) / line.description
+    try:
+        case = load_case(line.case, preset=line.preset, overrides=line.overrides)
+        run_case(case, out, direct_only=line.direct_only, resume=(out.with_name(out.name + ".partial") / "run.h5").is_file())
+    except CaseError as exc:
+        logger.error("batch line %s: %s", line.description, exc)
+        return 2
+    logger.info("batch line %s done: %s", line.description, out)
+    utils.waitIfBatch()
+    return 0
