@@ -41,6 +41,7 @@ CRITERIA = ("both", "residual", "energy", "either")
 PREDICTORS = ("dirichlet", "extrapolate")
 # Constraint equations are linear: after one Newton correction they hold to round-off.
 CONSTRAINT_TOLERANCE = 1e-10
+LU_PIVOT_THRESHOLD = 0.1
 
 
 def _check(condition: bool, message: str) -> None:
@@ -366,7 +367,19 @@ class _Discretisation:
             rhs = -np.concatenate([residual_free, violation])
         else:
             system, rhs = K_ff.tocsc(), -residual_free
-        solution = np.atleast_1d(spla.spsolve(system, rhs))
+        try:
+            # The pattern is structurally symmetric (even when the DEM tangent is not): minimum degree on
+            # A^T + A with preference for diagonal pivots is 3-6x faster than SuperLU's default here;
+            # the threshold still lets it pivot off the zero diagonal of the multiplier block.
+            factor = spla.splu(
+                system.tocsc(),
+                permc_spec="MMD_AT_PLUS_A",
+                diag_pivot_thresh=LU_PIVOT_THRESHOLD,
+                options={"SymmetricMode": True},
+            )
+        except RuntimeError as error:  # SuperLU: "Factor is exactly singular"
+            raise _StepFailed(f"singular tangent: {error}") from None
+        solution = np.atleast_1d(factor.solve(rhs))
         if not np.all(np.isfinite(solution)):
             raise _StepFailed("singular tangent (linear solve gave NaN/inf)")
         return solution[: len(free)], solution[len(free) :]
