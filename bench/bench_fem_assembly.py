@@ -15,11 +15,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fem.assembly import Assembler  # noqa: E402
-from fem.boundary import Dirichlet  # noqa: E402
-from fem.materials import NeoHookean  # noqa: E402
-from fem.mesh import rectangle  # noqa: E402
-from fem.solver import Problem, _Discretisation  # noqa: E402
+from fem.assembly import Assembler
+from fem.boundary import Dirichlet
+from fem.materials import NeoHookean
+from fem.mesh import rectangle
+from fem.solver import Problem, _Discretisation
 
 
 def one_iteration(n_side: int) -> dict[str, float]:
@@ -48,7 +48,8 @@ def one_iteration(n_side: int) -> dict[str, float]:
 
 def main() -> None:
     sizes = [int(a) for a in sys.argv[1:]] or [10, 32, 100, 316]
-    print(f"{'elements':>9} {'setup s':>9} {'material s':>11} {'assembly s':>11} {'solve s':>9} {'assembly/el ratio':>18}")
+    columns = ("elements", "setup s", "material s", "assembly s", "solve s", "assembly/el ratio")
+    print(" ".join(f"{name:>{width}}" for name, width in zip(columns, (9, 9, 11, 11, 9, 18), strict=True)))
     base = None
     for n_side in sizes:
         t = one_iteration(n_side)
