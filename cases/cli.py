@@ -67,6 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     except CaseError as exc:
         print(f"cases: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        # A run that started and failed (no convergence, a dead worker, ...): one line, status 1;
+        # the unfinished folder OUT.partial keeps its last checkpoint for --resume.
+        if type(exc).__module__.split(".")[0] not in ("fem", "coupling", "yade_rev"):
+            raise
+        print(f"cases: run failed: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
 
 
 def _dispatch(args) -> int:

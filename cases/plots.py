@@ -18,6 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from cases.results import Curve  # noqa: E402
 
@@ -37,6 +38,11 @@ def _style(curve: Curve, index: int) -> dict:
             return dict(style)
     colors = ["tab:red", "tab:blue", "tab:green", "tab:purple"]
     return {"color": colors[index % len(colors)], "ls": "-", "marker": ".", "ms": 4}
+
+
+def _ticks(*axes) -> None:
+    for ax in axes:
+        ax.xaxis.set_major_locator(MaxNLocator(6))
 
 
 def _title(fig, text: str) -> None:
@@ -63,6 +69,7 @@ def fig2_oedometer(curves: list[Curve], title: str, path: Path) -> Path:
     b.set(xlabel=r"vertical strain $\varepsilon_{yy}$ (-)", ylabel=r"$K_0=\sigma_{xx}/\sigma_{yy}$ (-)",
           title=r"$K_0$ (paper: 0.4-0.5)")
     b.axhspan(0.4, 0.5, color="0.9", zorder=0)
+    _ticks(a, b)
     for ax in (a, b):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
@@ -81,6 +88,7 @@ def fig3_drained(curves: list[Curve], title: str, path: Path) -> Path:
     b.set(xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"volumetric strain $\varepsilon_v$ (-), dilation > 0",
           title="volumetric strain")
     b.axhline(0.0, color="0.6", lw=0.8)
+    _ticks(a, b)
     for ax in (a, b):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
