@@ -56,7 +56,9 @@ class BatchLine:
         direct_only = params.get("direct_only", False)
         if not isinstance(direct_only, bool):
             raise CaseError(f"batch column direct_only = {direct_only!r}: expected True or False")
-        overrides = tuple(sorted((k, v) for k, v in params.items() if k not in RESERVED and not k.startswith("_")))
+        overrides = tuple(
+            sorted((k, v) for k, v in params.items() if k not in RESERVED and not k.startswith("_"))
+        )
         return cls(description, case, None if preset == "none" else preset, direct_only, overrides)
 
 
@@ -70,19 +72,34 @@ def loopback_env(env: dict | None = None) -> dict:
     return env
 
 
-def batch_command(table: Path, out: Path, *, jobs: int = 1, job_threads: int = 1, lines: str | None = None) -> list[str]:
+def batch_command(
+    table: Path, out: Path, *, jobs: int = 1, job_threads: int = 1, lines: str | None = None
+) -> list[str]:
     exe = shutil.which("yade-batch")
     if exe is None:
         raise CaseError("yade-batch is not installed: run `make deps` (Debian package yade)")
-    cmd = [exe, f"--jobs={jobs}", f"--job-threads={job_threads}", f"--log={out / 'logs'}/@.log",
-           f"--global-log={out / 'batch.log'}", "--plot-update=0"]
+    cmd = [
+        exe,
+        f"--jobs={jobs}",
+        f"--job-threads={job_threads}",
+        f"--log={out / 'logs'}/@.log",
+        f"--global-log={out / 'batch.log'}",
+        "--plot-update=0",
+    ]
     if lines:
         cmd.append(f"--lines={lines}")
     return [*cmd, str(table), str(JOB_SCRIPT)]
 
 
-def run_batch(table: Path, out: Path, *, jobs: int = 1, job_threads: int = 1, lines: str | None = None,
-              popen: bool = False):
+def run_batch(
+    table: Path,
+    out: Path,
+    *,
+    jobs: int = 1,
+    job_threads: int = 1,
+    lines: str | None = None,
+    popen: bool = False,
+):
     """Run ``table`` with yade-batch into ``out``; returns its exit status (or the Popen with popen=True)."""
     table, out = Path(table).resolve(), Path(out).resolve()
     if not table.is_file():
@@ -92,7 +109,9 @@ def run_batch(table: Path, out: Path, *, jobs: int = 1, job_threads: int = 1, li
     env = loopback_env()
     env[ENV_OUT] = str(out)
     cmd = batch_command(table, out, jobs=jobs, job_threads=job_threads, lines=lines)
-    logger.info("yade-batch: %s (ports on loopback through %s)", " ".join(cmd), LOOPBACK_DIR / "sitecustomize.py")
+    logger.info(
+        "yade-batch: %s (ports on loopback through %s)", " ".join(cmd), LOOPBACK_DIR / "sitecustomize.py"
+    )
     if popen:
         return subprocess.Popen(cmd, cwd=out, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     done = subprocess.run(cmd, cwd=out, env=env, check=False)
@@ -101,10 +120,10 @@ def run_batch(table: Path, out: Path, *, jobs: int = 1, job_threads: int = 1, li
 
 def check_table(table: Path) -> list[BatchLine]:
     """Validate every line of a table as cases before yade-batch starts (same reader as yade's)."""
-    import ast  # noqa: PLC0415
-    import re  # noqa: PLC0415
+    import ast
+    import re
 
-    from cases.config import load_case  # noqa: PLC0415
+    from cases.config import load_case
 
     lines = [re.sub(r"\s*#.*", "", raw.rstrip("\n")) for raw in Path(table).read_text().splitlines()]
     usable = [(i + 1, ln.split()) for i, ln in enumerate(lines) if ln.strip()]
@@ -123,7 +142,9 @@ def check_table(table: Path) -> list[BatchLine]:
             try:
                 params[h] = ast.literal_eval(v)
             except (ValueError, SyntaxError) as exc:
-                raise CaseError(f"{table}:{number}: column {h} = {v}: expected a Python literal (quote strings)") from exc
+                raise CaseError(
+                    f"{table}:{number}: column {h} = {v}: expected a Python literal (quote strings)"
+                ) from exc
         line = BatchLine.from_params(params, str(params.get("description", f"line{number}")))
         load_case(line.case, preset=line.preset, overrides=line.overrides)
         parsed.append(line)
@@ -132,24 +153,29 @@ def check_table(table: Path) -> list[BatchLine]:
 
 def job_main() -> int:
     """One yade-batch job (run by the yade launcher through cases/batch_job.py)."""
-    import yade_rev  # noqa: PLC0415
-
-    from cases.runner import run_case  # noqa: PLC0415
+    import yade_rev
+    from cases.runner import run_case
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stdout)
     utils = yade_rev.yade().utils
-    utils.readParamsFromTable(noTableOk=False, unknownOk=True, case="biaxial-drained-lubricated", preset="none",
-                              direct_only=False)
+    utils.readParamsFromTable(
+        noTableOk=False, unknownOk=True, case="biaxial-drained-lubricated", preset="none", direct_only=False
+    )
     table = yade_rev.yade().params.table
     description = str(yade_rev.yade().Omega().tags["description"])
     params = {k: v for k, v in vars(table).items() if not k.startswith("__") and k != "__all__"}
     line = BatchLine.from_params(params, description)  # typed at once
-    from cases.config import load_case  # noqa: PLC0415
+    from cases.config import load_case
 
     out = Path(os.environ.get(ENV_OUT, "runs/batch")) / line.description
     try:
         case = load_case(line.case, preset=line.preset, overrides=line.overrides)
-        run_case(case, out, direct_only=line.direct_only, resume=(out.with_name(out.name + ".partial") / "run.h5").is_file())
+        run_case(
+            case,
+            out,
+            direct_only=line.direct_only,
+            resume=(out.with_name(out.name + ".partial") / "run.h5").is_file(),
+        )
     except CaseError as exc:
         logger.error("batch line %s: %s", line.description, exc)
         return 2

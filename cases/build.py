@@ -40,8 +40,8 @@ class IsochoricSide:
 
 def make_mesh(case: CaseConfig):
     """The case's mesh (a rectangle, or a gmsh file whose physical groups name the sets)."""
-    from fem import mesh as fem_mesh  # noqa: PLC0415
-    from fem.errors import FemError  # noqa: PLC0415
+    from fem import mesh as fem_mesh
+    from fem.errors import FemError
 
     m = case.mesh
     try:
@@ -71,7 +71,7 @@ def check_mesh_sets(case: CaseConfig, mesh) -> None:
 
 def conditions(case: CaseConfig, mesh) -> list:
     """The fem boundary conditions of a case."""
-    from fem import boundary as fb  # noqa: PLC0415
+    from fem import boundary as fb
 
     sigma0 = case.sigma0
     extent = np.ptp(mesh.nodes, axis=0)
@@ -93,7 +93,9 @@ def conditions(case: CaseConfig, mesh) -> list:
             pc = COMPONENTS[platen.platen]
             out.append(
                 fb.Dirichlet(
-                    bc.set, c, IsochoricSide(case.loading.axial_strain, float(extent[c]), float(extent[pc]), sign)
+                    bc.set,
+                    c,
+                    IsochoricSide(case.loading.axial_strain, float(extent[c]), float(extent[pc]), sign),
                 )
             )
     return out
@@ -115,22 +117,25 @@ def _settings(cls, table: dict, where: str, **fixed):
 
 
 def stepping(case: CaseConfig):
-    from fem import solver  # noqa: PLC0415
+    from fem import solver
 
-    return _settings(solver.Stepping, case.solver.get("stepping", {}), "solver.stepping",
-                     n_steps=case.loading.n_steps)
+    return _settings(
+        solver.Stepping, case.solver.get("stepping", {}), "solver.stepping", n_steps=case.loading.n_steps
+    )
 
 
 def newton(case: CaseConfig):
-    from fem import solver  # noqa: PLC0415
+    from fem import solver
 
-    return _settings(solver.NewtonSettings, {k: v for k, v in case.solver.items() if k != "stepping"}, "solver")
+    return _settings(
+        solver.NewtonSettings, {k: v for k, v in case.solver.items() if k != "stepping"}, "solver"
+    )
 
 
 def problem(case: CaseConfig, material, mesh=None):
     """The fem Problem of a case with the given material (DemMaterial, or a verification material)."""
-    from fem import solver  # noqa: PLC0415
-    from fem.errors import FemError  # noqa: PLC0415
+    from fem import solver
+    from fem.errors import FemError
 
     mesh = mesh if mesh is not None else make_mesh(case)
     check_mesh_sets(case, mesh)
@@ -142,8 +147,8 @@ def problem(case: CaseConfig, material, mesh=None):
 
 def prepare(case: CaseConfig):
     """Everything that can be checked before a run folder exists: mesh, sets, conditions, settings."""
-    from fem import boundary as fb  # noqa: PLC0415
-    from fem.errors import FemError  # noqa: PLC0415
+    from fem import boundary as fb
+    from fem.errors import FemError
 
     mesh = make_mesh(case)
     check_mesh_sets(case, mesh)

@@ -23,34 +23,58 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("list", help="list the shipped case files", description="List the shipped case files.")
 
-    r = sub.add_parser("run", help="run one case into its own folder", description=(
-        "Run one case (FEM x DEM, plus its direct-DEM reference) into --out: config.toml, run.h5, "
-        "direct.h5, fields.xdmf/h5 for ParaView, PNG figures and run.log."))
+    r = sub.add_parser(
+        "run",
+        help="run one case into its own folder",
+        description=(
+            "Run one case (FEM x DEM, plus its direct-DEM reference) into --out: config.toml, run.h5, "
+            "direct.h5, fields.xdmf/h5 for ParaView, PNG figures and run.log."
+        ),
+    )
     r.add_argument("case", metavar="NAME_OR_FILE", help="a case name (see `list`) or a .toml file")
     r.add_argument("--out", type=Path, help="run folder (default: runs/NAME)")
-    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a case value, e.g. --set rev.n_discs=100 (repeatable; TOML values)")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a case value, e.g. --set rev.n_discs=100 (repeatable; TOML values)",
+    )
     r.add_argument("--preset", help="apply a [presets.NAME] table of the case file first (e.g. quick)")
     r.add_argument("--workers", type=int, help="number of worker processes (pool.workers)")
     r.add_argument("--resume", action="store_true", help="continue the interrupted run OUT.partial")
     r.add_argument("--direct-dem", action="store_true", help="run only the direct-DEM reference (YADE alone)")
     r.add_argument("--no-direct", action="store_true", help="skip the direct-DEM reference")
 
-    pl = sub.add_parser("plot", help="(re)draw the figures of a run folder",
-                        description="Draw the figures of a finished run folder into it.")
+    pl = sub.add_parser(
+        "plot",
+        help="(re)draw the figures of a run folder",
+        description="Draw the figures of a finished run folder into it.",
+    )
     pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
 
-    f = sub.add_parser("figures", help="the paper's figures at the paper's sizes, with REPORT.md",
-                       description=("Run (or reuse finished runs of) the four paper tests at the paper's sizes, "
-                                    "draw Figs. 1-4 and the rough-platen field maps, and write REPORT.md."))
+    f = sub.add_parser(
+        "figures",
+        help="the paper's figures at the paper's sizes, with REPORT.md",
+        description=(
+            "Run (or reuse finished runs of) the four paper tests at the paper's sizes, "
+            "draw Figs. 1-4 and the rough-platen field maps, and write REPORT.md."
+        ),
+    )
     f.add_argument("--out", type=Path, default=Path("runs/paper"))
     f.add_argument("--preset", help="a preset of every case (e.g. quick, for a fast check)")
     f.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     f.add_argument("--workers", type=int)
 
-    b = sub.add_parser("batch", help="run a parameter table with yade-batch (ports on loopback)",
-                       description=("Run TABLE (one line per run; columns: case, preset and dotted case "
-                                    "overrides) with yade-batch; every port it opens is kept on 127.0.0.1."))
+    b = sub.add_parser(
+        "batch",
+        help="run a parameter table with yade-batch (ports on loopback)",
+        description=(
+            "Run TABLE (one line per run; columns: case, preset and dotted case "
+            "overrides) with yade-batch; every port it opens is kept on 127.0.0.1."
+        ),
+    )
     b.add_argument("table", type=Path, metavar="TABLE")
     b.add_argument("--out", type=Path, default=Path("runs/batch"))
     b.add_argument("--jobs", "-j", type=int, default=1, help="simultaneous jobs (yade-batch -j)")
@@ -77,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args) -> int:
-    from cases import config  # noqa: PLC0415
+    from cases import config
 
     if args.command == "list":
         for path in config.list_cases():
@@ -85,24 +109,28 @@ def _dispatch(args) -> int:
             print(f"{case.name:30s} {case.description}")
         return 0
     if args.command == "run":
-        from cases.runner import run_case, with_workers  # noqa: PLC0415
+        from cases.runner import run_case, with_workers
 
-        case = with_workers(config.load_case(args.case, preset=args.preset, overrides=args.overrides), args.workers)
+        case = with_workers(
+            config.load_case(args.case, preset=args.preset, overrides=args.overrides), args.workers
+        )
         out = args.out or Path("runs") / case.name
-        done = run_case(case, out, resume=args.resume, direct_only=args.direct_dem, with_direct=not args.no_direct)
+        done = run_case(
+            case, out, resume=args.resume, direct_only=args.direct_dem, with_direct=not args.no_direct
+        )
         pngs = sorted(done.glob("*.png"))
         print(f"run folder: {done}")
         for png in pngs:
             print(f"figure: {png}")
         return 0
     if args.command == "plot":
-        from cases.report import plot_run  # noqa: PLC0415
+        from cases.report import plot_run
 
         for png in plot_run(args.run_dir):
             print(f"figure: {png}")
         return 0
     if args.command == "figures":
-        from cases.report import figures  # noqa: PLC0415
+        from cases.report import figures
 
         report = figures(args.out, preset=args.preset, overrides=tuple(args.overrides), workers=args.workers)
         print(f"report: {report}")
@@ -110,7 +138,7 @@ def _dispatch(args) -> int:
             print(f"figure: {png}")
         return 0
     if args.command == "batch":
-        from cases.batch import run_batch  # noqa: PLC0415
+        from cases.batch import run_batch
 
         code = run_batch(args.table, args.out, jobs=args.jobs, job_threads=args.job_threads, lines=args.lines)
         print(f"batch folder: {args.out} (logs in {args.out / 'logs'})")

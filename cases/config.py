@@ -113,7 +113,9 @@ def _check_keys(data: dict, allowed: typing.Iterable[str], where: str) -> None:
     allowed = list(allowed)
     for key in data:
         if key not in allowed:
-            raise CaseError(f"unknown key {where + '.' if where else ''}{key}: expected one of {', '.join(allowed)}")
+            raise CaseError(
+                f"unknown key {where + '.' if where else ''}{key}: expected one of {', '.join(allowed)}"
+            )
 
 
 def _build(cls: type, data: Any, where: str) -> Any:
@@ -172,7 +174,9 @@ class BoundaryConfig:
                 f"boundary on set {self.set!r}: give exactly one of fix, platen, pressure, isochoric, "
                 f"got {', '.join(given) or 'none'}"
             )
-        if self.fix is not None and (not self.fix or set(self.fix) - set(COMPONENTS) or len(set(self.fix)) < len(self.fix)):
+        if self.fix is not None and (
+            not self.fix or set(self.fix) - set(COMPONENTS) or len(set(self.fix)) < len(self.fix)
+        ):
             raise CaseError(f"boundary {self.set}.fix = {self.fix!r}: expected 'x', 'y' or 'xy'")
         for key in ("platen", "isochoric"):
             value = getattr(self, key)
@@ -296,7 +300,9 @@ class CaseConfig:
         qs = rev.get("quasi_static", {})
         parts = [
             self.name,
-            f"{self.mesh.nx}x{self.mesh.ny} {self.mesh.element}" if self.mesh.file is None else Path(self.mesh.file).name,
+            f"{self.mesh.nx}x{self.mesh.ny} {self.mesh.element}"
+            if self.mesh.file is None
+            else Path(self.mesh.file).name,
             f"N={rev.get('n_discs', _rev_default('n_discs', 400))}",
             f"kappa={rev.get('kappa', _rev_default('kappa', 1000))}",
             f"mu={rev.get('friction', _rev_default('friction', 0.5))}",
@@ -308,8 +314,20 @@ class CaseConfig:
         return ", ".join(parts)
 
 
-SECTIONS = ("name", "description", "mesh", "boundary", "loading", "rev", "tangent", "solver", "pool",
-            "output", "direct", "presets")
+SECTIONS = (
+    "name",
+    "description",
+    "mesh",
+    "boundary",
+    "loading",
+    "rev",
+    "tangent",
+    "solver",
+    "pool",
+    "output",
+    "direct",
+    "presets",
+)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -317,7 +335,7 @@ SECTIONS = ("name", "description", "mesh", "boundary", "loading", "rev", "tangen
 # ----------------------------------------------------------------------------------------------
 def _rev_classes() -> tuple[type | None, type | None]:
     try:
-        import yade_rev  # noqa: PLC0415  (light: YADE itself loads on first use only)
+        import yade_rev
     except ImportError:  # pragma: no cover - the foundation test covers a missing YADE
         return None, None
     return getattr(yade_rev, "RevSpec", None), getattr(yade_rev, "QuasiStatic", None)
@@ -368,7 +386,7 @@ def _call(cls: type, kwargs: dict, where: str) -> Any:
 
 def _solver_classes() -> tuple[type | None, type | None]:
     try:
-        from fem import solver  # noqa: PLC0415
+        from fem import solver
     except ImportError:
         return None, None
     return getattr(solver, "NewtonSettings", None), getattr(solver, "Stepping", None)
@@ -448,7 +466,8 @@ def load_case(
     if preset is not None:
         if preset not in presets:
             raise CaseError(
-                f"{path.name}: unknown preset {preset!r}: expected one of {', '.join(presets) or '(none defined)'}"
+                f"{path.name}: unknown preset {preset!r}: "
+                f"expected one of {', '.join(presets) or '(none defined)'}"
             )
         table = presets[preset]
         data = apply_overrides(data, _flatten(table), f"preset {preset!r}")
@@ -544,7 +563,8 @@ def check_boundaries(case: CaseConfig, available_sets: typing.Iterable[str] | No
         for comp in comps:
             if (bc.set, comp) in seen:
                 raise CaseError(
-                    f"boundary set {bc.set!r} component {comp}: both {seen[(bc.set, comp)]} and {kind} given; "
+                    f"boundary set {bc.set!r} component {comp}: "
+                    f"both {seen[(bc.set, comp)]} and {kind} given; "
                     f"expected one condition per set and component"
                 )
             seen[(bc.set, comp)] = kind

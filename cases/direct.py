@@ -23,8 +23,8 @@ FILE = "direct.h5"
 
 def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
     """Run the case's direct-DEM path; returns the arrays and the run's figures (wall time, REV runs)."""
-    import yade_rev  # noqa: PLC0415
-    from yade_rev import direct as yade_direct  # noqa: PLC0415
+    import yade_rev
+    from yade_rev import direct as yade_direct
 
     spec = build_rev_spec(case.rev)
     t0 = time.perf_counter()
@@ -33,9 +33,14 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
     kwargs = {"lateral_stress": lateral} if lateral is not None else {}
     logger.info(
         "direct DEM: %s path to axial strain %g in %d records, %d discs",
-        case.direct.path, case.loading.axial_strain, case.direct.n_records, spec.n_discs,
+        case.direct.path,
+        case.loading.axial_strain,
+        case.direct.n_records,
+        spec.n_discs,
     )
-    result = yade_direct.run_path(rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, **kwargs)
+    result = yade_direct.run_path(
+        rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, **kwargs
+    )
     wall = time.perf_counter() - t0
     out = {
         "axial_strain": np.asarray(result.axial_strain, dtype=float),
@@ -55,7 +60,7 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
 
 def save(data: dict, folder: Path) -> Path:
     """Write direct.h5 (atomically: a temporary name, then rename)."""
-    import h5py  # noqa: PLC0415
+    import h5py
 
     path = Path(folder) / FILE
     tmp = path.with_suffix(".h5.tmp")

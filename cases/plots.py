@@ -15,12 +15,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import PolyCollection
+from matplotlib.ticker import MaxNLocator
 
-from cases.results import Curve  # noqa: E402
+from cases.results import Curve
 
 logger = logging.getLogger(__name__)
 DPI = 150
@@ -64,10 +64,16 @@ def fig2_oedometer(curves: list[Curve], title: str, path: Path) -> Path:
         st = _style(c, i)
         a.plot(c.eps_a, c.syy / c.sigma0, label=c.label, **st)
         b.plot(c.eps_a[1:], c.k0[1:], label=c.label, **st)
-    a.set(xlabel=r"vertical strain $\varepsilon_{yy}$ (-)", ylabel=r"$\sigma_{yy}/\sigma_0$ (-)",
-          title="vertical stress")
-    b.set(xlabel=r"vertical strain $\varepsilon_{yy}$ (-)", ylabel=r"$K_0=\sigma_{xx}/\sigma_{yy}$ (-)",
-          title=r"$K_0$ (paper: 0.4-0.5)")
+    a.set(
+        xlabel=r"vertical strain $\varepsilon_{yy}$ (-)",
+        ylabel=r"$\sigma_{yy}/\sigma_0$ (-)",
+        title="vertical stress",
+    )
+    b.set(
+        xlabel=r"vertical strain $\varepsilon_{yy}$ (-)",
+        ylabel=r"$K_0=\sigma_{xx}/\sigma_{yy}$ (-)",
+        title=r"$K_0$ (paper: 0.4-0.5)",
+    )
     b.axhspan(0.4, 0.5, color="0.9", zorder=0)
     _ticks(a, b)
     for ax in (a, b):
@@ -83,10 +89,16 @@ def fig3_drained(curves: list[Curve], title: str, path: Path) -> Path:
         st = _style(c, i)
         a.plot(c.eps_a, c.ratio, label=c.label, **st)
         b.plot(c.eps_a, c.eps_v, label=c.label, **st)
-    a.set(xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"deviatoric stress ratio $q/p'$ (-)",
-          title="stress ratio")
-    b.set(xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"volumetric strain $\varepsilon_v$ (-), dilation > 0",
-          title="volumetric strain")
+    a.set(
+        xlabel=r"axial strain $\varepsilon_a$ (-)",
+        ylabel=r"deviatoric stress ratio $q/p'$ (-)",
+        title="stress ratio",
+    )
+    b.set(
+        xlabel=r"axial strain $\varepsilon_a$ (-)",
+        ylabel=r"volumetric strain $\varepsilon_v$ (-), dilation > 0",
+        title="volumetric strain",
+    )
     b.axhline(0.0, color="0.6", lw=0.8)
     _ticks(a, b)
     for ax in (a, b):
@@ -100,8 +112,11 @@ def fig4_undrained(curves: list[Curve], title: str, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=SIZE_ONE, layout="constrained")
     for i, c in enumerate(curves):
         ax.plot(c.p / c.sigma0, c.q / c.sigma0, label=c.label, **_style(c, i))
-    ax.set(xlabel=r"mean effective stress $p'/\sigma_0$ (-)", ylabel=r"deviatoric stress $q/\sigma_0$ (-)",
-           title="stress path")
+    ax.set(
+        xlabel=r"mean effective stress $p'/\sigma_0$ (-)",
+        ylabel=r"deviatoric stress $q/\sigma_0$ (-)",
+        title="stress path",
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     _title(fig, "Fig. 4 undrained biaxial: " + title)
@@ -113,7 +128,9 @@ def area_check(curves: list[Curve], title: str, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=SIZE_ONE, layout="constrained")
     for i, c in enumerate(curves):
         ax.plot(c.eps_a, c.eps_v, label=c.label, **_style(c, i))
-    ax.set(xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"$(A-A_0)/A_0$ (-)", title="area kept constant")
+    ax.set(
+        xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"$(A-A_0)/A_0$ (-)", title="area kept constant"
+    )
     ax.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -125,7 +142,8 @@ def area_check(curves: list[Curve], title: str, path: Path) -> Path:
 # Gauss-point maps
 # ----------------------------------------------------------------------------------------------
 def shear_strain(F: np.ndarray) -> np.ndarray:
-    """Maximum engineering shear strain of the Green-Lagrange strain, gamma = 2 sqrt(((E11-E22)/2)^2 + E12^2)."""
+    """Maximum engineering shear strain of the Green-Lagrange strain E:
+    gamma = 2 sqrt(((E11 - E22)/2)^2 + E12^2)."""
     E = 0.5 * (np.swapaxes(F, -1, -2) @ F - np.eye(2))
     return 2.0 * np.sqrt(((E[..., 0, 0] - E[..., 1, 1]) / 2) ** 2 + E[..., 0, 1] ** 2)
 
@@ -133,7 +151,7 @@ def shear_strain(F: np.ndarray) -> np.ndarray:
 def gauss_cells(mesh, u: np.ndarray) -> np.ndarray:
     """One quadrilateral per Gauss point on the deformed mesh (n_gp, 4, 2): the element cut into
     gauss_order x gauss_order sub-cells in reference coordinates, in the Gauss-point numbering."""
-    from fem.elements import gauss_rule_quad, shape_functions  # noqa: PLC0415
+    from fem.elements import gauss_rule_quad, shape_functions
 
     order = mesh.gauss_order
     gp, _ = gauss_rule_quad(order)
@@ -142,8 +160,14 @@ def gauss_cells(mesh, u: np.ndarray) -> np.ndarray:
     for xi, eta in gp:
         i = min(int(np.searchsorted(edges, xi)) - 1, order - 1)
         j = min(int(np.searchsorted(edges, eta)) - 1, order - 1)
-        cells_ref.append([(edges[i], edges[j]), (edges[i + 1], edges[j]), (edges[i + 1], edges[j + 1]),
-                          (edges[i], edges[j + 1])])
+        cells_ref.append(
+            [
+                (edges[i], edges[j]),
+                (edges[i + 1], edges[j]),
+                (edges[i + 1], edges[j + 1]),
+                (edges[i], edges[j + 1]),
+            ]
+        )
     pts = np.asarray(cells_ref).reshape(-1, 2)
     N, _ = shape_functions(mesh.element_type, pts)
     x = (mesh.nodes + u)[mesh.elements]  # (e, a, 2)
@@ -151,21 +175,35 @@ def gauss_cells(mesh, u: np.ndarray) -> np.ndarray:
     return cells.reshape(-1, 4, 2)
 
 
-def field_maps(mesh, u: np.ndarray, F: np.ndarray, void_ratio: np.ndarray | None, steps: list[int],
-               eps_a: np.ndarray, title: str, path: Path) -> Path:
+def field_maps(
+    mesh,
+    u: np.ndarray,
+    F: np.ndarray,
+    void_ratio: np.ndarray | None,
+    steps: list[int],
+    eps_a: np.ndarray,
+    title: str,
+    path: Path,
+) -> Path:
     """Shear strain (and void ratio when recorded) at the chosen steps, one column per step."""
     rows = [("shear strain $\\gamma$ (-)", shear_strain(F), "viridis")]
     if void_ratio is not None:
         rows.append(("void ratio $e$ (-)", void_ratio, "cividis"))
     steps = [s for s in steps if 0 <= s < len(u)] or [len(u) - 1]
-    fig, axes = plt.subplots(len(rows), len(steps), figsize=(3.2 * len(steps) + 1.0, 3.0 * len(rows) + 0.6),
-                             layout="constrained", squeeze=False)
+    fig, axes = plt.subplots(
+        len(rows),
+        len(steps),
+        figsize=(3.2 * len(steps) + 1.0, 3.0 * len(rows) + 0.6),
+        layout="constrained",
+        squeeze=False,
+    )
     for r, (label, values, cmap) in enumerate(rows):
         lo, hi = np.nanmin(values[steps]), np.nanmax(values[steps])
         for k, s in enumerate(steps):
             ax = axes[r, k]
-            coll = PolyCollection(gauss_cells(mesh, u[s]), array=values[s], cmap=cmap, edgecolors="0.3",
-                                  linewidths=0.3)
+            coll = PolyCollection(
+                gauss_cells(mesh, u[s]), array=values[s], cmap=cmap, edgecolors="0.3", linewidths=0.3
+            )
             coll.set_clim(lo, hi if hi > lo else lo + 1e-12)
             ax.add_collection(coll)
             ax.autoscale_view()

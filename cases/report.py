@@ -20,7 +20,7 @@ def run_case_of(folder: Path) -> CaseConfig:
     folder = Path(folder)
     config = folder / "config.toml"
     if not config.is_file():
-        from cases.errors import CaseError  # noqa: PLC0415
+        from cases.errors import CaseError
 
         raise CaseError(f"{folder} is not a run folder: no config.toml")
     return load_case(config)
@@ -63,12 +63,13 @@ def plot_run(folder: Path) -> list[Path]:
 
 
 def _maps(folder: Path, case: CaseConfig, curve: Curve) -> Path:
-    from cases.build import make_mesh  # noqa: PLC0415
+    from cases.build import make_mesh
 
     run = read_run(folder / "run.h5")
     steps = list(case.output.field_steps) or [len(run.u) // 2, len(run.u) - 1]
-    return plots.field_maps(make_mesh(case), run.u, run.F, run.void_ratio, steps, curve.eps_a, case.title(),
-                            folder / "fields.png")
+    return plots.field_maps(
+        make_mesh(case), run.u, run.F, run.void_ratio, steps, curve.eps_a, case.title(), folder / "fields.png"
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -87,17 +88,23 @@ def run_numbers(folder: Path) -> dict:
         numbers["steps"] = len(run.u) - 1 if run.u is not None else 0
         numbers["status"] = str(run.attrs.get("status", "?"))
     if (folder / "direct.h5").is_file():
-        import h5py  # noqa: PLC0415
+        import h5py
 
         with h5py.File(folder / "direct.h5", "r") as h5:
             numbers["direct_wall_time"] = float(h5.attrs.get("wall_time", np.nan))
     return numbers
 
 
-def figures(out: Path, *, preset: str | None = None, overrides: tuple = (), workers: int | None = None,
-            cache_dir: Path | None = None) -> Path:
+def figures(
+    out: Path,
+    *,
+    preset: str | None = None,
+    overrides: tuple = (),
+    workers: int | None = None,
+    cache_dir: Path | None = None,
+) -> Path:
     """Run (or reuse) the four paper cases under ``out``, draw Figs. 1-4 and write REPORT.md."""
-    from cases.runner import run_case, with_workers  # noqa: PLC0415
+    from cases.runner import run_case, with_workers
 
     out = Path(out)
     folders: dict[str, Path] = {}
@@ -116,16 +123,29 @@ def figures(out: Path, *, preset: str | None = None, overrides: tuple = (), work
         folders[name] = folder
     fig = {}
     c_oed = curves_of(folders["oedometer"], cases["oedometer"], "FEM x DEM")
-    fig["fig2"] = plots.fig2_oedometer(list(c_oed.values()), cases["oedometer"].title(), out / "fig2-oedometer.png")
-    lub = curves_of(folders["biaxial-drained-lubricated"], cases["biaxial-drained-lubricated"],
-                    "FEM x DEM, lubricated platen")
-    rough = curves_of(folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], "FEM x DEM, rough platen")
+    fig["fig2"] = plots.fig2_oedometer(
+        list(c_oed.values()), cases["oedometer"].title(), out / "fig2-oedometer.png"
+    )
+    lub = curves_of(
+        folders["biaxial-drained-lubricated"],
+        cases["biaxial-drained-lubricated"],
+        "FEM x DEM, lubricated platen",
+    )
+    rough = curves_of(
+        folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], "FEM x DEM, rough platen"
+    )
     drained = [lub["fem"], rough["fem"], lub["direct"]]
-    fig["fig3"] = plots.fig3_drained(drained, cases["biaxial-drained-lubricated"].title().replace(
-        "biaxial-drained-lubricated", "lubricated and rough platens"), out / "fig3-drained.png")
+    fig["fig3"] = plots.fig3_drained(
+        drained,
+        cases["biaxial-drained-lubricated"]
+        .title()
+        .replace("biaxial-drained-lubricated", "lubricated and rough platens"),
+        out / "fig3-drained.png",
+    )
     c_und = curves_of(folders["biaxial-undrained"], cases["biaxial-undrained"], "FEM x DEM")
-    fig["fig4"] = plots.fig4_undrained(list(c_und.values()), cases["biaxial-undrained"].title(),
-                                       out / "fig4-undrained.png")
+    fig["fig4"] = plots.fig4_undrained(
+        list(c_und.values()), cases["biaxial-undrained"].title(), out / "fig4-undrained.png"
+    )
     fig["maps"] = _maps(folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], rough["fem"])
     fig["maps"] = _copy(fig["maps"], out / "fields-rough.png")
     fig["fig1"] = fig1_rev(cases["biaxial-drained-lubricated"], out / "fig1-rev.png", cache_dir=cache_dir)
@@ -141,7 +161,7 @@ def _copy(src: Path, dst: Path) -> Path:
 
 def fig1_rev(case: CaseConfig, path: Path, cache_dir: Path | None = None) -> Path:
     """Fig. 1: the consolidated REV with its force chains and periodic images (yade_rev draws it)."""
-    import yade_rev  # noqa: PLC0415
+    import yade_rev
 
     rev = yade_rev.Rev(build_rev_spec(case.rev), cache_dir=cache_dir)
     rev.restore(rev.reference)
@@ -153,54 +173,85 @@ def _fmt(x: float, digits: int = 4) -> str:
 
 
 def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Path:
-    lines = ["# FEM x DEM: the paper's tests", "",
-             "Made by `make figures` (`python3 -m cases figures --out runs/paper`). Stresses are normalised",
-             "by sigma0; compression positive; q/p' with p' = -(s1+s2)/2, q = |s1-s2|.", ""]
-    rows = ["| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) | REV runs (+shared) |",
-            "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "# FEM x DEM: the paper's tests",
+        "",
+        "Made by `make figures` (`python3 -m cases figures --out runs/paper`). Stresses are normalised",
+        "by sigma0; compression positive; q/p' with p' = -(s1+s2)/2, q = |s1-s2|.",
+        "",
+    ]
+    rows = [
+        "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) "
+        "| REV runs (+shared) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
 
     def cost(name):
         n = run_numbers(folders[name])
-        return (f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct)",
-                f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))})")
+        return (
+            f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct)",
+            f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))})",
+        )
 
     k0f = float(np.nanmean(c_oed["fem"].k0[1:]))
     k0d = float(np.nanmean(c_oed["direct"].k0[1:])) if "direct" in c_oed else float("nan")
     dev = deviation(c_oed["fem"], c_oed["direct"]) if "direct" in c_oed else {}
     w, r = cost("oedometer")
-    rows.append(f"| oedometer | mean K0 | {_fmt(k0f, 3)} | {_fmt(k0d, 3)} | "
-                f"{_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |")
-    rows.append(f"| oedometer | final sigma_yy/sigma0 | {_fmt(c_oed['fem'].syy[-1] / c_oed['fem'].sigma0, 4)} | "
-                f"{_fmt(c_oed['direct'].syy[-1] / c_oed['direct'].sigma0, 4) if 'direct' in c_oed else 'n/a'} | | | |")
-    for label, name, cv in (("drained, lubricated", "biaxial-drained-lubricated", lub),
-                            ("drained, rough", "biaxial-drained-rough", rough)):
+    rows.append(
+        f"| oedometer | mean K0 | {_fmt(k0f, 3)} | {_fmt(k0d, 3)} | "
+        f"{_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |"
+    )
+    rows.append(
+        f"| oedometer | final sigma_yy/sigma0 | {_fmt(c_oed['fem'].syy[-1] / c_oed['fem'].sigma0, 4)} | "
+        f"{_fmt(c_oed['direct'].syy[-1] / c_oed['direct'].sigma0, 4) if 'direct' in c_oed else 'n/a'} | | | |"
+    )
+    for label, name, cv in (
+        ("drained, lubricated", "biaxial-drained-lubricated", lub),
+        ("drained, rough", "biaxial-drained-rough", rough),
+    ):
         pf, ef = cv["fem"].peak()
         pd, ed = cv["direct"].peak()
         vf, evf = cv["fem"].volumetric_minimum()
         vd, evd = cv["direct"].volumetric_minimum()
         dev = deviation(cv["fem"], cv["direct"]) if name.endswith("lubricated") else {}
         w, r = cost(name)
-        rows.append(f"| {label} | peak q/p' (at eps_a) | {_fmt(pf, 4)} ({_fmt(ef, 3)}) | {_fmt(pd, 4)} ({_fmt(ed, 3)}) "
-                    f"| {_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |")
-        rows.append(f"| {label} | eps_a at min eps_v (min) | {_fmt(evf, 3)} ({_fmt(vf, 3)}) | "
-                    f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | after peak: "
-                    f"{_fmt(100 * dev.get('max_after_peak', np.nan), 2)} % | | |")
+        rows.append(
+            f"| {label} | peak q/p' (at eps_a) | {_fmt(pf, 4)} ({_fmt(ef, 3)}) | "
+            f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) "
+            f"| {_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |"
+        )
+        rows.append(
+            f"| {label} | eps_a at min eps_v (min) | {_fmt(evf, 3)} ({_fmt(vf, 3)}) | "
+            f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | after peak: "
+            f"{_fmt(100 * dev.get('max_after_peak', np.nan), 2)} % | | |"
+        )
     und = c_und["fem"]
     dev = deviation(und, c_und["direct"]) if "direct" in c_und else {}
     w, r = cost("biaxial-undrained")
-    rows.append(f"| undrained | final p'/sigma0, q/sigma0 | {_fmt(und.p[-1] / und.sigma0, 4)}, "
-                f"{_fmt(und.q[-1] / und.sigma0, 4)} | "
-                + (f"{_fmt(c_und['direct'].p[-1] / und.sigma0, 4)}, {_fmt(c_und['direct'].q[-1] / und.sigma0, 4)}"
-                   if "direct" in c_und else "n/a")
-                + f" | {_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |")
+    rows.append(
+        f"| undrained | final p'/sigma0, q/sigma0 | {_fmt(und.p[-1] / und.sigma0, 4)}, "
+        f"{_fmt(und.q[-1] / und.sigma0, 4)} | "
+        + (
+            f"{_fmt(c_und['direct'].p[-1] / und.sigma0, 4)}, {_fmt(c_und['direct'].q[-1] / und.sigma0, 4)}"
+            if "direct" in c_und
+            else "n/a"
+        )
+        + f" | {_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |"
+    )
     rows.append(f"| undrained | max abs (A-A0)/A0 | {_fmt(float(np.max(np.abs(und.eps_v))), 2)} | | | | |")
-    lines += rows + [""]
-    lines += ["Deviation: max over records of ||sigma_FEMxDEM - sigma_direct|| / ||sigma_direct||, up to the",
-              "direct DEM's peak of q/p' (all records when it keeps rising).", ""]
-    for key, caption in (("fig1", "Fig. 1: the REV and its normal contact forces (periodic images in grey)"),
-                         ("fig2", "Fig. 2: oedometer"), ("fig3", "Fig. 3: drained biaxial, lubricated and rough"),
-                         ("fig4", "Fig. 4: undrained biaxial"),
-                         ("maps", "Gauss-point fields of the rough-platen test")):
+    lines += [*rows, ""]
+    lines += [
+        "Deviation: max over records of ||sigma_FEMxDEM - sigma_direct|| / ||sigma_direct||, up to the",
+        "direct DEM's peak of q/p' (all records when it keeps rising).",
+        "",
+    ]
+    for key, caption in (
+        ("fig1", "Fig. 1: the REV and its normal contact forces (periodic images in grey)"),
+        ("fig2", "Fig. 2: oedometer"),
+        ("fig3", "Fig. 3: drained biaxial, lubricated and rough"),
+        ("fig4", "Fig. 4: undrained biaxial"),
+        ("maps", "Gauss-point fields of the rough-platen test"),
+    ):
         lines += [f"## {caption}", "", f"![{caption}]({Path(fig[key]).name})", ""]
     for name, case in cases.items():
         lines += [f"- `{name}`: {case.title()}"]

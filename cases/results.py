@@ -87,7 +87,7 @@ class Curve:
 
 def direct_curve(path: Path, sigma0: float, label: str = "direct DEM") -> Curve:
     """The direct-DEM reference saved by :func:`cases.direct.save`."""
-    import h5py  # noqa: PLC0415
+    import h5py
 
     with h5py.File(path, "r") as h5:
         F = h5["F"][()]
@@ -113,7 +113,7 @@ class RunData:
 
 def read_run(path: Path) -> RunData:
     """Read run.h5 (written by coupling.run_two_scale; layout in coupling/run.py)."""
-    import h5py  # noqa: PLC0415
+    import h5py
 
     with h5py.File(path, "r") as h5:
         raw = h5.attrs.get("config", "{}")
@@ -142,7 +142,7 @@ def fem_curve(case, run: RunData, label: str) -> Curve:
     (integrated exactly, fem.assembly.Assembler.current_area); the stress is the Gauss-point average
     of the Cauchy stress (the history's mean_cauchy), which for the homogeneous tests is the stress.
     """
-    from cases.build import make_mesh  # noqa: PLC0415
+    from cases.build import make_mesh
 
     mesh = make_mesh(case)
     platen = case.platen()
@@ -153,7 +153,7 @@ def fem_curve(case, run: RunData, label: str) -> Curve:
     if u is None:
         raise ValueError("run.h5 holds no /fields/u: cannot compute strains")
     eps_a = -u[:, nodes, comp].mean(axis=1) / extent
-    from fem.assembly import Assembler  # noqa: PLC0415
+    from fem.assembly import Assembler
 
     asm = Assembler(mesh)
     a0 = asm.reference_area

@@ -77,7 +77,9 @@ def _check_out(out: Path, resume: bool) -> Path:
                 raise RunFolderError(f"--resume: {out} is a finished run; nothing to resume")
             raise RunFolderError(f"--resume: no interrupted run at {stage} (expected {stage / 'run.h5'})")
     elif out.exists() and not (out / CONFIG).is_file():
-        raise RunFolderError(f"--out {out} exists and is not a run folder (no {CONFIG}): choose another folder")
+        raise RunFolderError(
+            f"--out {out} exists and is not a run folder (no {CONFIG}): choose another folder"
+        )
     return stage
 
 
@@ -100,9 +102,11 @@ def run_case(
         raise CaseError(f"--direct-dem: case {case.name!r} has no direct-DEM path (direct.path = 'none')")
     if need_direct:
         try:
-            from yade_rev import direct as _direct  # noqa: F401, PLC0415
+            from yade_rev import direct as _direct  # noqa: F401
         except ImportError as exc:
-            raise CaseError(f"the direct-DEM reference needs yade_rev.direct, which is missing ({exc})") from exc
+            raise CaseError(
+                f"the direct-DEM reference needs yade_rev.direct, which is missing ({exc})"
+            ) from exc
     stage = _check_out(out, resume)
     if stage.exists() and not resume:
         logger.info("removing the unfinished run %s (not resumed)", stage)
@@ -113,7 +117,7 @@ def run_case(
         logger.info("case %s (%s) -> %s%s", case.name, case.source, out, " (resumed)" if resume else "")
         text = f"# resolved case: {case.source}" + (f", preset {case.preset!r}" if case.preset else "") + "\n"
         (stage / CONFIG).write_text(text + dumps(resolved_table(case)))
-        from cases import direct  # noqa: PLC0415
+        from cases import direct
 
         if need_direct and not (resume and (stage / direct.FILE).is_file()):
             direct.save(direct.run(case, cache_dir=cache_dir), stage)
@@ -121,7 +125,7 @@ def run_case(
             _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir)
             _write_xdmf(stage, case)
         if plots:
-            from cases.report import plot_run  # noqa: PLC0415
+            from cases.report import plot_run
 
             for path in plot_run(stage):
                 logger.info("figure %s", out / path.name)
@@ -142,14 +146,14 @@ def _publish(stage: Path, out: Path) -> None:
 
 
 def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resume_from: Path | None = None):
-    import coupling  # noqa: PLC0415
+    import coupling
 
     spec = build_rev_spec(case.rev)
     kwargs = {}
     if case.pool.heterogeneous_seeds:
         kwargs["seeds"] = [spec.seed + g for g in range(n_gauss_points)]
     if resume_from is not None:
-        from coupling.run import material_arguments  # noqa: PLC0415
+        from coupling.run import material_arguments
 
         kwargs.update(material_arguments(resume_from))
     return coupling.DemMaterial(
@@ -166,20 +170,29 @@ def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resu
 
 
 def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) -> None:
-    from coupling.run import run_two_scale  # noqa: PLC0415
+    from coupling.run import run_two_scale
 
-    material = make_material(case, mesh.n_gauss_points, cache_dir=cache_dir,
-                             resume_from=stage / "run.h5" if resume else None)
+    material = make_material(
+        case, mesh.n_gauss_points, cache_dir=cache_dir, resume_from=stage / "run.h5" if resume else None
+    )
     try:
         problem = build.problem(case, material, mesh)
         output = run_two_scale(
-            problem, build.stepping(case), build.newton(case), stage,
-            checkpoint_every=case.output.checkpoint_every, resume=resume, config=coupling_config(case),
+            problem,
+            build.stepping(case),
+            build.newton(case),
+            stage,
+            checkpoint_every=case.output.checkpoint_every,
+            resume=resume,
+            config=coupling_config(case),
         )
         total = output.material_stats["total"]
         logger.info(
             "FEM x DEM: %.1f s, %d REV runs (%d shared), %d DEM steps",
-            output.wall_time, total["runs"], total["saved_runs"], total["dem_steps"],
+            output.wall_time,
+            total["runs"],
+            total["saved_runs"],
+            total["dem_steps"],
         )
     finally:
         material.close()
@@ -187,11 +200,11 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) 
 
 def _write_xdmf(stage: Path, case: CaseConfig) -> None:
     """An XDMF/HDF5 time series for ParaView: displacement at nodes, Gauss-point averages per element."""
-    import meshio  # noqa: PLC0415
-    import numpy as np  # noqa: PLC0415
+    import meshio
+    import numpy as np
 
-    from cases.plots import shear_strain  # noqa: PLC0415
-    from cases.results import read_run  # noqa: PLC0415
+    from cases.plots import shear_strain
+    from cases.results import read_run
 
     run = read_run(stage / "run.h5")
     if run.u is None:

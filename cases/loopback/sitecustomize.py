@@ -41,7 +41,7 @@ def _chain_next_sitecustomize():
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
-    except Exception:  # noqa: BLE001 - a broken system hook must not stop the batch
+    except Exception:
         pass
 
 

@@ -46,19 +46,25 @@ def _listening(pids: set[int]) -> set[str]:
 
 def test_paper_table_validates():
     lines = check_table(Path(__file__).resolve().parents[2] / "cases" / "paper.table")
-    assert [line.case for line in lines] == ["oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough",
-                                             "biaxial-undrained"]
+    assert [line.case for line in lines] == [
+        "oedometer",
+        "biaxial-drained-lubricated",
+        "biaxial-drained-rough",
+        "biaxial-undrained",
+    ]
 
 
 def test_bad_table_is_refused(tmp_path):
     table = tmp_path / "bad.table"
     table.write_text("description case rev.n_disks\nx 'oedometer' 50\n")
-    with pytest.raises(CaseError, match="unknown key rev.n_disks"):
+    with pytest.raises(CaseError, match=r"unknown key rev\.n_disks"):
         run_batch(table, tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.skipif(shutil.which("yade-batch") is None or shutil.which("ss") is None, reason="needs yade-batch, ss")
+@pytest.mark.skipif(
+    shutil.which("yade-batch") is None or shutil.which("ss") is None, reason="needs yade-batch, ss"
+)
 def test_tiny_batch_keeps_every_port_on_loopback(tmp_path):
     table = tmp_path / "tiny.table"
     table.write_text("description case preset rev.n_discs direct_only\ntiny 'oedometer' 'quick' 50 True\n")

@@ -17,13 +17,22 @@ SIGMA0 = 1.0e5
 
 
 def _solve(name, n_steps=3, **over):
-    case = load_case(name, overrides=[f"loading.n_steps={n_steps}", "loading.axial_strain=0.02",
-                                      *[f"{k}={v}" for k, v in over.items()]])
+    case = load_case(
+        name,
+        overrides=[
+            f"loading.n_steps={n_steps}",
+            "loading.axial_strain=0.02",
+            *[f"{k}={v}" for k, v in over.items()],
+        ],
+    )
     mesh = build.make_mesh(case)
-    material = materials.Prestressed(materials.NeoHookean(mu=30 * SIGMA0, lam=50 * SIGMA0), -SIGMA0 * np.eye(2))
+    material = materials.Prestressed(
+        materials.NeoHookean(mu=30 * SIGMA0, lam=50 * SIGMA0), -SIGMA0 * np.eye(2)
+    )
     problem = build.problem(case, material, mesh)
-    result = solver.solve(problem, build.stepping(case),
-                          solver.NewtonSettings(residual_tolerance=1e-10, criterion="residual"))
+    result = solver.solve(
+        problem, build.stepping(case), solver.NewtonSettings(residual_tolerance=1e-10, criterion="residual")
+    )
     return case, mesh, result
 
 

@@ -34,7 +34,9 @@ def test_homogeneity_follows_the_boundary_conditions():
 
 
 def test_overrides_are_typed():
-    case = load_case("oedometer", overrides=["rev.n_discs=60", "tangent.kind=\"central\"", "pool.kind=inprocess"])
+    case = load_case(
+        "oedometer", overrides=["rev.n_discs=60", 'tangent.kind="central"', "pool.kind=inprocess"]
+    )
     assert case.rev["n_discs"] == 60 and case.tangent.kind == "central" and case.pool.kind == "inprocess"
     assert parse_override("output.field_steps=[1, 2]") == ("output.field_steps", [1, 2])
 
@@ -43,7 +45,7 @@ BAD = [
     (["rev.n_dics=100"], "unknown key rev.n_dics"),
     (["loading.n_step=3"], "unknown key loading.n_step"),
     (["nosuch.key=3"], "unknown override key 'nosuch.key'"),
-    (["loading.n_steps=\"ten\""], "loading.n_steps = 'ten'"),
+    (['loading.n_steps="ten"'], "loading.n_steps = 'ten'"),
     (["loading.n_steps=2.5"], "expected int"),
     (["rev.n_discs=-5"], "RevSpec.n_discs = -5"),
     (["tangent.kind=secant"], "tangent.kind = 'secant'"),
@@ -71,10 +73,14 @@ def _table(**changes):
 @pytest.mark.parametrize(
     ("boundary", "message"),
     [
-        ([{"set": "bottom", "fix": "y"}, {"set": "middle", "fix": "x"}, {"set": "top", "platen": "y"}],
-         "set 'middle' is not in the mesh"),
-        ([{"set": "left", "pressure": 1.0}, {"set": "left", "fix": "x"}, {"set": "top", "platen": "y"}],
-         "both pressure and fix"),
+        (
+            [{"set": "bottom", "fix": "y"}, {"set": "middle", "fix": "x"}, {"set": "top", "platen": "y"}],
+            "set 'middle' is not in the mesh",
+        ),
+        (
+            [{"set": "left", "pressure": 1.0}, {"set": "left", "fix": "x"}, {"set": "top", "platen": "y"}],
+            "both pressure and fix",
+        ),
         ([{"set": "top", "platen": "y"}, {"set": "top", "fix": "y"}], "both platen and fix"),
         ([{"set": "bottom", "fix": "y"}], "exactly one platen"),
         ([{"set": "top", "platen": "y", "fix": "x"}], "exactly one of fix, platen, pressure, isochoric"),
@@ -117,10 +123,18 @@ def test_mesh_file_without_the_named_sets(tmp_path):
     mesh_path = tmp_path / "square.msh"
     points = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
     cells = [("quad", np.array([[0, 1, 2, 3]])), ("line", np.array([[0, 1]]))]
-    m = meshio.Mesh(points, cells, cell_data={"gmsh:physical": [np.array([1]), np.array([2])],
-                                               "gmsh:geometrical": [np.array([1]), np.array([2])]},
-                    field_data={"domain": np.array([1, 2]), "base": np.array([2, 1])})
+    m = meshio.Mesh(
+        points,
+        cells,
+        cell_data={
+            "gmsh:physical": [np.array([1]), np.array([2])],
+            "gmsh:geometrical": [np.array([1]), np.array([2])],
+        },
+        field_data={"domain": np.array([1, 2]), "base": np.array([2, 1])},
+    )
     meshio.write(mesh_path, m, file_format="gmsh22", binary=False)
-    case = load_case("biaxial-drained-lubricated", overrides=[f'mesh.file="{mesh_path}"', 'mesh.element="Q4"'])
+    case = load_case(
+        "biaxial-drained-lubricated", overrides=[f'mesh.file="{mesh_path}"', 'mesh.element="Q4"']
+    )
     with pytest.raises(CaseError, match="is not in the mesh: expected one of base"):
         prepare(case)

@@ -29,9 +29,9 @@ BAD = [
     (["run", "oedometer", "--set", "loading.n_steps=two"], "loading.n_steps = 'two'"),
     (["run", "oedometer", "--set", "rev.friction=-1"], "friction"),
     (["run", "oedometer", "--preset", "slow"], "unknown preset 'slow'"),
-    (["run", "oedometer", "--set", "mesh.file=\"/nonexistent.msh\""], "no such file"),
+    (["run", "oedometer", "--set", 'mesh.file="/nonexistent.msh"'], "no such file"),
     (["run", "oedometer", "--resume"], "no interrupted run"),
-    (["run", "biaxial-drained-rough", "--set", "direct.path=\"none\"", "--direct-dem"], "no direct-DEM path"),
+    (["run", "biaxial-drained-rough", "--set", 'direct.path="none"', "--direct-dem"], "no direct-DEM path"),
 ]
 
 
@@ -48,8 +48,12 @@ def test_bad_input_exits_2_with_one_line(tmp_path, args, message):
 def test_inconsistent_case_file_exits_2(tmp_path):
     text = (ROOT / "cases" / "biaxial-drained-lubricated.toml").read_text()
     bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace('set = "left"\npressure = 1.0', 'set = "left"\npressure = 1.0\n[[boundary]]\n'
-                                                                'set = "left"\nfix = "x"'))
+    bad.write_text(
+        text.replace(
+            'set = "left"\npressure = 1.0',
+            'set = "left"\npressure = 1.0\n[[boundary]]\nset = "left"\nfix = "x"',
+        )
+    )
     done = cli("run", str(bad), "--out", str(tmp_path / "run"))
     assert done.returncode == 2 and "both pressure and fix" in done.stderr
     assert not (tmp_path / "run").exists() and not (tmp_path / "run.partial").exists()
