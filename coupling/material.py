@@ -50,6 +50,14 @@ class DemMaterial:
     delta: perturbation of F for the finite-difference tangents; pool: "process" or "inprocess",
     or a ready Pool; seeds: one REV seed per Gauss point for a heterogeneous field (default: all
     points start from the spec's sample); dedupe: identical (state, increment) pairs run once.
+
+    increment_quantum: increments of F are rounded to multiples of this power of two before they
+    reach the REVs (default 2^-40, about 1e-12, far below the DEM stress noise of ~1e-4), so
+    Gauss points whose F agree to round-off (every point of a homogeneous test: the FEM computes
+    their F through different shape-function derivatives) receive bitwise-equal increments and
+    share their runs. ``committed_F`` is the FEM's F, so the zero increment of an unchanged
+    iterate stays exactly zero; the REV's own F differs from it by the roundings (<= 2^-41 per
+    step). None turns it off.
     """
 
     def __init__(
@@ -67,6 +75,7 @@ class DemMaterial:
         threads: int = 1,
         states: tuple[dict[int, str], dict[str, bytes]] | None = None,
         committed_F: np.ndarray | None = None,
+        increment_quantum: float | None = 2.0**-40,
     ):
         if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
             raise ValueError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
@@ -74,6 +83,13 @@ class DemMaterial:
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
         if not np.isfinite(self.delta) or self.delta <= 0:
             raise ValueError(f"delta must be a positive finite number, got {delta!r}")
+        if increment_quantum is not None:
+            exponent = np.log2(increment_quantum) if increment_quantum > 0 else np.nan
+            if not (np.isfinite(exponent) and exponent == round(exponent) and -60 <= exponent <= -20):
+                raise ValueError(
+                    f"increment_quantum must be a power of two between 2^-60 and 2^-20, got {increment_quantum!r}"
+                )
+        self.increment_quantum = increment_quantum
         self.spec = spec
         self.n_gauss_points = int(n_gauss_points)
         self.dedupe = bool(dedupe)
@@ -129,6 +145,10 @@ class DemMaterial:
             raise ValueError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
         increments = F - self.committed_F
+        if self.increment_quantum is not None:
+            # Exact in binary floating point: a power-of-two scaling and an integer rounding;
+            # adding 0.0 turns -0.0 into 0.0, whose bytes differ.
+            increments = np.round(increments / self.increment_quantum) * self.increment_quantum + 0.0
         run_offsets = tangent and (self.strategy != "modified" or self._step_tangent is None)
         offsets = tangents.offsets(self.strategy, self.delta) if run_offsets else np.zeros((0, 2, 2))
         want_stiffness = tangent and self.strategy == "elastic"
@@ -169,8 +189,7 @@ class DemMaterial:
         A = None
         if tangent:
             if want_stiffness:
-                cauchy = np.einsum("gij,gkj->gik", P, F) / np.linalg.det(F)[:, None, None]
-                A = tangents.from_spatial_stiffness(F, cauchy, stiffness)
+                A = tangents.from_affine_stiffness(self._trial_F, stiffness)
             elif run_offsets:
                 A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
                 if self.strategy == "modified":

@@ -49,7 +49,7 @@ class Evaluate:
     """Trial runs for some owned Gauss points.
 
     increments: (n, 2, 2) dF of each point from its committed F; offsets: (m, 2, 2) added to
-    each increment for the tangent runs (m = 0, 4 or 8); stiffness: also return YADE's elastic
+    each increment for the tangent runs (m = 0, 4 or 8); stiffness: also return the affine
     contact stiffness after the main run; dedupe: compute identical (state, increment) pairs once.
     """
 
@@ -88,7 +88,7 @@ class EvaluateReply:
     """Results for the points of an `Evaluate`, in its order.
 
     stress: (n, 2, 2) first Piola-Kirchhoff P after the main run; perturbed: (n, m, 2, 2) P after
-    each offset run; stiffness: (n, 2, 2, 2, 2) spatial elastic stiffness, or None.
+    each offset run; stiffness: (n, 2, 2, 2, 2) affine contact stiffness S after the main run, or None.
     """
 
     worker: int

@@ -124,7 +124,7 @@ class GaussPointStore:
         void_ratio = np.empty(n_points)
         for row, (gp, increment) in enumerate(zip(message.gauss_points, message.increments, strict=True)):
             committed_key = self._committed_key(gp)
-            increment = np.ascontiguousarray(increment, dtype=float)
+            increment = np.ascontiguousarray(increment, dtype=float) + 0.0  # canonical zero
             owner = b"" if message.dedupe else f"gp{gp}".encode()
             trial_key = state_key(committed_key, increment.tobytes(), owner)
             trial = self._trials.get(trial_key)
@@ -195,7 +195,7 @@ class GaussPointStore:
             started = time.perf_counter()
             rev.restore(state)
             stats.restore_time += time.perf_counter() - started
-        return rev.elastic_stiffness()
+        return rev.affine_stiffness()
 
     # -- step control ---------------------------------------------------------------------------
     def commit(self) -> None:

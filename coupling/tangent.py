@@ -43,26 +43,14 @@ def from_perturbations(strategy: str, delta: float, stress: np.ndarray, perturbe
     return np.moveaxis(difference.reshape(-1, 2, 2, 2, 2), (1, 2), (3, 4))
 
 
-def from_spatial_stiffness(F: np.ndarray, cauchy: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
-    """A (n, 2, 2, 2, 2) from a spatial stiffness C (n, 2, 2, 2, 2) with dsigma = C : d(eps).
+def from_affine_stiffness(F: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
+    """A (n, 2, 2, 2, 2) from the REV's affine contact stiffness S (n, 2, 2, 2, 2).
 
-    With l = dF F^-1, d(eps) = sym l and dw = skew l, the Cauchy stress rotates with the spin
-    (dsigma = C : d(eps) + dw sigma - sigma dw) and P = J sigma F^-T gives
-    dP = J (tr(l) sigma + dsigma - sigma l^T) F^-T.
+    Under an affine increment with velocity gradient l = dF F^-1 the Cauchy stress changes by
+    dsigma = S : l + sigma l^T - tr(l) sigma (yade_rev.inspection.affine_stiffness), and
+    P = J sigma F^-T changes by dP = J (tr(l) sigma + dsigma - sigma l^T) F^-T = J (S : l) F^-T:
+    A_iJkL = J S_ijkm F^-1_Lm F^-1_Jj.
     """
     F_inv = np.linalg.inv(F)
     J = np.linalg.det(F)
-    # l[g, k, L, i, j] for dF = e_kL: l_ij = delta_ik F^-1_Lj
-    eye = np.eye(2)
-    l = np.einsum("ik,gLj->gkLij", eye, F_inv)
-    eps = 0.5 * (l + np.swapaxes(l, -1, -2))
-    spin = 0.5 * (l - np.swapaxes(l, -1, -2))
-    dsigma = (
-        np.einsum("gijmn,gkLmn->gkLij", stiffness, eps)
-        + np.einsum("gkLim,gmj->gkLij", spin, cauchy)
-        - np.einsum("gim,gkLmj->gkLij", cauchy, spin)
-    )
-    trace = np.einsum("gkLii->gkL", l)
-    rate = trace[..., None, None] * cauchy[:, None, None] + dsigma - np.einsum("gim,gkLjm->gkLij", cauchy, l)
-    dP = J[:, None, None, None, None] * np.einsum("gkLim,gjm->gkLij", rate, F_inv)
-    return np.moveaxis(dP, (1, 2), (3, 4))
+    return J[:, None, None, None, None] * np.einsum("gijkm,gLm,gJj->giJkL", stiffness, F_inv, F_inv)

@@ -191,3 +191,25 @@ def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float
     atomic_write(path, tmp.read_bytes())
     tmp.unlink()
     return path
+
+
+def affine_stiffness(k_n: float, k_t: float, mu: float) -> np.ndarray:
+    """Affine contact stiffness S (2, 2, 2, 2) of the live scene (Kruyt and Rothenburg 1998).
+
+    For an affine increment of the velocity gradient L (every branch vector l moves by L l),
+    dsigma_ij = S_ijkl L_kl + (sigma L^T)_ij - tr(L) sigma_ij with
+    S_ijkl = (1/S) sum_c (k_n n_i n_k + k_t t_i t_k) l_j l_l, where sliding contacts
+    (|f_t| >= mu f_n) carry no tangential stiffness. It is the upper bound of the REV's
+    stiffness: no particle rearrangement, no new contacts. Units: stress (2D) per unit L.
+    """
+    c = contacts()
+    n = c.normal
+    tangential = np.linalg.norm(c.shear_force, axis=1)
+    sticking = tangential < mu * np.maximum(c.normal_force, 0.0) * (1.0 - 1e-9)
+    k_tangent = np.where(sticking, k_t, 0.0)
+    eye = np.eye(2)
+    nn = np.einsum("ci,ck->cik", n, n)
+    spring = k_n * nn + k_tangent[:, None, None] * (eye - nn)
+    h = hsize()
+    area = abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0])
+    return np.einsum("cik,cj,cl->ijkl", spring, c.branch, c.branch) / area

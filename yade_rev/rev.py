@@ -299,6 +299,10 @@ class Rev:
     def contacts(self) -> inspection.Contacts:
         return inspection.contacts()
 
+    def affine_stiffness(self) -> np.ndarray:
+        """The live scene's affine contact stiffness S (2, 2, 2, 2); see inspection.affine_stiffness."""
+        return inspection.affine_stiffness(self.spec.k_n, self.spec.k_t, self.spec.mu)
+
     def discs(self) -> tuple[np.ndarray, np.ndarray]:
         return inspection.discs()
 

@@ -24,5 +24,5 @@ def rev_cache(cache_dir, small_spec):
 
 @pytest.fixture
 def compression():
-    """A small compression-plus-shear increment of F (2, 2)."""
-    return np.array([[2.0e-5, 3.0e-5], [0.0, -1.0e-4]])
+    """A small compression-plus-shear increment of F (2, 2), on DemMaterial's 2^-40 grid."""
+    return np.round(np.array([[2.0e-5, 3.0e-5], [0.0, -1.0e-4]]) * 2.0**40) / 2.0**40

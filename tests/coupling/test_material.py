@@ -152,3 +152,25 @@ def test_states_export_and_resume_bitwise(small_spec, rev_cache, compression):
     ) as resumed:
         P_resumed, A_resumed = resumed.evaluate(F + compression[None])
     assert np.array_equal(P_next, P_resumed) and np.array_equal(A_next, A_resumed)
+
+
+def test_elastic_tangent_is_the_affine_upper_bound(small_spec, rev_cache, compression):
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache, tangent="elastic") as elastic:
+        _, A_elastic = elastic.evaluate(F)
+        assert elastic.stats.total.runs == 1, "the elastic tangent needs no extra REV run"
+    with _material(small_spec, rev_cache, tangent="forward") as forward:
+        _, A_forward = forward.evaluate(F)
+    assert A_elastic.shape == (1, 2, 2, 2, 2) and np.all(np.isfinite(A_elastic))
+    # No rearrangement: stiffer than the relaxed response in the normal directions.
+    for index in [(0, 0, 0, 0, 0), (0, 1, 1, 1, 1)]:
+        assert A_elastic[index] > A_forward[index] > 0
+
+
+def test_round_off_differences_share_runs(small_spec, rev_cache, compression):
+    F = np.tile(np.eye(2) + compression, (4, 1, 1))
+    F[1:] += np.array([1e-17, -2e-17, 3e-17])[:, None, None]  # what different shape-function paths give
+    with _material(small_spec, rev_cache, n_gp=4) as material:
+        P, _ = material.evaluate(F)
+    assert material.stats.total.runs == 5 and material.stats.total.saved_runs == 15
+    assert all(np.array_equal(P[0], P[g]) for g in range(4))
