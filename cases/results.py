@@ -166,6 +166,9 @@ def fem_curve(case, run: RunData, label: str) -> Curve:
     cauchy = np.asarray(cauchy)
     if len(cauchy) == len(eps_a) - 1:  # history per converged step: prepend the reference state
         cauchy = np.concatenate([-case.sigma0 * np.eye(2)[None], cauchy])
+    cauchy = cauchy.copy()
+    if not np.all(np.isfinite(cauchy[0])):  # row 0 is the prestressed reference state
+        cauchy[0] = -case.sigma0 * np.eye(2)
     n = min(len(eps_a), len(cauchy))
     return Curve(label, eps_a[:n], eps_v[:n], cauchy[:n], case.sigma0)
 

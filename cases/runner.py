@@ -214,7 +214,8 @@ def _write_xdmf(stage: Path, case: CaseConfig) -> None:
     n_el, n_q = mesh.n_elements, mesh.n_gauss_per_element
     points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
     times = run.history.get("load_factor", np.arange(len(run.u)))
-    with meshio.xdmf.TimeSeriesWriter(stage / "fields.xdmf") as writer:
+    # meshio 5.0 writes the HDF5 file beside the working directory: write from inside the folder.
+    with contextlib.chdir(stage), meshio.xdmf.TimeSeriesWriter("fields.xdmf") as writer:
         writer.write_points_cells(points, [(cell_type, mesh.elements)])
         for k in range(len(run.u)):
             cell_data = {}

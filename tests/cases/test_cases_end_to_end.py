@@ -1,0 +1,106 @@
+"""A tiny version of each paper case runs end to end through the CLI (FEM x DEM with YADE at every
+Gauss point, plus its direct-DEM reference) and writes all its outputs; the homogeneous cases agree
+with the direct DEM; the undrained case keeps its area.
+
+Tiny = 50 discs, 2 load steps of 1e-3 axial strain, in-process pool: about 15-20 s per case here.
+"""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from cases.report import curves_of
+from cases.results import deviation
+from tests.cases.helpers import cli
+
+TINY = [
+    "--set",
+    "rev.n_discs=50",
+    "--set",
+    "loading.n_steps=2",
+    "--set",
+    "loading.axial_strain=0.002",
+    "--set",
+    "direct.n_records=2",
+    "--set",
+    'pool.kind="inprocess"',
+    "--set",
+    "output.field_steps=[1, 2]",
+]
+# Stress agreement with the direct DEM, ||sigma_FEMxDEM - sigma_DEM|| / ||sigma_DEM|| at every record up to
+# the peak (the issue's target). Measured here with 50 discs: 0.6-1.0 % (drained), see the report.
+TOLERANCE = 0.02
+PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
+FIGURE = {
+    "oedometer": "fig2-oedometer.png",
+    "biaxial-drained-lubricated": "fig3-drained.png",
+    "biaxial-drained-rough": "fig3-drained.png",
+    "biaxial-undrained": "fig4-undrained.png",
+}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("runs")
+    done = {}
+    for name in PAPER:
+        out = base / name
+        proc = cli("run", name, "--out", str(out), *TINY)
+        done[name] = (out, proc)
+    return done
+
+
+@pytest.mark.parametrize("name", PAPER)
+def test_tiny_case_writes_all_outputs(runs, name):
+    out, proc = runs[name]
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for item in ("config.toml", "run.h5", "direct.h5", "fields.xdmf", "fields.h5", "run.log", FIGURE[name]):
+        assert (out / item).is_file(), f"{name}: {item} missing"
+    assert not out.with_name(out.name + ".partial").exists()
+    assert f"figure: {out / FIGURE[name]}" in proc.stdout
+    with h5py.File(out / "run.h5") as h5:
+        assert h5.attrs["status"] == "complete"
+        assert h5["fields/u"].shape[0] == 3 and h5["fields/F"].shape[1:] == (16, 2, 2)
+        assert h5["history/rev_runs"][()].sum() > 0
+    log = (out / "run.log").read_text()
+    assert "REV runs" in log and "direct DEM done" in log
+    if name == "biaxial-drained-rough":
+        assert (out / "fields.png").is_file()
+
+
+@pytest.mark.parametrize("name", ["oedometer", "biaxial-drained-lubricated", "biaxial-undrained"])
+def test_homogeneous_case_overlays_direct_dem(runs, name):
+    out, proc = runs[name]
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    curves = curves_of(out)
+    dev = deviation(curves["fem"], curves["direct"])
+    print(f"{name}: stress deviation from direct DEM per record {np.round(100 * dev['per_record'], 3)} %")
+    rel = dev["per_record"][1:]
+    assert np.all(np.isfinite(rel))
+    assert rel.max() < TOLERANCE, (
+        f"{name}: FEM x DEM vs direct DEM {100 * rel.max():.2f} % > {100 * TOLERANCE} %"
+    )
+
+
+def test_undrained_keeps_the_area(runs):
+    out, proc = runs["biaxial-undrained"]
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    fem = curves_of(out)["fem"]
+    assert np.max(np.abs(fem.eps_v)) < 1e-12
+    assert fem.eps_a[-1] == pytest.approx(0.002, rel=1e-9)
+
+
+def test_plot_redraws_a_run_folder(runs):
+    out, proc = runs["biaxial-drained-rough"]
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (out / "fields.png").unlink()
+    again = cli("plot", str(out))
+    assert again.returncode == 0 and (out / "fields.png").is_file()
+
+
+def test_finished_run_cannot_be_resumed(runs):
+    out, _ = runs["oedometer"]
+    done = cli("run", "oedometer", "--out", str(out), "--resume", *TINY)
+    assert done.returncode == 2 and "is a finished run" in done.stderr
