@@ -42,15 +42,18 @@ test-slow: deps
 
 run: deps
 	$(PYTHON) -m cases run biaxial-drained-lubricated --preset quick --out runs/default
+	@echo "make run: figures in runs/default/*.png (fig3-drained.png), ParaView: runs/default/fields.xdmf"
 
+# FIGURES_ARGS="--preset quick" gives a fast check of the whole chain at small sizes.
 figures: deps
-	$(PYTHON) -m cases figures --out runs/paper
+	$(PYTHON) -m cases figures --out runs/paper $(FIGURES_ARGS)
+	@echo "make figures: report in runs/paper/REPORT.md"
 
 bench: deps
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PYTHON) $$b || exit 1; done
 
 batch: deps
-	$(PYTHON) -m cases batch cases/paper.table --out runs/batch
+	$(PYTHON) -m cases batch cases/paper.table --out runs/batch --jobs 1 --job-threads 1
 
 $(TOOLS_VENV)/bin/ruff:
 	$(PYTHON) -m venv $(TOOLS_VENV)
