@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from coupling import DemMaterial  # noqa: E402
-from yade_rev import Rev, RevSpec  # noqa: E402
+from coupling import DemMaterial
+from yade_rev import Rev, RevSpec
 
 
 def one_run(spec, n_points, iterations, workers, increments):
@@ -47,12 +47,14 @@ def main() -> None:
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     spec = RevSpec(n_discs=args.discs)
-    Rev(spec).reference  # prepare (or load) the sample before timing
+    _ = Rev(spec).reference  # prepare (or load) the sample before timing
     rng = np.random.default_rng(0)
     base = np.array([[0.3, 0.0], [0.0, -1.0]]) * args.strain
     increments = base + rng.uniform(-0.3, 0.3, size=(args.points, 2, 2)) * args.strain
-    print(f"{args.discs} discs, {args.points} Gauss points (distinct increments of {args.strain:g}), "
-          f"{args.iterations} Newton evaluations x 2 steps, forward tangent (5 REV runs per point)")
+    print(
+        f"{args.discs} discs, {args.points} Gauss points (distinct increments of {args.strain:g}), "
+        f"{args.iterations} Newton evaluations x 2 steps, forward tangent (5 REV runs per point)"
+    )
     walls = {}
     for workers in (1, 2):
         wall, stats = one_run(spec, args.points, args.iterations, workers, increments)
@@ -62,9 +64,13 @@ def main() -> None:
         print(f"\n{workers} worker(s): wall {wall:.2f} s, {total.runs} REV runs, {total.dem_steps} DEM steps")
         if workers == 1:
             stepping = total.step_time
-            print(f"  overhead: wall / YADE stepping = {wall / stepping:.3f}  ({100 * (wall / stepping - 1):.1f} % over)")
-            print(f"  restore   {total.restore_time:7.2f} s  ({100 * total.restore_time / stepping:5.1f} % of stepping, "
-                  f"{1e3 * total.restore_time / total.runs:.1f} ms a run)")
+            print(
+                f"  overhead: wall / YADE stepping = {wall / stepping:.3f}  ({100 * (wall / stepping - 1):.1f} % over)"
+            )
+            print(
+                f"  restore   {total.restore_time:7.2f} s  ({100 * total.restore_time / stepping:5.1f} % of stepping, "
+                f"{1e3 * total.restore_time / total.runs:.1f} ms a run)"
+            )
             print(f"  save      {total.save_time:7.2f} s  ({100 * total.save_time / stepping:5.1f} %)")
             rest = wall - stepping - total.restore_time - total.save_time
             print(f"  messages, Python, stress reads: {rest:.2f} s ({100 * rest / stepping:.1f} %)")

@@ -133,8 +133,12 @@ class DemMaterial:
         self.pool.setup(messages)
         log.info(
             "DemMaterial: %d Gauss points on %d %s worker(s), tangent %s (delta %.1e), set up in %.1f s",
-            self.n_gauss_points, self.pool.n_workers, getattr(self.pool, "kind", "custom"),
-            self.strategy, self.delta, time.perf_counter() - started,
+            self.n_gauss_points,
+            self.pool.n_workers,
+            getattr(self.pool, "kind", "custom"),
+            self.strategy,
+            self.delta,
+            time.perf_counter() - started,
         )
 
     # -- the Material protocol ------------------------------------------------------------------

@@ -160,7 +160,9 @@ class ProcessPool:
             )
             os.close(to_worker_r)
             os.close(from_worker_w)
-            self._connections.append(_Duplex(Connection(to_worker_w, readable=False), Connection(from_worker_r, writable=False)))
+            self._connections.append(
+                _Duplex(Connection(to_worker_w, readable=False), Connection(from_worker_r, writable=False))
+            )
             self._processes.append(process)
 
     def _exchange(self, messages: list) -> list:

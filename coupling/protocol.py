@@ -20,9 +20,7 @@ def check_version(message) -> None:
     """Raise ProtocolError unless ``message`` speaks this protocol version."""
     version = getattr(message, "version", None)
     if version != PROTOCOL_VERSION:
-        raise ProtocolError(
-            f"{type(message).__name__} has protocol version {version!r}, expected {PROTOCOL_VERSION}"
-        )
+        raise ProtocolError(f"{type(message).__name__} has protocol version {version!r}, expected {PROTOCOL_VERSION}")
 
 
 @dataclass(frozen=True)

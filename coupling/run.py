@@ -33,8 +33,18 @@ log = logging.getLogger(__name__)
 
 FORMAT = 1
 HISTORY_SCALARS = (
-    "step", "load_factor", "iterations", "residual", "energy", "wall_time", "rev_runs", "saved_runs",
-    "dem_steps", "yade_time", "switch_time", "cuts",
+    "step",
+    "load_factor",
+    "iterations",
+    "residual",
+    "energy",
+    "wall_time",
+    "rev_runs",
+    "saved_runs",
+    "dem_steps",
+    "yade_time",
+    "switch_time",
+    "cuts",
 )
 
 
@@ -178,7 +188,7 @@ class RunOutput:
 def _format_duration(seconds: float) -> str:
     if not np.isfinite(seconds):
         return "?"
-    minutes, secs = divmod(int(round(seconds)), 60)
+    minutes, secs = divmod(round(float(seconds)), 60)
     hours, minutes = divmod(minutes, 60)
     return f"{hours}h{minutes:02d}m" if hours else (f"{minutes}m{secs:02d}s" if minutes else f"{secs}s")
 
@@ -245,7 +255,7 @@ def run_two_scale(
     previous_workers = [dataclasses.replace(w) for w in material.stats.per_worker]
     step_started = [time.perf_counter()]
 
-    def on_step(record, fields, state):
+    def on_step(record, fields):
         nonlocal previous, previous_workers, checkpoint
         now = time.perf_counter()
         total = material.stats.total
@@ -260,9 +270,19 @@ def run_two_scale(
         residuals = list(record.residuals)
         energies = list(getattr(record, "energies", []) or [np.nan])
         data.append(
-            _row(record.step, record.load_factor, record.iterations, residuals[-1] if residuals else np.nan,
-                 energies[-1], wall, delta, record, getattr(record, "cuts", 0), material.pool.n_workers,
-                 worker_runs),
+            _row(
+                record.step,
+                record.load_factor,
+                record.iterations,
+                residuals[-1] if residuals else np.nan,
+                energies[-1],
+                wall,
+                delta,
+                record,
+                getattr(record, "cuts", 0),
+                material.pool.n_workers,
+                worker_runs,
+            ),
             record.boundary_forces,
             {
                 "u": fields.displacement,
@@ -277,12 +297,18 @@ def run_two_scale(
         eta = elapsed * remaining if record.load_factor < 1.0 else 0.0
         log.info(
             "step %d  load %.4f  Newton %d (residuals %s)  REV runs %d (+%d shared)  split %s  %.1f s  ETA %s",
-            record.step, record.load_factor, record.iterations,
-            " ".join(f"{r:.1e}" for r in residuals), delta.runs, delta.saved_runs,
-            "/".join(str(r) for r in worker_runs), wall, _format_duration(eta),
+            record.step,
+            record.load_factor,
+            record.iterations,
+            " ".join(f"{r:.1e}" for r in residuals),
+            delta.runs,
+            delta.saved_runs,
+            "/".join(str(r) for r in worker_runs),
+            wall,
+            _format_duration(eta),
         )
         if record.step % checkpoint_every == 0 or record.load_factor >= 1.0 - 1e-12:
-            checkpoint = _take_checkpoint(record.step, state, material)
+            checkpoint = _take_checkpoint(record.step, fields.state, material)
             data.write(path, status="running", checkpoint=checkpoint)
 
     try:
@@ -296,8 +322,12 @@ def run_two_scale(
     stats = material.stats.as_dict()
     log.info(
         "run complete: %d steps, %.1f s, %d REV runs (%d shared), %d DEM steps, %.0f %% of the time in YADE stepping",
-        data.n_records - 1, wall_time, stats["total"]["runs"], stats["total"]["saved_runs"],
-        stats["total"]["dem_steps"], 100.0 * stats["total"]["step_time"] / max(wall_time, 1e-300),
+        data.n_records - 1,
+        wall_time,
+        stats["total"]["runs"],
+        stats["total"]["saved_runs"],
+        stats["total"]["dem_steps"],
+        100.0 * stats["total"]["step_time"] / max(wall_time, 1e-300),
     )
     return RunOutput(path, data, result, wall_time, stats)
 
@@ -325,7 +355,11 @@ def _row(step, load_factor, iterations, residual, energy, wall, delta, record, c
 def _take_checkpoint(step: int, state, material) -> Checkpoint:
     keys, states = material.export_states()
     return Checkpoint(
-        step=int(step), solver=state.to_arrays(), keys=keys, states=states, committed_F=material.committed_F.copy()
+        step=int(step),
+        solver=state.to_arrays(),
+        keys=keys,
+        states=states,
+        committed_F=material.committed_F.copy(),
     )
 
 

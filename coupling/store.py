@@ -74,7 +74,10 @@ class GaussPointStore:
         if len(seeds) != len(message.gauss_points):
             raise ProtocolError(f"{len(seeds)} seeds for {len(message.gauss_points)} Gauss points")
         # One Rev handle per distinct sample; it prepares (or loads) its sample only when asked.
-        revs = [self._rev(spec if seed == spec.seed else dataclasses.replace(spec, seed=seed), message.cache_dir) for seed in seeds]
+        revs = [
+            self._rev(spec if seed == spec.seed else dataclasses.replace(spec, seed=seed), message.cache_dir)
+            for seed in seeds
+        ]
         if message.keys is not None:
             if message.states is None:
                 raise ProtocolError("Setup with committed keys needs the state bytes too")
@@ -115,9 +118,7 @@ class GaussPointStore:
         stats = CallStats()
         n_points, n_offsets = len(message.gauss_points), len(message.offsets)
         if message.increments.shape != (n_points, 2, 2):
-            raise ProtocolError(
-                f"increments have shape {message.increments.shape}, expected ({n_points}, 2, 2)"
-            )
+            raise ProtocolError(f"increments have shape {message.increments.shape}, expected ({n_points}, 2, 2)")
         stress = np.empty((n_points, 2, 2))
         perturbed = np.empty((n_points, n_offsets, 2, 2))
         stiffness = np.empty((n_points, 2, 2, 2, 2)) if message.stiffness else None

@@ -74,9 +74,7 @@ class Assembler:
         cols = np.tile(self.element_dofs, (1, n_ed)).ravel()
         keys, self._scatter = np.unique(rows * self.n_dofs + cols, return_inverse=True)
         self._indices = (keys % self.n_dofs).astype(np.int64)
-        self._indptr = np.concatenate(
-            [[0], np.cumsum(np.bincount(keys // self.n_dofs, minlength=self.n_dofs))]
-        )
+        self._indptr = np.concatenate([[0], np.cumsum(np.bincount(keys // self.n_dofs, minlength=self.n_dofs))])
 
     @property
     def reference_area(self) -> float:

@@ -93,9 +93,7 @@ class LinearConstraint:
             raise BoundaryError("LinearConstraint needs at least one (node, component, coefficient) term")
         for term in self.terms:
             if len(term) != 3:
-                raise BoundaryError(
-                    f"LinearConstraint term must be (node, component, coefficient), got {term}"
-                )
+                raise BoundaryError(f"LinearConstraint term must be (node, component, coefficient), got {term}")
             _check_component(term[1], "LinearConstraint")
 
     def value(self, lam: float) -> float:
@@ -199,9 +197,7 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
             nodes = nodes_of(condition.node_set)
             value = condition.value
             if not callable(value) and np.ndim(value) == 1 and len(value) != len(nodes):
-                raise BoundaryError(
-                    f"Dirichlet({condition.node_set!r}): {len(value)} values for {len(nodes)} nodes"
-                )
+                raise BoundaryError(f"Dirichlet({condition.node_set!r}): {len(value)} values for {len(nodes)} nodes")
             dofs = 2 * nodes + condition.component
             probe = np.stack([condition.values(lam, len(dofs)) for lam in PROBE_LOAD_FACTORS])
             taken = set_by[dofs] >= 0
@@ -235,9 +231,7 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
         elif isinstance(condition, LinearConstraint):
             nodes = np.array([t[0] for t in condition.terms])
             if np.any((nodes < 0) | (nodes >= mesh.n_nodes)):
-                raise BoundaryError(
-                    f"LinearConstraint nodes {nodes.tolist()} outside [0, {mesh.n_nodes - 1}]"
-                )
+                raise BoundaryError(f"LinearConstraint nodes {nodes.tolist()} outside [0, {mesh.n_nodes - 1}]")
             dofs = 2 * nodes + np.array([t[1] for t in condition.terms])
             coefficients = np.array([t[2] for t in condition.terms], dtype=float)
             rows.append(sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, n_dofs)))

@@ -22,9 +22,7 @@ from .errors import SettingsError
 REFERENCE_NODES = {
     "Q4": np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float),
     "Q8": np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [0, -1], [1, 0], [0, 1], [-1, 0]], dtype=float),
-    "Q9": np.array(
-        [[-1, -1], [1, -1], [1, 1], [-1, 1], [0, -1], [1, 0], [0, 1], [-1, 0], [0, 0]], dtype=float
-    ),
+    "Q9": np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [0, -1], [1, 0], [0, 1], [-1, 0], [0, 0]], dtype=float),
 }
 NODES_PER_ELEMENT = {name: len(xi) for name, xi in REFERENCE_NODES.items()}
 NODES_PER_EDGE = {"Q4": 2, "Q8": 3, "Q9": 3}

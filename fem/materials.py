@@ -59,8 +59,7 @@ class NeoHookean:
         A = (
             self.mu * IDENTITY4
             + self.lam * np.einsum("gJi,gLk->giJkL", Finv, Finv)
-            + (self.mu - self.lam * log_J)[:, None, None, None, None]
-            * np.einsum("gJk,gLi->giJkL", Finv, Finv)
+            + (self.mu - self.lam * log_J)[:, None, None, None, None] * np.einsum("gJk,gLi->giJkL", Finv, Finv)
         )
         return P, A
 

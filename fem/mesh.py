@@ -60,15 +60,12 @@ class Mesh:
         elements = np.asarray(self.elements)
         n_en = NODES_PER_ELEMENT[self.element_type]
         if elements.ndim != 2 or elements.shape[1] != n_en:
-            raise MeshError(
-                f"{self.element_type} elements must have shape (n_elements, {n_en}), got {elements.shape}"
-            )
+            raise MeshError(f"{self.element_type} elements must have shape (n_elements, {n_en}), got {elements.shape}")
         if not np.issubdtype(elements.dtype, np.integer):
             raise MeshError(f"elements must be integer node indices, got dtype {elements.dtype}")
         if elements.size and (elements.min() < 0 or elements.max() >= len(nodes)):
             raise MeshError(
-                f"element node indices must lie in [0, {len(nodes) - 1}], "
-                f"got [{elements.min()}, {elements.max()}]"
+                f"element node indices must lie in [0, {len(nodes) - 1}], got [{elements.min()}, {elements.max()}]"
             )
         object.__setattr__(self, "nodes", nodes)
         object.__setattr__(self, "elements", elements.astype(np.int64))
@@ -287,9 +284,7 @@ def read(path: str | Path, element: str | None = None, gauss_order: int | None =
     elements = renumber[elements]
 
     physical = raw.cell_data.get("gmsh:physical")
-    names = (
-        {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
-    )
+    names = {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
     node_sets: dict[str, ndarray] = {}
     edge_sets: dict[str, list] = {}
     n_edge_nodes = NODES_PER_EDGE[element]

@@ -47,8 +47,7 @@ def write_xdmf(path: str | Path, mesh: Mesh, steps: Sequence, stress: str = "ele
         for fields in steps:
             if fields.displacement.shape != (mesh.n_nodes, 2):
                 raise SettingsError(
-                    f"step {fields.step}: displacement shape {fields.displacement.shape}, "
-                    f"expected {(mesh.n_nodes, 2)}"
+                    f"step {fields.step}: displacement shape {fields.displacement.shape}, expected {(mesh.n_nodes, 2)}"
                 )
             u = np.column_stack([fields.displacement, np.zeros(mesh.n_nodes)])
             writer.write_data(

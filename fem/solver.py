@@ -38,7 +38,7 @@ __all__ = [
 ]
 
 CRITERIA = ("both", "residual", "energy", "either")
-PREDICTORS = ("dirichlet", "extrapolate")
+PREDICTORS = ("dirichlet", "extrapolate", "tangent")
 # Constraint equations are linear: after one Newton correction they hold to round-off.
 CONSTRAINT_TOLERANCE = 1e-10
 LU_PIVOT_THRESHOLD = 0.1
@@ -71,9 +71,7 @@ class Problem:
     def __post_init__(self):
         _check(isinstance(self.mesh, Mesh), f"mesh must be a fem.mesh.Mesh, got {type(self.mesh).__name__}")
         for name in ("evaluate", "commit", "revert"):
-            _check(
-                callable(getattr(self.material, name, None)), f"material lacks the protocol method {name}()"
-            )
+            _check(callable(getattr(self.material, name, None)), f"material lacks the protocol method {name}()")
         object.__setattr__(self, "conditions", tuple(self.conditions))
         if self.initial_stress is not None:
             stress = np.asarray(self.initial_stress, dtype=float)
@@ -92,8 +90,14 @@ class NewtonSettings:
     A step fails (and is cut) after max_iterations corrections, when the residual grows beyond
     divergence_factor times its first value, or on a failed material evaluation (NaN/inf, MaterialFailure,
     inverted Gauss point).
-    predictor: "dirichlet" (previous u, prescribed increment on Dirichlet DOFs only) or "extrapolate"
-    (previous u plus the last step's increment scaled to this one, then the Dirichlet values).
+    predictor: "dirichlet" (previous u, prescribed increment on Dirichlet DOFs only), "extrapolate"
+    (previous u plus the last step's increment scaled to this one, then the Dirichlet values), or
+    "tangent" (the first iterate is the converged state itself; its tangent carries the prescribed
+    increment into the interior through the linear solve, so a homogeneous problem stays homogeneous
+    from the first iterate: what lets identical DEM Gauss points share their runs).
+    tangent_on_demand: evaluate the stress alone first and ask for the tangent only when the iterate
+    is not converged (for materials whose tangent costs extra work, such as the DEM perturbation
+    tangent; a material that caches the stress of a repeated F pays nothing for the second call).
     line_search: backtracking on du . r(u + s du) with evaluate(tangent=False), accepted when
     |g(s)| <= line_search_tolerance |g(0)|, at most line_search_max trials.
     """
@@ -107,6 +111,7 @@ class NewtonSettings:
     divergence_factor: float = 1e4
     criterion: str = "both"
     predictor: str = "dirichlet"
+    tangent_on_demand: bool = False
 
     def __post_init__(self):
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
@@ -146,9 +151,7 @@ class Stepping:
         )
         if self.load_factors is not None:
             factors = tuple(float(v) for v in self.load_factors)
-            _check(
-                len(factors) >= 1 and all(np.isfinite(factors)), f"load_factors must be finite, got {factors}"
-            )
+            _check(len(factors) >= 1 and all(np.isfinite(factors)), f"load_factors must be finite, got {factors}")
             _check(
                 all(a != b for a, b in pairwise(factors)),
                 f"consecutive load_factors must differ, got {factors}",
@@ -346,18 +349,14 @@ class _Discretisation:
         if self.problem.body_force is not None:
             b = np.asarray(self.problem.body_force(self.X_gauss, lam), dtype=float)
             if b.shape != (self.mesh.n_gauss_points, 2):
-                raise SettingsError(
-                    f"body_force returned shape {b.shape}, expected {(self.mesh.n_gauss_points, 2)}"
-                )
+                raise SettingsError(f"body_force returned shape {b.shape}, expected {(self.mesh.n_gauss_points, 2)}")
             f_ext += self.assembler.body_force(b)
         return f_ext, K_load
 
     def constraint_violation(self, u: ndarray, lam: float) -> ndarray:
         return self.bc.C @ u - self.bc.constraint_rhs(lam)
 
-    def solve_linear(
-        self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray
-    ) -> tuple[ndarray, ndarray]:
+    def solve_linear(self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray) -> tuple[ndarray, ndarray]:
         """Solve [K_ff C_f^T; C_f 0] [du_f; mu] = -[R_f; c]; returns du_f and the total multipliers mu."""
         free = self.bc.free
         K_ff = K[free][:, free]
@@ -407,9 +406,7 @@ class _Discretisation:
         return float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
 
 
-def _converged(
-    settings: NewtonSettings, k: int, residual: float, energy: float, constraints_ok: bool
-) -> bool:
+def _converged(settings: NewtonSettings, k: int, residual: float, energy: float, constraints_ok: bool) -> bool:
     """The convergence test: pure function of the settings and the iterate's norms (see NewtonSettings)."""
     if not constraints_ok:
         return False
@@ -442,20 +439,23 @@ def _newton(
     """One load step from the converged ``state`` to load factor lam; raises _StepFailed."""
     bc = disc.bc
     u = state.displacement.reshape(-1).copy()
-    if (
-        settings.predictor == "extrapolate"
-        and state.previous_displacement is not None
-        and state.previous_increment
-    ):
+    if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
         u += (increment / state.previous_increment) * (u - state.previous_displacement.reshape(-1))
-    u[bc.fixed] = bc.prescribed(lam)[bc.fixed]
+    # With the tangent predictor the prescribed increment enters through the first linear solve.
+    jump = bc.prescribed(lam)[bc.fixed] - u[bc.fixed]
+    if settings.predictor != "tangent":
+        u[bc.fixed] += jump
+        jump = np.zeros_like(jump)
     mu = state.multipliers.copy()
     residuals: list[float] = []
     energies: list[float] = []
     first_energy = 0.0
     first_residual = None
-    for k in range(settings.max_iterations + 1):
-        ev = disc.evaluate(u, tangent=True)
+    # The tangent predictor's iterate (the unchanged state) is not a candidate: norms start after it.
+    base = 1 if np.any(jump != 0.0) else 0
+    for k in range(settings.max_iterations + base + 1):
+        predicting = k < base
+        ev = disc.evaluate(u, tangent=predicting or not settings.tangent_on_demand)
         f_int = disc.assembler.internal_force(ev.P)
         f_ext, K_load = disc.external(u, lam, tangent=True)
         R = f_int - f_ext
@@ -464,35 +464,55 @@ def _newton(
         residual = float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
         violation = disc.constraint_violation(u, lam)
         constraint_scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), 1e-300)
-        constraints_ok = np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * constraint_scale or not len(
-            violation
-        )
+        constraints_ok = np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * constraint_scale or not len(violation)
+        if ev.A is None:
+            # Stress only so far (tangent_on_demand): when the residual alone decides convergence
+            # (the first iterate, or the "residual"/"either" criteria) the tangent is never asked for.
+            residual_decides = (k == base and settings.criterion != "energy") or settings.criterion in (
+                "residual",
+                "either",
+            )
+            if residual_decides and constraints_ok and residual <= settings.residual_tolerance:
+                residuals.append(residual)
+                energies.append(1.0 if k == base else float("nan"))
+                return _Converged(u, mu, ev, f_int, k, residuals, energies)
+            ev = disc.evaluate(u, tangent=True)
         K = disc.assembler.stiffness(ev.A)
         if K_load is not None:
             K = K - K_load
-        # The constraint rows see the current violation; the residual rows the forces.
-        du, mu_new = disc.solve_linear(K, R[bc.free], violation)
+        if predicting:
+            # Linearised response to the prescribed jump of the Dirichlet DOFs.
+            R_free = R[bc.free] + K[bc.free][:, bc.fixed] @ jump
+            du, mu_new = disc.solve_linear(K, R_free, violation + disc.C_fixed @ jump)
+        else:
+            du, mu_new = disc.solve_linear(K, R[bc.free], violation)
         energy_abs = abs(float(du @ r))
-        if k == 0:
+        if k == base:
             first_energy = energy_abs
             first_residual = residual
         energy = energy_abs / first_energy if first_energy > 0 else 0.0
         residuals.append(residual)
         energies.append(energy)
         logger.debug("  lam=%.6g iterate %d: residual %.3e energy %.3e", lam, k, residual, energy)
-        if _converged(settings, k, residual, energy, constraints_ok):
+        if not predicting and _converged(settings, k - base, residual, energy, constraints_ok):
             return _Converged(u, mu, ev, f_int, k, residuals, energies)
-        if k == settings.max_iterations:
+        if k == settings.max_iterations + base:
             break
-        if residual > settings.residual_tolerance and residual > settings.divergence_factor * first_residual:
+        if (
+            not predicting
+            and residual > settings.residual_tolerance
+            and residual > settings.divergence_factor * first_residual
+        ):
             raise _StepFailed(
                 f"diverged: residual {residual:.3e} > {settings.divergence_factor:g} x {first_residual:.3e}"
             )
         step_length = (
             _line_search(disc, settings, u, mu, du, mu_new, lam, float(du @ r))
-            if settings.line_search
+            if settings.line_search and not predicting
             else 1.0
         )
+        if predicting:
+            u[bc.fixed] += jump
         u[bc.free] += step_length * du
         mu = mu + step_length * (mu_new - mu)
     raise _StepFailed(
@@ -524,9 +544,7 @@ def _line_search(
             continue
         f_ext, _ = disc.external(trial, lam, tangent=False)
         mu_s = mu + s * (mu_new - mu)
-        r = (disc.assembler.internal_force(ev.P) - f_ext)[bc.free] + (
-            disc.C_free.T @ mu_s if len(mu) else 0.0
-        )
+        r = (disc.assembler.internal_force(ev.P) - f_ext)[bc.free] + (disc.C_free.T @ mu_s if len(mu) else 0.0)
         g = float(du @ r)
         if abs(g) <= settings.line_search_tolerance * abs(g0):
             return s
@@ -585,9 +603,7 @@ def solve(
                 f"start.displacement has shape {state.displacement.shape}, expected {(mesh.n_nodes, 2)}"
             )
         if len(state.multipliers) != n_constraints:
-            raise SettingsError(
-                f"start.multipliers has {len(state.multipliers)} entries, expected {n_constraints}"
-            )
+            raise SettingsError(f"start.multipliers has {len(state.multipliers)} entries, expected {n_constraints}")
     history: list[StepRecord] = []
     fields: list[StepFields] = []
     while state.milestone < len(milestones):

@@ -167,9 +167,7 @@ def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float
         )
         segs = np.stack([starts + off, starts + off + c.branch], axis=1)
         ax.add_collection(
-            LineCollection(
-                segs, linewidths=0.3 + 4.0 * fn / fmax, colors="k" if main else "0.45", capstyle="round"
-            )
+            LineCollection(segs, linewidths=0.3 + 4.0 * fn / fmax, colors="k" if main else "0.45", capstyle="round")
         )
     corners = np.array([[0, 0], h[:, 0], h[:, 0] + h[:, 1], h[:, 1]])
     ax.add_patch(Polygon(corners, closed=True, fill=False, edgecolor="tab:red", linewidth=1.2))

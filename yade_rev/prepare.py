@@ -95,9 +95,7 @@ def prepare(spec: RevSpec, *, max_steps: int = 400_000) -> dict:
     for _ in range(100):
         O.step()
         n3 += 1
-    log.info(
-        "prepared %d discs in %d + %d + %d steps, %.1f s", spec.n_discs, n1, n2, n3, time.perf_counter() - t0
-    )
+    log.info("prepared %d discs in %d + %d + %d steps, %.1f s", spec.n_discs, n1, n2, n3, time.perf_counter() - t0)
     return {"steps": n1 + n2 + n3 + 1, "wall_time": time.perf_counter() - t0}
 
 

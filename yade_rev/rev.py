@@ -307,6 +307,4 @@ class Rev:
         return inspection.discs()
 
     def plot_force_chains(self, path: Path | str, *, periodic_images: bool = True) -> Path:
-        return inspection.plot_force_chains(
-            Path(path), periodic_images=periodic_images, sigma0=self.spec.sigma0
-        )
+        return inspection.plot_force_chains(Path(path), periodic_images=periodic_images, sigma0=self.spec.sigma0)

@@ -71,9 +71,7 @@ class QuasiStatic:
             raise SpecError(f"QuasiStatic.min_relax_steps = {self.min_relax_steps!r}: expected an int >= 0")
         _positive("QuasiStatic.max_relax_steps", self.max_relax_steps, integer=True)
         if self.max_steps < self.min_steps:
-            raise SpecError(
-                f"QuasiStatic.max_steps = {self.max_steps}: expected >= min_steps = {self.min_steps}"
-            )
+            raise SpecError(f"QuasiStatic.max_steps = {self.max_steps}: expected >= min_steps = {self.min_steps}")
         if self.max_relax_steps < self.min_relax_steps:
             raise SpecError(
                 f"QuasiStatic.max_relax_steps = {self.max_relax_steps}: expected >= "
@@ -155,20 +153,14 @@ class RevSpec:
         if not (0 < self.timestep_safety <= 0.5):
             raise SpecError(f"RevSpec.timestep_safety = {self.timestep_safety!r}: expected in (0, 0.5]")
         if not (0 < self.pressure_tolerance <= 0.05):
-            raise SpecError(
-                f"RevSpec.pressure_tolerance = {self.pressure_tolerance!r}: expected in (0, 0.05]"
-            )
+            raise SpecError(f"RevSpec.pressure_tolerance = {self.pressure_tolerance!r}: expected in (0, 0.05]")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SpecError(f"RevSpec.seed = {self.seed!r}: expected an int >= 0")
         if isinstance(self.effects, str) or not isinstance(self.effects, tuple | list):
-            raise SpecError(
-                f"RevSpec.effects = {self.effects!r}: expected a tuple of names from {KNOWN_EFFECTS}"
-            )
+            raise SpecError(f"RevSpec.effects = {self.effects!r}: expected a tuple of names from {KNOWN_EFFECTS}")
         unknown = [e for e in self.effects if e not in KNOWN_EFFECTS]
         if unknown:
-            raise SpecError(
-                f"RevSpec.effects: unknown effect(s) {unknown!r}: expected names from {KNOWN_EFFECTS}"
-            )
+            raise SpecError(f"RevSpec.effects: unknown effect(s) {unknown!r}: expected names from {KNOWN_EFFECTS}")
         if len(set(self.effects)) != len(self.effects):
             raise SpecError(f"RevSpec.effects = {self.effects!r}: expected each effect once")
         # Canonical order: the same set gives the same key and the same engines.

@@ -112,15 +112,11 @@ class RevState:
             )
         head = len(MAGIC) + _LEN.size
         if len(data) < head + _DIGEST:
-            raise StateError(
-                f"{source}: truncated state ({len(data)} bytes, expected at least {head + _DIGEST})"
-            )
+            raise StateError(f"{source}: truncated state ({len(data)} bytes, expected at least {head + _DIGEST})")
         n_meta, n_payload = _LEN.unpack_from(data, len(MAGIC))
         expected = head + n_meta + n_payload + _DIGEST
         if len(data) != expected:
-            raise StateError(
-                f"{source}: state of {len(data)} bytes, expected {expected} (truncated or padded)"
-            )
+            raise StateError(f"{source}: state of {len(data)} bytes, expected {expected} (truncated or padded)")
         body, digest = data[:-_DIGEST], data[-_DIGEST:]
         if hashlib.sha256(body).digest() != digest:
             raise StateError(f"{source}: checksum mismatch (the state is corrupt)")

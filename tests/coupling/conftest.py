@@ -18,7 +18,7 @@ def rev_cache(cache_dir, small_spec):
     """The cache folder with the small sample already prepared (workers then only load it)."""
     from yade_rev import Rev
 
-    Rev(small_spec, cache_dir=cache_dir).reference
+    _ = Rev(small_spec, cache_dir=cache_dir).reference
     return cache_dir
 
 

@@ -116,7 +116,10 @@ def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compre
 
 def test_in_process_and_worker_processes_agree_bitwise(small_spec, rev_cache, compression):
     F = (np.eye(2) + compression)[None]
-    with _material(small_spec, rev_cache) as local, _material(small_spec, rev_cache, pool="process", workers=1) as remote:
+    with (
+        _material(small_spec, rev_cache) as local,
+        _material(small_spec, rev_cache, pool="process", workers=1) as remote,
+    ):
         assert all(np.array_equal(a, b) for a, b in zip(local.evaluate(F), remote.evaluate(F), strict=True))
 
 
@@ -125,7 +128,9 @@ def test_messages_are_small_and_versioned(small_spec, rev_cache, compression):
     assert len(pickle.dumps(message)) < 2000
     store = GaussPointStore()
     with pytest.raises(ProtocolError, match="protocol version 0, expected 1"):
-        store.evaluate(Evaluate(gauss_points=(0,), increments=np.zeros((1, 2, 2)), offsets=np.zeros((0, 2, 2)), version=0))
+        store.evaluate(
+            Evaluate(gauss_points=(0,), increments=np.zeros((1, 2, 2)), offsets=np.zeros((0, 2, 2)), version=0)
+        )
 
 
 def test_bad_input_is_refused(small_spec, rev_cache):
@@ -135,7 +140,10 @@ def test_bad_input_is_refused(small_spec, rev_cache):
         _material(small_spec, rev_cache, delta=-1.0)
     with pytest.raises(ValueError, match="3 seeds given for 4 Gauss points"):
         _material(small_spec, rev_cache, n_gp=4, seeds=[1, 2, 3])
-    with _material(small_spec, rev_cache) as material, pytest.raises(ValueError, match=r"expected \(1, 2, 2\)"):
+    with (
+        _material(small_spec, rev_cache) as material,
+        pytest.raises(ValueError, match=r"expected \(1, 2, 2\)"),
+    ):
         material.evaluate(np.eye(2))
 
 

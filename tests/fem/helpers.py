@@ -9,9 +9,7 @@ import numpy as np
 from fem.mesh import Mesh, rectangle
 
 
-def distorted_rectangle(
-    element: str, nx: int = 3, ny: int = 3, amplitude: float = 0.2, seed: int = 0
-) -> Mesh:
+def distorted_rectangle(element: str, nx: int = 3, ny: int = 3, amplitude: float = 0.2, seed: int = 0) -> Mesh:
     """A unit square whose interior nodes are moved randomly by amplitude * element size,
     with a "boundary" node set (all boundary nodes)."""
     mesh = rectangle(1.0, 1.0, nx, ny, element)

@@ -57,9 +57,7 @@ def test_l2_error_falls_at_the_element_rate(element, rate):
         names = ("left", "right", "bottom", "top")
         conditions = tuple(Dirichlet(name, c) for name in names for c in (0, 1))
         problem = Problem(mesh, MATERIAL, conditions, body_force=body_force)
-        result = solve(
-            problem, Stepping(n_steps=2), NewtonSettings(residual_tolerance=1e-12, criterion="residual")
-        )
+        result = solve(problem, Stepping(n_steps=2), NewtonSettings(residual_tolerance=1e-12, criterion="residual"))
         errors.append(l2_error(mesh, result.state.displacement))
     rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert errors[-1] < 1e-3

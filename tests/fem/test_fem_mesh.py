@@ -56,9 +56,7 @@ def test_inverted_and_degenerate_elements_are_named():
     with pytest.raises(MeshError, match=r"element ids \[4\]"):
         Mesh(mesh.nodes, elements, "Q4")
     nodes = mesh.nodes.copy()
-    nodes[mesh.elements[0, 2]] = nodes[
-        mesh.elements[0, 0]
-    ]  # collapse element 0 (and its neighbours share it)
+    nodes[mesh.elements[0, 2]] = nodes[mesh.elements[0, 0]]  # collapse element 0 (and its neighbours share it)
     with pytest.raises(MeshError, match=r"element ids \[0"):
         Mesh(nodes, mesh.elements, "Q4")
 
@@ -108,18 +106,14 @@ def test_gmsh_round_trip_with_physical_groups(tmp_path):
 
 
 def test_unsupported_cells_and_mixed_files(tmp_path):
-    triangles = meshio.Mesh(
-        np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float), [("triangle", np.array([[0, 1, 2]]))]
-    )
+    triangles = meshio.Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float), [("triangle", np.array([[0, 1, 2]]))])
     path = tmp_path / "tri.msh"
     meshio.write(path, triangles, file_format="gmsh22", binary=False)
     with pytest.raises(MeshError, match=r"unsupported cell types \['triangle'\]"):
         read(path)
     q8 = rectangle(1, 1, 1, 1, "Q8")
     path = tmp_path / "q8.vtu"
-    meshio.write(
-        path, meshio.Mesh(np.column_stack([q8.nodes, np.zeros(q8.n_nodes)]), [("quad8", q8.elements)])
-    )
+    meshio.write(path, meshio.Mesh(np.column_stack([q8.nodes, np.zeros(q8.n_nodes)]), [("quad8", q8.elements)]))
     with pytest.raises(MeshError, match="no quad cells"):
         read(path, element="Q4")
     assert read(path).n_elements == 1

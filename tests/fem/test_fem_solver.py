@@ -112,9 +112,7 @@ def test_isochoric_constraint_keeps_area_to_round_off():
     np.testing.assert_allclose(u[mesh.node_sets["top"], 1], -0.2, atol=1e-14)
     right = u[mesh.node_sets["right"], 0]
     np.testing.assert_allclose(right, 1.0 / 0.9 - 1.0, atol=1e-13)  # tied and moved out exactly
-    np.testing.assert_allclose(
-        result.fields[-1].F, np.broadcast_to(np.diag([1 / 0.9, 0.9]), (32, 2, 2)), atol=1e-12
-    )
+    np.testing.assert_allclose(result.fields[-1].F, np.broadcast_to(np.diag([1 / 0.9, 0.9]), (32, 2, 2)), atol=1e-12)
 
 
 def _prestressed(p0=0.1, dp=0.05, pressures=("right", "top")):
@@ -168,9 +166,7 @@ class FragileMaterial:
 def test_step_cutting_reverts_and_converges():
     problem = _rough_compression(nx=2, strain=0.2)
     fragile = FragileMaterial(max_jump=0.06)
-    cut = solve(
-        Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=1, min_increment=1e-3), TIGHT
-    )
+    cut = solve(Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=1, min_increment=1e-3), TIGHT)
     reference = solve(problem, Stepping(n_steps=8), TIGHT)
     assert cut.state.load_factor == 1.0
     assert sum(r.cuts for r in cut.history) >= 2 and fragile.reverts == sum(r.cuts for r in cut.history)
@@ -182,9 +178,7 @@ def test_unrecoverable_failure_raises_with_last_state():
     problem = _rough_compression(nx=2, strain=0.2)
     fragile = FragileMaterial(floor=0.9)
     with pytest.raises(ConvergenceError, match="min_increment") as caught:
-        solve(
-            Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=4, min_increment=1e-2), TIGHT
-        )
+        solve(Problem(problem.mesh, fragile, problem.conditions), Stepping(n_steps=4, min_increment=1e-2), TIGHT)
     state, history = caught.value.last_state, caught.value.history
     assert isinstance(state, SolverState) and history
     assert state.load_factor == history[-1].load_factor < 0.5
@@ -226,3 +220,47 @@ def test_one_evaluation_per_iterate():
     result = solve(_rough_compression(nx=2, strain=0.1), Stepping(n_steps=2))
     for record in result.history:
         assert record.evaluations == record.iterations + 1
+
+
+def test_tangent_predictor_converges_to_the_same_state():
+    problem = _rough_compression(nx=2, strain=0.2)
+    base = solve(problem, Stepping(n_steps=4), TIGHT)
+    settings = NewtonSettings(residual_tolerance=1e-13, criterion="residual", predictor="tangent")
+    other = solve(problem, Stepping(n_steps=4), settings)
+    np.testing.assert_allclose(other.state.displacement, base.state.displacement, atol=1e-12)
+
+
+def test_tangent_predictor_keeps_a_homogeneous_problem_homogeneous_from_the_first_iterate():
+    mesh = rectangle(1.0, 1.0, 2, 2, element="Q8")
+    seen = []
+
+    class Recording(NeoHookean):
+        def evaluate(self, F, tangent=True):
+            seen.append(np.array(F))
+            return super().evaluate(F, tangent)
+
+    conditions = (Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.05))
+    problem = Problem(mesh, Recording(mu=1.0, lam=2.0), conditions)
+    solve(problem, Stepping(n_steps=2), NewtonSettings(predictor="tangent", criterion="residual"))
+    # Every iterate after the predictor is homogeneous (to round-off): F the same at every Gauss point.
+    for F in seen:
+        assert np.abs(F - F[0]).max() < 1e-13
+
+
+def test_tangent_on_demand_skips_the_converged_iterates_tangent():
+    calls = []
+
+    class Counting(NeoHookean):
+        def evaluate(self, F, tangent=True):
+            calls.append(tangent)
+            return super().evaluate(F, tangent)
+
+    mesh = rectangle(1.0, 1.0, 2, 2, element="Q8")
+    conditions = (Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.05))
+    problem = Problem(mesh, Counting(mu=1.0, lam=2.0), conditions)
+    settings = NewtonSettings(criterion="residual", residual_tolerance=1e-10, tangent_on_demand=True)
+    result = solve(problem, Stepping(n_steps=2), settings)
+    for record in result.history:
+        assert record.residuals[-1] <= 1e-10
+    # The last evaluation of each step (the converged iterate) asked for no tangent.
+    assert calls[-1] is False and calls.count(False) >= 2 * len(result.history)

@@ -123,7 +123,7 @@ def test_settings_name_the_bad_value():
     with pytest.raises(SettingsError, match="max_iterations must be an integer >= 1, got 0"):
         NewtonSettings(max_iterations=0)
     with pytest.raises(SettingsError, match="predictor must be one of"):
-        NewtonSettings(predictor="tangent")
+        NewtonSettings(predictor="secant")
     with pytest.raises(SettingsError, match="cut_factor must lie in"):
         Stepping(cut_factor=1.5)
     with pytest.raises(SettingsError, match=r"initial_stress must have shape \(2, 2\), got \(3,\)"):

@@ -252,9 +252,7 @@ def test_inspection_outputs(rev100, tmp_path):
     r = rev100.discs()[1]
     sums = r[c.ids[:, 0]] + r[c.ids[:, 1]] - c.overlap
     np.testing.assert_allclose(np.linalg.norm(c.branch, axis=1), sums, rtol=1e-9)
-    np.testing.assert_allclose(
-        np.linalg.norm(c.shear_force, axis=1) <= 0.5 * c.normal_force * (1 + 1e-9), True
-    )
+    np.testing.assert_allclose(np.linalg.norm(c.shear_force, axis=1) <= 0.5 * c.normal_force * (1 + 1e-9), True)
     png = rev100.plot_force_chains(tmp_path / "chains.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 

@@ -1,0 +1,147 @@
+"""fem + DemMaterial: one-element solves, the run file, checkpoints and bitwise resume."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from coupling import DemMaterial
+from coupling.run import load_run, material_arguments, run_two_scale
+from fem.boundary import Dirichlet, Pressure
+from fem.mesh import rectangle
+from fem.solver import NewtonSettings, Problem, Stepping, solve
+
+NEWTON = NewtonSettings(
+    residual_tolerance=1e-3,
+    criterion="residual",
+    max_iterations=8,
+    predictor="tangent",
+    tangent_on_demand=True,
+)
+
+
+def _drained(material, sigma0, strain=0.002):
+    """Upper-left quarter of a drained biaxial test on one Q8 element (symmetry right and bottom)."""
+    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
+    conditions = (
+        Dirichlet("right", 0, 0.0),
+        Dirichlet("bottom", 1, 0.0),
+        Dirichlet("top", 1, -strain),
+        Pressure("left", initial=sigma0),
+    )
+    return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
+
+
+def test_one_element_drained_step_converges(small_spec, rev_cache):
+    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
+    with DemMaterial(small_spec, mesh.n_gauss_points, pool="inprocess", cache_dir=rev_cache) as material:
+        result = solve(_drained(material, small_spec.sigma0), Stepping(n_steps=2), NEWTON)
+    sigma0 = small_spec.sigma0
+    for record in result.history:
+        assert record.residuals[-1] <= 1e-3
+    final = result.history[-1].mean_cauchy
+    assert abs(final[0, 0] / -sigma0 - 1) < 0.01, "the lateral pressure holds sigma_xx at -sigma0"
+    assert final[1, 1] < -1.5 * sigma0, "0.2 % axial compression raises the vertical stress"
+
+
+def test_homogeneous_element_dedupe_quarter_of_the_runs(small_spec, rev_cache):
+    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
+    gradient = np.array([[0.5e-3, 0.2e-3], [0.0, -1.0e-3]])
+    conditions = tuple(
+        Dirichlet(side, component, np.asarray(mesh.nodes[mesh.node_set(side)] @ gradient.T)[:, component])
+        for side in ("left", "right", "bottom", "top")
+        for component in (0, 1)
+    )
+    outcomes = {}
+    for dedupe in (True, False):
+        with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache, dedupe=dedupe) as material:
+            result = solve(Problem(mesh, material, conditions), Stepping(n_steps=2), NewtonSettings())
+            outcomes[dedupe] = (result.fields[-1].P, material.stats.total.runs)
+    assert np.array_equal(outcomes[True][0], outcomes[False][0])
+    assert outcomes[True][1] * 4 == outcomes[False][1] > 0, (outcomes[True][1], outcomes[False][1])
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(small_spec, rev_cache, tmp_path_factory):
+    out = tmp_path_factory.mktemp("full")
+    with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
+        output = run_two_scale(
+            _drained(material, small_spec.sigma0),
+            Stepping(n_steps=3),
+            NEWTON,
+            out,
+            checkpoint_every=2,
+            config={"case": "test"},
+        )
+    return output
+
+
+def test_run_file_holds_history_fields_and_checkpoint(uninterrupted):
+    with h5py.File(uninterrupted.path) as h5:
+        assert h5.attrs["status"] == "complete"
+        assert h5["history/step"][()].tolist() == [0, 1, 2, 3]
+        assert h5["fields/F"].shape == (4, 4, 2, 2) and h5["fields/u"].shape[0] == 4
+        assert h5["history/rev_runs"][1:].min() > 0
+        assert set(h5["history/boundary_forces"]) >= {"left", "right", "top", "bottom"}
+        assert "checkpoint/states" in h5 and h5["checkpoint"].attrs["step"] == 3
+
+
+def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, uninterrupted, tmp_path):
+    # Interrupt a run after step 2 (its checkpoint) by solving to lam = 2/3 only, then resume it.
+    config = {"case": "test"}
+    with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
+        run_two_scale(
+            _drained(material, small_spec.sigma0),
+            Stepping(load_factors=(1 / 3, 2 / 3)),
+            NEWTON,
+            tmp_path,
+            checkpoint_every=2,
+            config=config,
+        )
+    _data, checkpoint, _status = load_run(tmp_path / "run.h5")
+    assert checkpoint.step == 2
+    with DemMaterial(
+        small_spec, 4, pool="inprocess", cache_dir=rev_cache, **material_arguments(tmp_path / "run.h5")
+    ) as material:
+        resumed = run_two_scale(
+            _drained(material, small_spec.sigma0),
+            Stepping(n_steps=3),
+            NEWTON,
+            tmp_path,
+            checkpoint_every=2,
+            resume=True,
+            config=config,
+        )
+    full = uninterrupted.data
+    for name in ("u", "F", "P", "cauchy"):
+        assert np.array_equal(np.stack(resumed.data.fields[name]), np.stack(full.fields[name])), name
+    assert resumed.data.history["step"] == full.history["step"]
+
+
+def test_resume_refuses_another_configuration(small_spec, rev_cache, uninterrupted):
+    from coupling.errors import CheckpointError
+
+    with (
+        DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material,
+        pytest.raises(CheckpointError, match="another configuration"),
+    ):
+        run_two_scale(
+            _drained(material, small_spec.sigma0),
+            Stepping(n_steps=3),
+            NEWTON,
+            uninterrupted.path.parent,
+            resume=True,
+            config={"case": "other"},
+        )
+
+
+def test_progress_line_shows_runs_and_the_split_between_workers(small_spec, rev_cache, tmp_path, caplog):
+    caplog.set_level("INFO", logger="coupling.run")
+    with DemMaterial(small_spec, 4, pool="process", workers=2, cache_dir=rev_cache) as material:
+        run_two_scale(_drained(material, small_spec.sigma0), Stepping(n_steps=1), NEWTON, tmp_path, config={})
+        split = [w.runs for w in material.stats.per_worker]
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("step 1 ")]
+    assert len(lines) == 1, caplog.text
+    assert f"split {split[0]}/{split[1]}" in lines[0] and min(split) > 0, lines[0]
+    assert "REV runs" in lines[0] and "ETA" in lines[0] and "Newton" in lines[0]
