@@ -50,7 +50,7 @@ figures: deps
 	@echo "make figures: report in runs/paper/REPORT.md"
 
 bench: deps
-	@for b in bench/bench_*.py; do echo "== $$b"; $(PYTHON) $$b || exit 1; done
+	@for b in bench/bench_*.py; do echo "== $$b"; PYTHONPATH=$(CURDIR) $(PYTHON) $$b || exit 1; done
 
 batch: deps
 	$(PYTHON) -m cases batch cases/paper.table --out runs/batch --jobs 1 --job-threads 1

@@ -7,20 +7,17 @@ forward-difference tangent:
 - speed-up of the local process pool from 1 to 2 workers.
 Targets (issue 5): overhead under 10 % at 400 discs; speed-up over 1.8 on 2 cores.
 
-    /usr/bin/python3 bench/bench_coupling.py [--discs 400] [--points 8] [--iterations 3]
+    PYTHONPATH=. /usr/bin/python3 bench/bench_coupling.py [--discs 400] [--points 8] [--iterations 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from coupling import DemMaterial
 from yade_rev import Rev, RevSpec
@@ -44,9 +41,16 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=8)
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--strain", type=float, default=1e-4, help="axial strain of the increment")
+    parser.add_argument(
+        "--steps-per-strain", type=float, default=None, help="QuasiStatic.steps_per_strain (default: the spec's)"
+    )
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     spec = RevSpec(n_discs=args.discs)
+    if args.steps_per_strain is not None:
+        spec = dataclasses.replace(
+            spec, quasi_static=dataclasses.replace(spec.quasi_static, steps_per_strain=args.steps_per_strain)
+        )
     _ = Rev(spec).reference  # prepare (or load) the sample before timing
     rng = np.random.default_rng(0)
     base = np.array([[0.3, 0.0], [0.0, -1.0]]) * args.strain

@@ -9,11 +9,8 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fem.assembly import Assembler
 from fem.boundary import Dirichlet

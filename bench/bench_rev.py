@@ -4,7 +4,7 @@ For 100, 400 and 1600 discs: preparation, DEM steps/s, one quasi-static incremen
 axial strain (default QuasiStatic), save / restore in memory (saveTmp/loadTmp) and to bytes (RevState),
 and the share of an increment that state switching (restore + save) costs.
 
-    /usr/bin/python3 bench/bench_rev.py [N ...]
+    PYTHONPATH=. /usr/bin/python3 bench/bench_rev.py [N ...]
 """
 
 from __future__ import annotations
@@ -12,11 +12,8 @@ from __future__ import annotations
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from yade_rev import Rev, RevSpec, RevState, scene
 

@@ -12,9 +12,13 @@ import numpy as np
 STRATEGIES = ("forward", "central", "modified", "elastic")
 # Unit two-point tensors e_kL in the order (k, L) = (0,0), (0,1), (1,0), (1,1).
 UNIT_DIRECTIONS = np.eye(4).reshape(4, 2, 2)
-# Default perturbation of F for the finite-difference tangents (see coupling/README section in
-# the project README: bench/bench_tangent.py measures the error against delta).
-DEFAULT_DELTA = 1.0e-5
+# Default perturbation of F for the finite-difference tangents. bench/bench_tangent.py measures,
+# on the reference sample, the stress noise (scatter of P about a line over offsets of 1e-7:
+# 3e-7 to 9e-7 sigma0 for 100 and 400 discs) against the curvature (forward minus central
+# tangent): at delta = 1e-6 they differ by 0.07-0.1 % of the largest modulus for 100 and 400
+# discs and for increments of 1e-4 and 1e-3; at 1e-5 by 0.1-1.6 %, at 1e-4 by 2-3 %, at 1e-7 by
+# 0.03-0.6 % (noise takes over). See coupling/README.md.
+DEFAULT_DELTA = 1.0e-6
 
 
 def check_strategy(name: str) -> str:
