@@ -182,3 +182,13 @@ def test_round_off_differences_share_runs(small_spec, rev_cache, compression):
         P, _ = material.evaluate(F)
     assert material.stats.total.runs == 5 and material.stats.total.saved_runs == 15
     assert all(np.array_equal(P[0], P[g]) for g in range(4))
+
+
+def test_per_point_seeds_give_a_heterogeneous_field(small_spec, rev_cache, compression):
+    F = np.tile(np.eye(2) + compression, (3, 1, 1))
+    seeds = [small_spec.seed, small_spec.seed, small_spec.seed + 1]
+    with _material(small_spec, rev_cache, n_gp=3, seeds=seeds) as material:
+        P, _ = material.evaluate(F, tangent=False)
+        keys, states = material.export_states()
+    assert np.array_equal(P[0], P[1]) and not np.array_equal(P[0], P[2])
+    assert len(states) == 2 and keys[0] == keys[1] != keys[2]
