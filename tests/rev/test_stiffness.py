@@ -30,7 +30,7 @@ def test_symmetric_part_equals_yade_get_stress_and_tangent(rev100):
 
 
 def test_sliding_contacts_lose_their_tangential_stiffness(rev100, dF_shear):
-    result, _ = rev100.advance(rev100.reference, 20 * dF_shear, keep_state=False)
+    rev100.advance(rev100.reference, 20 * dF_shear, keep_state=False)
     contacts = rev100.contacts()
     spec = rev100.spec
     sliding = np.linalg.norm(contacts.shear_force, axis=1) >= spec.mu * contacts.normal_force * (1 - 1e-9)
