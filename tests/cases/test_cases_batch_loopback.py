@@ -62,9 +62,7 @@ def test_bad_table_is_refused(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.skipif(
-    shutil.which("yade-batch") is None or shutil.which("ss") is None, reason="needs yade-batch, ss"
-)
+@pytest.mark.skipif(shutil.which("yade-batch") is None or shutil.which("ss") is None, reason="needs yade-batch, ss")
 def test_tiny_batch_keeps_every_port_on_loopback(tmp_path):
     table = tmp_path / "tiny.table"
     table.write_text("description case preset rev.n_discs direct_only\ntiny 'oedometer' 'quick' 50 True\n")

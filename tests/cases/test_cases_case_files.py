@@ -34,9 +34,7 @@ def test_homogeneity_follows_the_boundary_conditions():
 
 
 def test_overrides_are_typed():
-    case = load_case(
-        "oedometer", overrides=["rev.n_discs=60", 'tangent.kind="central"', "pool.kind=inprocess"]
-    )
+    case = load_case("oedometer", overrides=["rev.n_discs=60", 'tangent.kind="central"', "pool.kind=inprocess"])
     assert case.rev["n_discs"] == 60 and case.tangent.kind == "central" and case.pool.kind == "inprocess"
     assert parse_override("output.field_steps=[1, 2]") == ("output.field_steps", [1, 2])
 
@@ -133,8 +131,6 @@ def test_mesh_file_without_the_named_sets(tmp_path):
         field_data={"domain": np.array([1, 2]), "base": np.array([2, 1])},
     )
     meshio.write(mesh_path, m, file_format="gmsh22", binary=False)
-    case = load_case(
-        "biaxial-drained-lubricated", overrides=[f'mesh.file="{mesh_path}"', 'mesh.element="Q4"']
-    )
+    case = load_case("biaxial-drained-lubricated", overrides=[f'mesh.file="{mesh_path}"', 'mesh.element="Q4"'])
     with pytest.raises(CaseError, match="is not in the mesh: expected one of base"):
         prepare(case)
