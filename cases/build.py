@@ -14,7 +14,7 @@ The reference state carries the consolidated REV's stress, Cauchy = -sigma0 I (t
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -22,20 +22,6 @@ import numpy as np
 from cases.config import COMPONENTS, CaseConfig, CaseError, check_boundaries
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class IsochoricSide:
-    """u(lambda) on a side such that (W + |u|)(H - eps H lambda) = W H; sign = the outward direction."""
-
-    axial_strain: float
-    width: float
-    height: float
-    sign: float
-
-    def __call__(self, lam: float) -> float:
-        current = self.height * (1.0 - self.axial_strain * lam)
-        return self.sign * (self.width * self.height / current - self.width)
 
 
 def make_mesh(case: CaseConfig):
@@ -95,7 +81,7 @@ def conditions(case: CaseConfig, mesh) -> list:
                 fb.Dirichlet(
                     bc.set,
                     c,
-                    IsochoricSide(case.loading.axial_strain, float(extent[c]), float(extent[pc]), sign),
+                    fb.IsochoricSide(case.loading.axial_strain, float(extent[c]), float(extent[pc]), sign),
                 )
             )
     return out

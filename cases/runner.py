@@ -171,21 +171,34 @@ def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resu
 
 def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) -> None:
     from coupling.run import run_two_scale
+    from fem.errors import ConvergenceError
 
     material = make_material(
         case, mesh.n_gauss_points, cache_dir=cache_dir, resume_from=stage / "run.h5" if resume else None
     )
     try:
         problem = build.problem(case, material, mesh)
-        output = run_two_scale(
-            problem,
-            build.stepping(case),
-            build.newton(case),
-            stage,
-            checkpoint_every=case.output.checkpoint_every,
-            resume=resume,
-            config=coupling_config(case),
-        )
+        try:
+            output = run_two_scale(
+                problem,
+                build.stepping(case),
+                build.newton(case),
+                stage,
+                checkpoint_every=case.output.checkpoint_every,
+                resume=resume,
+                config=coupling_config(case),
+            )
+        except ConvergenceError as error:
+            # A granular sample past its peak may lose the unique, homogeneous solution: keep what
+            # converged (run.h5 says status "failed" with the reason) and draw it.
+            state = error.last_state
+            logger.warning(
+                "FEM x DEM stopped after step %d (load factor %.4g): %s; the converged steps are kept",
+                getattr(state, "step", -1),
+                getattr(state, "load_factor", float("nan")),
+                error,
+            )
+            return
         total = output.material_stats["total"]
         logger.info(
             "FEM x DEM: %.1f s, %d REV runs (%d shared), %d DEM steps",
@@ -199,35 +212,26 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) 
 
 
 def _write_xdmf(stage: Path, case: CaseConfig) -> None:
-    """An XDMF/HDF5 time series for ParaView: displacement at nodes, Gauss-point averages per element."""
-    import meshio
+    """The ParaView time series (fem.output.write_xdmf): u at the nodes; per element, the Gauss-point
+    averages of the Cauchy stress, F, the shear strain and the void ratio."""
     import numpy as np
 
     from cases.plots import shear_strain
     from cases.results import read_run
+    from fem.output import write_xdmf
+    from fem.solver import StepFields
 
     run = read_run(stage / "run.h5")
-    if run.u is None:
+    if run.u is None or run.F is None or run.cauchy is None:
         return
     mesh = build.make_mesh(case)
-    cell_type = {"Q4": "quad", "Q8": "quad8", "Q9": "quad9"}[mesh.element_type]
-    n_el, n_q = mesh.n_elements, mesh.n_gauss_per_element
-    points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
     times = run.history.get("load_factor", np.arange(len(run.u)))
-    # meshio 5.0 writes the HDF5 file beside the working directory: write from inside the folder.
-    with contextlib.chdir(stage), meshio.xdmf.TimeSeriesWriter("fields.xdmf") as writer:
-        writer.write_points_cells(points, [(cell_type, mesh.elements)])
-        for k in range(len(run.u)):
-            cell_data = {}
-            if run.cauchy is not None:
-                s = run.cauchy[k].reshape(n_el, n_q, 2, 2).mean(axis=1)
-                cell_data["cauchy_xx"] = [s[:, 0, 0]]
-                cell_data["cauchy_yy"] = [s[:, 1, 1]]
-                cell_data["cauchy_xy"] = [s[:, 0, 1]]
-            if run.F is not None:
-                cell_data["shear_strain"] = [shear_strain(run.F[k]).reshape(n_el, n_q).mean(axis=1)]
-            if run.void_ratio is not None and np.ndim(run.void_ratio) == 2:
-                cell_data["void_ratio"] = [np.asarray(run.void_ratio[k]).reshape(n_el, n_q).mean(axis=1)]
-            u3 = np.column_stack([run.u[k], np.zeros(mesh.n_nodes)])
-            writer.write_data(float(times[k]), point_data={"u": u3}, cell_data=cell_data)
+    steps = [
+        # write_xdmf reads F, cauchy and u; P (not in RunData) is not written.
+        StepFields(k, float(times[k]), run.F[k], run.cauchy[k], run.cauchy[k], run.u[k]) for k in range(len(run.u))
+    ]
+    scalars = {"shear_strain": np.stack([shear_strain(F) for F in run.F])}
+    if run.void_ratio is not None and np.ndim(run.void_ratio) == 2:
+        scalars["void_ratio"] = np.asarray(run.void_ratio)
+    write_xdmf(stage / "fields.xdmf", mesh, steps, gauss_scalars=scalars)
     logger.info("wrote %s (and fields.h5) for ParaView", stage / "fields.xdmf")

@@ -18,6 +18,7 @@ import numpy as np
 from coupling import tangent as tangents
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, Setup
+from fem.errors import MaterialFailure
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +59,18 @@ class DemMaterial:
     share their runs. ``committed_F`` is the FEM's F, so the zero increment of an unchanged
     iterate stays exactly zero; the REV's own F differs from it by the roundings (<= 2^-41 per
     step). None turns it off.
+
+    max_increment: the largest |dF| entry a REV is asked to follow in one run. A Newton iterate
+    beyond it (a diverging iteration) raises fem's MaterialFailure, so the solver cuts the step
+    instead of spending minutes of DEM steps on a meaningless increment.
+
+    rest_tangent: the tangent asked for when every increment is exactly zero (fem's tangent
+    predictor evaluates the committed state itself): "elastic" (default) takes the affine contact
+    stiffness, which needs no run and is positive definite; "strategy" perturbs as for any other
+    iterate. A one-sided perturbation of a sample at rest under a deviatoric stress measures one
+    branch of an incrementally non-linear response: nearly zero stiffness in the direction of
+    plastic flow, and a nearly singular predictor (measured: a drained biaxial at 400 discs asked
+    its REVs for |dF| ~ 0.1 in the second step). An upper-bound stiffness predicts too little, safely.
     """
 
     def __init__(
@@ -76,6 +89,8 @@ class DemMaterial:
         states: tuple[dict[int, str], dict[str, bytes]] | None = None,
         committed_F: np.ndarray | None = None,
         increment_quantum: float | None = 2.0**-40,
+        max_increment: float = 0.05,
+        rest_tangent: str = "elastic",
     ):
         if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
             raise ValueError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
@@ -90,6 +105,12 @@ class DemMaterial:
                     f"increment_quantum must be a power of two between 2^-60 and 2^-20, got {increment_quantum!r}"
                 )
         self.increment_quantum = increment_quantum
+        if not (np.isfinite(max_increment) and max_increment > 0):
+            raise ValueError(f"max_increment must be a positive finite number, got {max_increment!r}")
+        self.max_increment = float(max_increment)
+        if rest_tangent not in ("elastic", "strategy"):
+            raise ValueError(f"rest_tangent must be 'elastic' or 'strategy', got {rest_tangent!r}")
+        self.rest_tangent = rest_tangent
         self.spec = spec
         self.n_gauss_points = int(n_gauss_points)
         self.dedupe = bool(dedupe)
@@ -149,13 +170,21 @@ class DemMaterial:
             raise ValueError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
         increments = F - self.committed_F
+        largest = float(np.abs(increments).max())
+        if not largest <= self.max_increment:
+            worst = int(np.abs(increments).reshape(self.n_gauss_points, -1).max(axis=1).argmax())
+            raise MaterialFailure(
+                f"Gauss point {worst} was asked for an increment of F with |dF| = {largest:.3g} "
+                f"> max_increment = {self.max_increment:g} (a diverging Newton iterate)"
+            )
         if self.increment_quantum is not None:
             # Exact in binary floating point: a power-of-two scaling and an integer rounding;
             # adding 0.0 turns -0.0 into 0.0, whose bytes differ.
             increments = np.round(increments / self.increment_quantum) * self.increment_quantum + 0.0
-        run_offsets = tangent and (self.strategy != "modified" or self._step_tangent is None)
+        at_rest = self.rest_tangent == "elastic" and not np.any(increments)
+        want_stiffness = tangent and (self.strategy == "elastic" or at_rest)
+        run_offsets = tangent and not want_stiffness and (self.strategy != "modified" or self._step_tangent is None)
         offsets = tangents.offsets(self.strategy, self.delta) if run_offsets else np.zeros((0, 2, 2))
-        want_stiffness = tangent and self.strategy == "elastic"
         messages = [
             Evaluate(
                 gauss_points=tuple(int(g) for g in points),

@@ -12,13 +12,15 @@ import numpy as np
 STRATEGIES = ("forward", "central", "modified", "elastic")
 # Unit two-point tensors e_kL in the order (k, L) = (0,0), (0,1), (1,0), (1,1).
 UNIT_DIRECTIONS = np.eye(4).reshape(4, 2, 2)
-# Default perturbation of F for the finite-difference tangents. bench/bench_tangent.py measures,
-# on the reference sample, the stress noise (scatter of P about a line over offsets of 1e-7:
-# 3e-7 to 9e-7 sigma0 for 100 and 400 discs) against the curvature (forward minus central
-# tangent): at delta = 1e-6 they differ by 0.07-0.1 % of the largest modulus for 100 and 400
-# discs and for increments of 1e-4 and 1e-3; at 1e-5 by 0.1-1.6 %, at 1e-4 by 2-3 %, at 1e-7 by
-# 0.03-0.6 % (noise takes over). See coupling/README.md.
-DEFAULT_DELTA = 1.0e-6
+# Default perturbation of F for the finite-difference tangents (coupling/README.md, "delta").
+# The DEM response is smooth only on a small scale: bench/bench_tangent.py finds the forward and
+# central tangents within 0.1 % of each other at delta = 1e-6 (noise 3e-7 to 9e-7 sigma0), 3 % at
+# 1e-4 and 25 % at 1e-3. But Newton's corrections are 1e-4 to 1e-3, where the response is not that
+# 1e-6 derivative (sliding, loading/unloading): on the undrained test (one Q8 element, 100 discs,
+# 5 steps of 1e-3) Newton took 36, 42, 25, 27 and 40 iterations with delta = 1e-6, 1e-5, 1e-4, 3e-4,
+# 1e-3, to the same stresses within 0.1 %. 1e-4 is the default: a tangent on the scale of the
+# corrections it has to predict.
+DEFAULT_DELTA = 1.0e-4
 
 
 def check_strategy(name: str) -> str:

@@ -116,15 +116,17 @@ class IsochoricTop:
 
 @dataclass(frozen=True)
 class IsochoricSide:
-    """u(lam) such that (W + u)(H + v(lam)) = W H exactly."""
+    """u(lam) of a side such that (W + |u|)(H + v(lam)) = W H exactly; ``outward`` = +1 for a side at
+    the larger coordinate (it moves in +x), -1 for one at the smaller."""
 
     axial_strain: float
     width: float
     height: float
+    outward: float = 1.0
 
     def __call__(self, lam: float) -> float:
         current_height = self.height * (1.0 - self.axial_strain * lam)
-        return self.width * self.height / current_height - self.width
+        return self.outward * (self.width * self.height / current_height - self.width)
 
 
 def isochoric_rectangle(

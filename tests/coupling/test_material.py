@@ -11,6 +11,8 @@ from coupling import DemMaterial, InProcessPool
 from coupling.errors import ProtocolError
 from coupling.protocol import Evaluate
 from coupling.store import GaussPointStore
+from fem.errors import MaterialFailure
+from fem.errors import MaterialFailure
 
 
 def _material(spec, cache, n_gp=1, **options):
@@ -31,13 +33,13 @@ def test_stress_equals_the_rev_driven_directly(small_spec, rev_cache, compressio
 
 def test_forward_tangent_agrees_with_central_differences(small_spec, rev_cache, compression):
     F = (np.eye(2) + compression)[None]
-    with _material(small_spec, rev_cache, tangent="forward") as forward:
+    # At delta = 1e-6 forward and central differences differ by the curvature of the response
+    # over delta and by the DEM stress noise: 0.1 % of the largest modulus (coupling/README.md).
+    with _material(small_spec, rev_cache, tangent="forward", delta=1e-6) as forward:
         _, A_forward = forward.evaluate(F)
-    with _material(small_spec, rev_cache, tangent="central") as central:
+    with _material(small_spec, rev_cache, tangent="central", delta=1e-6) as central:
         _, A_central = central.evaluate(F)
     scale = np.abs(A_central).max()
-    # Forward and central differences differ by the curvature of the response over delta and by
-    # the DEM stress noise; both measured here below 2 % of the largest modulus (see README).
     assert np.abs(A_forward - A_central).max() < 0.02 * scale
     # The tangent of a confined granular sample: positive normal moduli, order kappa * sigma0 / 10.
     moduli = np.array([A_forward[0, 0, 0, 0, 0], A_forward[0, 1, 1, 1, 1]])
@@ -47,8 +49,8 @@ def test_forward_tangent_agrees_with_central_differences(small_spec, rev_cache, 
 def test_tangent_matches_fem_check_tangent(small_spec, rev_cache, compression):
     from fem.tangent_check import check_tangent
 
-    with _material(small_spec, rev_cache, tangent="central") as material:
-        report = check_tangent(material, (np.eye(2) + compression)[None], step=1.0e-5)
+    with _material(small_spec, rev_cache, tangent="central", delta=1e-6) as material:
+        report = check_tangent(material, (np.eye(2) + compression)[None], step=1.0e-6)
     assert report.max_relative_error < 0.02, report
 
 
@@ -145,6 +147,9 @@ def test_bad_input_is_refused(small_spec, rev_cache):
         pytest.raises(ValueError, match=r"expected \(1, 2, 2\)"),
     ):
         material.evaluate(np.eye(2))
+    with _material(small_spec, rev_cache) as material, pytest.raises(MaterialFailure, match="max_increment"):
+        material.evaluate((np.eye(2) + [[0.0, 0.0], [0.0, -0.2]])[None])
+    assert material.stats.total.runs == 0, "a diverging iterate must cost no REV run"
 
 
 def test_states_export_and_resume_bitwise(small_spec, rev_cache, compression):
