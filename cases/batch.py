@@ -56,9 +56,7 @@ class BatchLine:
         direct_only = params.get("direct_only", False)
         if not isinstance(direct_only, bool):
             raise CaseError(f"batch column direct_only = {direct_only!r}: expected True or False")
-        overrides = tuple(
-            sorted((k, v) for k, v in params.items() if k not in RESERVED and not k.startswith("_"))
-        )
+        overrides = tuple(sorted((k, v) for k, v in params.items() if k not in RESERVED and not k.startswith("_")))
         return cls(description, case, None if preset == "none" else preset, direct_only, overrides)
 
 
@@ -109,9 +107,7 @@ def run_batch(
     env = loopback_env()
     env[ENV_OUT] = str(out)
     cmd = batch_command(table, out, jobs=jobs, job_threads=job_threads, lines=lines)
-    logger.info(
-        "yade-batch: %s (ports on loopback through %s)", " ".join(cmd), LOOPBACK_DIR / "sitecustomize.py"
-    )
+    logger.info("yade-batch: %s (ports on loopback through %s)", " ".join(cmd), LOOPBACK_DIR / "sitecustomize.py")
     if popen:
         return subprocess.Popen(cmd, cwd=out, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     done = subprocess.run(cmd, cwd=out, env=env, check=False)

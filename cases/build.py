@@ -105,17 +105,13 @@ def _settings(cls, table: dict, where: str, **fixed):
 def stepping(case: CaseConfig):
     from fem import solver
 
-    return _settings(
-        solver.Stepping, case.solver.get("stepping", {}), "solver.stepping", n_steps=case.loading.n_steps
-    )
+    return _settings(solver.Stepping, case.solver.get("stepping", {}), "solver.stepping", n_steps=case.loading.n_steps)
 
 
 def newton(case: CaseConfig):
     from fem import solver
 
-    return _settings(
-        solver.NewtonSettings, {k: v for k, v in case.solver.items() if k != "stepping"}, "solver"
-    )
+    return _settings(solver.NewtonSettings, {k: v for k, v in case.solver.items() if k != "stepping"}, "solver")
 
 
 def problem(case: CaseConfig, material, mesh=None):

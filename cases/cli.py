@@ -111,13 +111,9 @@ def _dispatch(args) -> int:
     if args.command == "run":
         from cases.runner import run_case, with_workers
 
-        case = with_workers(
-            config.load_case(args.case, preset=args.preset, overrides=args.overrides), args.workers
-        )
+        case = with_workers(config.load_case(args.case, preset=args.preset, overrides=args.overrides), args.workers)
         out = args.out or Path("runs") / case.name
-        done = run_case(
-            case, out, resume=args.resume, direct_only=args.direct_dem, with_direct=not args.no_direct
-        )
+        done = run_case(case, out, resume=args.resume, direct_only=args.direct_dem, with_direct=not args.no_direct)
         pngs = sorted(done.glob("*.png"))
         print(f"run folder: {done}")
         for png in pngs:

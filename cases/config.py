@@ -113,9 +113,7 @@ def _check_keys(data: dict, allowed: typing.Iterable[str], where: str) -> None:
     allowed = list(allowed)
     for key in data:
         if key not in allowed:
-            raise CaseError(
-                f"unknown key {where + '.' if where else ''}{key}: expected one of {', '.join(allowed)}"
-            )
+            raise CaseError(f"unknown key {where + '.' if where else ''}{key}: expected one of {', '.join(allowed)}")
 
 
 def _build(cls: type, data: Any, where: str) -> Any:
@@ -466,8 +464,7 @@ def load_case(
     if preset is not None:
         if preset not in presets:
             raise CaseError(
-                f"{path.name}: unknown preset {preset!r}: "
-                f"expected one of {', '.join(presets) or '(none defined)'}"
+                f"{path.name}: unknown preset {preset!r}: expected one of {', '.join(presets) or '(none defined)'}"
             )
         table = presets[preset]
         data = apply_overrides(data, _flatten(table), f"preset {preset!r}")

@@ -38,9 +38,7 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
         case.direct.n_records,
         spec.n_discs,
     )
-    result = yade_direct.run_path(
-        rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, **kwargs
-    )
+    result = yade_direct.run_path(rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, **kwargs)
     wall = time.perf_counter() - t0
     out = {
         "axial_strain": np.asarray(result.axial_strain, dtype=float),

@@ -128,9 +128,7 @@ def area_check(curves: list[Curve], title: str, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=SIZE_ONE, layout="constrained")
     for i, c in enumerate(curves):
         ax.plot(c.eps_a, c.eps_v, label=c.label, **_style(c, i))
-    ax.set(
-        xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"$(A-A_0)/A_0$ (-)", title="area kept constant"
-    )
+    ax.set(xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"$(A-A_0)/A_0$ (-)", title="area kept constant")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -201,9 +199,7 @@ def field_maps(
         lo, hi = np.nanmin(values[steps]), np.nanmax(values[steps])
         for k, s in enumerate(steps):
             ax = axes[r, k]
-            coll = PolyCollection(
-                gauss_cells(mesh, u[s]), array=values[s], cmap=cmap, edgecolors="0.3", linewidths=0.3
-            )
+            coll = PolyCollection(gauss_cells(mesh, u[s]), array=values[s], cmap=cmap, edgecolors="0.3", linewidths=0.3)
             coll.set_clim(lo, hi if hi > lo else lo + 1e-12)
             ax.add_collection(coll)
             ax.autoscale_view()

@@ -123,17 +123,13 @@ def figures(
         folders[name] = folder
     fig = {}
     c_oed = curves_of(folders["oedometer"], cases["oedometer"], "FEM x DEM")
-    fig["fig2"] = plots.fig2_oedometer(
-        list(c_oed.values()), cases["oedometer"].title(), out / "fig2-oedometer.png"
-    )
+    fig["fig2"] = plots.fig2_oedometer(list(c_oed.values()), cases["oedometer"].title(), out / "fig2-oedometer.png")
     lub = curves_of(
         folders["biaxial-drained-lubricated"],
         cases["biaxial-drained-lubricated"],
         "FEM x DEM, lubricated platen",
     )
-    rough = curves_of(
-        folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], "FEM x DEM, rough platen"
-    )
+    rough = curves_of(folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], "FEM x DEM, rough platen")
     drained = [lub["fem"], rough["fem"], lub["direct"]]
     fig["fig3"] = plots.fig3_drained(
         drained,
@@ -181,8 +177,7 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         "",
     ]
     rows = [
-        "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) "
-        "| REV runs (+shared) |",
+        "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) | REV runs (+shared) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
 

@@ -77,9 +77,7 @@ def _check_out(out: Path, resume: bool) -> Path:
                 raise RunFolderError(f"--resume: {out} is a finished run; nothing to resume")
             raise RunFolderError(f"--resume: no interrupted run at {stage} (expected {stage / 'run.h5'})")
     elif out.exists() and not (out / CONFIG).is_file():
-        raise RunFolderError(
-            f"--out {out} exists and is not a run folder (no {CONFIG}): choose another folder"
-        )
+        raise RunFolderError(f"--out {out} exists and is not a run folder (no {CONFIG}): choose another folder")
     return stage
 
 
@@ -104,9 +102,7 @@ def run_case(
         try:
             from yade_rev import direct as _direct  # noqa: F401
         except ImportError as exc:
-            raise CaseError(
-                f"the direct-DEM reference needs yade_rev.direct, which is missing ({exc})"
-            ) from exc
+            raise CaseError(f"the direct-DEM reference needs yade_rev.direct, which is missing ({exc})") from exc
     stage = _check_out(out, resume)
     if stage.exists() and not resume:
         logger.info("removing the unfinished run %s (not resumed)", stage)
@@ -228,7 +224,8 @@ def _write_xdmf(stage: Path, case: CaseConfig) -> None:
     times = run.history.get("load_factor", np.arange(len(run.u)))
     steps = [
         # write_xdmf reads F, cauchy and u; P (not in RunData) is not written.
-        StepFields(k, float(times[k]), run.F[k], run.cauchy[k], run.cauchy[k], run.u[k]) for k in range(len(run.u))
+        StepFields(k, float(times[k]), run.F[k], run.cauchy[k], run.cauchy[k], run.u[k])
+        for k in range(len(run.u))
     ]
     scalars = {"shear_strain": np.stack([shear_strain(F) for F in run.F])}
     if run.void_ratio is not None and np.ndim(run.void_ratio) == 2:

@@ -12,7 +12,6 @@ from coupling.errors import ProtocolError
 from coupling.protocol import Evaluate
 from coupling.store import GaussPointStore
 from fem.errors import MaterialFailure
-from fem.errors import MaterialFailure
 
 
 def _material(spec, cache, n_gp=1, **options):
@@ -148,7 +147,7 @@ def test_bad_input_is_refused(small_spec, rev_cache):
     ):
         material.evaluate(np.eye(2))
     with _material(small_spec, rev_cache) as material, pytest.raises(MaterialFailure, match="max_increment"):
-        material.evaluate((np.eye(2) + [[0.0, 0.0], [0.0, -0.2]])[None])
+        material.evaluate((np.eye(2) + np.array([[0.0, 0.0], [0.0, -0.2]]))[None])
     assert material.stats.total.runs == 0, "a diverging iterate must cost no REV run"
 
 
