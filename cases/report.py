@@ -113,7 +113,7 @@ def figures(
         case = with_workers(load_case(name, preset=preset, overrides=overrides), workers)
         cases[name] = case
         folder = out / name
-        if (folder / "run.h5").is_file() and read_run(folder / "run.h5").attrs.get("status") == "complete":
+        if (folder / "run.h5").is_file() and read_run(folder / "run.h5").attrs.get("status") in ("complete", "stopped"):
             logger.info("reusing the finished run %s", folder)
         else:
             resume = (out / f"{name}.partial" / "run.h5").is_file()

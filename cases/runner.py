@@ -186,7 +186,7 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) 
             )
         except ConvergenceError as error:
             # A granular sample past its peak may lose the unique, homogeneous solution: keep what
-            # converged (run.h5 says status "failed" with the reason) and draw it.
+            # converged (run.h5 says status "stopped", with the reason) and draw it.
             state = error.last_state
             logger.warning(
                 "FEM x DEM stopped after step %d (load factor %.4g): %s; the converged steps are kept",

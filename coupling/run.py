@@ -3,7 +3,8 @@
 Everything a run produces goes to one HDF5 file, ``run.h5``, rewritten atomically (a temporary
 file, then a rename) at every checkpoint and at the end:
 
-- attributes ``config`` (JSON), ``format``, ``status`` ("running", "complete" or "failed"), ``message``;
+- attributes ``config`` (JSON), ``format``, ``status`` ("running", "complete", "stopped": the solver could
+  not converge a step, the steps before it stand, or "failed": an error), ``message``;
 - ``mesh/``: ``nodes`` (n_nodes, 2), ``elements`` (n_elements, n_per_element), attribute ``element_type``;
 - ``history/``: one row per converged step (row 0 is the reference state): ``step``, ``load_factor``,
   ``iterations``, ``residual``, ``energy``, ``wall_time``, ``rev_runs``, ``saved_runs``, ``dem_steps``,
@@ -214,6 +215,7 @@ def run_two_scale(
     Returns a RunOutput; a solve that fails writes status "failed" with the last checkpoint and re-raises.
     """
     from fem import solver as fem_solver
+    from fem.errors import ConvergenceError
 
     if not isinstance(checkpoint_every, int) or checkpoint_every < 1:
         raise ValueError(f"checkpoint_every must be a positive int, got {checkpoint_every!r}")
@@ -313,6 +315,10 @@ def run_two_scale(
 
     try:
         result = fem_solver.solve(problem, stepping, newton, start=start_state, on_step=on_step)
+    except ConvergenceError as error:
+        # The converged steps are valid results: "stopped", with the reason.
+        data.write(path, status="stopped", message=str(error), checkpoint=checkpoint)
+        raise
     except BaseException as error:
         data.write(path, status="failed", message=f"{type(error).__name__}: {error}", checkpoint=checkpoint)
         raise
