@@ -127,7 +127,6 @@ class DemMaterial:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
         self._trial_F: np.ndarray | None = None
         self._step_tangent: np.ndarray | None = None
-        self.committed_P: np.ndarray | None = None
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
         self._trial_void_ratio: np.ndarray | None = None
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])

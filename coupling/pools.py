@@ -74,7 +74,32 @@ def handle(store: GaussPointStore, message):
     return Ack(store.worker)
 
 
-class InProcessPool:
+class _Exchanging:
+    """The Pool methods in terms of one primitive, ``_exchange``: a message (or None) per worker
+    in, their replies out, in worker order."""
+
+    n_workers: int
+
+    def _exchange(self, messages: list) -> list:
+        raise NotImplementedError
+
+    def setup(self, messages: list[Setup]) -> None:
+        self._exchange(messages)
+
+    def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]:
+        return self._exchange(messages)
+
+    def commit(self) -> None:
+        self._exchange([Commit()] * self.n_workers)
+
+    def revert(self) -> None:
+        self._exchange([Revert()] * self.n_workers)
+
+    def export_states(self) -> list[StatesReply]:
+        return self._exchange([ExportStates()] * self.n_workers)
+
+
+class InProcessPool(_Exchanging):
     """Workers as plain objects in this process, one after the other (tests and debugging)."""
 
     kind = "inprocess"
@@ -85,23 +110,8 @@ class InProcessPool:
         self.n_workers = n_workers
         self._stores = [GaussPointStore(worker) for worker in range(n_workers)]
 
-    def _all(self, messages: list) -> list:
+    def _exchange(self, messages: list) -> list:
         return [None if m is None else handle(store, m) for store, m in zip(self._stores, messages, strict=True)]
-
-    def setup(self, messages: list[Setup]) -> None:
-        self._all(messages)
-
-    def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]:
-        return self._all(messages)
-
-    def commit(self) -> None:
-        self._all([Commit()] * self.n_workers)
-
-    def revert(self) -> None:
-        self._all([Revert()] * self.n_workers)
-
-    def export_states(self) -> list[StatesReply]:
-        return self._all([ExportStates()] * self.n_workers)
 
     def close(self) -> None:
         self._stores = []
@@ -125,7 +135,7 @@ def serve(worker: int, connection) -> None:
         connection.send(reply)
 
 
-class ProcessPool:
+class ProcessPool(_Exchanging):
     """Local worker processes, each a fresh ``python3 -m coupling.worker`` with one YADE thread.
 
     Workers are plain subprocesses talking over a pair of pipes (not multiprocessing's spawn,
@@ -189,18 +199,6 @@ class ProcessPool:
         # The first worker prepares (or loads) the shared sample alone, so the others find it cached.
         self._exchange([messages[0]] + [None] * (self.n_workers - 1))
         self._exchange([None, *messages[1:]])
-
-    def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]:
-        return self._exchange(messages)
-
-    def commit(self) -> None:
-        self._exchange([Commit()] * self.n_workers)
-
-    def revert(self) -> None:
-        self._exchange([Revert()] * self.n_workers)
-
-    def export_states(self) -> list[StatesReply]:
-        return self._exchange([ExportStates()] * self.n_workers)
 
     def close(self) -> None:
         for connection, process in zip(self._connections, self._processes, strict=True):

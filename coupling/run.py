@@ -327,13 +327,13 @@ def run_two_scale(
     wall_time = time.perf_counter() - started
     stats = material.stats.as_dict()
     log.info(
-        "run complete: %d steps, %.1f s, %d REV runs (%d shared), %d DEM steps, %.0f %% of the time in YADE stepping",
+        "run complete: %d steps, %.1f s, %d REV runs (%d shared), %d DEM steps, workers %.0f %% of the time in YADE",
         data.n_records - 1,
         wall_time,
         stats["total"]["runs"],
         stats["total"]["saved_runs"],
         stats["total"]["dem_steps"],
-        100.0 * stats["total"]["step_time"] / max(wall_time, 1e-300),
+        100.0 * stats["total"]["step_time"] / max(wall_time * material.pool.n_workers, 1e-300),
     )
     return RunOutput(path, data, result, wall_time, stats)
 
