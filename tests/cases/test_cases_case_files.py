@@ -18,12 +18,15 @@ def test_the_four_paper_cases_are_shipped():
 def test_case_file_loads_and_validates(name, preset):
     case = load_case(name, preset=preset)
     assert case.name == name
-    assert (case.mesh.nx, case.mesh.ny, case.mesh.element) == (2, 2, "Q8")  # the paper's 4 Q8 elements
     assert case.platen().set == "top"
     if preset == "quick":
         assert case.rev["n_discs"] == 100
+        # make run's default case is one element; the others keep the paper's mesh
+        size = (1, 1) if name == "biaxial-drained-lubricated" else (2, 2)
+        assert (case.mesh.nx, case.mesh.ny, case.mesh.element) == (*size, "Q8")
     else:
         assert case.rev["n_discs"] == 400
+        assert (case.mesh.nx, case.mesh.ny, case.mesh.element) == (2, 2, "Q8")  # the paper's 4 Q8 elements
 
 
 def test_homogeneity_follows_the_boundary_conditions():
