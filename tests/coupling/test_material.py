@@ -110,8 +110,12 @@ def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compre
             P2, A2 = material.evaluate(F + compression[None])
             split = [w.runs for w in material.stats.per_worker]
             outputs.append((P, A, P2, A2, split))
-    for a, b in zip(outputs[0][:4], outputs[1][:4], strict=True):
-        assert np.array_equal(a, b), "1 and 2 workers must give bitwise-identical results"
+    for name, a, b in zip(("P", "A", "P2", "A2"), outputs[0][:4], outputs[1][:4], strict=True):
+        differing = [g for g in range(4) if not np.array_equal(a[g], b[g])]
+        assert not differing, (
+            f"1 and 2 workers must give bitwise-identical results: {name} differs at Gauss points {differing}, "
+            f"by {np.abs(a - b).max():.3e} at most (of {np.abs(a).max():.3e})"
+        )
     assert outputs[0][4] == [40] and outputs[1][4] == [20, 20], outputs[1][4]
 
 
