@@ -249,7 +249,13 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
     ):
         lines += [f"## {caption}", "", f"![{caption}]({Path(fig[key]).name})", ""]
     for name, case in cases.items():
-        lines += [f"- `{name}`: {case.title()}"]
+        numbers = run_numbers(folders[name])
+        steps = int(numbers.get("steps", 0))
+        status = numbers.get("status", "?")
+        ended = f"{status} after {steps} of {case.loading.n_steps} steps"
+        if status == "stopped":
+            ended += " (a step did not converge even after two cuts; the converged steps are shown)"
+        lines += [f"- `{name}`: {case.title()}; run {ended}"]
     path = Path(out) / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
     return path
