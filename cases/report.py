@@ -204,10 +204,12 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         ("drained, lubricated", "biaxial-drained-lubricated", lub),
         ("drained, rough", "biaxial-drained-rough", rough),
     ):
+        # the drained element test is the reference of both platens (the rough run may not carry one)
+        reference = cv.get("direct", lub.get("direct"))
         pf, ef = cv["fem"].peak()
-        pd, ed = cv["direct"].peak()
+        pd, ed = reference.peak()
         vf, evf = cv["fem"].volumetric_minimum()
-        vd, evd = cv["direct"].volumetric_minimum()
+        vd, evd = reference.volumetric_minimum()
         dev = deviation(cv["fem"], cv["direct"]) if name.endswith("lubricated") else {}
         w, r = cost(name)
         rows.append(
@@ -252,7 +254,8 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         numbers = run_numbers(folders[name])
         steps = int(numbers.get("steps", 0))
         status = numbers.get("status", "?")
-        ended = f"{status} after {steps} of {case.loading.n_steps} steps"
+        ran = run_case_of(folders[name])  # the run's own resolved case (overrides included)
+        ended = f"{status} after {steps} of {ran.loading.n_steps} steps to eps_a = {ran.loading.axial_strain:g}"
         if status == "stopped":
             ended += " (a step did not converge even after two cuts; the converged steps are shown)"
         lines += [f"- `{name}`: {case.title()}; run {ended}"]
