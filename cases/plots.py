@@ -58,6 +58,15 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _finish(fig, axes, title: str, path: Path) -> Path:
+    """Grid and legend on every axis, the figure's title, and save it."""
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    _title(fig, title)
+    return _save(fig, path)
+
+
 def fig2_oedometer(curves: list[Curve], title: str, path: Path) -> Path:
     fig, (a, b) = plt.subplots(1, 2, figsize=SIZE_TWO, layout="constrained")
     for i, c in enumerate(curves):
@@ -76,11 +85,7 @@ def fig2_oedometer(curves: list[Curve], title: str, path: Path) -> Path:
     )
     b.axhspan(0.4, 0.5, color="0.9", zorder=0)
     _ticks(a, b)
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    _title(fig, "Fig. 2 oedometer: " + title)
-    return _save(fig, path)
+    return _finish(fig, (a, b), "Fig. 2 oedometer: " + title, path)
 
 
 def fig3_drained(curves: list[Curve], title: str, path: Path) -> Path:
@@ -101,11 +106,7 @@ def fig3_drained(curves: list[Curve], title: str, path: Path) -> Path:
     )
     b.axhline(0.0, color="0.6", lw=0.8)
     _ticks(a, b)
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    _title(fig, "Fig. 3 drained biaxial: " + title)
-    return _save(fig, path)
+    return _finish(fig, (a, b), "Fig. 3 drained biaxial: " + title, path)
 
 
 def fig4_undrained(curves: list[Curve], title: str, path: Path) -> Path:
@@ -117,10 +118,7 @@ def fig4_undrained(curves: list[Curve], title: str, path: Path) -> Path:
         ylabel=r"deviatoric stress $q/\sigma_0$ (-)",
         title="stress path",
     )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    _title(fig, "Fig. 4 undrained biaxial: " + title)
-    return _save(fig, path)
+    return _finish(fig, (ax,), "Fig. 4 undrained biaxial: " + title, path)
 
 
 def area_check(curves: list[Curve], title: str, path: Path) -> Path:
@@ -130,10 +128,7 @@ def area_check(curves: list[Curve], title: str, path: Path) -> Path:
         ax.plot(c.eps_a, c.eps_v, label=c.label, **_style(c, i))
     ax.set(xlabel=r"axial strain $\varepsilon_a$ (-)", ylabel=r"$(A-A_0)/A_0$ (-)", title="area kept constant")
     ax.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    _title(fig, title)
-    return _save(fig, path)
+    return _finish(fig, (ax,), title, path)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ n times, so the cell's F equals the target to round-off.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -254,17 +255,8 @@ class Rev:
             t_save = time.perf_counter()
             new_state = self.save()
             save_time = time.perf_counter() - t_save
-        result = DeformResult(
-            F=result.F,
-            cauchy=result.cauchy,
-            P=result.P,
-            dem_steps=result.dem_steps,
-            relax_steps=result.relax_steps,
-            unbalanced=result.unbalanced,
-            wall_time=time.perf_counter() - t0,
-            step_time=result.step_time,
-            restore_time=restore_time,
-            save_time=save_time,
+        result = dataclasses.replace(
+            result, wall_time=time.perf_counter() - t0, restore_time=restore_time, save_time=save_time
         )
         return result, new_state
 
