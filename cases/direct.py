@@ -2,7 +2,9 @@
 
 The path kinds (``[direct] path``) are those of ``yade_rev.direct.run_path``: ``oedometer``
 (F = diag(1, 1 - eps)), ``drained`` (axial strain imposed, lateral stress held at
-``lateral_stress * sigma0`` by YADE's stress control), ``undrained`` (isochoric, det F = 1).
+``lateral_stress * sigma0`` by a stress servo), ``undrained`` (isochoric, det F = 1); with
+``[direct] shear = "stress"`` (default) sigma_xy is held at 0 as on the specimen's shear-free
+boundaries, with ``"strain"`` F_xy = 0 instead.
 The result goes to ``direct.h5`` in the run folder: per record the axial strain, F (n, 2, 2) and
 the Cauchy stress (n, 2, 2), record 0 being the consolidated reference.
 """
@@ -38,7 +40,9 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
         case.direct.n_records,
         spec.n_discs,
     )
-    result = yade_direct.run_path(rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, **kwargs)
+    result = yade_direct.run_path(
+        rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, shear=case.direct.shear, **kwargs
+    )
     wall = time.perf_counter() - t0
     out = {
         "axial_strain": np.asarray(result.axial_strain, dtype=float),

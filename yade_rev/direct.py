@@ -2,16 +2,22 @@
 
 The REV is loaded continuously (no relaxation pauses) from its consolidated reference at the strain rate
 of the quasi-static settings: ``steps_per_strain`` DEM steps per unit axial strain, records every
-``axial_strain / n_records``. Axial is y, ``eps_a`` compression positive.
+``axial_strain / n_records``. Axial is y, ``eps_a`` compression positive. F stays upper triangular
+(velGrad[1, 0] = 0): F_yy = 1 - eps_a is imposed exactly at every record, and F_xx by the path:
 
-- "oedometer": F = diag(1, 1 - eps_a).
-- "undrained": isochoric, F = diag(1 / (1 - eps_a), 1 - eps_a).
-- "drained": F_yy = 1 - eps_a imposed; sigma_xx held at -lateral_stress and sigma_xy at 0 by a PI servo
-  on velGrad[0, 0] and velGrad[0, 1] updated every step (YADE-NOTES: held within 0.3 % at 1e-3 records).
-  With velGrad[1, 0] = 0, F stays upper triangular and F_yy depends on velGrad[1, 1] only.
+- "oedometer": F_xx = 1.
+- "undrained": isochoric, F_xx = 1 / F_yy step by step, so det F = 1 to round-off.
+- "drained": sigma_xx held at -lateral_stress by a PI servo on velGrad[0, 0] updated every step
+  (YADE-NOTES: held within 0.3 % at 1e-3 records).
 
-Every segment's velGrad accounts for YADE's one-step deferral (the first step of a segment still
-applies the previous segment's velGrad), so each record's F_yy equals its target to round-off.
+``shear="stress"`` (default) holds sigma_xy at 0 by the same kind of servo on velGrad[0, 1]: the
+specimens of the paper's tests have shear-free boundaries (lubricated platens, symmetry rollers), so
+their mean sigma_xy is zero, while a REV sheared by F_xy = 0 builds up sigma_xy of up to ~0.1 p from its
+fabric anisotropy (400 discs, undrained): a reference at F_xy = 0 is another loading path.
+``shear="strain"`` keeps F_xy = 0 instead.
+
+Every velGrad accounts for YADE's one-step deferral (a step applies the velGrad assigned before the
+previous step), so each record's F_yy equals its target to round-off.
 """
 
 from __future__ import annotations
@@ -23,13 +29,18 @@ import numpy as np
 
 from yade_rev import scene
 from yade_rev.errors import SpecError
-from yade_rev.rev import Rev, velocity_gradient
+from yade_rev.rev import Rev
 from yade_rev.spec import QuasiStatic
 
 KINDS = ("oedometer", "undrained", "drained")
-#: PI gains of the drained servo: strain per step = (KP * err + KI * sum(err)) / k_n.
-SERVO_KP = 0.02
-SERVO_KI = 2e-4
+SHEAR_CONTROLS = ("stress", "strain")
+#: PI gains of the stress servos on (sigma_xx, sigma_xy): strain per step = (KP * err + KI * sum(err)) / k_n.
+#: The shear servo tolerates a larger gain (the shear stiffness is the smaller one) and needs it: under
+#: the undrained path sigma_xy builds up fastest.
+SERVO_KP = np.array([0.02, 0.1])
+SERVO_KI = np.array([2e-4, 2e-4])
+#: Largest servo strain per step (keeps a transient from shocking the sample).
+SERVO_MAX_STRAIN = 1e-4
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,14 +76,6 @@ class PathResult:
         return np.sqrt((s[:, 0, 0] - s[:, 1, 1]) ** 2 + 4 * s[:, 0, 1] ** 2)
 
 
-def _target(kind: str, eps: float) -> np.ndarray:
-    if kind == "oedometer":
-        return np.diag([1.0, 1.0 - eps])
-    if kind == "undrained":
-        return np.diag([1.0 / (1.0 - eps), 1.0 - eps])
-    raise AssertionError(kind)
-
-
 def run_path(
     rev: Rev,
     kind: str,
@@ -80,10 +83,13 @@ def run_path(
     n_records: int,
     lateral_stress: float | None = None,
     quasi_static: QuasiStatic | None = None,
+    shear: str = "stress",
 ) -> PathResult:
     """Load ``rev``'s reference sample along ``kind`` to ``axial_strain`` and record ``n_records`` times."""
     if kind not in KINDS:
         raise SpecError(f"kind = {kind!r}: expected one of {KINDS}")
+    if shear not in SHEAR_CONTROLS:
+        raise SpecError(f"shear = {shear!r}: expected one of {SHEAR_CONTROLS}")
     if not (isinstance(axial_strain, int | float) and 0 < axial_strain < 1):
         raise SpecError(f"axial_strain = {axial_strain!r}: expected a number in (0, 1)")
     if isinstance(n_records, bool) or not isinstance(n_records, int) or n_records < 1:
@@ -104,33 +110,31 @@ def run_path(
     Fs, sigmas, steps = [scene.deformation_gradient()], [scene.cauchy_stress()], [0]
     L_prev = np.zeros((2, 2))
     total = 0
+    # Servo errors (sigma_xx, sigma_xy) and their sums; a component not servoed stays 0.
+    servoed = np.array([kind == "drained", shear == "stress"])
+    target = np.array([-lateral_stress if kind == "drained" else 0.0, 0.0])
     integral = np.zeros(2)
     k_n = rev.spec.k_n
     for k in range(1, n_records + 1):
         eps = k * d_eps
-        F_cur = scene.deformation_gradient()
-        if kind == "drained":
-            # The first step still applies L_prev; then n - 1 steps of the new L_yy reach the target F_yy.
-            fyy = F_cur[1, 1] * (1.0 + L_prev[1, 1] * dt)
-            l_yy = ((1.0 - eps) / fyy) ** (1.0 / (n - 1)) - 1.0
-            l_yy /= dt
-            for _ in range(n):
+        # The first step still applies L_prev; then n - 1 steps of the new l_yy reach the target F_yy.
+        fyy = scene.deformation_gradient()[1, 1] * (1.0 + L_prev[1, 1] * dt)
+        stretch_yy = ((1.0 - eps) / fyy) ** (1.0 / (n - 1))
+        l_yy = (stretch_yy - 1.0) / dt
+        # Isochoric: each step's (1 + l_xx dt)(1 + l_yy dt) = 1 (both parts of one velGrad, deferred together).
+        l_xx = (1.0 / stretch_yy - 1.0) / dt if kind == "undrained" else 0.0
+        for _ in range(n):
+            L = np.array([[l_xx, 0.0], [0.0, l_yy]])
+            if servoed.any():
                 s = scene.cauchy_stress()
-                err = np.array([-lateral_stress - s[0, 0], -s[0, 1]])
+                err = np.where(servoed, target - np.array([s[0, 0], s[0, 1]]), 0.0)
                 integral += err
-                de = (SERVO_KP * err + SERVO_KI * integral) / k_n
-                de = np.clip(de, -1e-4, 1e-4)
-                L = np.array([[de[0] / dt, de[1] / dt], [0.0, l_yy]])
-                scene.set_velgrad(L)
-                O.step()
-                L_prev = L
-        else:
-            F_first = (np.eye(2) + L_prev * dt) @ F_cur
-            target = _target(kind, eps)
-            L = velocity_gradient(target @ np.linalg.inv(F_first), n - 1, dt)
+                strain = np.clip((SERVO_KP * err + SERVO_KI * integral) / k_n, -SERVO_MAX_STRAIN, SERVO_MAX_STRAIN)
+                if kind == "drained":
+                    L[0, 0] = strain[0] / dt
+                L[0, 1] = strain[1] / dt
             scene.set_velgrad(L)
-            for _ in range(n):
-                O.step()
+            O.step()
             L_prev = L
         total += n
         Fs.append(scene.deformation_gradient())
@@ -149,4 +153,4 @@ def run_path(
     )
 
 
-__all__ = ["KINDS", "PathResult", "run_path"]
+__all__ = ["KINDS", "SHEAR_CONTROLS", "PathResult", "run_path"]

@@ -11,14 +11,21 @@ from yade_rev.direct import run_path
 QS = QuasiStatic(steps_per_strain=5e5)
 
 
+@pytest.mark.parametrize("shear", ["stress", "strain"])
 @pytest.mark.parametrize("kind", ["oedometer", "undrained"])
-def test_strain_paths_hit_their_F(rev100, kind):
-    r = run_path(rev100, kind, 4e-3, 4, quasi_static=QS)
+def test_strain_paths_hit_their_F(rev100, kind, shear):
+    r = run_path(rev100, kind, 4e-3, 4, quasi_static=QS, shear=shear)
     eps = np.linspace(0, 4e-3, 5)
     np.testing.assert_allclose(r.axial_strain, eps, atol=1e-14)
     lateral = np.ones(5) if kind == "oedometer" else 1 / (1 - eps)
     np.testing.assert_allclose(r.F[:, 0, 0], lateral, atol=1e-13)
-    np.testing.assert_allclose(r.F[:, 0, 1], 0, atol=1e-15)
+    np.testing.assert_allclose(r.F[:, 1, 0], 0, atol=0)
+    if shear == "strain":
+        np.testing.assert_allclose(r.F[:, 0, 1], 0, atol=1e-15)
+    else:
+        # the servo shears the cell as much as it takes to keep the shear stress at zero
+        assert np.max(np.abs(r.cauchy[:, 0, 1])) < 0.02 * rev100.spec.sigma0
+        assert np.max(np.abs(r.F[:, 0, 1])) > 0
     assert r.cauchy.shape == (5, 2, 2) and list(r.dem_steps) == [0, 500, 1000, 1500, 2000]
     assert np.all(np.diff(r.cauchy[:, 1, 1]) < 0)  # axial compression grows
     if kind == "undrained":
@@ -43,5 +50,7 @@ def test_bad_path_arguments(rev100):
         run_path(rev100, "triaxial", 1e-3, 1)
     with pytest.raises(SpecError, match="axial_strain"):
         run_path(rev100, "oedometer", -1e-3, 1)
+    with pytest.raises(SpecError, match="shear = 'free'"):
+        run_path(rev100, "oedometer", 1e-3, 1, shear="free")
     with pytest.raises(SpecError, match=r"lateral_stress = 5\.0: expected None"):
         run_path(rev100, "oedometer", 1e-3, 1, lateral_stress=5.0)
