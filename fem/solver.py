@@ -100,6 +100,12 @@ class NewtonSettings:
     tangent; a material that caches the stress of a repeated F pays nothing for the second call).
     line_search: backtracking on du . r(u + s du) with evaluate(tangent=False), accepted when
     |g(s)| <= line_search_tolerance |g(0)|, at most line_search_max trials.
+    acceptable_residual: for materials whose stress is noisy on the scale of Newton's last corrections
+    (a DEM REV): when an attempt fails (max_iterations, divergence, a failed evaluation) or its residual
+    has not improved on its best for stall_iterations iterates, the best iterate of the attempt is
+    accepted if its relative residual is <= acceptable_residual (and its constraints hold); it is
+    evaluated again (a material that caches repeated trials pays nothing) and the step is converged
+    "at the noise floor" (StepRecord.noise_floor). None (default) never accepts such an iterate.
     """
 
     residual_tolerance: float = 1e-8
@@ -112,6 +118,8 @@ class NewtonSettings:
     criterion: str = "both"
     predictor: str = "dirichlet"
     tangent_on_demand: bool = False
+    acceptable_residual: float | None = None
+    stall_iterations: int = 3
 
     def __post_init__(self):
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
@@ -122,6 +130,16 @@ class NewtonSettings:
             f"max_iterations must be an integer >= 1, got {self.max_iterations!r}",
         )
         _check(self.line_search_max >= 1, f"line_search_max must be >= 1, got {self.line_search_max!r}")
+        if self.acceptable_residual is not None:
+            _check(
+                np.isfinite(self.acceptable_residual) and self.acceptable_residual >= self.residual_tolerance,
+                f"acceptable_residual must be None or finite and >= residual_tolerance "
+                f"({self.residual_tolerance!r}), got {self.acceptable_residual!r}",
+            )
+        _check(
+            isinstance(self.stall_iterations, int) and self.stall_iterations >= 1,
+            f"stall_iterations must be an integer >= 1, got {self.stall_iterations!r}",
+        )
         _check(self.criterion in CRITERIA, f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         _check(self.predictor in PREDICTORS, f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
 
@@ -246,6 +264,7 @@ class StepRecord:
         the supports plus the external load applied on those nodes).
     mean_cauchy: (2, 2) volume average of the Cauchy stress over the current configuration.
     evaluations: material evaluations of this step (all attempts); cuts: failed attempts before success.
+    noise_floor: the step was accepted at its best iterate (NewtonSettings.acceptable_residual).
     """
 
     step: int
@@ -259,6 +278,7 @@ class StepRecord:
     cuts: int
     evaluations: int
     increment: float
+    noise_floor: bool = False
 
 
 @dataclass
@@ -431,12 +451,69 @@ class _Converged:
     iterations: int
     residuals: list[float]
     energies: list[float]
+    noise_floor: bool = False
+
+
+@dataclass
+class _Best:
+    """The attempt's iterate of lowest residual (whose constraints hold), for acceptable_residual."""
+
+    residual: float
+    iterate: int
+    u: ndarray
+    multipliers: ndarray
+    residuals: list[float]
+    energies: list[float]
+
+
+class _Stalled(Exception):
+    """The residual has not improved on the attempt's best for stall_iterations iterates."""
 
 
 def _newton(
     disc: _Discretisation, settings: NewtonSettings, state: SolverState, lam: float, increment: float
 ) -> _Converged:
-    """One load step from the converged ``state`` to load factor lam; raises _StepFailed."""
+    """One load step from the converged ``state`` to load factor lam; raises _StepFailed.
+
+    With ``settings.acceptable_residual``, a failed or stalled attempt falls back on its best iterate
+    when that one is acceptable (see NewtonSettings).
+    """
+    if settings.acceptable_residual is None:
+        return _newton_iterations(disc, settings, state, lam, increment, None)
+    best: list[_Best] = []
+    try:
+        return _newton_iterations(disc, settings, state, lam, increment, best)
+    except (_StepFailed, _Stalled) as failure:
+        if not best or best[0].residual > settings.acceptable_residual:
+            raise _StepFailed(str(failure)) from None
+        chosen = best[0]
+        ev = disc.evaluate(chosen.u, tangent=False)
+        logger.warning(
+            "step to lam=%.6g: accepted iterate %d at the noise floor (residual %.2e <= acceptable_residual "
+            "%.2e) after: %s",
+            lam, chosen.iterate, chosen.residual, settings.acceptable_residual, failure,
+        )  # fmt: skip
+        return _Converged(
+            chosen.u,
+            chosen.multipliers,
+            ev,
+            disc.assembler.internal_force(ev.P),
+            chosen.iterate,
+            chosen.residuals,
+            chosen.energies,
+            noise_floor=True,
+        )
+
+
+def _newton_iterations(
+    disc: _Discretisation,
+    settings: NewtonSettings,
+    state: SolverState,
+    lam: float,
+    increment: float,
+    best: list[_Best] | None,
+) -> _Converged:
+    """Newton's iterations of one attempt; keeps the best iterate in ``best`` (when not None)."""
     bc = disc.bc
     u = state.displacement.reshape(-1).copy()
     if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
@@ -465,6 +542,14 @@ def _newton(
         violation = disc.constraint_violation(u, lam)
         constraint_scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), 1e-300)
         constraints_ok = np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * constraint_scale or not len(violation)
+        if best is not None and not predicting and constraints_ok:
+            if not best or residual < best[0].residual:
+                best[:] = [_Best(residual, k, u.copy(), mu.copy(), [*residuals, residual], [*energies, np.nan])]
+            elif k - best[0].iterate >= settings.stall_iterations and best[0].residual <= settings.acceptable_residual:
+                raise _Stalled(
+                    f"residual {residual:.3e} has not improved on {best[0].residual:.3e} (iterate "
+                    f"{best[0].iterate}) for {k - best[0].iterate} iterates"
+                )
         if ev.A is None:
             # Stress only so far (tangent_on_demand): when the residual alone decides convergence
             # (the first iterate, or the "residual"/"either" criteria) the tangent is never asked for.
@@ -668,6 +753,7 @@ def solve(
             cuts=cuts,
             evaluations=disc.evaluations - evaluations_before,
             increment=float(increment),
+            noise_floor=converged.noise_floor,
         )
         step_fields = StepFields(
             state.step,

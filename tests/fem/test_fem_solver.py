@@ -264,3 +264,53 @@ def test_tangent_on_demand_skips_the_converged_iterates_tangent():
         assert record.residuals[-1] <= 1e-10
     # The last evaluation of each step (the converged iterate) asked for no tangent.
     assert calls[-1] is False and calls.count(False) >= 2 * len(result.history)
+
+
+class _Noisy(NeoHookean):
+    """NeoHookean plus a stress 'noise' that jumps on a 1e-7 grid of F (like a DEM REV's), and an exact
+    tangent of the smooth part only: Newton cannot reduce the residual below the noise."""
+
+    amplitude = 2e-4
+
+    def evaluate(self, F, tangent=True):
+        P, A = super().evaluate(F, tangent)
+        phase = np.floor(F.sum(axis=(1, 2)) / 1e-7)
+        return P + self.amplitude * np.cos(7.0 * phase)[:, None, None] * np.eye(2), A
+
+
+def _noisy_problem():
+    mesh = rectangle(1.0, 1.0, 2, 2, element="Q8")
+    conditions = (Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.05))
+    return Problem(mesh, _Noisy(mu=1.0, lam=2.0), conditions)
+
+
+def test_a_noisy_material_stalls_above_the_tolerance_and_fails():
+    settings = NewtonSettings(residual_tolerance=1e-4, criterion="residual", max_iterations=8)
+    with pytest.raises(ConvergenceError, match="no convergence in 8 iterations"):
+        solve(_noisy_problem(), Stepping(n_steps=1, min_increment=1.0), settings)
+
+
+def test_acceptable_residual_accepts_the_best_iterate_at_the_noise_floor():
+    settings = NewtonSettings(
+        residual_tolerance=1e-4, criterion="residual", max_iterations=8, acceptable_residual=1e-2, stall_iterations=2
+    )
+    problem = _noisy_problem()
+    result = solve(problem, Stepping(n_steps=1, min_increment=1.0), settings)
+    (record,) = result.history
+    assert record.noise_floor and 1e-4 < min(record.residuals) <= 1e-2
+    # The accepted iterate is the best one, and its stress is the one reported.
+    assert record.residuals[-1] == min(record.residuals) and record.iterations == len(record.residuals) - 1
+    P, _ = problem.material.evaluate(result.fields[-1].F, tangent=False)
+    np.testing.assert_array_equal(result.fields[-1].P, P)
+    # It stopped early (stall_iterations after the best) rather than spending max_iterations.
+    assert record.evaluations < 8
+    # A well-behaved step is unaffected by the setting.
+    smooth = Problem(problem.mesh, NeoHookean(mu=1.0, lam=2.0), problem.conditions)
+    assert not solve(smooth, Stepping(n_steps=1), settings).history[0].noise_floor
+
+
+def test_acceptable_residual_is_validated():
+    with pytest.raises(ValueError, match="acceptable_residual must be None or finite and >= residual_tolerance"):
+        NewtonSettings(residual_tolerance=1e-3, acceptable_residual=1e-4)
+    with pytest.raises(ValueError, match="stall_iterations must be an integer >= 1"):
+        NewtonSettings(stall_iterations=0)
