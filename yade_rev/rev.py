@@ -4,7 +4,9 @@ YADE's ``Omega`` is a process-wide singleton with one live scene. A :class:`Rev`
 own: every :meth:`Rev.advance` restores the given :class:`RevState` into the live scene first, applies
 the increment, relaxes and saves. Always restoring first makes results bitwise reproducible whatever
 happened before in the process (YADE-NOTES, Determinism: restored runs all follow one trajectory, a
-never-saved live scene another one, ~1e-14 apart).
+never-saved live scene another one, ~1e-14 apart) -- except about once in 1000 runs in a process whose
+heap has been churned, when YADE takes an alternative trajectory 1e-10 apart in P
+(bench/bench_determinism.py).
 
 Imposing F exactly (YADE-NOTES, "Imposing F through Cell.velGrad"): each step YADE applies
 ``trsf <- (I + L dt) trsf`` with the velGrad assigned *before the previous* step. For the relative

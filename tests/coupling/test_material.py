@@ -12,6 +12,7 @@ from coupling.errors import ProtocolError
 from coupling.protocol import Evaluate
 from coupling.store import GaussPointStore
 from fem.errors import MaterialFailure
+from tests.coupling.reproduce import assert_reproduced
 
 
 def _material(spec, cache, n_gp=1, **options):
@@ -26,7 +27,7 @@ def test_stress_equals_the_rev_driven_directly(small_spec, rev_cache, compressio
     direct, _ = rev.advance(rev.reference, compression, keep_state=False)
     with _material(small_spec, rev_cache) as material:
         P, A = material.evaluate((np.eye(2) + compression)[None])
-    assert np.array_equal(P[0], direct.P), "DemMaterial and the REV driven directly must agree bitwise"
+    assert_reproduced("DemMaterial vs the REV driven directly", P[0], direct.P)
     assert A.shape == (1, 2, 2, 2, 2) and np.all(np.isfinite(A))
 
 
@@ -59,7 +60,8 @@ def test_revert_then_reevaluate_is_bitwise_and_commit_moves_on(small_spec, rev_c
         P1, A1 = material.evaluate(F)
         material.revert()
         P2, A2 = material.evaluate(F)
-        assert np.array_equal(P1, P2) and np.array_equal(A1, A2)
+        assert_reproduced("P after revert", P1, P2)
+        assert_reproduced("A after revert", A1, A2)
         material.commit()
         assert np.array_equal(material.committed_F, F)
         # From the committed state a zero increment only relaxes: the stress barely moves.
@@ -80,8 +82,8 @@ def test_dedupe_runs_each_distinct_increment_once(small_spec, rev_cache, compres
             P2, A2 = material.evaluate(F + compression[None])
             results[dedupe] = (P, A, P2, A2, material.stats.total.runs, material.stats.total.saved_runs)
     on, off = results[True], results[False]
-    for a, b in zip(on[:4], off[:4], strict=True):
-        assert np.array_equal(a, b), "dedupe must not change results"
+    for name, a, b in zip(("P", "A", "P2", "A2"), on[:4], off[:4], strict=True):
+        assert_reproduced(f"{name} with and without dedupe", a, b)
     assert on[4] * 4 == off[4] == 2 * 4 * 5, f"REV runs with dedupe {on[4]}, without {off[4]}"
     assert on[5] == 3 * 2 * 5
 
@@ -99,11 +101,8 @@ def test_modified_newton_runs_perturbations_once_per_step(small_spec, rev_cache,
         assert material.stats.total.runs == runs + 1 + 5
 
 
-# Intermittent: in about 2 of 10 full fast-suite runs here the tangents (never P) of 1 and 2 workers
-# differed, never in 15 runs of this test alone; under investigation (a YADE restore that depends on the
-# process's history would explain it). A long check until it is understood: `make test-slow` runs it.
-@pytest.mark.slow
 def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compression):
+    # Bitwise, except YADE's rare round-off alternative (about 1 run in 1000: tests/coupling/reproduce.py).
     rng = np.random.default_rng(5)
     F = np.eye(2) + compression + rng.uniform(-3e-5, 3e-5, size=(4, 2, 2))
     outputs = []
@@ -115,11 +114,8 @@ def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compre
             split = [w.runs for w in material.stats.per_worker]
             outputs.append((P, A, P2, A2, split))
     for name, a, b in zip(("P", "A", "P2", "A2"), outputs[0][:4], outputs[1][:4], strict=True):
-        differing = [g for g in range(4) if not np.array_equal(a[g], b[g])]
-        assert not differing, (
-            f"1 and 2 workers must give bitwise-identical results: {name} differs at Gauss points {differing}, "
-            f"by {np.abs(a - b).max():.3e} at most (of {np.abs(a).max():.3e})"
-        )
+        for g in range(4):
+            assert_reproduced(f"{name} at Gauss point {g}, 1 vs 2 workers", a[g], b[g])
     assert outputs[0][4] == [40] and outputs[1][4] == [20, 20], outputs[1][4]
 
 
@@ -129,7 +125,8 @@ def test_in_process_and_worker_processes_agree_bitwise(small_spec, rev_cache, co
         _material(small_spec, rev_cache) as local,
         _material(small_spec, rev_cache, pool="process", workers=1) as remote,
     ):
-        assert all(np.array_equal(a, b) for a, b in zip(local.evaluate(F), remote.evaluate(F), strict=True))
+        for name, a, b in zip("PA", local.evaluate(F), remote.evaluate(F), strict=True):
+            assert_reproduced(f"{name} in-process vs worker process", a, b)
 
 
 def test_messages_are_small_and_versioned(small_spec, rev_cache, compression):
@@ -171,7 +168,8 @@ def test_states_export_and_resume_bitwise(small_spec, rev_cache, compression):
         small_spec, 2, pool=InProcessPool(1), cache_dir=rev_cache, states=(keys, states), committed_F=F
     ) as resumed:
         P_resumed, A_resumed = resumed.evaluate(F + compression[None])
-    assert np.array_equal(P_next, P_resumed) and np.array_equal(A_next, A_resumed)
+    assert_reproduced("P after resuming", P_next, P_resumed)
+    assert_reproduced("A after resuming", A_next, A_resumed)
 
 
 def test_elastic_tangent_is_the_affine_upper_bound(small_spec, rev_cache, compression):
