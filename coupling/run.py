@@ -1,14 +1,15 @@
 """The two-scale run: fem's Newton solve with a DemMaterial, progress lines, history, checkpoints.
 
 Everything a run produces goes to one HDF5 file, ``run.h5``, rewritten atomically (a temporary
-file, then a rename) at every checkpoint and at the end:
+file, then a rename) after every converged step and at the end:
 
 - attributes ``config`` (JSON), ``format``, ``status`` ("running", "complete", "stopped": the solver could
   not converge a step, the steps before it stand, or "failed": an error), ``message``;
 - ``mesh/``: ``nodes`` (n_nodes, 2), ``elements`` (n_elements, n_per_element), attribute ``element_type``;
 - ``history/``: one row per converged step (row 0 is the reference state): ``step``, ``load_factor``,
   ``iterations``, ``residual``, ``energy``, ``wall_time``, ``rev_runs``, ``saved_runs``, ``dem_steps``,
-  ``yade_time``, ``switch_time``, ``cuts``, ``mean_cauchy`` (n, 2, 2), ``worker_runs`` (n, n_workers),
+  ``yade_time``, ``switch_time``, ``cuts``, ``noise_floor`` (accepted at its best iterate, see
+  fem.NewtonSettings.acceptable_residual), ``mean_cauchy`` (n, 2, 2), ``worker_runs`` (n, n_workers),
   and ``boundary_forces/<set>`` (n, 2);
 - ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp);
 - ``checkpoint/``: the last checkpoint: the fem solver state, each Gauss point's committed REV state
@@ -46,6 +47,7 @@ HISTORY_SCALARS = (
     "yade_time",
     "switch_time",
     "cuts",
+    "noise_floor",
 )
 
 
@@ -208,8 +210,9 @@ def run_two_scale(
 
     One progress line per converged step goes to the ``coupling.run`` logger (step, load factor,
     Newton iterations and residuals, REV runs, wall time, estimated time left); the same figures
-    go to the history. Every ``checkpoint_every`` steps and at the end, the solver state and every
-    Gauss point's committed REV state are written with the history (atomically). With ``resume``,
+    go to the history, written (atomically) after every converged step. Every ``checkpoint_every``
+    steps and at the end, the solver state and every Gauss point's committed REV state become the
+    file's checkpoint (the last one is rewritten with the history until the next). With ``resume``,
     the run continues from the file's checkpoint; the material must have been created from it
     (``DemMaterial(..., states=..., committed_F=...)``, see :func:`material_arguments`).
     Returns a RunOutput; a solve that fails writes status "failed" with the last checkpoint and re-raises.
@@ -311,7 +314,9 @@ def run_two_scale(
         )
         if record.step % checkpoint_every == 0 or record.load_factor >= 1.0 - 1e-12:
             checkpoint = _take_checkpoint(record.step, fields.state, material)
-            data.write(path, status="running", checkpoint=checkpoint)
+        # Every step: a killed run keeps its history and fields up to its last converged step
+        # (a resume restarts from the last checkpoint and recomputes the steps after it identically).
+        data.write(path, status="running", checkpoint=checkpoint)
 
     try:
         result = fem_solver.solve(problem, stepping, newton, start=start_state, on_step=on_step)
@@ -353,6 +358,7 @@ def _row(step, load_factor, iterations, residual, energy, wall, delta, record, c
         "yade_time": 0.0 if delta is None else float(delta.step_time),
         "switch_time": 0.0 if delta is None else float(delta.restore_time + delta.save_time),
         "cuts": int(cuts),
+        "noise_floor": bool(getattr(record, "noise_floor", False)),
         "mean_cauchy": np.full((2, 2), np.nan) if mean is None else np.asarray(mean, dtype=float),
         "worker_runs": np.asarray(worker_runs if worker_runs is not None else [0] * n_workers, dtype=np.int64),
     }

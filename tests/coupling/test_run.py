@@ -11,6 +11,7 @@ from coupling.run import load_run, material_arguments, run_two_scale
 from fem.boundary import Dirichlet, Pressure
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, Stepping, solve
+from tests.coupling.reproduce import assert_reproduced
 
 NEWTON = NewtonSettings(
     residual_tolerance=1e-3,
@@ -58,7 +59,7 @@ def test_homogeneous_element_dedupe_quarter_of_the_runs(small_spec, rev_cache):
         with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache, dedupe=dedupe) as material:
             result = solve(Problem(mesh, material, conditions), Stepping(n_steps=2), NewtonSettings())
             outcomes[dedupe] = (result.fields[-1].P, material.stats.total.runs)
-    assert np.array_equal(outcomes[True][0], outcomes[False][0])
+    assert_reproduced("P with and without dedupe", outcomes[True][0], outcomes[False][0])
     assert outcomes[True][1] * 4 == outcomes[False][1] > 0, (outcomes[True][1], outcomes[False][1])
 
 
@@ -85,6 +86,30 @@ def test_run_file_holds_history_fields_and_checkpoint(uninterrupted):
         assert h5["history/rev_runs"][1:].min() > 0
         assert set(h5["history/boundary_forces"]) >= {"left", "right", "top", "bottom"}
         assert "checkpoint/states" in h5 and h5["checkpoint"].attrs["step"] == 3
+
+
+class _WatchingMaterial:
+    """A DemMaterial that, at each commit, notes what run.h5 holds (steps, checkpoint) at that moment."""
+
+    def __init__(self, material, path):
+        self._material, self._path, self.seen = material, path, []
+
+    def __getattr__(self, name):
+        return getattr(self._material, name)
+
+    def commit(self):
+        self._material.commit()
+        if self._path.is_file():
+            with h5py.File(self._path) as h5:
+                self.seen.append((len(h5["history/step"]), "checkpoint" in h5))
+
+
+def test_run_file_is_rewritten_after_every_step(small_spec, rev_cache, tmp_path):
+    with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
+        watching = _WatchingMaterial(material, tmp_path / "run.h5")
+        run_two_scale(_drained(watching, small_spec.sigma0), Stepping(n_steps=3), NEWTON, tmp_path, checkpoint_every=5)
+    # commits of steps 2 and 3 find the records up to the step before, with no checkpoint yet (K = 5)
+    assert watching.seen == [(2, False), (3, False)], watching.seen
 
 
 def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, uninterrupted, tmp_path):
@@ -115,7 +140,7 @@ def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, unin
         )
     full = uninterrupted.data
     for name in ("u", "F", "P", "cauchy"):
-        assert np.array_equal(np.stack(resumed.data.fields[name]), np.stack(full.fields[name])), name
+        assert_reproduced(name, np.stack(resumed.data.fields[name]), np.stack(full.fields[name]))
     assert resumed.data.history["step"] == full.history["step"]
 
 
