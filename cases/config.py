@@ -48,6 +48,7 @@ ELEMENTS = ("Q8", "Q9", "Q4")
 TANGENTS = ("forward", "central", "modified", "elastic")
 POOLS = ("process", "inprocess")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
+SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
 
 
 # ----------------------------------------------------------------------------------------------
@@ -205,12 +206,17 @@ class LoadingConfig:
 class TangentConfig:
     kind: str = "forward"
     delta: float | None = None
+    # The largest |dF| one Newton iterate may ask of a Gauss point (coupling.DemMaterial): beyond it the
+    # iterate is refused before any REV run (a diverging iterate), which line search then shortens.
+    max_increment: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in TANGENTS:
             raise CaseError(f"tangent.kind = {self.kind!r}: expected one of {', '.join(TANGENTS)}")
         if self.delta is not None:
             _positive(self.delta, "tangent.delta")
+        if self.max_increment is not None:
+            _positive(self.max_increment, "tangent.max_increment")
 
 
 @dataclass(frozen=True)
@@ -246,10 +252,14 @@ class DirectConfig:
     path: str = "none"
     n_records: int = 30
     lateral_stress: float = 1.0  # in units of rev.sigma0 (drained path)
+    # "stress": sigma_xy held at 0, as on the specimen's shear-free boundaries; "strain": F_xy = 0.
+    shear: str = "stress"
 
     def __post_init__(self) -> None:
         if self.path not in DIRECT_PATHS:
             raise CaseError(f"direct.path = {self.path!r}: expected one of {', '.join(DIRECT_PATHS)}")
+        if self.shear not in SHEAR_CONTROLS:
+            raise CaseError(f"direct.shear = {self.shear!r}: expected one of {', '.join(SHEAR_CONTROLS)}")
         _positive(self.n_records, "direct.n_records")
         _positive(self.lateral_stress, "direct.lateral_stress")
 

@@ -148,6 +148,8 @@ def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resu
     kwargs = {}
     if case.pool.heterogeneous_seeds:
         kwargs["seeds"] = [spec.seed + g for g in range(n_gauss_points)]
+    if case.tangent.max_increment is not None:
+        kwargs["max_increment"] = case.tangent.max_increment
     if resume_from is not None:
         from coupling.run import material_arguments
 

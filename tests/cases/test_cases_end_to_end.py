@@ -100,7 +100,10 @@ def test_undrained_keeps_the_area(tmp_path):
 
 def test_a_step_that_cannot_converge_stops_the_run_and_keeps_what_converged(tmp_path):
     out = tmp_path / "stopped"
-    impossible = ["--set", "solver.max_iterations=1", "--set", "solver.residual_tolerance=1e-12", "--no-direct"]
+    impossible = [
+        *("--set", "solver.max_iterations=1", "--set", "solver.residual_tolerance=1e-12"),
+        *("--set", "solver.acceptable_residual=1e-12", "--no-direct"),  # no best iterate is acceptable either
+    ]
     proc = cli("run", "oedometer", "--out", str(out), *TINY, *impossible)
     assert proc.returncode == 0, proc.stderr[-3000:]
     with h5py.File(out / "run.h5") as h5:
