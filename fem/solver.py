@@ -102,7 +102,8 @@ class NewtonSettings:
     |g(s)| <= line_search_tolerance |g(0)|, at most line_search_max trials.
     acceptable_residual: for materials whose stress is noisy on the scale of Newton's last corrections
     (a DEM REV): when an attempt fails (max_iterations, divergence, a failed evaluation) or its residual
-    has not improved on its best for stall_iterations iterates, the best iterate of the attempt is
+    has made no real progress (below STALL_PROGRESS = 0.9 times the last progress) for stall_iterations
+    iterates, the best iterate of the attempt is
     accepted if its relative residual is <= acceptable_residual (and its constraints hold); it is
     evaluated again (a material that caches repeated trials pays nothing) and the step is converged
     "at the noise floor" (StepRecord.noise_floor). None (default) never accepts such an iterate.
@@ -466,6 +467,32 @@ class _Best:
     energies: list[float]
 
 
+@dataclass
+class _Tracker:
+    """An attempt's best iterate and its last real progress (a residual below STALL_PROGRESS x the last)."""
+
+    best: _Best | None = None
+    progress_residual: float = np.inf
+    progress_iterate: int = 0
+
+    def note(self, k: int, residual: float, u: ndarray, mu: ndarray, residuals: list, energies: list) -> None:
+        if self.best is None or residual < self.best.residual:
+            self.best = _Best(residual, k, u.copy(), mu.copy(), [*residuals, residual], [*energies, np.nan])
+        if residual < STALL_PROGRESS * self.progress_residual:
+            self.progress_residual, self.progress_iterate = residual, k
+
+    def stalled(self, k: int, settings: NewtonSettings) -> bool:
+        return (
+            k - self.progress_iterate >= settings.stall_iterations
+            and self.best is not None
+            and self.best.residual <= settings.acceptable_residual
+        )
+
+
+#: A residual is progress when below this fraction of the last progress (acceptable_residual's stall test).
+STALL_PROGRESS = 0.9
+
+
 class _Stalled(Exception):
     """The residual has not improved on the attempt's best for stall_iterations iterates."""
 
@@ -480,13 +507,13 @@ def _newton(
     """
     if settings.acceptable_residual is None:
         return _newton_iterations(disc, settings, state, lam, increment, None)
-    best: list[_Best] = []
+    tracker = _Tracker()
     try:
-        return _newton_iterations(disc, settings, state, lam, increment, best)
+        return _newton_iterations(disc, settings, state, lam, increment, tracker)
     except (_StepFailed, _Stalled) as failure:
-        if not best or best[0].residual > settings.acceptable_residual:
+        chosen = tracker.best
+        if chosen is None or chosen.residual > settings.acceptable_residual:
             raise _StepFailed(str(failure)) from None
-        chosen = best[0]
         ev = disc.evaluate(chosen.u, tangent=False)
         logger.warning(
             "step to lam=%.6g: accepted iterate %d at the noise floor (residual %.2e <= acceptable_residual "
@@ -511,9 +538,9 @@ def _newton_iterations(
     state: SolverState,
     lam: float,
     increment: float,
-    best: list[_Best] | None,
+    tracker: _Tracker | None,
 ) -> _Converged:
-    """Newton's iterations of one attempt; keeps the best iterate in ``best`` (when not None)."""
+    """Newton's iterations of one attempt; notes the best iterate and the progress in ``tracker``."""
     bc = disc.bc
     u = state.displacement.reshape(-1).copy()
     if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
@@ -542,13 +569,13 @@ def _newton_iterations(
         violation = disc.constraint_violation(u, lam)
         constraint_scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), 1e-300)
         constraints_ok = np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * constraint_scale or not len(violation)
-        if best is not None and not predicting and constraints_ok:
-            if not best or residual < best[0].residual:
-                best[:] = [_Best(residual, k, u.copy(), mu.copy(), [*residuals, residual], [*energies, np.nan])]
-            elif k - best[0].iterate >= settings.stall_iterations and best[0].residual <= settings.acceptable_residual:
+        if tracker is not None and not predicting and constraints_ok:
+            tracker.note(k, residual, u, mu, residuals, energies)
+            if tracker.stalled(k, settings):
                 raise _Stalled(
-                    f"residual {residual:.3e} has not improved on {best[0].residual:.3e} (iterate "
-                    f"{best[0].iterate}) for {k - best[0].iterate} iterates"
+                    f"residual {residual:.3e}: no {1 - STALL_PROGRESS:.0%} progress on "
+                    f"{tracker.progress_residual:.3e} (iterate {tracker.progress_iterate}) for "
+                    f"{k - tracker.progress_iterate} iterates"
                 )
         if ev.A is None:
             # Stress only so far (tangent_on_demand): when the residual alone decides convergence
