@@ -121,6 +121,8 @@ def figures(
             run_case(case, folder, resume=resume, cache_dir=cache_dir)
             logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
         folders[name] = folder
+    # Titles and captions from each run's own resolved case (a reused run may have had overrides).
+    cases = {name: run_case_of(folder) for name, folder in folders.items()}
     fig = {}
     c_oed = curves_of(folders["oedometer"], cases["oedometer"], "FEM x DEM")
     fig["fig2"] = plots.fig2_oedometer(list(c_oed.values()), cases["oedometer"].title(), out / "fig2-oedometer.png")
@@ -250,7 +252,7 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         ("maps", "Gauss-point fields of the rough-platen test"),
     ):
         lines += [f"## {caption}", "", f"![{caption}]({Path(fig[key]).name})", ""]
-    for name, case in cases.items():
+    for name in cases:
         numbers = run_numbers(folders[name])
         steps = int(numbers.get("steps", 0))
         status = numbers.get("status", "?")
@@ -258,7 +260,7 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         ended = f"{status} after {steps} of {ran.loading.n_steps} steps to eps_a = {ran.loading.axial_strain:g}"
         if status == "stopped":
             ended += " (a step did not converge even after two cuts; the converged steps are shown)"
-        lines += [f"- `{name}`: {case.title()}; run {ended}"]
+        lines += [f"- `{name}`: {ran.title()}; run {ended}"]
     path = Path(out) / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
     return path
