@@ -742,7 +742,8 @@ def solve(
                     failure,
                     size,
                 )
-                if size < stepping.min_increment or increment == 0.0:
+                # (relative slack: 0.9 - 0.8 halved twice is 0.0249999..., which is min_increment 0.025)
+                if size < stepping.min_increment * (1 - 1e-9) or increment == 0.0:
                     raise ConvergenceError(
                         f"step {state.step + 1} from lam={state.load_factor:.6g} failed with increment "
                         f"{abs(increment):.3e} (next {size:.3e} < min_increment {stepping.min_increment:g}): "

@@ -314,3 +314,18 @@ def test_acceptable_residual_is_validated():
         NewtonSettings(residual_tolerance=1e-3, acceptable_residual=1e-4)
     with pytest.raises(ValueError, match="stall_iterations must be an integer >= 1"):
         NewtonSettings(stall_iterations=0)
+
+
+def test_cuts_reach_min_increment_despite_round_off():
+    # Load factors 0.8 -> 0.9 make an increment of 0.0999...; halved twice it must still count as 0.025.
+    class FailsAfterEightSteps(FragileMaterial):
+        def evaluate(self, F, tangent=True):
+            P, A = super().evaluate(F, tangent)
+            return (np.full_like(P, np.nan) if self.commits >= 8 else P), A
+
+    problem = _rough_compression(nx=2, strain=0.05)
+    material = FailsAfterEightSteps()
+    with pytest.raises(ConvergenceError, match="min_increment"):
+        solve(Problem(problem.mesh, material, problem.conditions), Stepping(n_steps=10, min_increment=0.025), TIGHT)
+    # the step from 0.8 was tried at 0.1, 0.05 and 0.025 of the load (cut_factor 0.5): three reverts
+    assert material.commits == 8 and material.reverts == 3, (material.commits, material.reverts)
