@@ -259,7 +259,7 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         ran = run_case_of(folders[name])  # the run's own resolved case (overrides included)
         ended = f"{status} after {steps} of {ran.loading.n_steps} steps to eps_a = {ran.loading.axial_strain:g}"
         if status == "stopped":
-            ended += " (a step did not converge even after two cuts; the converged steps are shown)"
+            ended += " (a step did not converge even after its cuts; the converged steps are shown)"
         lines += [f"- `{name}`: {ran.title()}; run {ended}"]
     path = Path(out) / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
