@@ -103,10 +103,10 @@ class NewtonSettings:
     acceptable_residual: for materials whose stress is noisy on the scale of Newton's last corrections
     (a DEM REV): when an attempt fails (max_iterations, divergence, a failed evaluation) or its residual
     has made no real progress (below STALL_PROGRESS = 0.9 times the last progress) for stall_iterations
-    iterates, the best iterate of the attempt is
-    accepted if its relative residual is <= acceptable_residual (and its constraints hold); it is
-    evaluated again (a material that caches repeated trials pays nothing) and the step is converged
-    "at the noise floor" (StepRecord.noise_floor). None (default) never accepts such an iterate.
+    iterates, the best iterate of the attempt is accepted if its relative residual is <= acceptable_residual
+    (and its constraints hold); it is evaluated again (a material that caches repeated trials pays nothing)
+    and the step is converged "at the noise floor" (StepRecord.noise_floor). None (default) never accepts
+    such an iterate.
     """
 
     residual_tolerance: float = 1e-8
@@ -455,6 +455,10 @@ class _Converged:
     noise_floor: bool = False
 
 
+#: A residual is progress when below this fraction of the last progress (acceptable_residual's stall test).
+STALL_PROGRESS = 0.9
+
+
 @dataclass
 class _Best:
     """The attempt's iterate of lowest residual (whose constraints hold), for acceptable_residual."""
@@ -489,12 +493,8 @@ class _Tracker:
         )
 
 
-#: A residual is progress when below this fraction of the last progress (acceptable_residual's stall test).
-STALL_PROGRESS = 0.9
-
-
 class _Stalled(Exception):
-    """The residual has not improved on the attempt's best for stall_iterations iterates."""
+    """No STALL_PROGRESS progress of the residual for stall_iterations iterates (see NewtonSettings)."""
 
 
 def _newton(

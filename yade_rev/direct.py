@@ -112,6 +112,7 @@ def run_path(
     total = 0
     # Servo errors (sigma_xx, sigma_xy) and their sums; a component not servoed stays 0.
     servoed = np.array([kind == "drained", shear == "stress"])
+    any_servo = bool(servoed.any())
     target = np.array([-lateral_stress if kind == "drained" else 0.0, 0.0])
     integral = np.zeros(2)
     k_n = rev.spec.k_n
@@ -123,9 +124,10 @@ def run_path(
         l_yy = (stretch_yy - 1.0) / dt
         # Isochoric: each step's (1 + l_xx dt)(1 + l_yy dt) = 1 (both parts of one velGrad, deferred together).
         l_xx = (1.0 / stretch_yy - 1.0) / dt if kind == "undrained" else 0.0
+        L_strain = np.array([[l_xx, 0.0], [0.0, l_yy]])
         for _ in range(n):
-            L = np.array([[l_xx, 0.0], [0.0, l_yy]])
-            if servoed.any():
+            L = L_strain.copy()
+            if any_servo:
                 s = scene.cauchy_stress()
                 err = np.where(servoed, target - np.array([s[0, 0], s[0, 1]]), 0.0)
                 integral += err
