@@ -48,9 +48,9 @@ def test_paper_table_validates():
     lines = check_table(Path(__file__).resolve().parents[2] / "cases" / "paper.table")
     assert [line.case for line in lines] == [
         "oedometer",
-        "biaxial-drained-lubricated",
-        "biaxial-drained-rough",
         "biaxial-undrained",
+        "biaxial-drained-rough",
+        "biaxial-drained-lubricated",
     ]
 
 
