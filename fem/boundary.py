@@ -100,7 +100,57 @@ class LinearConstraint:
         return float(self.rhs(lam)) if callable(self.rhs) else float(self.rhs) * lam
 
 
-Condition = Dirichlet | Pressure | Tie | LinearConstraint
+@dataclass(frozen=True)
+class Periodic:
+    """The nodes of ``image`` follow their partners on ``source``: u(image) - u(source) = offset(lam).
+
+    The sides of a periodic cell: partners are matched by one translation X_image = X_source + d
+    (d from the sets' centres), so both sets must be congruent. ``offset`` = (x, y), each a float
+    scaled by lam or a callable of lam (an isochoric stretch, say). Unlike two walls, a periodic
+    pair lets a homogeneous field shear (u_x = gamma y on both sides), which an anisotropic material
+    needs in order to deform homogeneously under shear-free boundaries. A pair whose DOFs of one
+    component are both Dirichlet gets no equation there; their prescribed values must then agree
+    with the offset.
+    """
+
+    source: str
+    image: str
+    offset: tuple[float | Callable[[float], float], float | Callable[[float], float]] = (0.0, 0.0)
+
+    def __post_init__(self):
+        if self.source == self.image:
+            raise BoundaryError(f"Periodic: source and image are both {self.source!r}; expected two sets")
+        if len(self.offset) != 2:
+            raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be (x, y), got {self.offset}")
+        for value in self.offset:
+            if not callable(value) and not np.isfinite(float(value)):
+                raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be finite, got {value}")
+
+    def value(self, component: int, lam: float) -> float:
+        offset = self.offset[component]
+        return float(offset(lam)) if callable(offset) else float(offset) * lam
+
+    def pairs(self, mesh: Mesh, source: ndarray, image: ndarray) -> ndarray:
+        """(n_pairs, 2) node pairs (source node, its image), or BoundaryError if the sets are not congruent."""
+        if len(source) != len(image):
+            raise BoundaryError(
+                f"Periodic: set {self.source!r} has {len(source)} nodes and {self.image!r} {len(image)}; "
+                "expected congruent sides"
+            )
+        translation = mesh.nodes[image].mean(axis=0) - mesh.nodes[source].mean(axis=0)
+        target = mesh.nodes[source] + translation
+        distance = np.linalg.norm(target[:, None, :] - mesh.nodes[image][None, :, :], axis=2)
+        partner = distance.argmin(axis=1)
+        size = float(np.ptp(mesh.nodes, axis=0).max())
+        if np.any(distance[np.arange(len(source)), partner] > 1e-9 * size) or len(set(partner)) != len(source):
+            raise BoundaryError(
+                f"Periodic: the nodes of {self.image!r} are not those of {self.source!r} translated by "
+                f"{translation.tolist()}; expected congruent sides"
+            )
+        return np.column_stack([source, image[partner]])
+
+
+Condition = Dirichlet | Pressure | Tie | LinearConstraint | Periodic
 
 
 @dataclass(frozen=True)
@@ -187,6 +237,7 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
     rows: list[sp.csr_matrix] = []
     rhs_parts: list[Callable[[float], ndarray]] = []
     pressures: list[tuple[ndarray, Pressure]] = []
+    periodic: list[Periodic] = []
 
     def nodes_of(name: str) -> ndarray:
         try:
@@ -238,10 +289,32 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
             coefficients = np.array([t[2] for t in condition.terms], dtype=float)
             rows.append(sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, n_dofs)))
             rhs_parts.append(lambda lam, condition=condition: np.array([condition.value(lam)]))
+        elif isinstance(condition, Periodic):
+            periodic.append(condition)  # after every Dirichlet: which pairs need an equation depends on them
         else:
             raise BoundaryError(
-                f"unknown condition {condition!r}; expected Dirichlet, Pressure, Tie or LinearConstraint"
+                f"unknown condition {condition!r}; expected Dirichlet, Pressure, Tie, LinearConstraint or Periodic"
             )
+    for condition in periodic:
+        pairs = condition.pairs(mesh, nodes_of(condition.source), nodes_of(condition.image))
+        for component in (0, 1):
+            dofs = 2 * pairs + component
+            both_fixed = (set_by[dofs[:, 0]] >= 0) & (set_by[dofs[:, 1]] >= 0)
+            for lam_index, lam in enumerate(PROBE_LOAD_FACTORS):
+                given = probed[lam_index, dofs[both_fixed, 1]] - probed[lam_index, dofs[both_fixed, 0]]
+                if not np.allclose(given, condition.value(component, lam), rtol=1e-12, atol=1e-14):
+                    raise BoundaryError(
+                        f"{condition}: Dirichlet conditions on both nodes of a pair contradict its offset "
+                        f"in component {component}"
+                    )
+            tied = dofs[~both_fixed]
+            n = len(tied)
+            if n == 0:
+                continue
+            data = np.concatenate([np.ones(n), -np.ones(n)])
+            r = np.concatenate([np.arange(n), np.arange(n)])
+            rows.append(sp.csr_matrix((data, (r, np.concatenate([tied[:, 1], tied[:, 0]]))), shape=(n, n_dofs)))
+            rhs_parts.append(lambda lam, n=n, c=condition, k=component: np.full(n, c.value(k, lam)))
     fixed = np.flatnonzero(set_by >= 0)
     free = np.setdiff1d(np.arange(n_dofs), fixed)
     C = sp.vstack(rows).tocsr() if rows else sp.csr_matrix((0, n_dofs))

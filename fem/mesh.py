@@ -163,7 +163,8 @@ def rectangle(
 ) -> Mesh:
     """A structured nx x ny mesh of [x0, x0 + width] x [y0, y0 + height].
 
-    Node and edge sets: "left", "right", "bottom", "top" (corners belong to both adjacent sides).
+    Node and edge sets: "left", "right", "bottom", "top" (corners belong to both adjacent sides); node
+    sets of one node: "bottom-left", "bottom-right", "top-left", "top-right" (to pin a rigid-body mode).
     """
     check_element_type(element)
     for name, value in (("nx", nx), ("ny", ny)):
@@ -206,6 +207,13 @@ def rectangle(
     renumber = np.full(gx * gy, -1, dtype=np.int64)
     renumber[used] = np.arange(used.size)
     node_sets = {name: np.sort(renumber[nodes_along]) for name, (nodes_along, _) in sides.items()}
+    corners = {
+        "bottom-left": grid[0, 0],
+        "bottom-right": grid[0, -1],
+        "top-left": grid[-1, 0],
+        "top-right": grid[-1, -1],
+    }
+    node_sets.update({name: renumber[[node]] for name, node in corners.items()})
     edge_sets = {name: renumber[edges] for name, (_, edges) in sides.items()}
     return Mesh(
         nodes=coords[used],

@@ -567,7 +567,10 @@ def _newton_iterations(
         scale = max(np.linalg.norm(f_int), np.linalg.norm(f_ext))
         residual = float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
         violation = disc.constraint_violation(u, lam)
-        constraint_scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), 1e-300)
+        # |u| too: a homogeneous constraint (a pinned DOF, rhs 0) has C u ~ round-off and rhs 0.
+        constraint_scale = max(
+            np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), np.linalg.norm(u), 1e-300
+        )
         constraints_ok = np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * constraint_scale or not len(violation)
         if tracker is not None and not predicting and constraints_ok:
             tracker.note(k, residual, u, mu, residuals, energies)

@@ -27,11 +27,17 @@ def test_kronecker_property_and_partition_of_unity(element):
     np.testing.assert_allclose(N @ REFERENCE_NODES[element], points, atol=1e-14)
 
 
+CORNERS = {"bottom-left": (1.0, -1.0), "bottom-right": (3.0, -1.0), "top-left": (1.0, 0.0), "top-right": (3.0, 0.0)}
+
+
 @pytest.mark.parametrize("element", ELEMENTS)
 def test_rectangle_sets_area_and_gauss_points(element):
     mesh = rectangle(2.0, 1.0, 4, 3, element, origin=(1.0, -1.0))
     assert mesh.n_gauss_points == 12 * mesh.n_gauss_per_element
-    assert sorted(mesh.node_sets) == ["bottom", "left", "right", "top"]
+    assert sorted(mesh.node_sets) == sorted(["bottom", "left", "right", "top", *CORNERS])
+    for name, expected in CORNERS.items():
+        np.testing.assert_allclose(mesh.nodes[mesh.node_sets[name]], [expected])
+        assert np.intersect1d(mesh.node_sets[name], mesh.node_sets[name.split("-")[0]]).size == 1
     np.testing.assert_allclose(mesh.nodes[mesh.node_sets["left"], 0], 1.0)
     np.testing.assert_allclose(mesh.nodes[mesh.node_sets["top"], 1], 0.0)
     X = gauss_points(mesh)
@@ -68,7 +74,7 @@ def test_wrong_shapes_are_reported():
         Mesh(np.zeros((4, 2)), np.array([[0, 1, 2, 3]]), "Q8")
     with pytest.raises(MeshError, match=r"\[0, 3\], got \[0, 7\]"):
         Mesh(np.zeros((4, 2)), np.array([[0, 1, 2, 7]]), "Q4")
-    with pytest.raises(MeshError, match="unknown node set 'nope'; known node sets: \\['bottom', 'left'"):
+    with pytest.raises(MeshError, match="unknown node set 'nope'; known node sets: \\['bottom', 'bottom-left'"):
         rectangle(1, 1, 1, 1).node_set("nope")
 
 

@@ -85,7 +85,7 @@ def _block():
 
 
 def test_unknown_sets_name_the_known_ones():
-    with pytest.raises(BoundaryError, match=r"unknown node set 'lft'; known node sets: \['bottom', 'left'"):
+    with pytest.raises(BoundaryError, match=r"unknown node set 'lft'; known node sets: \['bottom', 'bottom-left'"):
         solve(Problem(_block(), NeoHookean(1, 1), (Dirichlet("lft", 0),)))
     with pytest.raises(BoundaryError, match=r"unknown edge set 'side'"):
         solve(Problem(_block(), NeoHookean(1, 1), (Pressure("side", 1.0),)))
