@@ -6,7 +6,10 @@ Conventions (the case format's, see cases.config):
 - ``platen = "y"``: u_y = -axial_strain * H0 * lambda (H0 the mesh's extent in y), lambda in [0, 1];
 - ``pressure = r``: follower pressure r * sigma0, constant (it balances the consolidated prestress);
 - ``isochoric = "x"``: u_x(lambda) on the set such that the rectangle's area stays A0 exactly,
-  moving outward (away from the mesh centre), for a homogeneous field (the undrained test).
+  moving outward (away from the mesh centre), for a homogeneous field (the undrained test);
+- ``periodic = "left"`` on "right": u(right) - u(left) = 0 at equal y (fem.boundary.Periodic); with
+  ``isochoric = "x"`` the pair is stretched apart so that the area stays A0. Unlike walls, periodic
+  sides let the field shear homogeneously, as an anisotropic REV needs under shear-free platens.
 
 The reference state carries the consolidated REV's stress, Cauchy = -sigma0 I (tension positive).
 """
@@ -63,6 +66,11 @@ def conditions(case: CaseConfig, mesh) -> list:
     extent = np.ptp(mesh.nodes, axis=0)
     centre = mesh.nodes.min(axis=0) + extent / 2
     platen = case.platen()
+
+    def isochoric_stretch(component: str, sign: float):
+        c, pc = COMPONENTS[component], COMPONENTS[platen.platen]
+        return fb.IsochoricSide(case.loading.axial_strain, float(extent[c]), float(extent[pc]), sign)
+
     out: list = []
     for bc in case.boundary:
         if bc.fix is not None:
@@ -72,18 +80,18 @@ def conditions(case: CaseConfig, mesh) -> list:
             out.append(fb.Dirichlet(bc.set, c, -case.loading.axial_strain * float(extent[c])))
         elif bc.pressure is not None:
             out.append(fb.Pressure(bc.set, initial=bc.pressure * sigma0, increment=0.0))
+        elif bc.periodic is not None:
+            offset: list = [0.0, 0.0]
+            if bc.isochoric is not None:
+                c = COMPONENTS[bc.isochoric]
+                image = mesh.nodes[mesh.node_set(bc.set), c].mean()
+                sign = 1.0 if image > mesh.nodes[mesh.node_set(bc.periodic), c].mean() else -1.0
+                offset[c] = isochoric_stretch(bc.isochoric, sign)
+            out.append(fb.Periodic(bc.periodic, bc.set, tuple(offset)))
         elif bc.isochoric is not None:
-            c = COMPONENTS[bc.isochoric]
-            set_centre = mesh.nodes[mesh.node_set(bc.set), c].mean()
-            sign = 1.0 if set_centre > centre[c] else -1.0
-            pc = COMPONENTS[platen.platen]
-            out.append(
-                fb.Dirichlet(
-                    bc.set,
-                    c,
-                    fb.IsochoricSide(case.loading.axial_strain, float(extent[c]), float(extent[pc]), sign),
-                )
-            )
+            set_centre = mesh.nodes[mesh.node_set(bc.set), COMPONENTS[bc.isochoric]].mean()
+            sign = 1.0 if set_centre > centre[COMPONENTS[bc.isochoric]] else -1.0
+            out.append(fb.Dirichlet(bc.set, COMPONENTS[bc.isochoric], isochoric_stretch(bc.isochoric, sign)))
     return out
 
 

@@ -14,6 +14,9 @@ Sections (see ``cases/*.toml`` for complete examples)::
                 set = "top", platen = "y"          u_y = -loading.axial_strain * H0 * lambda
                 set = "left", pressure = 1.0       follower pressure, in units of rev.sigma0
                 set = "left", isochoric = "x"      u_x chosen so that the area stays A0
+                set = "right", periodic = "left"   u(right) - u(left) = 0 at equal y (periodic sides);
+                                                   with isochoric = "x": stretched so that the area stays A0
+                set = "bottom-left", fix = "x"     corner sets of the rectangle pin a rigid-body mode
     [loading]   axial_strain, n_steps
     [rev]       the fields of yade_rev.RevSpec; [rev.quasi_static] those of QuasiStatic
     [tangent]   kind (forward | central | modified | elastic), delta
@@ -41,7 +44,8 @@ from cases.errors import CaseError
 
 CASES_DIR = Path(__file__).resolve().parent
 COMPONENTS = {"x": 0, "y": 1}
-RECT_SETS = ("left", "right", "bottom", "top")
+BOUNDARY_KINDS = ("fix", "platen", "pressure", "isochoric", "periodic")
+RECT_SETS = ("left", "right", "bottom", "top", "bottom-left", "bottom-right", "top-left", "top-right")
 # The outward normal component of the rectangle's named sides: where a pressure acts.
 NORMAL_COMPONENT = {"left": "x", "right": "x", "bottom": "y", "top": "y"}
 ELEMENTS = ("Q8", "Q9", "Q4")
@@ -158,21 +162,25 @@ class MeshConfig:
 
 @dataclass(frozen=True)
 class BoundaryConfig:
-    """One condition on a named set: exactly one of fix, platen, pressure, isochoric."""
+    """One condition on a named set: exactly one of fix, platen, pressure, isochoric, periodic
+    (periodic may carry isochoric: the stretch of the periodic pair)."""
 
     set: str
     fix: str | None = None
     platen: str | None = None
     pressure: float | None = None
     isochoric: str | None = None
+    periodic: str | None = None
 
     def __post_init__(self) -> None:
-        given = [k for k in ("fix", "platen", "pressure", "isochoric") if getattr(self, k) is not None]
-        if len(given) != 1:
+        given = [k for k in BOUNDARY_KINDS if getattr(self, k) is not None]
+        if len(given) != 1 and set(given) != {"isochoric", "periodic"}:
             raise CaseError(
-                f"boundary on set {self.set!r}: give exactly one of fix, platen, pressure, isochoric, "
-                f"got {', '.join(given) or 'none'}"
+                f"boundary on set {self.set!r}: give exactly one of {', '.join(BOUNDARY_KINDS)} "
+                f"(or periodic with isochoric), got {', '.join(given) or 'none'}"
             )
+        if self.periodic is not None and self.periodic == self.set:
+            raise CaseError(f"boundary {self.set}.periodic = {self.periodic!r}: expected the opposite set")
         if self.fix is not None and (
             not self.fix or set(self.fix) - set(COMPONENTS) or len(set(self.fix)) < len(self.fix)
         ):
@@ -184,8 +192,17 @@ class BoundaryConfig:
         if self.pressure is not None:
             _positive(self.pressure, f"boundary {self.set}.pressure", strict=False)
 
+    @property
+    def kind(self) -> str:
+        """The condition's kind (periodic when it also carries isochoric)."""
+        if self.periodic is not None:
+            return "periodic"
+        return next(k for k in BOUNDARY_KINDS if getattr(self, k) is not None)
+
     def components(self) -> tuple[str, ...]:
         """The displacement components this condition prescribes ('' for a pressure)."""
+        if self.periodic is not None:
+            return ("x", "y")  # relative to the opposite set, both components
         return tuple(self.fix or self.platen or self.isochoric or "")
 
 
@@ -562,7 +579,12 @@ def check_boundaries(case: CaseConfig, available_sets: typing.Iterable[str] | No
             raise CaseError(
                 f"boundary set {bc.set!r} is not in the mesh: expected one of {', '.join(sorted(available))}"
             )
-        kind = next(k for k in ("fix", "platen", "pressure", "isochoric") if getattr(bc, k) is not None)
+        if bc.periodic is not None and bc.periodic not in available:
+            raise CaseError(
+                f"boundary {bc.set}.periodic = {bc.periodic!r} is not in the mesh: "
+                f"expected one of {', '.join(sorted(available))}"
+            )
+        kind = bc.kind
         if kind == "pressure":
             comps = NORMAL_COMPONENT.get(bc.set, "xy")
         else:

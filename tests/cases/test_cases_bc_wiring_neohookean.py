@@ -62,5 +62,8 @@ def test_neohookean_wiring_undrained_keeps_the_area(steps):
     asm = Assembler(mesh)
     for f in result.fields:
         assert abs(asm.current_area(f.displacement) / asm.reference_area - 1.0) < 1e-12
-    left = mesh.node_set("left")
-    assert np.all(result.fields[-1].displacement[left, 0] < 0)  # the left side moves out
+    u = result.fields[-1].displacement
+    stretch = u[mesh.node_set("right"), 0] - u[mesh.node_set("left"), 0]
+    np.testing.assert_allclose(stretch, 1.0 / 0.98 - 1.0, rtol=1e-12)  # the periodic sides move apart
+    np.testing.assert_allclose(u[mesh.node_set("bottom-left"), 0], 0.0, atol=1e-15)  # pinned
+    assert np.ptp(result.fields[-1].F, axis=0).max() < 1e-9  # homogeneous (isotropic: no shear)

@@ -32,11 +32,7 @@ TINY = [
 # Stress agreement with the direct DEM, ||sigma_FEMxDEM - sigma_DEM|| / ||sigma_DEM|| at every record up to
 # the peak (the target). Measured here with 50 discs: 0.6-1.0 % (drained), see the report.
 TOLERANCE = 0.02
-PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough")
-# Undrained with 50 discs: one step of 1e-3 (a second step of the 50-disc sample stops: its Newton
-# iterates diverge, see coupling/README.md); the kinematics is also checked with a verification
-# material in test_cases_bc_wiring_neohookean.py.
-UNDRAINED = [*TINY, "--set", "loading.n_steps=1", "--set", "loading.axial_strain=0.001", "--set", "direct.n_records=1"]
+PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 FIGURE = {
     "oedometer": "fig2-oedometer.png",
     "biaxial-drained-lubricated": "fig3-drained.png",
@@ -74,7 +70,7 @@ def test_tiny_case_writes_all_outputs(runs, name):
         assert (out / "fields.png").is_file()
 
 
-@pytest.mark.parametrize("name", ["oedometer", "biaxial-drained-lubricated"])
+@pytest.mark.parametrize("name", ["oedometer", "biaxial-drained-lubricated", "biaxial-undrained"])
 def test_homogeneous_case_overlays_direct_dem(runs, name):
     out, proc = runs[name]
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -86,16 +82,17 @@ def test_homogeneous_case_overlays_direct_dem(runs, name):
     assert rel.max() < TOLERANCE, f"{name}: FEM x DEM vs direct DEM {100 * rel.max():.2f} % > {100 * TOLERANCE} %"
 
 
-def test_undrained_keeps_the_area(tmp_path):
-    out = tmp_path / "biaxial-undrained"
-    proc = cli("run", "biaxial-undrained", "--out", str(out), *UNDRAINED, timeout=900)
+def test_undrained_keeps_the_area_and_stays_homogeneous(runs):
+    out, proc = runs["biaxial-undrained"]
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert (out / "fig4-undrained.png").is_file()
-    dev = deviation(curves_of(out)["fem"], curves_of(out)["direct"])
-    assert dev["per_record"][1:].max() < TOLERANCE
     fem = curves_of(out)["fem"]
     assert np.max(np.abs(fem.eps_v)) < 1e-12
-    assert fem.eps_a[-1] == pytest.approx(0.001, rel=1e-9)
+    assert fem.eps_a[-1] == pytest.approx(0.002, rel=1e-9)
+    with h5py.File(out / "run.h5") as h5:
+        F = h5["fields/F"][()]
+    # Periodic sides: every Gauss point keeps the same F (to the solver's round-off) and the sample shears.
+    assert np.abs(F - F.mean(axis=1, keepdims=True)).max() < 1e-9
+    assert np.abs(F[-1, :, 0, 1]).min() > 1e-5
 
 
 def test_a_step_that_cannot_converge_stops_the_run_and_keeps_what_converged(tmp_path):
