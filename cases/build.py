@@ -8,7 +8,8 @@ Conventions (the case format's, see cases.config):
 - ``isochoric = "x"``: u_x(lambda) on the set such that the rectangle's area stays A0 exactly,
   moving outward (away from the mesh centre), for a homogeneous field (the undrained test);
 - ``periodic = "left"`` on "right": u(right) - u(left) = 0 at equal y (fem.boundary.Periodic); with
-  ``isochoric = "x"`` the pair is stretched apart so that the area stays A0. Unlike walls, periodic
+  ``isochoric = "x"`` the pair is stretched apart so that the area stays A0; with ``pressure = r`` the
+  stretch is free and r * sigma0 acts on both sides (a mean lateral stress). Unlike walls, periodic
   sides let the field shear homogeneously, as an anisotropic REV needs under shear-free platens.
 
 The reference state carries the consolidated REV's stress, Cauchy = -sigma0 I (tension positive).
@@ -51,11 +52,13 @@ def check_mesh_sets(case: CaseConfig, mesh) -> None:
     """Every boundary names a set of the mesh (edge sets for pressures)."""
     check_boundaries(case, available_sets=mesh.node_sets.keys())
     for bc in case.boundary:
-        if bc.pressure is not None and bc.set not in mesh.edge_sets:
-            raise CaseError(
-                f"boundary set {bc.set!r} carries a pressure but the mesh has no such edge set: "
-                f"expected one of {', '.join(sorted(mesh.edge_sets)) or '(none)'}"
-            )
+        loaded = [bc.set, bc.periodic] if bc.periodic is not None else [bc.set]
+        for name in loaded if bc.pressure is not None else []:
+            if name not in mesh.edge_sets:
+                raise CaseError(
+                    f"boundary set {name!r} carries a pressure but the mesh has no such edge set: "
+                    f"expected one of {', '.join(sorted(mesh.edge_sets)) or '(none)'}"
+                )
 
 
 def conditions(case: CaseConfig, mesh) -> list:
@@ -78,16 +81,20 @@ def conditions(case: CaseConfig, mesh) -> list:
         elif bc.platen is not None:
             c = COMPONENTS[bc.platen]
             out.append(fb.Dirichlet(bc.set, c, -case.loading.axial_strain * float(extent[c])))
-        elif bc.pressure is not None:
-            out.append(fb.Pressure(bc.set, initial=bc.pressure * sigma0, increment=0.0))
         elif bc.periodic is not None:
             offset: list = [0.0, 0.0]
+            if bc.pressure is not None:
+                between = mesh.nodes[mesh.node_set(bc.set)].mean(0) - mesh.nodes[mesh.node_set(bc.periodic)].mean(0)
+                offset[int(np.argmax(np.abs(between)))] = None  # the stretch normal to the sides
+                out.extend(fb.Pressure(s, initial=bc.pressure * sigma0) for s in (bc.periodic, bc.set))
             if bc.isochoric is not None:
                 c = COMPONENTS[bc.isochoric]
                 image = mesh.nodes[mesh.node_set(bc.set), c].mean()
                 sign = 1.0 if image > mesh.nodes[mesh.node_set(bc.periodic), c].mean() else -1.0
                 offset[c] = isochoric_stretch(bc.isochoric, sign)
             out.append(fb.Periodic(bc.periodic, bc.set, tuple(offset)))
+        elif bc.pressure is not None:
+            out.append(fb.Pressure(bc.set, initial=bc.pressure * sigma0, increment=0.0))
         elif bc.isochoric is not None:
             set_centre = mesh.nodes[mesh.node_set(bc.set), COMPONENTS[bc.isochoric]].mean()
             sign = 1.0 if set_centre > centre[COMPONENTS[bc.isochoric]] else -1.0

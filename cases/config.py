@@ -15,7 +15,8 @@ Sections (see ``cases/*.toml`` for complete examples)::
                 set = "left", pressure = 1.0       follower pressure, in units of rev.sigma0
                 set = "left", isochoric = "x"      u_x chosen so that the area stays A0
                 set = "right", periodic = "left"   u(right) - u(left) = 0 at equal y (periodic sides);
-                                                   with isochoric = "x": stretched so that the area stays A0
+                                                   with isochoric = "x": stretched so that the area stays A0;
+                                                   with pressure = r: a free stretch, r * sigma0 on both sides
                 set = "bottom-left", fix = "x"     corner sets of the rectangle pin a rigid-body mode
     [loading]   axial_strain, n_steps
     [rev]       the fields of yade_rev.RevSpec; [rev.quasi_static] those of QuasiStatic
@@ -163,7 +164,7 @@ class MeshConfig:
 @dataclass(frozen=True)
 class BoundaryConfig:
     """One condition on a named set: exactly one of fix, platen, pressure, isochoric, periodic
-    (periodic may carry isochoric: the stretch of the periodic pair)."""
+    (periodic may carry isochoric or pressure: what sets the stretch of the periodic pair)."""
 
     set: str
     fix: str | None = None
@@ -174,10 +175,10 @@ class BoundaryConfig:
 
     def __post_init__(self) -> None:
         given = [k for k in BOUNDARY_KINDS if getattr(self, k) is not None]
-        if len(given) != 1 and set(given) != {"isochoric", "periodic"}:
+        if len(given) != 1 and set(given) not in ({"isochoric", "periodic"}, {"pressure", "periodic"}):
             raise CaseError(
                 f"boundary on set {self.set!r}: give exactly one of {', '.join(BOUNDARY_KINDS)} "
-                f"(or periodic with isochoric), got {', '.join(given) or 'none'}"
+                f"(or periodic with isochoric or pressure), got {', '.join(given) or 'none'}"
             )
         if self.periodic is not None and self.periodic == self.set:
             raise CaseError(f"boundary {self.set}.periodic = {self.periodic!r}: expected the opposite set")
@@ -583,6 +584,11 @@ def check_boundaries(case: CaseConfig, available_sets: typing.Iterable[str] | No
             raise CaseError(
                 f"boundary {bc.set}.periodic = {bc.periodic!r} is not in the mesh: "
                 f"expected one of {', '.join(sorted(available))}"
+            )
+        if bc.periodic is not None and any(other.set == bc.periodic for other in case.boundary):
+            raise CaseError(
+                f"boundary set {bc.periodic!r} is the source of the periodic pair on {bc.set!r}: "
+                "expected no other condition on it (give it on the pair)"
             )
         kind = bc.kind
         if kind == "pressure":

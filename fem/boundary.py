@@ -106,7 +106,9 @@ class Periodic:
 
     The sides of a periodic cell: partners are matched by one translation X_image = X_source + d
     (d from the sets' centres), so both sets must be congruent. ``offset`` = (x, y), each a float
-    scaled by lam or a callable of lam (an isochoric stretch, say). Unlike two walls, a periodic
+    scaled by lam, a callable of lam (an isochoric stretch, say), or None: an unknown offset common
+    to every pair, the cell's stretch, which pressures on both sides then load (its work-conjugate
+    is their resultant: a mean lateral stress, whatever the tilt of the sides). Unlike two walls, a periodic
     pair lets a homogeneous field shear (u_x = gamma y on both sides), which an anisotropic material
     needs in order to deform homogeneously under shear-free boundaries. A pair whose DOFs of one
     component are both Dirichlet gets no equation there; their prescribed values must then agree
@@ -115,7 +117,7 @@ class Periodic:
 
     source: str
     image: str
-    offset: tuple[float | Callable[[float], float], float | Callable[[float], float]] = (0.0, 0.0)
+    offset: tuple[float | Callable[[float], float] | None, float | Callable[[float], float] | None] = (0.0, 0.0)
 
     def __post_init__(self):
         if self.source == self.image:
@@ -123,7 +125,7 @@ class Periodic:
         if len(self.offset) != 2:
             raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be (x, y), got {self.offset}")
         for value in self.offset:
-            if not callable(value) and not np.isfinite(float(value)):
+            if value is not None and not callable(value) and not np.isfinite(float(value)):
                 raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be finite, got {value}")
 
     def value(self, component: int, lam: float) -> float:
@@ -299,6 +301,17 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
         pairs = condition.pairs(mesh, nodes_of(condition.source), nodes_of(condition.image))
         for component in (0, 1):
             dofs = 2 * pairs + component
+            if condition.offset[component] is None:
+                # A common unknown offset: every pair's difference equals the first pair's.
+                n = len(dofs) - 1
+                if n == 0:
+                    continue
+                r = np.repeat(np.arange(n), 4)
+                c = np.column_stack([dofs[1:, 1], dofs[1:, 0], np.full(n, dofs[0, 1]), np.full(n, dofs[0, 0])])
+                data = np.tile([1.0, -1.0, -1.0, 1.0], n)
+                rows.append(sp.csr_matrix((data, (r, c.ravel())), shape=(n, n_dofs)))
+                rhs_parts.append(lambda lam, n=n: np.zeros(n))
+                continue
             both_fixed = (set_by[dofs[:, 0]] >= 0) & (set_by[dofs[:, 1]] >= 0)
             for lam_index, lam in enumerate(PROBE_LOAD_FACTORS):
                 given = probed[lam_index, dofs[both_fixed, 1]] - probed[lam_index, dofs[both_fixed, 0]]

@@ -88,6 +88,10 @@ def _table(**changes):
         ([{"set": "top", "platen": "y"}, {"set": "right", "periodic": "lft"}], "right.periodic = 'lft' is not in"),
         ([{"set": "top", "platen": "y"}, {"set": "right", "periodic": "right"}], "expected the opposite set"),
         ([{"set": "top", "platen": "y"}, {"set": "right", "periodic": "left", "fix": "x"}], "(or periodic with"),
+        (
+            [{"set": "top", "platen": "y"}, {"set": "right", "periodic": "left"}, {"set": "left", "pressure": 1.0}],
+            "'left' is the source of the periodic pair on 'right'",
+        ),
         ([{"set": "top", "platen": "z"}], "expected 'x' or 'y'"),
         ([{"set": "top", "platen": "y", "friction": 1}], "unknown key boundary[0].friction"),
         ([{"set": "top", "platen": "y"}, {"set": "left", "isochoric": "y"}], "normal to the platen"),

@@ -82,6 +82,26 @@ def test_periodic_sides_let_an_anisotropic_sample_shear_homogeneously():
     np.testing.assert_allclose(Assembler(mesh).current_area(result.fields[-1].displacement), 1.0, rtol=1e-13)
 
 
+def test_periodic_sides_under_pressure_hold_the_lateral_stress_while_shearing():
+    """Drained: the pair's stretch is free and the pressure on both sides loads it (offset None)."""
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    p = 0.2
+    conditions = [
+        Dirichlet("bottom", 1),
+        Dirichlet("top", 1, -0.05),
+        Periodic("left", "right", (None, 0.0)),
+        Pressure("left", increment=p),
+        Pressure("right", increment=p),
+        Dirichlet("bottom-left", 0),
+    ]
+    result = solve(Problem(mesh, CoupledKirchhoff(), conditions), Stepping(n_steps=4), TIGHT)
+    fields = result.fields[-1]
+    np.testing.assert_allclose(fields.F, np.broadcast_to(fields.F[0], fields.F.shape), atol=1e-12)
+    assert abs(fields.F[0, 0, 1]) > 1e-3  # sheared
+    np.testing.assert_allclose(fields.cauchy[:, 0, 0], -p, atol=1e-10)  # the lateral stress, tilted sides
+    np.testing.assert_allclose(fields.cauchy[:, 0, 1], 0.0, atol=1e-10)
+
+
 def test_walls_make_the_same_sample_heterogeneous():
     _, result = _undrained("walls")
     F = result.fields[-1].F
