@@ -48,14 +48,12 @@ def test_bad_input_exits_2_with_one_line(tmp_path, args, message):
 def test_inconsistent_case_file_exits_2(tmp_path):
     text = (ROOT / "cases" / "biaxial-drained-lubricated.toml").read_text()
     bad = tmp_path / "bad.toml"
-    bad.write_text(
-        text.replace(
-            'set = "left"\npressure = 1.0',
-            'set = "left"\npressure = 1.0\n[[boundary]]\nset = "left"\nfix = "x"',
-        )
-    )
+    # A pressure on the bottom, which the case already holds in y (its normal component).
+    inconsistent = text.replace("[loading]", '[[boundary]]\nset = "bottom"\npressure = 1.0\n\n[loading]', 1)
+    assert inconsistent != text
+    bad.write_text(inconsistent)
     done = cli("run", str(bad), "--out", str(tmp_path / "run"))
-    assert done.returncode == 2 and "both pressure and fix" in done.stderr
+    assert done.returncode == 2 and "both fix and pressure" in done.stderr, done.stderr
     assert not (tmp_path / "run").exists() and not (tmp_path / "run.partial").exists()
 
 
