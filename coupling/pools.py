@@ -155,6 +155,7 @@ class ProcessPool(_Exchanging):
             "OMP_NUM_THREADS": str(threads),
             "YADE_REV_THREADS": str(threads),
             "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])),
+            "COUPLING_PARENT_PID": str(os.getpid()),  # coupling.worker.PARENT_ENV: dies with its coordinator
         }
         self._connections: list[Connection] = []
         self._processes: list[subprocess.Popen] = []

@@ -6,17 +6,39 @@ chatter) and serves pickled protocol messages until Shutdown or end of input.
 
 from __future__ import annotations
 
+import ctypes
 import logging
+import os
+import signal
 import sys
 from multiprocessing.connection import Connection
 
 from coupling.pools import _Duplex, serve
+
+#: prctl option: a signal the kernel sends this process when its parent dies (linux/prctl.h).
+PR_SET_PDEATHSIG = 1
+#: The coordinator's pid, set by ProcessPool, to catch a parent that died before prctl took effect.
+PARENT_ENV = "COUPLING_PARENT_PID"
+
+
+def _die_with_parent() -> None:
+    """On Linux, ask for SIGTERM when the coordinator dies (killed by yade-batch, a scheduler, a user):
+    otherwise an orphan keeps running its REV, for minutes, until it next reads its closed pipe."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: the pipe's end of input still stops the worker
+        return
+    parent = os.environ.get(PARENT_ENV)
+    if parent is not None and os.getppid() != int(parent):
+        raise SystemExit(f"coupling.worker: the coordinator (pid {parent}) is gone")
 
 
 def main(argv: list[str]) -> None:
     if len(argv) != 3:
         raise SystemExit("usage: python3 -m coupling.worker WORKER READ_FD WRITE_FD")
     worker, read_fd, write_fd = (int(value) for value in argv)
+    _die_with_parent()
     logging.basicConfig(level=logging.WARNING, format=f"worker {worker} %(levelname)s %(name)s: %(message)s")
     serve(worker, _Duplex(Connection(write_fd, readable=False), Connection(read_fd, writable=False)))
 
