@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -111,7 +112,25 @@ def run_batch(
     if popen:
         return subprocess.Popen(cmd, cwd=out, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     done = subprocess.run(cmd, cwd=out, env=env, check=False)
+    failed = [name for name, status in job_statuses(out).items() if status != "done"]
+    if failed:
+        # yade-batch itself exits 0 when a job fails: say which, and fail the batch.
+        logger.error("yade-batch: %d job(s) failed: %s (logs in %s)", len(failed), ", ".join(failed), out / "logs")
+        return done.returncode or 1
     return done.returncode
+
+
+#: A job's last line in yade-batch's global log: "#2 (name) done    (exit status 0), ..." or "... FAILED ...".
+_JOB_END = re.compile(r"^#\d+ \((?P<name>[^)]*)\) (?P<status>done|FAILED)\b")
+
+
+def job_statuses(out: Path) -> dict[str, str]:
+    """Each finished job's status ("done" or "FAILED") from ``out/batch.log``, in the order they ended."""
+    log = Path(out) / "batch.log"
+    if not log.is_file():
+        return {}
+    found = (_JOB_END.match(line) for line in log.read_text(errors="replace").splitlines())
+    return {m["name"]: m["status"] for m in found if m}
 
 
 def check_table(table: Path) -> list[BatchLine]:

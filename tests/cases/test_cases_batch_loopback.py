@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from cases.batch import check_table, run_batch
+from cases.batch import check_table, job_statuses, run_batch
 from cases.errors import CaseError
 
 LOOPBACK = ("127.0.0.1", "[::1]", "::1")
@@ -62,6 +62,16 @@ def test_bad_table_is_refused(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_job_statuses_read_yade_batchs_global_log(tmp_path):
+    (tmp_path / "batch.log").write_text(
+        "#1 (oedometer) started on Wed Dec 16 06:09:53 2026\n"
+        "#1 (oedometer) done    (exit status 0), duration 00:02:20, log /x/oedometer.log\n"
+        "#2 (biaxial-drained-rough) FAILED  (exit status 36608), duration 00:39:53, log /x/rough.log\n"
+    )
+    assert job_statuses(tmp_path) == {"oedometer": "done", "biaxial-drained-rough": "FAILED"}
+    assert job_statuses(tmp_path / "nowhere") == {}
+
+
 @pytest.mark.skipif(shutil.which("yade-batch") is None or shutil.which("ss") is None, reason="needs yade-batch, ss")
 def test_tiny_batch_keeps_every_port_on_loopback(tmp_path):
     table = tmp_path / "tiny.table"
@@ -84,3 +94,4 @@ def test_tiny_batch_keeps_every_port_on_loopback(tmp_path):
     assert any(21000 <= p for p in ports), seen
     assert all(a.rsplit(":", 1)[0] in LOOPBACK for a in seen), f"ports not on loopback: {sorted(seen)}"
     assert (out / "tiny" / "direct.h5").is_file() and (out / "tiny" / "config.toml").is_file()
+    assert job_statuses(out) == {"tiny": "done"}
