@@ -212,17 +212,23 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         pd, ed = reference.peak()
         vf, evf = cv["fem"].volumetric_minimum()
         vd, evd = reference.volumetric_minimum()
-        dev = deviation(cv["fem"], cv["direct"]) if name.endswith("lubricated") else {}
+        homogeneous = name.endswith("lubricated")
+        dev = deviation(cv["fem"], cv["direct"]) if homogeneous else {}
         w, r = cost(name)
+        before = f"{_fmt(100 * dev.get('max_before_peak', np.nan), 2)} %" if homogeneous else "not homogeneous"
+        after = (
+            f"after peak: max {_fmt(100 * dev.get('max_after_peak', np.nan), 2)} %, "
+            f"median {_fmt(100 * dev.get('median_after_peak', np.nan), 2)} %"
+            if homogeneous
+            else ""
+        )
         rows.append(
             f"| {label} | peak q/p' (at eps_a) | {_fmt(pf, 4)} ({_fmt(ef, 3)}) | "
-            f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) "
-            f"| {_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |"
+            f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) | {before} | {w} | {r} |"
         )
         rows.append(
             f"| {label} | eps_a at min eps_v (min) | {_fmt(evf, 3)} ({_fmt(vf, 3)}) | "
-            f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | after peak: "
-            f"{_fmt(100 * dev.get('max_after_peak', np.nan), 2)} % | | |"
+            f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | {after} | | |"
         )
     und = c_und["fem"]
     dev = deviation(und, c_und["direct"]) if "direct" in c_und else {}

@@ -189,8 +189,8 @@ def deviation(fem: Curve, ref: Curve) -> dict:
 
     The reference is interpolated (per stress component) at the FEM curve's axial strains; at each
     record the deviation is ||sigma_fem - sigma_ref|| / ||sigma_ref|| (Frobenius norms). Reported:
-    the maximum up to the reference's peak of q/p' (all records when the ratio keeps rising) and
-    the maximum after it.
+    the maximum up to the reference's peak of q/p' (all records when the ratio keeps rising), and
+    the maximum and the median after it (past the peak one REV rearrangement moves a single record).
     """
     eps = fem.eps_a
     inside = (eps >= ref.eps_a.min() - 1e-12) & (eps <= ref.eps_a.max() + 1e-12)
@@ -207,6 +207,7 @@ def deviation(fem: Curve, ref: Curve) -> dict:
     return {
         "max_before_peak": float(np.max(rel[before])) if before.any() else float("nan"),
         "max_after_peak": float(np.max(rel[after])) if after.any() else float("nan"),
+        "median_after_peak": float(np.median(rel[after])) if after.any() else float("nan"),
         "eps_peak": eps_peak,
         "peak_reached": not rising,
         "per_record": rel,
