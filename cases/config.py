@@ -195,7 +195,7 @@ class BoundaryConfig:
 
     @property
     def kind(self) -> str:
-        """The condition's kind (periodic when it also carries isochoric)."""
+        """The condition's kind ("periodic" also when it carries isochoric or pressure)."""
         if self.periodic is not None:
             return "periodic"
         return next(k for k in BOUNDARY_KINDS if getattr(self, k) is not None)

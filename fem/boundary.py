@@ -129,6 +129,7 @@ class Periodic:
                 raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be finite, got {value}")
 
     def value(self, component: int, lam: float) -> float:
+        """The prescribed offset of ``component`` at lam (not for a None, unknown, offset)."""
         offset = self.offset[component]
         return float(offset(lam)) if callable(offset) else float(offset) * lam
 
