@@ -45,10 +45,13 @@ def _ticks(*axes) -> None:
         ax.xaxis.set_major_locator(MaxNLocator(6))
 
 
-def _title(fig, text: str, fontsize: float = 9) -> None:
-    # Wrapped to the figure's width: a 9-pt character is about 0.55 em wide, 72 points an inch.
-    width = max(40, int(fig.get_figwidth() * 72 / (0.55 * fontsize)) - 4)
-    fig.suptitle("\n".join(textwrap.wrap(text, width)), fontsize=fontsize)
+TITLE_POINTS = 9
+
+
+def _title(fig, text: str) -> None:
+    # Wrapped to the figure's width: a character is about 0.55 em wide, 72 points an inch.
+    width = max(40, int(fig.get_figwidth() * 72 / (0.55 * TITLE_POINTS)) - 4)
+    fig.suptitle("\n".join(textwrap.wrap(text, width)), fontsize=TITLE_POINTS)
 
 
 def _save(fig, path: Path) -> Path:

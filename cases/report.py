@@ -212,7 +212,7 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
         pd, ed = reference.peak()
         vf, evf = cv["fem"].volumetric_minimum()
         vd, evd = reference.volumetric_minimum()
-        homogeneous = name.endswith("lubricated")
+        homogeneous = cases[name].homogeneous  # the rough platen's field is not: no twin to compare with
         dev = deviation(cv["fem"], cv["direct"]) if homogeneous else {}
         w, r = cost(name)
         before = f"{_fmt(100 * dev.get('max_before_peak', np.nan), 2)} %" if homogeneous else "not homogeneous"

@@ -135,6 +135,11 @@ def serve(worker: int, connection) -> None:
         connection.send(reply)
 
 
+#: The coordinator's pid, given to each worker process, to catch a parent that died before the worker
+#: asked to be signalled at its death (coupling.worker).
+PARENT_ENV = "COUPLING_PARENT_PID"
+
+
 class ProcessPool(_Exchanging):
     """Local worker processes, each a fresh ``python3 -m coupling.worker`` with one YADE thread.
 
@@ -155,7 +160,7 @@ class ProcessPool(_Exchanging):
             "OMP_NUM_THREADS": str(threads),
             "YADE_REV_THREADS": str(threads),
             "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])),
-            "COUPLING_PARENT_PID": str(os.getpid()),  # coupling.worker.PARENT_ENV: dies with its coordinator
+            PARENT_ENV: str(os.getpid()),  # the worker dies with its coordinator (coupling.worker)
         }
         self._connections: list[Connection] = []
         self._processes: list[subprocess.Popen] = []

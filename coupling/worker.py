@@ -13,12 +13,10 @@ import signal
 import sys
 from multiprocessing.connection import Connection
 
-from coupling.pools import _Duplex, serve
+from coupling.pools import PARENT_ENV, _Duplex, serve
 
 #: prctl option: a signal the kernel sends this process when its parent dies (linux/prctl.h).
 PR_SET_PDEATHSIG = 1
-#: The coordinator's pid, set by ProcessPool, to catch a parent that died before prctl took effect.
-PARENT_ENV = "COUPLING_PARENT_PID"
 
 
 def _die_with_parent() -> None:

@@ -199,6 +199,13 @@ def isochoric_rectangle(
     ]
 
 
+def _rows(columns: ndarray, coefficients: Sequence[float], n_dofs: int) -> sp.csr_matrix:
+    """Constraint rows (n, n_dofs): row i is sum_j coefficients[j] * u[columns[i, j]]; columns (n, m)."""
+    n, m = columns.shape
+    data = np.tile(np.asarray(coefficients, dtype=float), n)
+    return sp.csr_matrix((data, (np.repeat(np.arange(n), m), columns.ravel())), shape=(n, n_dofs))
+
+
 @dataclass
 class CompiledConditions:
     """Conditions resolved to DOFs.
@@ -279,10 +286,7 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
                 continue
             dofs = 2 * nodes + condition.component
             n = len(dofs) - 1
-            data = np.concatenate([np.ones(n), -np.ones(n)])
-            r = np.concatenate([np.arange(n), np.arange(n)])
-            c = np.concatenate([dofs[1:], np.full(n, dofs[0])])
-            rows.append(sp.csr_matrix((data, (r, c)), shape=(n, n_dofs)))
+            rows.append(_rows(np.column_stack([dofs[1:], np.full(n, dofs[0])]), (1.0, -1.0), n_dofs))
             rhs_parts.append(lambda lam, n=n: np.zeros(n))
         elif isinstance(condition, LinearConstraint):
             nodes = np.array([t[0] for t in condition.terms])
@@ -307,10 +311,8 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
                 n = len(dofs) - 1
                 if n == 0:
                     continue
-                r = np.repeat(np.arange(n), 4)
-                c = np.column_stack([dofs[1:, 1], dofs[1:, 0], np.full(n, dofs[0, 1]), np.full(n, dofs[0, 0])])
-                data = np.tile([1.0, -1.0, -1.0, 1.0], n)
-                rows.append(sp.csr_matrix((data, (r, c.ravel())), shape=(n, n_dofs)))
+                first = np.broadcast_to(dofs[0], (n, 2))
+                rows.append(_rows(np.column_stack([dofs[1:, ::-1], first[:, ::-1]]), (1.0, -1.0, -1.0, 1.0), n_dofs))
                 rhs_parts.append(lambda lam, n=n: np.zeros(n))
                 continue
             both_fixed = (set_by[dofs[:, 0]] >= 0) & (set_by[dofs[:, 1]] >= 0)
@@ -325,9 +327,7 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
             n = len(tied)
             if n == 0:
                 continue
-            data = np.concatenate([np.ones(n), -np.ones(n)])
-            r = np.concatenate([np.arange(n), np.arange(n)])
-            rows.append(sp.csr_matrix((data, (r, np.concatenate([tied[:, 1], tied[:, 0]]))), shape=(n, n_dofs)))
+            rows.append(_rows(tied[:, ::-1], (1.0, -1.0), n_dofs))
             rhs_parts.append(lambda lam, n=n, c=condition, k=component: np.full(n, c.value(k, lam)))
     fixed = np.flatnonzero(set_by >= 0)
     free = np.setdiff1d(np.arange(n_dofs), fixed)
