@@ -136,7 +136,6 @@ def job_statuses(out: Path) -> dict[str, str]:
 def check_table(table: Path) -> list[BatchLine]:
     """Validate every line of a table as cases before yade-batch starts (same reader as yade's)."""
     import ast
-    import re
 
     from cases.config import load_case
 

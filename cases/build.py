@@ -18,12 +18,13 @@ The reference state carries the consolidated REV's stress, Cauchy = -sigma0 I (t
 from __future__ import annotations
 
 import logging
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
-from cases.config import COMPONENTS, CaseConfig, CaseError, check_boundaries
+from cases.config import CaseConfig
+from cases.errors import CaseError
+from cases.sections import COMPONENTS, check_boundaries
 
 logger = logging.getLogger(__name__)
 
@@ -50,7 +51,7 @@ def make_mesh(case: CaseConfig):
 
 def check_mesh_sets(case: CaseConfig, mesh) -> None:
     """Every boundary names a set of the mesh (edge sets for pressures)."""
-    check_boundaries(case, available_sets=mesh.node_sets.keys())
+    check_boundaries(case.boundary, mesh.node_sets.keys())
     for bc in case.boundary:
         loaded = [bc.set, bc.periodic] if bc.periodic is not None else [bc.set]
         for name in loaded if bc.pressure is not None else []:
@@ -107,28 +108,6 @@ def initial_stress(case: CaseConfig) -> np.ndarray:
     return -case.sigma0 * np.eye(2)
 
 
-def _settings(cls, table: dict, where: str, **fixed):
-    names = {f.name for f in fields(cls)}
-    kwargs = {k: v for k, v in table.items() if k in names}
-    kwargs.update({k: v for k, v in fixed.items() if k in names})
-    try:
-        return cls(**kwargs)
-    except (TypeError, ValueError) as exc:
-        raise CaseError(f"[{where}] {exc}") from exc
-
-
-def stepping(case: CaseConfig):
-    from fem import solver
-
-    return _settings(solver.Stepping, case.solver.get("stepping", {}), "solver.stepping", n_steps=case.loading.n_steps)
-
-
-def newton(case: CaseConfig):
-    from fem import solver
-
-    return _settings(solver.NewtonSettings, {k: v for k, v in case.solver.items() if k != "stepping"}, "solver")
-
-
 def problem(case: CaseConfig, material, mesh=None):
     """The fem Problem of a case with the given material (DemMaterial, or a verification material)."""
     from fem import solver
@@ -143,7 +122,8 @@ def problem(case: CaseConfig, material, mesh=None):
 
 
 def prepare(case: CaseConfig):
-    """Everything that can be checked before a run folder exists: mesh, sets, conditions, settings."""
+    """Everything that can be checked before a run folder exists: mesh, sets, conditions (the settings
+    were checked when the case was loaded)."""
     from fem import boundary as fb
     from fem.errors import FemError
 
@@ -154,6 +134,4 @@ def prepare(case: CaseConfig):
         fb.compile_conditions(mesh, conds)
     except FemError as exc:
         raise CaseError(f"boundary conditions: {exc}") from exc
-    stepping(case)
-    newton(case)
     return mesh

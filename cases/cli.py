@@ -2,7 +2,8 @@
 
 Bad input (unknown case or key, wrong type, inconsistent boundary conditions, a mesh file without
 the named sets, an unusable output folder) prints one line ``cases: error: ...`` and exits with
-status 2, before any run folder exists.
+status 2, before any run folder exists; a run that fails prints ``cases: run failed: ...`` and exits
+with status 1 (decided by the error's class: :data:`ERRORS`).
 """
 
 from __future__ import annotations
@@ -13,16 +14,14 @@ import sys
 from pathlib import Path
 
 from cases.errors import CaseError
+from coupling.errors import CouplingError
+from fem.errors import FemError
+from yade_rev.errors import RevError
 
 log = logging.getLogger("cases")
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python3 -m cases", description=__doc__.splitlines()[0].strip("`: "))
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    sub.add_parser("list", help="list the shipped case files", description="List the shipped case files.")
-
+def _add_run(sub) -> None:
     r = sub.add_parser(
         "run",
         help="run one case into its own folder",
@@ -47,13 +46,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--direct-dem", action="store_true", help="run only the direct-DEM reference (YADE alone)")
     r.add_argument("--no-direct", action="store_true", help="skip the direct-DEM reference")
 
-    pl = sub.add_parser(
-        "plot",
-        help="(re)draw the figures of a run folder",
-        description="Draw the figures of a finished run folder into it.",
-    )
-    pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
 
+def _add_figures(sub) -> None:
     f = sub.add_parser(
         "figures",
         help="the paper's figures at the paper's sizes, with REPORT.md",
@@ -67,6 +61,8 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     f.add_argument("--workers", type=int)
 
+
+def _add_batch(sub) -> None:
     b = sub.add_parser(
         "batch",
         help="run a parameter table with yade-batch (ports on loopback)",
@@ -80,7 +76,35 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--jobs", "-j", type=int, default=1, help="simultaneous jobs (yade-batch -j)")
     b.add_argument("--job-threads", type=int, default=1, help="threads per job (yade-batch --job-threads)")
     b.add_argument("--lines", help="table lines to run, e.g. 2,4-5 (yade-batch --lines)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python3 -m cases", description=__doc__.splitlines()[0].strip("`: "))
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub.add_parser("list", help="list the shipped case files", description="List the shipped case files.")
+    _add_run(sub)
+    pl = sub.add_parser(
+        "plot",
+        help="(re)draw the figures of a run folder",
+        description="Draw the figures of a finished run folder into it.",
+    )
+    pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    _add_figures(sub)
+    _add_batch(sub)
     return p
+
+
+#: What the CLI does with an error, by its class (the first that matches): the exit status and the
+#: one line's prefix. Bad input (a case, an override, a folder) is status 2 before any run folder
+#: exists; a run that started and failed (no convergence, a dead worker, a REV that would not relax)
+#: is status 1, its unfinished folder OUT.partial keeping its last checkpoint for --resume. Any
+#: other exception is a bug: its traceback is shown.
+ERRORS: tuple[tuple[type[BaseException], int, str], ...] = (
+    (CaseError, 2, "error"),
+    (FemError, 1, "run failed"),
+    (CouplingError, 1, "run failed"),
+    (RevError, 1, "run failed"),
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,16 +112,13 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
         return _dispatch(args)
-    except CaseError as exc:
-        print(f"cases: error: {exc}", file=sys.stderr)
-        return 2
     except Exception as exc:
-        # A run that started and failed (no convergence, a dead worker, ...): one line, status 1;
-        # the unfinished folder OUT.partial keeps its last checkpoint for --resume.
-        if type(exc).__module__.split(".")[0] not in ("fem", "coupling", "yade_rev"):
-            raise
-        print(f"cases: run failed: {type(exc).__name__}: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
+        for cls, status, what in ERRORS:
+            if isinstance(exc, cls):
+                name = "" if cls is CaseError else f"{type(exc).__name__}: "
+                print(f"cases: {what}: {name}{' '.join(str(exc).split())}", file=sys.stderr)
+                return status
+        raise
 
 
 def _dispatch(args) -> int:
@@ -120,7 +141,7 @@ def _dispatch(args) -> int:
             print(f"figure: {png}")
         return 0
     if args.command == "plot":
-        from cases.report import plot_run
+        from cases.figures import plot_run
 
         for png in plot_run(args.run_dir):
             print(f"figure: {png}")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cases.config import CaseConfig, build_rev_spec
+from cases.config import CaseConfig
 
 logger = logging.getLogger(__name__)
 FILE = "direct.h5"
@@ -28,7 +28,7 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
     import yade_rev
     from yade_rev import direct as yade_direct
 
-    spec = build_rev_spec(case.rev)
+    spec = case.rev_spec
     t0 = time.perf_counter()
     rev = yade_rev.Rev(spec, cache_dir=cache_dir)
     lateral = case.direct.lateral_stress * case.sigma0 if case.direct.path == "drained" else None
@@ -51,11 +51,8 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
         "wall_time": wall,
         "path": case.direct.path,
         "n_discs": spec.n_discs,
+        "dem_steps": np.asarray(result.dem_steps),
     }
-    for name in ("dem_steps", "void_ratio"):
-        value = getattr(result, name, None)
-        if value is not None:
-            out[name] = np.asarray(value)
     logger.info("direct DEM done in %.1f s", wall)
     return out
 

@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.collections import PolyCollection
 from matplotlib.ticker import MaxNLocator
 
+from cases.mechanics import shear_strain
 from cases.results import Curve
 
 logger = logging.getLogger(__name__)
@@ -139,13 +140,6 @@ def area_check(curves: list[Curve], title: str, path: Path) -> Path:
 # ----------------------------------------------------------------------------------------------
 # Gauss-point maps
 # ----------------------------------------------------------------------------------------------
-def shear_strain(F: np.ndarray) -> np.ndarray:
-    """Maximum engineering shear strain of the Green-Lagrange strain E:
-    gamma = 2 sqrt(((E11 - E22)/2)^2 + E12^2)."""
-    E = 0.5 * (np.swapaxes(F, -1, -2) @ F - np.eye(2))
-    return 2.0 * np.sqrt(((E[..., 0, 0] - E[..., 1, 1]) / 2) ** 2 + E[..., 0, 1] ** 2)
-
-
 def gauss_cells(mesh, u: np.ndarray) -> np.ndarray:
     """One quadrilateral per Gauss point on the deformed mesh (n_gp, 4, 2): the element cut into
     gauss_order x gauss_order sub-cells in reference coordinates, in the Gauss-point numbering."""

@@ -1,80 +1,36 @@
-"""Figures of one run folder (``plot RUN_DIR``) and the paper's figures with a report (``figures``)."""
+"""The paper's report (``python3 -m cases figures``): the four tests at the paper's sizes, Figs. 1-4, REPORT.md.
+
+Above the runner: it runs (or reuses) one folder per case through cases.runner, draws the paper's
+figures from them and writes REPORT.md. Each case's rows of the report's table come from the
+function of its kind (its direct-DEM path) in :data:`ROWS`: a fifth case adds one function.
+"""
 
 from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from cases import plots
-from cases.config import CaseConfig, build_rev_spec, load_case
-from cases.results import Curve, deviation, direct_curve, fem_curve, history_value, read_run
+from cases.config import CaseConfig, load_case
+from cases.figures import curves_of, field_maps, run_case_of
+from cases.results import Curve, deviation, history_value, read_run
+from cases.runner import run_case, with_workers
 
 logger = logging.getLogger(__name__)
-PAPER_CASES = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
+#: The paper's tests: case name -> (its label in the report's table, its FEM x DEM curve's label).
+PAPER_CASES = {
+    "oedometer": ("oedometer", "FEM x DEM"),
+    "biaxial-drained-lubricated": ("drained, lubricated", "FEM x DEM, lubricated platen"),
+    "biaxial-drained-rough": ("drained, rough", "FEM x DEM, rough platen"),
+    "biaxial-undrained": ("undrained", "FEM x DEM"),
+}
 
 
-def run_case_of(folder: Path) -> CaseConfig:
-    folder = Path(folder)
-    config = folder / "config.toml"
-    if not config.is_file():
-        from cases.errors import CaseError
-
-        raise CaseError(f"{folder} is not a run folder: no config.toml")
-    return load_case(config)
-
-
-def curves_of(folder: Path, case: CaseConfig | None = None, label: str | None = None) -> dict[str, Curve]:
-    """The FEM x DEM curve ('fem', when run.h5 exists) and the direct-DEM one ('direct')."""
-    folder = Path(folder)
-    case = case or run_case_of(folder)
-    out: dict[str, Curve] = {}
-    if (folder / "run.h5").is_file():
-        out["fem"] = fem_curve(case, read_run(folder / "run.h5"), label or f"FEM x DEM ({case.name})")
-    if (folder / "direct.h5").is_file():
-        out["direct"] = direct_curve(folder / "direct.h5", case.sigma0, "direct DEM")
-    return out
-
-
-def plot_run(folder: Path) -> list[Path]:
-    """Write the figures of one run folder; returns their paths."""
-    folder = Path(folder)
-    case = run_case_of(folder)
-    curves = curves_of(folder, case)
-    ordered = [c for k in ("fem", "direct") if (c := curves.get(k)) is not None]
-    written: list[Path] = []
-    if not ordered:
-        return written
-    title = case.title()
-    kind = case.direct.path
-    if kind == "oedometer":
-        written.append(plots.fig2_oedometer(ordered, title, folder / "fig2-oedometer.png"))
-    elif kind == "drained":
-        written.append(plots.fig3_drained(ordered, title, folder / "fig3-drained.png"))
-    elif kind == "undrained":
-        written.append(plots.fig4_undrained(ordered, title, folder / "fig4-undrained.png"))
-        if "fem" in curves:
-            written.append(plots.area_check([curves["fem"]], title, folder / "area.png"))
-    if "fem" in curves and not case.homogeneous:
-        written.append(_maps(folder, case, curves["fem"]))
-    return written
-
-
-def _maps(folder: Path, case: CaseConfig, curve: Curve) -> Path:
-    from cases.build import make_mesh
-
-    run = read_run(folder / "run.h5")
-    steps = list(case.output.field_steps) or [len(run.u) // 2, len(run.u) - 1]
-    return plots.field_maps(
-        make_mesh(case), run.u, run.F, run.void_ratio, steps, curve.eps_a, case.title(), folder / "fields.png"
-    )
-
-
-# ----------------------------------------------------------------------------------------------
-# make figures: the four paper tests at the paper's sizes, Fig. 1, and REPORT.md
-# ----------------------------------------------------------------------------------------------
 def run_numbers(folder: Path) -> dict:
     """Wall time, REV runs and DEM steps of a finished run (from run.h5 / direct.h5)."""
     folder = Path(folder)
@@ -95,6 +51,135 @@ def run_numbers(folder: Path) -> dict:
     return numbers
 
 
+@dataclass(frozen=True)
+class Entry:
+    """One paper case in the report: its run folder, its own resolved case, its curves and its cost."""
+
+    name: str
+    label: str
+    folder: Path
+    case: CaseConfig
+    curves: dict[str, Curve]
+    numbers: dict
+
+    @property
+    def fem(self) -> Curve:
+        return self.curves["fem"]
+
+    def cost(self) -> tuple[str, str]:
+        """The wall time and REV-run cells of the table."""
+        n = self.numbers
+        return (
+            f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct)",
+            f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))})",
+        )
+
+
+def _entry(name: str, folder: Path) -> Entry:
+    # Titles and captions from each run's own resolved case (a reused run may have had overrides).
+    label, curve_label = PAPER_CASES[name]
+    case = run_case_of(folder)
+    return Entry(name, label, folder, case, curves_of(folder, case, curve_label), run_numbers(folder))
+
+
+def _fmt(x: float | None, digits: int = 4) -> str:
+    return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
+
+
+def _pct(dev: dict, key: str) -> str:
+    return f"{_fmt(100 * dev.get(key, np.nan), 2)} %"
+
+
+# ----------------------------------------------------------------------------------------------
+# The report's rows, one function per kind of case (its direct-DEM path)
+# ----------------------------------------------------------------------------------------------
+def oedometer_rows(e: Entry, ref: Curve | None) -> list[str]:
+    """Mean K0 and the final vertical stress."""
+    fem = e.fem
+    k0d = float(np.nanmean(ref.k0[1:])) if ref is not None else float("nan")
+    dev = deviation(fem, ref) if ref is not None else {}
+    final = _fmt(ref.syy[-1] / ref.sigma0, 4) if ref is not None else "n/a"
+    w, r = e.cost()
+    return [
+        f"| {e.label} | mean K0 | {_fmt(float(np.nanmean(fem.k0[1:])), 3)} | {_fmt(k0d, 3)} | "
+        f"{_pct(dev, 'max_before_peak')} | {w} | {r} |",
+        f"| {e.label} | final sigma_yy/sigma0 | {_fmt(fem.syy[-1] / fem.sigma0, 4)} | {final} | | | |",
+    ]
+
+
+def drained_rows(e: Entry, ref: Curve | None) -> list[str]:
+    """The peak of q/p' and the volumetric minimum; the deviation only when the field is homogeneous."""
+    pf, ef = e.fem.peak()
+    pd, ed = ref.peak() if ref is not None else (np.nan, np.nan)
+    vf, evf = e.fem.volumetric_minimum()
+    vd, evd = ref.volumetric_minimum() if ref is not None else (np.nan, np.nan)
+    homogeneous = e.case.homogeneous and ref is not None  # the rough platen's field is not: no twin
+    dev = deviation(e.fem, ref) if homogeneous else {}
+    before = _pct(dev, "max_before_peak") if homogeneous else "not homogeneous"
+    after = (
+        f"after peak: max {_pct(dev, 'max_after_peak')}, median {_pct(dev, 'median_after_peak')}" if homogeneous else ""
+    )
+    w, r = e.cost()
+    return [
+        f"| {e.label} | peak q/p' (at eps_a) | {_fmt(pf, 4)} ({_fmt(ef, 3)}) | "
+        f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) | {before} | {w} | {r} |",
+        f"| {e.label} | eps_a at min eps_v (min) | {_fmt(evf, 3)} ({_fmt(vf, 3)}) | "
+        f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | {after} | | |",
+    ]
+
+
+def undrained_rows(e: Entry, ref: Curve | None) -> list[str]:
+    """The final stress state and the largest area change."""
+    und = e.fem
+    dev = deviation(und, ref) if ref is not None else {}
+    direct = f"{_fmt(ref.p[-1] / und.sigma0, 4)}, {_fmt(ref.q[-1] / und.sigma0, 4)}" if ref is not None else "n/a"
+    w, r = e.cost()
+    return [
+        f"| {e.label} | final p'/sigma0, q/sigma0 | {_fmt(und.p[-1] / und.sigma0, 4)}, "
+        f"{_fmt(und.q[-1] / und.sigma0, 4)} | {direct} | {_pct(dev, 'max_before_peak')} | {w} | {r} |",
+        f"| {e.label} | max abs (A-A0)/A0 | {_fmt(float(np.max(np.abs(und.eps_v))), 2)} | | | | |",
+    ]
+
+
+#: The rows of a case, by its direct-DEM path.
+ROWS: dict[str, Callable[[Entry, Curve | None], list[str]]] = {
+    "oedometer": oedometer_rows,
+    "drained": drained_rows,
+    "undrained": undrained_rows,
+}
+
+
+def table_rows(entries: dict[str, Entry]) -> list[str]:
+    """The report's table. A case without its own direct DEM (the rough platen may not carry one) is
+    compared with the first homogeneous case of its path that has one (the element test)."""
+    references: dict[str, Curve] = {}
+    for e in entries.values():
+        if e.case.homogeneous and "direct" in e.curves:
+            references.setdefault(e.case.direct.path, e.curves["direct"])
+    rows = [
+        "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) | REV runs (+shared) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for e in entries.values():
+        rows += ROWS[e.case.direct.path](e, e.curves.get("direct", references.get(e.case.direct.path)))
+    return rows
+
+
+# ----------------------------------------------------------------------------------------------
+# make figures
+# ----------------------------------------------------------------------------------------------
+def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None) -> Path:
+    folder = out / name
+    if (folder / "run.h5").is_file() and read_run(folder / "run.h5").attrs.get("status") in ("complete", "stopped"):
+        logger.info("reusing the finished run %s", folder)
+        return folder
+    resume = (out / f"{name}.partial" / "run.h5").is_file()
+    t0 = time.perf_counter()
+    run_case(case, folder, resume=resume, cache_dir=cache_dir)
+    logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
+    return folder
+
+
 def figures(
     out: Path,
     *,
@@ -104,169 +189,73 @@ def figures(
     cache_dir: Path | None = None,
 ) -> Path:
     """Run (or reuse) the four paper cases under ``out``, draw Figs. 1-4 and write REPORT.md."""
-    from cases.runner import run_case, with_workers
-
     out = Path(out)
-    folders: dict[str, Path] = {}
-    cases: dict[str, CaseConfig] = {}
+    entries: dict[str, Entry] = {}
     for name in PAPER_CASES:
         case = with_workers(load_case(name, preset=preset, overrides=overrides), workers)
-        cases[name] = case
-        folder = out / name
-        if (folder / "run.h5").is_file() and read_run(folder / "run.h5").attrs.get("status") in ("complete", "stopped"):
-            logger.info("reusing the finished run %s", folder)
-        else:
-            resume = (out / f"{name}.partial" / "run.h5").is_file()
-            t0 = time.perf_counter()
-            run_case(case, folder, resume=resume, cache_dir=cache_dir)
-            logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
-        folders[name] = folder
-    # Titles and captions from each run's own resolved case (a reused run may have had overrides).
-    cases = {name: run_case_of(folder) for name, folder in folders.items()}
-    fig = {}
-    c_oed = curves_of(folders["oedometer"], cases["oedometer"], "FEM x DEM")
-    fig["fig2"] = plots.fig2_oedometer(list(c_oed.values()), cases["oedometer"].title(), out / "fig2-oedometer.png")
-    lub = curves_of(
-        folders["biaxial-drained-lubricated"],
-        cases["biaxial-drained-lubricated"],
-        "FEM x DEM, lubricated platen",
-    )
-    rough = curves_of(folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], "FEM x DEM, rough platen")
-    drained = [lub["fem"], rough["fem"], lub["direct"]]
-    fig["fig3"] = plots.fig3_drained(
-        drained,
-        cases["biaxial-drained-lubricated"]
-        .title()
-        .replace("biaxial-drained-lubricated", "lubricated and rough platens"),
-        out / "fig3-drained.png",
-    )
-    c_und = curves_of(folders["biaxial-undrained"], cases["biaxial-undrained"], "FEM x DEM")
-    fig["fig4"] = plots.fig4_undrained(
-        list(c_und.values()), cases["biaxial-undrained"].title(), out / "fig4-undrained.png"
-    )
-    fig["maps"] = _maps(folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], rough["fem"])
-    fig["maps"] = _copy(fig["maps"], out / "fields-rough.png")
-    fig["fig1"] = fig1_rev(cases["biaxial-drained-lubricated"], out / "fig1-rev.png", cache_dir=cache_dir)
-    report = write_report(out, cases, folders, fig, c_oed, lub, rough, c_und)
+        entries[name] = _entry(name, _run_or_reuse(name, out, case, cache_dir))
+    report = write_report(out, entries, paper_figures(out, entries, cache_dir))
     logger.info("report %s", report)
     return report
 
 
-def _copy(src: Path, dst: Path) -> Path:
-    dst.write_bytes(Path(src).read_bytes())
-    return dst
+def paper_figures(out: Path, entries: dict[str, Entry], cache_dir: Path | None = None) -> dict[str, Path]:
+    """Figs. 1-4 and the rough platen's maps, from the four runs."""
+    oed, lub, rough, und = (entries[name] for name in PAPER_CASES)
+    both = lub.case.title().replace(lub.name, "lubricated and rough platens")
+    return {
+        "fig2": plots.fig2_oedometer(list(oed.curves.values()), oed.case.title(), out / "fig2-oedometer.png"),
+        "fig3": plots.fig3_drained([lub.fem, rough.fem, lub.curves["direct"]], both, out / "fig3-drained.png"),
+        "fig4": plots.fig4_undrained(list(und.curves.values()), und.case.title(), out / "fig4-undrained.png"),
+        "maps": field_maps(rough.folder, rough.case, rough.fem, out / "fields-rough.png"),
+        "fig1": fig1_rev(lub.case, out / "fig1-rev.png", cache_dir=cache_dir),
+    }
 
 
 def fig1_rev(case: CaseConfig, path: Path, cache_dir: Path | None = None) -> Path:
     """Fig. 1: the consolidated REV with its force chains and periodic images (yade_rev draws it)."""
     import yade_rev
 
-    rev = yade_rev.Rev(build_rev_spec(case.rev), cache_dir=cache_dir)
+    rev = yade_rev.Rev(case.rev_spec, cache_dir=cache_dir)
     rev.restore(rev.reference)
     return Path(rev.plot_force_chains(path))
 
 
-def _fmt(x: float, digits: int = 4) -> str:
-    return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
+CAPTIONS = (
+    ("fig1", "Fig. 1: the REV and its normal contact forces (periodic images in grey)"),
+    ("fig2", "Fig. 2: oedometer"),
+    ("fig3", "Fig. 3: drained biaxial, lubricated and rough"),
+    ("fig4", "Fig. 4: undrained biaxial"),
+    ("maps", "Gauss-point fields of the rough-platen test"),
+)
 
 
-def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Path:
+def _ending(e: Entry) -> str:
+    steps, status = int(e.numbers.get("steps", 0)), e.numbers.get("status", "?")
+    ran = e.case
+    ended = f"{status} after {steps} of {ran.loading.n_steps} steps to eps_a = {ran.loading.axial_strain:g}"
+    if status == "stopped":
+        ended += " (a step did not converge even after its cuts; the converged steps are shown)"
+    return f"- `{e.name}`: {ran.title()}; run {ended}"
+
+
+def write_report(out: Path, entries: dict[str, Entry], fig: dict[str, Path]) -> Path:
+    """REPORT.md: the table, the figures with their captions, how each run ended."""
     lines = [
         "# FEM x DEM: the paper's tests",
         "",
         "Made by `make figures` (`python3 -m cases figures --out runs/paper`). Stresses are normalised",
         "by sigma0; compression positive; q/p' with p' = -(s1+s2)/2, q = |s1-s2|.",
         "",
-    ]
-    rows = [
-        "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) | REV runs (+shared) |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
-    ]
-
-    def cost(name):
-        n = run_numbers(folders[name])
-        return (
-            f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct)",
-            f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))})",
-        )
-
-    k0f = float(np.nanmean(c_oed["fem"].k0[1:]))
-    k0d = float(np.nanmean(c_oed["direct"].k0[1:])) if "direct" in c_oed else float("nan")
-    dev = deviation(c_oed["fem"], c_oed["direct"]) if "direct" in c_oed else {}
-    w, r = cost("oedometer")
-    rows.append(
-        f"| oedometer | mean K0 | {_fmt(k0f, 3)} | {_fmt(k0d, 3)} | "
-        f"{_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |"
-    )
-    rows.append(
-        f"| oedometer | final sigma_yy/sigma0 | {_fmt(c_oed['fem'].syy[-1] / c_oed['fem'].sigma0, 4)} | "
-        f"{_fmt(c_oed['direct'].syy[-1] / c_oed['direct'].sigma0, 4) if 'direct' in c_oed else 'n/a'} | | | |"
-    )
-    for label, name, cv in (
-        ("drained, lubricated", "biaxial-drained-lubricated", lub),
-        ("drained, rough", "biaxial-drained-rough", rough),
-    ):
-        # the drained element test is the reference of both platens (the rough run may not carry one)
-        reference = cv.get("direct", lub.get("direct"))
-        pf, ef = cv["fem"].peak()
-        pd, ed = reference.peak()
-        vf, evf = cv["fem"].volumetric_minimum()
-        vd, evd = reference.volumetric_minimum()
-        homogeneous = cases[name].homogeneous  # the rough platen's field is not: no twin to compare with
-        dev = deviation(cv["fem"], cv["direct"]) if homogeneous else {}
-        w, r = cost(name)
-        before = f"{_fmt(100 * dev.get('max_before_peak', np.nan), 2)} %" if homogeneous else "not homogeneous"
-        after = (
-            f"after peak: max {_fmt(100 * dev.get('max_after_peak', np.nan), 2)} %, "
-            f"median {_fmt(100 * dev.get('median_after_peak', np.nan), 2)} %"
-            if homogeneous
-            else ""
-        )
-        rows.append(
-            f"| {label} | peak q/p' (at eps_a) | {_fmt(pf, 4)} ({_fmt(ef, 3)}) | "
-            f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) | {before} | {w} | {r} |"
-        )
-        rows.append(
-            f"| {label} | eps_a at min eps_v (min) | {_fmt(evf, 3)} ({_fmt(vf, 3)}) | "
-            f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | {after} | | |"
-        )
-    und = c_und["fem"]
-    dev = deviation(und, c_und["direct"]) if "direct" in c_und else {}
-    w, r = cost("biaxial-undrained")
-    rows.append(
-        f"| undrained | final p'/sigma0, q/sigma0 | {_fmt(und.p[-1] / und.sigma0, 4)}, "
-        f"{_fmt(und.q[-1] / und.sigma0, 4)} | "
-        + (
-            f"{_fmt(c_und['direct'].p[-1] / und.sigma0, 4)}, {_fmt(c_und['direct'].q[-1] / und.sigma0, 4)}"
-            if "direct" in c_und
-            else "n/a"
-        )
-        + f" | {_fmt(100 * dev.get('max_before_peak', np.nan), 2)} % | {w} | {r} |"
-    )
-    rows.append(f"| undrained | max abs (A-A0)/A0 | {_fmt(float(np.max(np.abs(und.eps_v))), 2)} | | | | |")
-    lines += [*rows, ""]
-    lines += [
+        *table_rows(entries),
+        "",
         "Deviation: max over records of ||sigma_FEMxDEM - sigma_direct|| / ||sigma_direct||, up to the",
         "direct DEM's peak of q/p' (all records when it keeps rising).",
         "",
     ]
-    for key, caption in (
-        ("fig1", "Fig. 1: the REV and its normal contact forces (periodic images in grey)"),
-        ("fig2", "Fig. 2: oedometer"),
-        ("fig3", "Fig. 3: drained biaxial, lubricated and rough"),
-        ("fig4", "Fig. 4: undrained biaxial"),
-        ("maps", "Gauss-point fields of the rough-platen test"),
-    ):
+    for key, caption in CAPTIONS:
         lines += [f"## {caption}", "", f"![{caption}]({Path(fig[key]).name})", ""]
-    for name in cases:
-        numbers = run_numbers(folders[name])
-        steps = int(numbers.get("steps", 0))
-        status = numbers.get("status", "?")
-        ran = run_case_of(folders[name])  # the run's own resolved case (overrides included)
-        ended = f"{status} after {steps} of {ran.loading.n_steps} steps to eps_a = {ran.loading.axial_strain:g}"
-        if status == "stopped":
-            ended += " (a step did not converge even after its cuts; the converged steps are shown)"
-        lines += [f"- `{name}`: {ran.title()}; run {ended}"]
+    lines += [_ending(e) for e in entries.values()]
     path = Path(out) / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
     return path

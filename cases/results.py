@@ -15,14 +15,9 @@ from pathlib import Path
 import numpy as np
 from numpy import ndarray
 
+from cases.mechanics import principal
+
 logger = logging.getLogger(__name__)
-
-
-def principal(cauchy: ndarray) -> tuple[ndarray, ndarray]:
-    """Principal stresses (s1 <= s2, tension positive) of (n, 2, 2) tensors."""
-    sym = 0.5 * (cauchy + np.swapaxes(cauchy, -1, -2))
-    values = np.linalg.eigvalsh(sym)
-    return values[..., 0], values[..., 1]
 
 
 @dataclass

@@ -17,12 +17,12 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from cases import build
-from cases.config import CaseConfig, build_rev_spec, dumps, resolved_table
+from cases import build, direct
+from cases.config import CaseConfig, case_table, config_text
 from cases.errors import CaseError, RunFolderError
+from cases.figures import CONFIG, plot_run
 
 logger = logging.getLogger(__name__)
-CONFIG = "config.toml"
 LOG = "run.log"
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
@@ -53,9 +53,8 @@ def log_to(path: Path):
 def coupling_config(case: CaseConfig) -> dict:
     """What identifies a run's results (for resuming): the resolved case without pool and output
     (results are bitwise equal whatever the number of workers, and output settings change no number)."""
-    table = resolved_table(case)
-    table.pop("pool", None)
-    table.pop("output", None)
+    table = case_table(case)
+    del table["pool"], table["output"]
     return json.loads(json.dumps(table))
 
 
@@ -64,9 +63,7 @@ def with_workers(case: CaseConfig, workers: int | None) -> CaseConfig:
         return case
     if workers < 1:
         raise CaseError(f"--workers {workers}: expected a positive number")
-    raw = dict(case.raw)
-    raw["pool"] = {**raw.get("pool", {}), "workers": workers}
-    return replace(case, pool=replace(case.pool, workers=workers), raw=raw)
+    return replace(case, pool=replace(case.pool, workers=workers))
 
 
 def _check_out(out: Path, resume: bool) -> Path:
@@ -94,15 +91,9 @@ def run_case(
     """Run ``case`` into ``out``; returns ``out``. Raises CaseError before anything is written."""
     out = Path(out)
     mesh = build.prepare(case)  # every check first: nothing exists on disk yet
-    build_rev_spec(case.rev)
     need_direct = (direct_only or with_direct) and case.direct.path != "none"
     if direct_only and case.direct.path == "none":
         raise CaseError(f"--direct-dem: case {case.name!r} has no direct-DEM path (direct.path = 'none')")
-    if need_direct:
-        try:
-            from yade_rev import direct as _direct  # noqa: F401
-        except ImportError as exc:
-            raise CaseError(f"the direct-DEM reference needs yade_rev.direct, which is missing ({exc})") from exc
     stage = _check_out(out, resume)
     if stage.exists() and not resume:
         logger.info("removing the unfinished run %s (not resumed)", stage)
@@ -111,18 +102,13 @@ def run_case(
     started = time.perf_counter()
     with log_to(stage / LOG):
         logger.info("case %s (%s) -> %s%s", case.name, case.source, out, " (resumed)" if resume else "")
-        text = f"# resolved case: {case.source}" + (f", preset {case.preset!r}" if case.preset else "") + "\n"
-        (stage / CONFIG).write_text(text + dumps(resolved_table(case)))
-        from cases import direct
-
+        (stage / CONFIG).write_text(config_text(case))
         if need_direct and not (resume and (stage / direct.FILE).is_file()):
             direct.save(direct.run(case, cache_dir=cache_dir), stage)
         if not direct_only:
             _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir)
             _write_xdmf(stage, case)
         if plots:
-            from cases.report import plot_run
-
             for path in plot_run(stage):
                 logger.info("figure %s", out / path.name)
         logger.info("run finished in %.1f s", time.perf_counter() - started)
@@ -141,30 +127,32 @@ def _publish(stage: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
+    """The keyword arguments of coupling.DemMaterial a case asks for (besides spec, cache and resume)."""
+    options = {
+        "tangent": case.tangent.kind,
+        "delta": case.tangent.delta,
+        "pool": case.pool.kind,
+        "workers": case.pool.workers,
+        "dedupe": case.pool.dedupe,
+    }
+    if case.pool.heterogeneous_seeds:
+        options["seeds"] = [case.rev_spec.seed + g for g in range(n_gauss_points)]
+    if case.tangent.max_dF is not None:
+        options["max_increment"] = case.tangent.max_dF
+    return options
+
+
 def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resume_from: Path | None = None):
+    """The case's coupling.DemMaterial (restored from ``resume_from``'s checkpoint when given)."""
     import coupling
 
-    spec = build_rev_spec(case.rev)
-    kwargs = {}
-    if case.pool.heterogeneous_seeds:
-        kwargs["seeds"] = [spec.seed + g for g in range(n_gauss_points)]
-    if case.tangent.max_increment is not None:
-        kwargs["max_increment"] = case.tangent.max_increment
+    options = material_options(case, n_gauss_points)
     if resume_from is not None:
         from coupling.run import material_arguments
 
-        kwargs.update(material_arguments(resume_from))
-    return coupling.DemMaterial(
-        spec,
-        n_gauss_points,
-        tangent=case.tangent.kind,
-        delta=case.tangent.delta,
-        pool=case.pool.kind,
-        workers=case.pool.workers,
-        dedupe=case.pool.dedupe,
-        cache_dir=cache_dir,
-        **kwargs,
-    )
+        options.update(material_arguments(resume_from))
+    return coupling.DemMaterial(case.rev_spec, n_gauss_points, cache_dir=cache_dir, **options)
 
 
 def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) -> None:
@@ -179,8 +167,8 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) 
         try:
             output = run_two_scale(
                 problem,
-                build.stepping(case),
-                build.newton(case),
+                case.stepping,
+                case.newton,
                 stage,
                 checkpoint_every=case.output.checkpoint_every,
                 resume=resume,
@@ -214,7 +202,7 @@ def _write_xdmf(stage: Path, case: CaseConfig) -> None:
     averages of the Cauchy stress, F, the shear strain and the void ratio."""
     import numpy as np
 
-    from cases.plots import shear_strain
+    from cases.mechanics import shear_strain
     from cases.results import read_run
     from fem.output import write_xdmf
     from fem.solver import StepFields

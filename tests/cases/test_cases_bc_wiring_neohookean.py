@@ -28,9 +28,7 @@ def _solve(name, n_steps=3, **over):
     mesh = build.make_mesh(case)
     material = materials.Prestressed(materials.NeoHookean(mu=30 * SIGMA0, lam=50 * SIGMA0), -SIGMA0 * np.eye(2))
     problem = build.problem(case, material, mesh)
-    result = solver.solve(
-        problem, build.stepping(case), solver.NewtonSettings(residual_tolerance=1e-10, criterion="residual")
-    )
+    result = solver.solve(problem, case.stepping, solver.NewtonSettings(residual_tolerance=1e-10, criterion="residual"))
     return case, mesh, result
 
 

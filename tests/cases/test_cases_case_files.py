@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cases.config import CaseError, list_cases, load_case, parse_override, validate
+from cases.config import CaseError, case_table, config_text, list_cases, load_case, parse_override, validate
 
 PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 
@@ -20,12 +20,12 @@ def test_case_file_loads_and_validates(name, preset):
     assert case.name == name
     assert case.platen().set == "top"
     if preset == "quick":
-        assert case.rev["n_discs"] == 100
+        assert case.rev_spec.n_discs == 100
         # make run's default case is one element; the others keep the paper's mesh
         size = (1, 1) if name == "biaxial-drained-lubricated" else (2, 2)
         assert (case.mesh.nx, case.mesh.ny, case.mesh.element) == (*size, "Q8")
     else:
-        assert case.rev["n_discs"] == 400
+        assert case.rev_spec.n_discs == 400
         assert (case.mesh.nx, case.mesh.ny, case.mesh.element) == (2, 2, "Q8")  # the paper's 4 Q8 elements
 
 
@@ -38,7 +38,7 @@ def test_homogeneity_follows_the_boundary_conditions():
 
 def test_overrides_are_typed():
     case = load_case("oedometer", overrides=["rev.n_discs=60", 'tangent.kind="central"', "pool.kind=inprocess"])
-    assert case.rev["n_discs"] == 60 and case.tangent.kind == "central" and case.pool.kind == "inprocess"
+    assert case.rev_spec.n_discs == 60 and case.tangent.kind == "central" and case.pool.kind == "inprocess"
     assert parse_override("output.field_steps=[1, 2]") == ("output.field_steps", [1, 2])
 
 
@@ -53,6 +53,13 @@ BAD = [
     (["mesh.element=T3"], "mesh.element = 'T3'"),
     (["loading.axial_strain=0.9"], "loading.axial_strain = 0.9"),
     (["noequals"], "expected KEY=VALUE"),
+    (["solver.max_iterations=0"], "[solver] max_iterations must be an integer >= 1"),
+    (["solver.stepping.n_steps=3"], "set the number of steps in loading.n_steps"),
+    (["solver.stepping.cut_factor=2"], "cut_factor must lie in (0, 1)"),
+    (["rev.quasi_static.min_step=3"], "unknown key rev.quasi_static.min_step"),
+    (["tangent.max_increment=0.01"], "tangent.max_increment: renamed tangent.max_dF"),
+    (["output.xdmf=false"], "output.xdmf: removed"),
+    (["tangent.max_dF=-1"], "tangent.max_dF = -1"),
 ]
 
 
@@ -65,8 +72,7 @@ def test_bad_overrides_name_the_problem(overrides, message):
 
 
 def _table(**changes):
-    case = load_case("biaxial-drained-lubricated")
-    data = {k: v for k, v in case.raw.items()}
+    data = case_table(load_case("biaxial-drained-lubricated"))
     data.update(changes)
     return data
 
@@ -110,15 +116,29 @@ def test_unknown_case_and_preset():
         load_case("oedometer", preset="slow")
 
 
-def test_resolved_config_round_trips(tmp_path):
-    from cases.config import dumps, resolved_table
-
-    case = load_case("biaxial-drained-rough", preset="quick", overrides=["rev.seed=3"])
+@pytest.mark.parametrize("name", PAPER)
+@pytest.mark.parametrize("preset", [None, "quick"])
+def test_config_toml_round_trips(tmp_path, name, preset):
+    """A run's config.toml, written from the typed case, loads back to an equal case."""
+    case = load_case(name, preset=preset)
     path = tmp_path / "config.toml"
-    path.write_text(dumps(resolved_table(case)))
+    path.write_text(config_text(case))
     again = load_case(path)
-    assert again.rev == case.rev and again.boundary == case.boundary and again.loading == case.loading
-    assert again.output == case.output and again.direct == case.direct
+    assert again == case
+    assert path.read_text().splitlines()[1:] == config_text(again).splitlines()[1:]  # and writes the same text
+
+
+def test_config_toml_round_trips_with_overrides(tmp_path):
+    case = load_case(
+        "biaxial-drained-rough",
+        preset="quick",
+        overrides=["rev.seed=3", "rev.quasi_static.min_relax_steps=50", "solver.stepping.max_increment=0.2"],
+    )
+    path = tmp_path / "config.toml"
+    path.write_text(config_text(case))
+    again = load_case(path)
+    assert again == case and again.rev_spec.quasi_static.min_relax_steps == 50
+    assert again != load_case("biaxial-drained-rough", preset="quick")  # the comparison can fail
 
 
 def test_mesh_file_without_the_named_sets(tmp_path):

@@ -61,3 +61,51 @@ def test_main_module_runs_under_debians_python():
     assert sys.executable.startswith("/usr/bin/python3")
     done = subprocess.run([sys.executable, "-m", "cases", "list"], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0
+
+
+def test_a_retired_key_exits_2_naming_the_new_one(tmp_path):
+    done = cli("run", "oedometer", "--set", "tangent.max_increment=0.01", "--out", str(tmp_path / "run"))
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        "cases: error: tangent.max_increment: renamed tangent.max_dF "
+        "(the |dF| guard of one iterate; solver.stepping.max_increment is the largest load step)"
+    )
+
+
+@pytest.mark.parametrize(
+    ("error", "status", "line"),
+    [
+        ("cases.errors:CaseError", 2, "cases: error: bad value"),
+        ("cases.errors:RunFolderError", 2, "cases: error: bad value"),
+        ("fem.errors:ConvergenceError", 1, "cases: run failed: ConvergenceError: bad value"),
+        ("coupling.errors:WorkerError", 1, "cases: run failed: WorkerError: worker 3: bad value"),
+        ("yade_rev.errors:RelaxationError", 1, "cases: run failed: RelaxationError: bad value"),
+    ],
+)
+def test_the_cli_decides_by_the_error_class(monkeypatch, capsys, error, status, line):
+    """One line and the status by class, whatever module raised it."""
+    import importlib
+
+    from cases import cli as cli_module
+
+    module, name = error.split(":")
+    cls = getattr(importlib.import_module(module), name)
+    args = {"ConvergenceError": ("bad\nvalue", None, []), "WorkerError": (3, "bad value")}.get(name, ("bad value",))
+
+    def fail(_args):
+        raise cls(*args)
+
+    monkeypatch.setattr(cli_module, "_dispatch", fail)
+    assert cli_module.main(["list"]) == status
+    assert capsys.readouterr().err.strip() == line
+
+
+def test_the_cli_shows_the_traceback_of_a_bug(monkeypatch):
+    from cases import cli as cli_module
+
+    def fail(_args):
+        raise KeyError("a bug")
+
+    monkeypatch.setattr(cli_module, "_dispatch", fail)
+    with pytest.raises(KeyError, match="a bug"):
+        cli_module.main(["list"])

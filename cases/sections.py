@@ -1,0 +1,209 @@
+"""The case format's own sections: mesh, boundary conditions, loading, tangent, pool, output, direct.
+
+Each is a frozen dataclass checked in ``__post_init__`` (one-line :class:`CaseError`). The REV and
+solver sections are the other packages' own classes (``yade_rev.RevSpec``, ``fem.solver.NewtonSettings``
+and ``Stepping``), built in :mod:`cases.config`.
+"""
+
+from __future__ import annotations
+
+import typing
+from dataclasses import dataclass
+
+from cases.errors import CaseError
+from cases.schema import positive
+
+COMPONENTS = {"x": 0, "y": 1}
+BOUNDARY_KINDS = ("fix", "platen", "pressure", "isochoric", "periodic")
+RECT_SETS = ("left", "right", "bottom", "top", "bottom-left", "bottom-right", "top-left", "top-right")
+# The outward normal component of the rectangle's named sides: where a pressure acts.
+NORMAL_COMPONENT = {"left": "x", "right": "x", "bottom": "y", "top": "y"}
+ELEMENTS = ("Q8", "Q9", "Q4")
+TANGENTS = ("forward", "central", "modified", "elastic")
+POOLS = ("process", "inprocess")
+DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
+SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
+
+
+def _one_of(value: str, allowed: tuple[str, ...], where: str) -> None:
+    if value not in allowed:
+        raise CaseError(f"{where} = {value!r}: expected one of {', '.join(allowed)}")
+
+
+@dataclass(frozen=True)
+class MeshConfig:
+    """A structured rectangle (the paper's 4 Q8 elements by default) or a gmsh file."""
+
+    width: float = 1.0
+    height: float = 1.0
+    nx: int = 2
+    ny: int = 2
+    element: str = "Q8"
+    file: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height", "nx", "ny"):
+            positive(getattr(self, name), f"mesh.{name}")
+        _one_of(self.element, ELEMENTS, "mesh.element")
+
+
+@dataclass(frozen=True)
+class BoundaryConfig:
+    """One condition on a named set: exactly one of fix, platen, pressure, isochoric, periodic
+    (periodic may carry isochoric or pressure: what sets the stretch of the periodic pair)."""
+
+    set: str
+    fix: str | None = None
+    platen: str | None = None
+    pressure: float | None = None
+    isochoric: str | None = None
+    periodic: str | None = None
+
+    def __post_init__(self) -> None:
+        given = [k for k in BOUNDARY_KINDS if getattr(self, k) is not None]
+        if len(given) != 1 and set(given) not in ({"isochoric", "periodic"}, {"pressure", "periodic"}):
+            raise CaseError(
+                f"boundary on set {self.set!r}: give exactly one of {', '.join(BOUNDARY_KINDS)} "
+                f"(or periodic with isochoric or pressure), got {', '.join(given) or 'none'}"
+            )
+        if self.periodic is not None and self.periodic == self.set:
+            raise CaseError(f"boundary {self.set}.periodic = {self.periodic!r}: expected the opposite set")
+        if self.fix is not None and (
+            not self.fix or set(self.fix) - set(COMPONENTS) or len(set(self.fix)) < len(self.fix)
+        ):
+            raise CaseError(f"boundary {self.set}.fix = {self.fix!r}: expected 'x', 'y' or 'xy'")
+        for key in ("platen", "isochoric"):
+            value = getattr(self, key)
+            if value is not None and value not in COMPONENTS:
+                raise CaseError(f"boundary {self.set}.{key} = {value!r}: expected 'x' or 'y'")
+        if self.pressure is not None:
+            positive(self.pressure, f"boundary {self.set}.pressure", strict=False)
+
+    @property
+    def kind(self) -> str:
+        """The condition's kind ("periodic" also when it carries isochoric or pressure)."""
+        if self.periodic is not None:
+            return "periodic"
+        return next(k for k in BOUNDARY_KINDS if getattr(self, k) is not None)
+
+    def components(self) -> tuple[str, ...]:
+        """The displacement components this condition prescribes ('' for a pressure)."""
+        if self.periodic is not None:
+            return ("x", "y")  # relative to the opposite set, both components
+        return tuple(self.fix or self.platen or self.isochoric or "")
+
+
+@dataclass(frozen=True)
+class LoadingConfig:
+    """The loading programme: platen displacement -axial_strain * H0 reached in n_steps."""
+
+    axial_strain: float = 0.03
+    n_steps: int = 30
+
+    def __post_init__(self) -> None:
+        if not 0 < self.axial_strain < 0.5:
+            raise CaseError(f"loading.axial_strain = {self.axial_strain!r}: expected a number in (0, 0.5)")
+        positive(self.n_steps, "loading.n_steps")
+
+
+@dataclass(frozen=True)
+class TangentConfig:
+    """The DEM material's tangent (coupling.DemMaterial's tangent, delta) and its |dF| guard."""
+
+    kind: str = "forward"
+    delta: float | None = None
+    # The largest |dF| entry one Newton iterate may ask of a Gauss point (coupling.DemMaterial's
+    # max_increment; None: its default): beyond it the iterate is refused before any REV run.
+    max_dF: float | None = None
+
+    def __post_init__(self) -> None:
+        _one_of(self.kind, TANGENTS, "tangent.kind")
+        if self.delta is not None:
+            positive(self.delta, "tangent.delta")
+        if self.max_dF is not None:
+            positive(self.max_dF, "tangent.max_dF")
+
+
+@dataclass(frozen=True)
+class PoolConfig:
+    """Where the Gauss points' REVs run (coupling.make_pool)."""
+
+    kind: str = "process"
+    workers: int | None = None
+    dedupe: bool = True
+    heterogeneous_seeds: bool = False
+
+    def __post_init__(self) -> None:
+        _one_of(self.kind, POOLS, "pool.kind")
+        if self.workers is not None:
+            positive(self.workers, "pool.workers")
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """Checkpoint interval and the steps whose Gauss-point fields are mapped."""
+
+    checkpoint_every: int = 5
+    field_steps: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        positive(self.checkpoint_every, "output.checkpoint_every")
+        for i, s in enumerate(self.field_steps):
+            positive(s, f"output.field_steps[{i}]", strict=False)
+
+
+@dataclass(frozen=True)
+class DirectConfig:
+    """The direct-DEM reference: the same path on one REV in YADE alone."""
+
+    path: str = "none"
+    n_records: int = 30
+    lateral_stress: float = 1.0  # in units of rev.sigma0 (drained path)
+    # "stress": sigma_xy held at 0, as on the specimen's shear-free boundaries; "strain": F_xy = 0.
+    shear: str = "stress"
+
+    def __post_init__(self) -> None:
+        _one_of(self.path, DIRECT_PATHS, "direct.path")
+        _one_of(self.shear, SHEAR_CONTROLS, "direct.shear")
+        positive(self.n_records, "direct.n_records")
+        positive(self.lateral_stress, "direct.lateral_stress")
+
+
+def check_boundaries(boundary: tuple[BoundaryConfig, ...], available_sets: typing.Iterable[str]) -> None:
+    """Consistency of the boundary conditions (sets exist, no DOF both loaded and prescribed)."""
+    available = set(available_sets)
+    known = ", ".join(sorted(available))
+    seen: dict[tuple[str, str], str] = {}
+    for bc in boundary:
+        if bc.set not in available:
+            raise CaseError(f"boundary set {bc.set!r} is not in the mesh: expected one of {known}")
+        if bc.periodic is not None and bc.periodic not in available:
+            raise CaseError(f"boundary {bc.set}.periodic = {bc.periodic!r} is not in the mesh: expected one of {known}")
+        if bc.periodic is not None and any(other.set == bc.periodic for other in boundary):
+            raise CaseError(
+                f"boundary set {bc.periodic!r} is the source of the periodic pair on {bc.set!r}: "
+                "expected no other condition on it (give it on the pair)"
+            )
+        comps = NORMAL_COMPONENT.get(bc.set, "xy") if bc.kind == "pressure" else bc.components()
+        for comp in comps:
+            if (bc.set, comp) in seen:
+                raise CaseError(
+                    f"boundary set {bc.set!r} component {comp}: both {seen[(bc.set, comp)]} and {bc.kind} given; "
+                    "expected one condition per set and component"
+                )
+            seen[(bc.set, comp)] = bc.kind
+    _check_platen(boundary)
+
+
+def _check_platen(boundary: tuple[BoundaryConfig, ...]) -> None:
+    platens = [b for b in boundary if b.platen is not None]
+    if len(platens) != 1:
+        raise CaseError(f"[[boundary]]: expected exactly one platen (the loaded face), got {len(platens)}")
+    iso = [b for b in boundary if b.isochoric is not None]
+    if len(iso) > 1:
+        raise CaseError(f"[[boundary]]: expected at most one isochoric face, got {len(iso)}")
+    if iso and iso[0].isochoric == platens[0].platen:
+        raise CaseError(
+            f"boundary {iso[0].set}.isochoric = {iso[0].isochoric!r}: expected the component normal to the "
+            f"platen's ({platens[0].platen!r})"
+        )

@@ -1,0 +1,111 @@
+"""The typed case: built once, its shared base file, the same settings as before the restructure,
+and validation without loading YADE."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from cases.config import CaseError, list_cases, load_case
+from cases.runner import material_options
+from fem.solver import NewtonSettings, Stepping
+from tests.cases.data.snapshot_before import PAPER, view
+from tests.cases.helpers import ROOT
+from yade_rev.spec import RevSpec
+
+# Written with the code before the restructure (tests/cases/data/snapshot_before.py, at 0c04481).
+BEFORE = json.loads((Path(__file__).parent / "data" / "resolved-before.json").read_text())
+
+
+def _resolved(case) -> dict:
+    """The view of snapshot_before.py, from the typed case (DemMaterial's options as the runner gives them)."""
+    m = material_options(case, 16)
+    material = {
+        "tangent": m["tangent"],
+        "delta": m["delta"],
+        "max_increment": m.get("max_increment"),  # DemMaterial's name of [tangent] max_dF
+        "pool": m["pool"],
+        "workers": m["workers"],
+        "dedupe": m["dedupe"],
+        "heterogeneous_seeds": "seeds" in m,
+    }
+    return view(case, case.rev_spec, case.newton, case.stepping, material)
+
+
+@pytest.mark.parametrize("key", sorted(BEFORE))
+def test_shipped_cases_resolve_to_the_settings_of_before(key):
+    """Every typed setting (and its type: 1000 is not 1000.0 in the REV's cache key) as before."""
+    name, preset = key.split("/")
+    got = _resolved(load_case(name, preset=None if preset == "none" else preset))
+    assert json.dumps(got, sort_keys=True) == json.dumps(BEFORE[key], sort_keys=True)
+
+
+def test_the_pin_can_fail():
+    got = _resolved(load_case("oedometer", overrides=["solver.stepping.min_increment=0.04"]))
+    assert json.dumps(got, sort_keys=True) != json.dumps(BEFORE["oedometer/none"], sort_keys=True)
+
+
+def test_the_case_holds_the_built_objects_once():
+    case = load_case("biaxial-undrained", preset="quick")
+    assert isinstance(case.rev_spec, RevSpec) and isinstance(case.newton, NewtonSettings)
+    assert isinstance(case.stepping, Stepping) and case.stepping.n_steps == case.loading.n_steps == 5
+    assert not hasattr(case, "raw") and not hasattr(case, "solver")
+
+
+def test_the_shared_block_lives_in_the_base_file():
+    """The four case files name base.toml; it is not a case; the cases set no tangent, rev, pool."""
+    assert "base" not in [p.stem for p in list_cases()]
+    for name in PAPER:
+        text = (ROOT / "cases" / f"{name}.toml").read_text()
+        assert 'base = "base.toml"' in text
+        for section in ("[rev]", "[tangent]", "[pool]"):
+            assert section not in text, f"{name}.toml repeats {section}"
+    with pytest.raises(CaseError, match="unknown case 'base'"):
+        load_case("base")
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+CASE = '\n[[boundary]]\nset = "top"\nplaten = "y"\n[[boundary]]\nset = "bottom"\nfix = "xy"\n'
+
+
+def test_a_case_file_overrides_its_base_key_by_key(tmp_path):
+    _write(tmp_path / "shared.toml", '[solver]\nmax_iterations = 7\ncriterion = "residual"\n[rev]\nn_discs = 60\n')
+    case = load_case(_write(tmp_path / "c.toml", 'base = "shared.toml"\n[solver]\nmax_iterations = 9\n' + CASE))
+    assert case.newton.max_iterations == 9 and case.newton.criterion == "residual" and case.rev_spec.n_discs == 60
+
+
+@pytest.mark.parametrize(
+    ("base", "message"),
+    [
+        ('base = "c.toml"\n', "includes itself"),
+        ('[presets.quick]\n"rev.n_discs" = 50\n', "a base file holds no [presets]"),
+        ("[rev]\nn_dics = 5\n", "unknown key rev.n_dics"),
+    ],
+)
+def test_bad_base_files_are_refused(tmp_path, base, message):
+    _write(tmp_path / "shared.toml", base)
+    with pytest.raises(CaseError, match=message.replace("[", r"\[")):
+        load_case(_write(tmp_path / "c.toml", 'base = "shared.toml"\n' + CASE))
+    with pytest.raises(CaseError, match="no such file"):
+        load_case(_write(tmp_path / "d.toml", 'base = "nowhere.toml"\n' + CASE))
+
+
+def test_validating_a_case_does_not_load_yade():
+    code = (
+        "import sys\n"
+        "from cases.config import load_case, config_text\n"
+        "for preset in (None, 'quick'):\n"
+        "    config_text(load_case('biaxial-drained-rough', preset=preset))\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'yade'))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
