@@ -22,5 +22,13 @@ class StateError(RevError):
     """A state that cannot be restored: corrupt bytes, a foreign file, or a state of another spec."""
 
 
+class UntrustedStateError(StateError):
+    """A state not signed by this user's key (unsigned, or made elsewhere): refused unless trusted."""
+
+
+class UnsafeStateError(StateError):
+    """A state holding what a REV never needs: a class off the allow-list, or code (a PyRunner, a label)."""
+
+
 class RelaxationError(RevError):
     """Relaxation or consolidation did not reach its tolerance within its step budget."""

@@ -142,7 +142,10 @@ class Rev:
 
     # -- state switching -----------------------------------------------------------------------------
     def restore(self, state: RevState) -> float:
-        """Make ``state`` the live scene; returns the time it took (s)."""
+        """Make ``state`` the live scene with this spec's engine list; returns the time it took (s).
+
+        The scene's classes are checked and its engines replaced (:func:`yade_rev.scene.restore_payload`):
+        an UnsafeStateError names what a REV state may not hold."""
         if not isinstance(state, RevState):
             raise StateError(f"expected a RevState, got {type(state).__name__}")
         if state.spec_key != self.spec.key():
@@ -150,7 +153,7 @@ class Rev:
                 f"state of spec {state.spec_key!r} cannot be restored into a Rev of spec {self.spec.key()!r}"
             )
         t0 = time.perf_counter()
-        scene.omega().stringToScene(state.payload)
+        scene.restore_payload(state.payload, self.spec, source=f"state of spec {state.spec_key}")
         return time.perf_counter() - t0
 
     def save(self) -> RevState:
@@ -168,6 +171,7 @@ class Rev:
         )
 
     # -- imposed deformation ---------------------------------------------------------------------------
+    @scene.no_code()  # no DEM step of a REV runs Python (YADE-NOTES, "Saved states are code")
     def deform(
         self,
         dF: np.ndarray,

@@ -1,11 +1,20 @@
 """Value objects crossing yade_rev's boundary: :class:`RevState`, :class:`DeformResult`,
-:class:`PreparationReport`. Plain arrays and small dataclasses, picklable."""
+:class:`PreparationReport`. Plain arrays and small dataclasses, picklable.
+
+A state's bytes are signed: an HMAC-SHA256 under this user's key (``state.key`` in ``$FEMXDEM_CACHE`` or
+``~/.cache/femxdem``, 32 random bytes made 0600 on first use) follows the sha256. The sha256 tells damage
+apart; the HMAC tells a state this user wrote from one made elsewhere, which :meth:`RevState.from_bytes`
+refuses unless ``trust=True`` (the CLI's ``--trust-states``). Trust only skips the signature: every restore
+still checks the classes and rebuilds the engine list (:mod:`yade_rev.scene`).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import hmac
 import json
+import logging
 import os
 import struct
 import tempfile
@@ -15,11 +24,70 @@ from typing import Any
 
 import numpy as np
 
-from yade_rev.errors import StateError
+from yade_rev.errors import StateError, UntrustedStateError
 
-MAGIC = b"YADE_REV_STATE\x00\x01"
+log = logging.getLogger(__name__)
+
+MAGIC_V1 = b"YADE_REV_STATE\x00\x01"  # unsigned: sha256 only (before states were signed)
+MAGIC = b"YADE_REV_STATE\x00\x02"  # sha256, then HMAC-SHA256 under the user's key
 _LEN = struct.Struct("<QQ")  # metadata length, payload length
 _DIGEST = 32  # sha256
+_SIGNATURE = 32  # HMAC-SHA256
+ENV_KEY_DIR = "FEMXDEM_CACHE"
+KEY_NAME = "state.key"
+_KEY_BYTES = 32
+_KEYS: dict[Path, bytes] = {}
+TRUST_HINT = "if you trust where it comes from, pass --trust-states (trust=True)"
+
+
+def key_path() -> Path:
+    """Where this user's state-signing key lives: ``$FEMXDEM_CACHE/state.key`` or ``~/.cache/femxdem/state.key``."""
+    env = os.environ.get(ENV_KEY_DIR)
+    return (Path(env) if env else Path.home() / ".cache" / "femxdem") / KEY_NAME
+
+
+def signing_key() -> bytes:
+    """This user's key (created 0600 on first use; read once per process and path)."""
+    path = key_path()
+    if path not in _KEYS:
+        _KEYS[path] = _read_or_create_key(path)
+    return _KEYS[path]
+
+
+def _read_or_create_key(path: Path) -> bytes:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not path.exists():
+            # Written in full under a temporary name, then linked: a concurrent process sees no half key,
+            # and of two racing creators the first link wins and both use its key.
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+            try:
+                os.fchmod(fd, 0o600)
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(os.urandom(_KEY_BYTES))
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                os.link(tmp, path)
+            except FileExistsError:
+                pass
+            finally:
+                Path(tmp).unlink(missing_ok=True)
+        key = path.read_bytes()
+        mode = path.stat().st_mode & 0o777
+    except OSError as exc:
+        raise StateError(
+            f"{path}: cannot create or read the state-signing key ({exc}): expected a writable folder "
+            f"(set ${ENV_KEY_DIR} to one)"
+        ) from exc
+    if len(key) != _KEY_BYTES:
+        raise StateError(f"{path}: state-signing key of {len(key)} bytes, expected {_KEY_BYTES} (delete it to renew)")
+    if mode & 0o077:
+        log.warning("%s: the state-signing key is readable by others (mode %o): expected 600", path, mode)
+    return key
+
+
+def _signature(body: bytes) -> bytes:
+    return hmac.new(signing_key(), body, hashlib.sha256).digest()
 
 
 def _frozen_array(a: Any) -> np.ndarray:
@@ -88,7 +156,7 @@ class RevState:
 
     # -- bytes and files --------------------------------------------------------------------------
     def to_bytes(self) -> bytes:
-        """MAGIC | lengths | JSON metadata | payload | sha256 of all that precedes."""
+        """MAGIC | lengths | JSON metadata | payload | sha256 of all that precedes | HMAC of the same."""
         meta = json.dumps(
             {
                 "F": self.F.tolist(),
@@ -96,30 +164,46 @@ class RevState:
                 "cauchy": self.cauchy.tolist(),
                 "spec_key": self.spec_key,
                 "iteration": self.iteration,
-                "format": 1,
+                "format": 2,
             },
             sort_keys=True,
         ).encode()
         body = MAGIC + _LEN.pack(len(meta), len(self.payload)) + meta + self.payload
-        return body + hashlib.sha256(body).digest()
+        return body + hashlib.sha256(body).digest() + _signature(body)
 
     @classmethod
-    def from_bytes(cls, data: bytes, *, source: str = "bytes") -> RevState:
+    def from_bytes(cls, data: bytes, *, source: str = "bytes", trust: bool = False) -> RevState:
+        """Check and read :meth:`to_bytes` output. A state not signed by this user's key (unsigned, or
+        signed elsewhere) raises :class:`UntrustedStateError` unless ``trust``."""
         data = bytes(data)
-        if not data.startswith(MAGIC):
+        signed = data.startswith(MAGIC)
+        if not signed and not data.startswith(MAGIC_V1):
             raise StateError(
                 f"{source}: not a yade_rev state (expected the header {MAGIC!r}, got {data[: len(MAGIC)]!r})"
             )
         head = len(MAGIC) + _LEN.size
-        if len(data) < head + _DIGEST:
-            raise StateError(f"{source}: truncated state ({len(data)} bytes, expected at least {head + _DIGEST})")
+        tail = _DIGEST + (_SIGNATURE if signed else 0)
+        if len(data) < head + tail:
+            raise StateError(f"{source}: truncated state ({len(data)} bytes, expected at least {head + tail})")
         n_meta, n_payload = _LEN.unpack_from(data, len(MAGIC))
-        expected = head + n_meta + n_payload + _DIGEST
+        expected = head + n_meta + n_payload + tail
         if len(data) != expected:
             raise StateError(f"{source}: state of {len(data)} bytes, expected {expected} (truncated or padded)")
-        body, digest = data[:-_DIGEST], data[-_DIGEST:]
+        n_body = head + n_meta + n_payload
+        body, digest, signature = data[:n_body], data[n_body : n_body + _DIGEST], data[n_body + _DIGEST :]
         if hashlib.sha256(body).digest() != digest:
             raise StateError(f"{source}: checksum mismatch (the state is corrupt)")
+        if not trust:
+            if not signed:
+                raise UntrustedStateError(
+                    f"{source}: unsigned state (written before states were signed, or by another tool), "
+                    f"refused: {TRUST_HINT}"
+                )
+            if not hmac.compare_digest(signature, _signature(body)):
+                raise UntrustedStateError(
+                    f"{source}: state signed with another key than this user's ({key_path()}), refused: "
+                    f"{TRUST_HINT}"
+                )
         try:
             meta = json.loads(body[head : head + n_meta])
         except ValueError as exc:
@@ -141,13 +225,14 @@ class RevState:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> RevState:
+    def load(cls, path: str | os.PathLike, *, trust: bool = False) -> RevState:
+        """Read a state file (see :meth:`from_bytes` for ``trust``)."""
         path = Path(path)
         try:
             data = path.read_bytes()
         except OSError as exc:
             raise StateError(f"{path}: cannot read the state file ({exc})") from exc
-        return cls.from_bytes(data, source=str(path))
+        return cls.from_bytes(data, source=str(path), trust=trust)
 
 
 @dataclass(frozen=True, eq=False)
