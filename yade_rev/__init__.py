@@ -4,10 +4,28 @@ This package owns everything YADE: no other package imports ``yade`` except thro
 Importing it locates YADE (a clear error names the fix when it is missing); YADE itself is
 loaded on first use, with one OpenMP thread per process unless told otherwise
 (:func:`set_threads` or ``$YADE_REV_THREADS``).
+
+State files. A saved YADE scene is code: it brings its own engine list (a ``PyRunner`` runs Python at
+every step) and YADE runs its engine labels as Python while loading it. A :class:`RevState`'s bytes are
+therefore signed with this user's key (HMAC-SHA256, ``state.key`` in ``$FEMXDEM_CACHE`` or
+``~/.cache/femxdem``, made 0600 on first use); :meth:`RevState.from_bytes` and :meth:`RevState.load`
+refuse an unsigned or foreign state (:class:`UntrustedStateError`) unless ``trust=True``
+(``--trust-states``). Every :meth:`Rev.restore`, trusted or not, refuses a scene naming a class off
+``scene.ALLOWED_CLASSES`` or running Python (:class:`UnsafeStateError`) and replaces the engine list by
+the spec's (bitwise the same trajectory); no DEM step of a REV may run Python. Cost: about 1 ms on a
+24 ms restore of 400 discs (``bench/bench_state_check.py``).
 """
 
 from yade_rev._finder import YADE_PATH, YadeNotFoundError, set_threads, yade, yade_threads
-from yade_rev.errors import DeformationError, RelaxationError, RevError, SpecError, StateError
+from yade_rev.errors import (
+    DeformationError,
+    RelaxationError,
+    RevError,
+    SpecError,
+    StateError,
+    UnsafeStateError,
+    UntrustedStateError,
+)
 from yade_rev.inspection import Contacts
 from yade_rev.rev import Rev, default_cache_dir, first_piola
 from yade_rev.spec import KNOWN_EFFECTS, QuasiStatic, RevSpec
@@ -28,6 +46,8 @@ __all__ = [
     "RevState",
     "SpecError",
     "StateError",
+    "UnsafeStateError",
+    "UntrustedStateError",
     "YadeNotFoundError",
     "default_cache_dir",
     "first_piola",

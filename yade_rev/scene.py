@@ -178,7 +178,9 @@ def _is_label_binding(code: Any) -> bool:
     if current is not None and not type(current).__module__.startswith("yade"):
         return False
     if label not in _label_code:
-        _label_code[label] = compile(f"__builtins__.{label}=Omega().labeledEngine('{label}')", "<string>", "exec", dont_inherit=True)
+        _label_code[label] = compile(
+            f"__builtins__.{label}=Omega().labeledEngine('{label}')", "<string>", "exec", dont_inherit=True
+        )
     return code == _label_code[label]
 
 
@@ -191,7 +193,8 @@ def _audit(event: str, args: tuple) -> None:
         and not _is_label_binding(args[0])
     ):
         names = sorted(getattr(args[0], "co_names", ()))
-        _guard["refused"] = names
+        if _guard["refused"] is None:  # the first is the scene's; then come YADE's error reports
+            _guard["refused"] = names
         raise UnsafeStateError(f"refused to run Python from a REV scene (it names {names})")
 
 
@@ -206,11 +209,11 @@ def no_code() -> Iterator[None]:
     _guard["refused"] = None
     try:
         yield
-    except RuntimeError:
+    except (RuntimeError, UnsafeStateError):
         refused, _guard["refused"] = _guard["refused"], None
         if refused is None:
             raise
-        raise UnsafeStateError(f"the live scene tried to run Python (names {refused})") from None
+        raise UnsafeStateError(f"the scene tried to run Python (names {refused})") from None
     finally:
         _guard["depth"] -= 1
 
@@ -233,7 +236,7 @@ def restore_payload(payload: bytes, spec: RevSpec, *, source: str = "state") -> 
         with no_code():
             O.stringToScene(payload)
     except UnsafeStateError as exc:
-        raise _refuse(source, str(exc)) from None
+        raise _refuse(source, f"{exc} while loading: an engine label is Python") from None
     except RuntimeError as exc:
         raise _refuse(source, f"YADE cannot read the scene ({str(exc).splitlines()[0]})") from None
     if O.subStep != -1 or O.subStepping or len(O._nextEngines):

@@ -201,8 +201,7 @@ class RevState:
                 )
             if not hmac.compare_digest(signature, _signature(body)):
                 raise UntrustedStateError(
-                    f"{source}: state signed with another key than this user's ({key_path()}), refused: "
-                    f"{TRUST_HINT}"
+                    f"{source}: state signed with another key than this user's ({key_path()}), refused: {TRUST_HINT}"
                 )
         try:
             meta = json.loads(body[head : head + n_meta])

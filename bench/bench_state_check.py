@@ -1,0 +1,63 @@
+"""What the safety checks of a REV restore cost (not a timed test), against the restore itself.
+
+For 400 discs (and any N given): the bare ``stringToScene`` of the old restore; the byte scan of the
+class keys; the engine-list rebuild; the live-scene check on a sample and, for comparison, a walk of
+every body and contact in Python; the whole ``Rev.restore``; ``RevState.from_bytes`` with the HMAC
+(and with ``trust=True``, sha256 only). Medians of interleaved repeats.
+
+    PYTHONPATH=. OMP_NUM_THREADS=1 /usr/bin/python3 bench/bench_state_check.py [N ...]
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from yade_rev import Rev, RevSpec, RevState, scene
+
+
+def full_walk() -> set[str]:
+    """Every class of every body and contact, in Python (what LIVE_SAMPLE avoids)."""
+    O = scene.omega()
+    found = set()
+    for b in O.bodies:
+        found.update(type(x).__name__ for x in (b.shape, b.state, b.material, b.bound))
+    for i in O.interactions:
+        found.update(type(x).__name__ for x in (i.geom, i.phys))
+    return found
+
+
+def bench(n: int, repeat: int = 30) -> None:
+    rev = Rev(RevSpec(n_discs=n))
+    _, state = rev.advance(rev.reference, np.array([[0.0, 1e-4], [0.0, -1e-4]]))
+    data = state.to_bytes()
+    O = scene.omega()
+    cases = {
+        "stringToScene (old restore)": lambda: O.stringToScene(state.payload),
+        "class_inventory (bytes)": lambda: scene.class_inventory(state.payload),
+        "engines = engines_for(spec)": lambda: setattr(O, "engines", scene.engines_for(rev.spec)),
+        f"live_classes (sample {scene.LIVE_SAMPLE})": scene.live_classes,
+        "full walk, all bodies + contacts": full_walk,
+        "Rev.restore (all checks)": lambda: rev.restore(state),
+        "RevState.from_bytes (HMAC)": lambda: RevState.from_bytes(data),
+        "RevState.from_bytes (trust)": lambda: RevState.from_bytes(data, trust=True),
+    }
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(repeat):
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    base = statistics.median(times["stringToScene (old restore)"])
+    print(f"\n== {n} discs, {len(O.interactions)} interactions, state {len(data) / 1e3:.0f} kB, median of {repeat}")
+    for name, ts in times.items():
+        med = statistics.median(ts)
+        print(f"{name:40s} {med * 1e3:7.3f} ms  {med / base:6.1%} of stringToScene")
+
+
+if __name__ == "__main__":
+    for arg in sys.argv[1:] or ["400"]:
+        bench(int(arg))
