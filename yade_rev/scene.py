@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from yade_rev._finder import yade
-from yade_rev.errors import UnsafeStateError
+from yade_rev.errors import StateError, UnsafeStateError
 from yade_rev.spec import RevSpec
 
 #: Every class a REV scene of any spec holds: engines and functors, shapes, bounds, materials, states,
@@ -238,7 +238,10 @@ def restore_payload(payload: bytes, spec: RevSpec, *, source: str = "state") -> 
     except UnsafeStateError as exc:
         raise _refuse(source, f"{exc} while loading: an engine label is Python") from None
     except RuntimeError as exc:
-        raise _refuse(source, f"YADE cannot read the scene ({str(exc).splitlines()[0]})") from None
+        O.reset()
+        raise StateError(
+            f"{source}: YADE cannot read the scene ({str(exc).splitlines()[0]}): a corrupt payload"
+        ) from None
     if O.subStep != -1 or O.subStepping or len(O._nextEngines):
         raise _refuse(source, f"the scene was saved inside a step (subStep = {O.subStep}), expected -1")
     with no_code():

@@ -167,3 +167,12 @@ def test_damage_is_told_apart_from_a_foreign_signature(rev100):
     data[-1] ^= 0x01  # inside the signature
     with pytest.raises(UntrustedStateError, match="another key"):
         RevState.from_bytes(bytes(data))
+
+
+def test_a_payload_yade_cannot_read_is_a_state_error(rev100):
+    ref = rev100.reference
+    half = RevState(F=ref.F, P=ref.P, cauchy=ref.cauchy, spec_key=ref.spec_key, payload=ref.payload[:5000])
+    with pytest.raises(StateError, match="YADE cannot read the scene"):
+        rev100.restore(half)
+    rev100.restore(ref)
+    assert len(scene.omega().bodies) == rev100.spec.n_discs
