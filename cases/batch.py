@@ -9,9 +9,13 @@ columns, each further line is one run. Columns: ``description`` (the run folder'
 :func:`run_batch` starts ``yade-batch TABLE cases/batch_job.py`` with this package's
 ``loopback/`` folder first on PYTHONPATH: its sitecustomize rebinds the wildcard addresses that
 yade-batch (HTTP summary, 9080+) and each job (Python prompt 9000+, XML-RPC 21000+) bind to
-127.0.0.1. Each job runs :func:`job_main` under the ``yade`` launcher: it reads its line with
-``readParamsFromTable`` (through yade_rev), turns ``yade.params.table`` into a typed
-:class:`BatchLine` at once, runs the case into ``OUT/<description>``, then ``waitIfBatch``.
+127.0.0.1. yade's reader drops every line's last character (it takes it for the newline): a table
+whose last line has no newline would run other values than the ones written, so yade-batch is given
+:func:`table_text` (the table with a final newline), written to ``OUT/batch.table``, and
+:func:`check_table` validates that text read exactly as yade reads it. Each job runs :func:`job_main`
+under the ``yade`` launcher: it reads its line with ``readParamsFromTable`` (through yade_rev), turns
+``yade.params.table`` into a typed :class:`BatchLine` at once, runs the case into ``OUT/<description>``,
+then ``waitIfBatch``.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ ROOT = Path(__file__).resolve().parents[1]
 LOOPBACK_DIR = Path(__file__).resolve().parent / "loopback"
 JOB_SCRIPT = Path(__file__).resolve().parent / "batch_job.py"
 ENV_OUT = "CASES_BATCH_OUT"
+#: The copy of the table that yade-batch runs (in the batch folder): what was validated, byte for byte.
+RAN_TABLE = "batch.table"
 RESERVED = ("description", "case", "preset", "direct_only")
 
 
@@ -103,11 +109,14 @@ def run_batch(
     table, out = Path(table).resolve(), Path(out).resolve()
     if not table.is_file():
         raise CaseError(f"batch table {table} does not exist")
-    check_table(table)
+    text = table_text(table)
+    check_table(table, text=text)
     (out / "logs").mkdir(parents=True, exist_ok=True)
+    ran = out / RAN_TABLE
+    ran.write_text(text)
     env = loopback_env()
     env[ENV_OUT] = str(out)
-    cmd = batch_command(table, out, jobs=jobs, job_threads=job_threads, lines=lines)
+    cmd = batch_command(ran, out, jobs=jobs, job_threads=job_threads, lines=lines)
     logger.info("yade-batch: %s (ports on loopback through %s)", " ".join(cmd), LOOPBACK_DIR / "sitecustomize.py")
     if popen:
         return subprocess.Popen(cmd, cwd=out, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -133,14 +142,22 @@ def job_statuses(out: Path) -> dict[str, str]:
     return {m["name"]: m["status"] for m in found if m}
 
 
-def check_table(table: Path) -> list[BatchLine]:
-    """Validate every line of a table as cases before yade-batch starts (same reader as yade's)."""
+def table_text(table: Path) -> str:
+    """The table's text as yade-batch is given it: newlines as ``\\n`` and one after the last line."""
+    text = Path(table).read_text()
+    return text if not text or text.endswith("\n") else text + "\n"
+
+
+def check_table(table: Path, *, text: str | None = None) -> list[BatchLine]:
+    """Validate every line of a table as cases before yade-batch starts, reading :func:`table_text`
+    (or ``text``) exactly as yade's ``TableParamReader`` does: each line without its last character."""
     import ast
-    import re
+    import io
 
     from cases.config import load_case
 
-    lines = [re.sub(r"\s*#.*", "", raw.rstrip("\n")) for raw in Path(table).read_text().splitlines()]
+    text = table_text(table) if text is None else text
+    lines = [re.sub(r"\s*#.*", "", raw[:-1]) for raw in io.StringIO(text, newline=None).readlines()]
     usable = [(i + 1, ln.split()) for i, ln in enumerate(lines) if ln.strip()]
     if not usable:
         raise CaseError(f"batch table {table}: empty")

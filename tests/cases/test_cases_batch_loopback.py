@@ -75,7 +75,8 @@ def test_job_statuses_read_yade_batchs_global_log(tmp_path):
 @pytest.mark.skipif(shutil.which("yade-batch") is None or shutil.which("ss") is None, reason="needs yade-batch, ss")
 def test_tiny_batch_keeps_every_port_on_loopback(tmp_path):
     table = tmp_path / "tiny.table"
-    table.write_text("description case preset rev.n_discs direct_only\ntiny 'oedometer' 'quick' 50 True\n")
+    # no final newline: yade's reader would drop the last character of 50
+    table.write_text("description case preset direct_only rev.n_discs\ntiny 'oedometer' 'quick' True 50")
     out = tmp_path / "out"
     proc = run_batch(table, out, popen=True)
     seen: set[str] = set()
@@ -95,3 +96,4 @@ def test_tiny_batch_keeps_every_port_on_loopback(tmp_path):
     assert all(a.rsplit(":", 1)[0] in LOOPBACK for a in seen), f"ports not on loopback: {sorted(seen)}"
     assert (out / "tiny" / "direct.h5").is_file() and (out / "tiny" / "config.toml").is_file()
     assert job_statuses(out) == {"tiny": "done"}
+    assert "n_discs = 50\n" in (out / "tiny" / "config.toml").read_text()
