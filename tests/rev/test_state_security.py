@@ -176,3 +176,17 @@ def test_a_payload_yade_cannot_read_is_a_state_error(rev100):
         rev100.restore(half)
     rev100.restore(ref)
     assert len(scene.omega().bodies) == rev100.spec.n_discs
+
+
+def test_checkpoint_blobs_reaching_a_worker_are_checked(rev100, cache_dir):
+    """The coupling's resume path (Setup with state bytes from run.h5) goes through RevState.from_bytes."""
+    from coupling.protocol import Setup
+    from coupling.store import GaussPointStore
+
+    def setup(blob):
+        message = Setup((0,), rev100.spec.to_dict(), cache_dir=str(cache_dir), keys={0: "k"}, states={"k": blob})
+        GaussPointStore().setup(message)
+
+    setup(rev100.reference.to_bytes())
+    with pytest.raises(UntrustedStateError, match="--trust-states"):
+        setup(_unsigned(rev100.reference.to_bytes()))
