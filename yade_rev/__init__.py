@@ -12,8 +12,8 @@ therefore signed with this user's key (HMAC-SHA256, ``state.key`` in ``$FEMXDEM_
 refuse an unsigned or foreign state (:class:`UntrustedStateError`) unless ``trust=True``
 (``--trust-states``). Every :meth:`Rev.restore`, trusted or not, refuses a scene naming a class off
 ``scene.ALLOWED_CLASSES`` or running Python (:class:`UnsafeStateError`) and replaces the engine list by
-the spec's (bitwise the same trajectory); no DEM step of a REV may run Python. Cost: about 1 ms on a
-24 ms restore of 400 discs (``bench/bench_state_check.py``).
+the spec's (bitwise the same trajectory); no DEM step of a REV may run Python. Cost: 1-2 ms on an
+18-24 ms restore of 400 discs (``bench/bench_state_check.py``).
 """
 
 from yade_rev._finder import YADE_PATH, YadeNotFoundError, set_threads, yade, yade_threads
