@@ -1,10 +1,23 @@
-"""Exceptions of the coupling package."""
+"""Exceptions of the coupling package: every error coupling raises is a ``CouplingError``.
+
+Classes that stand for a bad value also derive from ``ValueError`` (callers and tests that catch
+``ValueError`` keep working); fem's ``MaterialFailure`` stays what DemMaterial raises for fem to cut a
+step (that is fem's contract, not an error of coupling).
+"""
 
 from __future__ import annotations
 
 
 class CouplingError(Exception):
     """Base class of coupling errors."""
+
+
+class CouplingSettingsError(CouplingError, ValueError):
+    """An argument of DemMaterial, a pool, a tangent strategy or run_two_scale that cannot be used as given."""
+
+
+class CallOrderError(CouplingError, RuntimeError):
+    """A method called out of order (``commit()`` with no evaluation to commit)."""
 
 
 class ProtocolError(CouplingError):
@@ -17,6 +30,10 @@ class WorkerError(CouplingError):
     def __init__(self, worker: int, message: str):
         super().__init__(f"worker {worker}: {message}")
         self.worker = worker
+
+
+class RunFileError(CouplingError):
+    """A run file (run.h5) that is missing, unreadable, or of a format this code cannot read."""
 
 
 class CheckpointError(CouplingError):

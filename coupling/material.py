@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coupling import tangent as tangents
+from coupling.errors import CallOrderError, CouplingSettingsError
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, Setup
 from fem.errors import MaterialFailure
@@ -93,23 +94,23 @@ class DemMaterial:
         rest_tangent: str = "elastic",
     ):
         if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
-            raise ValueError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
+            raise CouplingSettingsError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
         if not np.isfinite(self.delta) or self.delta <= 0:
-            raise ValueError(f"delta must be a positive finite number, got {delta!r}")
+            raise CouplingSettingsError(f"delta must be a positive finite number, got {delta!r}")
         if increment_quantum is not None:
             exponent = np.log2(increment_quantum) if increment_quantum > 0 else np.nan
             if not (np.isfinite(exponent) and exponent == round(exponent) and -60 <= exponent <= -20):
-                raise ValueError(
+                raise CouplingSettingsError(
                     f"increment_quantum must be a power of two between 2^-60 and 2^-20, got {increment_quantum!r}"
                 )
         self.increment_quantum = increment_quantum
         if not (np.isfinite(max_increment) and max_increment > 0):
-            raise ValueError(f"max_increment must be a positive finite number, got {max_increment!r}")
+            raise CouplingSettingsError(f"max_increment must be a positive finite number, got {max_increment!r}")
         self.max_increment = float(max_increment)
         if rest_tangent not in ("elastic", "strategy"):
-            raise ValueError(f"rest_tangent must be 'elastic' or 'strategy', got {rest_tangent!r}")
+            raise CouplingSettingsError(f"rest_tangent must be 'elastic' or 'strategy', got {rest_tangent!r}")
         self.rest_tangent = rest_tangent
         self.spec = spec
         self.n_gauss_points = int(n_gauss_points)
@@ -117,7 +118,7 @@ class DemMaterial:
         if seeds is not None:
             seeds = [int(s) for s in np.asarray(seeds).ravel()]
             if len(seeds) != self.n_gauss_points:
-                raise ValueError(f"{len(seeds)} seeds given for {self.n_gauss_points} Gauss points")
+                raise CouplingSettingsError(f"{len(seeds)} seeds given for {self.n_gauss_points} Gauss points")
         self.seeds = seeds
         self.pool: Pool = make_pool(pool, workers, threads) if isinstance(pool, str) else pool
         self._owner = owner_of(np.arange(self.n_gauss_points), self.pool.n_workers)
@@ -166,7 +167,7 @@ class DemMaterial:
         """P (n_gp, 2, 2) and, if asked, A (n_gp, 2, 2, 2, 2) at deformation gradients F (n_gp, 2, 2)."""
         F = np.asarray(F, dtype=float)
         if F.shape != (self.n_gauss_points, 2, 2):
-            raise ValueError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
+            raise CouplingSettingsError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
         increments = F - self.committed_F
         largest = float(np.abs(increments).max())
@@ -234,7 +235,7 @@ class DemMaterial:
     def commit(self) -> None:
         """The last evaluated trial of every Gauss point becomes its committed state."""
         if self._trial_F is None:
-            raise RuntimeError("commit() without a preceding evaluate()")
+            raise CallOrderError("commit() without a preceding evaluate()")
         self.pool.commit()
         self.committed_F = self._trial_F
         self.void_ratio = self._trial_void_ratio

@@ -19,7 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
-from coupling.errors import ProtocolError, WorkerError
+from coupling.errors import CouplingSettingsError, ProtocolError, WorkerError
 from coupling.protocol import (
     Ack,
     Commit,
@@ -106,7 +106,7 @@ class InProcessPool(_Exchanging):
 
     def __init__(self, n_workers: int = 1):
         if n_workers < 1:
-            raise ValueError(f"n_workers must be >= 1, got {n_workers}")
+            raise CouplingSettingsError(f"n_workers must be >= 1, got {n_workers}")
         self.n_workers = n_workers
         self._stores = [GaussPointStore(worker) for worker in range(n_workers)]
 
@@ -152,7 +152,7 @@ class ProcessPool(_Exchanging):
     def __init__(self, n_workers: int | None = None, threads: int = 1):
         n_workers = n_workers or os.cpu_count() or 1
         if n_workers < 1:
-            raise ValueError(f"n_workers must be >= 1, got {n_workers}")
+            raise CouplingSettingsError(f"n_workers must be >= 1, got {n_workers}")
         self.n_workers = n_workers
         root = str(Path(__file__).resolve().parents[1])
         env = {
@@ -250,4 +250,4 @@ def make_pool(kind: str = "process", workers: int | None = None, threads: int = 
         return ProcessPool(workers, threads=threads)
     if kind == "inprocess":
         return InProcessPool(workers or 1)
-    raise ValueError(f"unknown pool kind {kind!r}, expected 'process' or 'inprocess'")
+    raise CouplingSettingsError(f"unknown pool kind {kind!r}, expected 'process' or 'inprocess'")

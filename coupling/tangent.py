@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from coupling.errors import CouplingSettingsError
+
 STRATEGIES = ("forward", "central", "modified", "elastic")
 # Unit two-point tensors e_kL in the order (k, L) = (0,0), (0,1), (1,0), (1,1).
 UNIT_DIRECTIONS = np.eye(4).reshape(4, 2, 2)
@@ -26,7 +28,7 @@ DEFAULT_DELTA = 1.0e-4
 def check_strategy(name: str) -> str:
     """Return ``name`` if it is a known tangent strategy, else raise naming the known ones."""
     if name not in STRATEGIES:
-        raise ValueError(f"unknown tangent strategy {name!r}, expected one of {', '.join(STRATEGIES)}")
+        raise CouplingSettingsError(f"unknown tangent strategy {name!r}, expected one of {', '.join(STRATEGIES)}")
     return name
 
 

@@ -7,7 +7,15 @@ loaded on first use, with one OpenMP thread per process unless told otherwise
 """
 
 from yade_rev._finder import YADE_PATH, YadeNotFoundError, set_threads, yade, yade_threads
-from yade_rev.errors import DeformationError, RelaxationError, RevError, SpecError, StateError
+from yade_rev.errors import (
+    DeformationError,
+    PackingError,
+    RelaxationError,
+    RevError,
+    SpecError,
+    StateError,
+    ThreadsError,
+)
 from yade_rev.inspection import Contacts
 from yade_rev.rev import Rev, default_cache_dir, first_piola
 from yade_rev.spec import KNOWN_EFFECTS, QuasiStatic, RevSpec
@@ -19,6 +27,7 @@ __all__ = [
     "Contacts",
     "DeformResult",
     "DeformationError",
+    "PackingError",
     "PreparationReport",
     "QuasiStatic",
     "RelaxationError",
@@ -28,6 +37,7 @@ __all__ = [
     "RevState",
     "SpecError",
     "StateError",
+    "ThreadsError",
     "YadeNotFoundError",
     "default_cache_dir",
     "first_piola",

@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from yade_rev.errors import ThreadsError, YadeNotFoundError
+
 ENV_PATH = "YADE_PY_PATH"
 ENV_THREADS = "YADE_REV_THREADS"
 _PATTERNS = (
@@ -26,10 +28,6 @@ _PATTERNS = (
     "/usr/lib/yade*/py",
     "/usr/local/lib/yade*/py",
 )
-
-
-class YadeNotFoundError(ImportError):
-    """YADE's Python library is not installed where we looked."""
 
 
 def _candidates() -> list[Path]:
@@ -74,9 +72,9 @@ def set_threads(threads: int) -> None:
     """
     global _threads_requested
     if not isinstance(threads, int) or threads < 1:
-        raise ValueError(f"threads must be a positive int, got {threads!r}")
+        raise ThreadsError(f"threads must be a positive int, got {threads!r}")
     if "yade" in sys.modules and yade_threads() != threads:
-        raise RuntimeError(
+        raise ThreadsError(
             f"YADE is already loaded with {yade_threads()} thread(s); cannot switch to {threads}: "
             f"call set_threads before the first REV is built, or set {ENV_THREADS}"
         )

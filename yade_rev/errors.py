@@ -24,3 +24,15 @@ class StateError(RevError):
 
 class RelaxationError(RevError):
     """Relaxation or consolidation did not reach its tolerance within its step budget."""
+
+
+class ThreadsError(RevError, ValueError):
+    """A YADE thread count that is not a positive int, or differs from the one YADE was loaded with."""
+
+
+class PackingError(RevError, RuntimeError):
+    """The random loose packing of a new sample could not place a disc."""
+
+
+class YadeNotFoundError(RevError, ImportError):
+    """YADE's Python library is not installed where we looked."""

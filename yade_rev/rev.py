@@ -28,7 +28,7 @@ import numpy as np
 from scipy.linalg import fractional_matrix_power
 
 from yade_rev import inspection, prepare, scene
-from yade_rev.errors import DeformationError, StateError
+from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.spec import QuasiStatic, RevSpec
 from yade_rev.state import DeformResult, PreparationReport, RevState, atomic_write
 
@@ -80,7 +80,7 @@ class Rev:
 
     def __init__(self, spec: RevSpec, cache_dir: Path | str | None = None) -> None:
         if not isinstance(spec, RevSpec):
-            raise TypeError(f"spec: expected a RevSpec, got {type(spec).__name__}")
+            raise SpecError(f"spec: expected a RevSpec, got {type(spec).__name__}")
         self.spec = spec
         self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         self._reference: RevState | None = None

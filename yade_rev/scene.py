@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from yade_rev._finder import yade
+from yade_rev.errors import PackingError
 from yade_rev.spec import RevSpec
 
 #: Packing fraction of the random (non-overlapping) initial cloud.
@@ -130,7 +131,7 @@ def random_cloud(spec: RevSpec) -> tuple[np.ndarray, np.ndarray, float]:
                 centres[i] = c
                 break
         else:  # pragma: no cover - at packing fraction 0.4 this never happens
-            raise RuntimeError(f"could not place disc {i} of {spec.n_discs}")
+            raise PackingError(f"could not place disc {i} of {spec.n_discs}")
     return centres, radii, side
 
 
