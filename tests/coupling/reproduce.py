@@ -13,9 +13,9 @@ import logging
 
 import numpy as np
 
+from tests.coupling.tolerances import ROUNDOFF
+
 log = logging.getLogger(__name__)
-#: Largest difference, relative to the array's largest entry, accepted as YADE's round-off alternative.
-ROUNDOFF = 1e-6
 
 
 def assert_reproduced(name: str, a: np.ndarray, b: np.ndarray, roundoff: float = ROUNDOFF) -> bool:

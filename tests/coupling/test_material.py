@@ -13,6 +13,7 @@ from coupling.protocol import Evaluate
 from coupling.store import GaussPointStore
 from fem.errors import MaterialFailure
 from tests.coupling.reproduce import assert_reproduced
+from tests.coupling.tolerances import CHECK_TANGENT, FORWARD_VS_CENTRAL, RELAXATION_DRIFT
 
 
 def _material(spec, cache, n_gp=1, **options):
@@ -34,13 +35,13 @@ def test_stress_equals_the_rev_driven_directly(small_spec, rev_cache, compressio
 def test_forward_tangent_agrees_with_central_differences(small_spec, rev_cache, compression):
     F = (np.eye(2) + compression)[None]
     # At delta = 1e-6 forward and central differences differ by the curvature of the response
-    # over delta and by the DEM stress noise: 0.1 % of the largest modulus (coupling/README.md).
+    # over delta and by the DEM stress noise (tests/coupling/tolerances.py).
     with _material(small_spec, rev_cache, tangent="forward", delta=1e-6) as forward:
         _, A_forward = forward.evaluate(F)
     with _material(small_spec, rev_cache, tangent="central", delta=1e-6) as central:
         _, A_central = central.evaluate(F)
     scale = np.abs(A_central).max()
-    assert np.abs(A_forward - A_central).max() < 0.02 * scale
+    assert np.abs(A_forward - A_central).max() < FORWARD_VS_CENTRAL * scale
     # The tangent of a confined granular sample: positive normal moduli, order kappa * sigma0 / 10.
     moduli = np.array([A_forward[0, 0, 0, 0, 0], A_forward[0, 1, 1, 1, 1]])
     assert np.all(moduli > 10 * small_spec.sigma0) and np.all(moduli < small_spec.kappa * small_spec.sigma0)
@@ -51,7 +52,7 @@ def test_tangent_matches_fem_check_tangent(small_spec, rev_cache, compression):
 
     with _material(small_spec, rev_cache, tangent="central", delta=1e-6) as material:
         report = check_tangent(material, (np.eye(2) + compression)[None], step=1.0e-6)
-    assert report.max_relative_error < 0.02, report
+    assert report.max_relative_error < CHECK_TANGENT, report
 
 
 def test_revert_then_reevaluate_is_bitwise_and_commit_moves_on(small_spec, rev_cache, compression):
@@ -66,7 +67,7 @@ def test_revert_then_reevaluate_is_bitwise_and_commit_moves_on(small_spec, rev_c
         assert np.array_equal(material.committed_F, F)
         # From the committed state a zero increment only relaxes: the stress barely moves.
         P3, _ = material.evaluate(F, tangent=False)
-        assert np.abs(P3 - P1).max() < 1e-2 * small_spec.sigma0
+        assert np.abs(P3 - P1).max() < RELAXATION_DRIFT * small_spec.sigma0
         # Twice the increment from the reference differs from the committed path's first step.
         P4, _ = material.evaluate(F + compression[None], tangent=False)
         assert not np.array_equal(P4, P1)
@@ -183,6 +184,25 @@ def test_elastic_tangent_is_the_affine_upper_bound(small_spec, rev_cache, compre
     # No rearrangement: stiffer than the relaxed response in the normal directions.
     for index in [(0, 0, 0, 0, 0), (0, 1, 1, 1, 1)]:
         assert A_elastic[index] > A_forward[index] > 0
+
+
+def test_at_rest_tangent_is_the_affine_stiffness_and_runs_no_perturbation(small_spec, rev_cache, compression):
+    # fem's tangent predictor evaluates the committed state itself (a zero increment): the forward
+    # strategy must then take the affine stiffness of that state, with one run and no perturbation.
+    from coupling.tangent import from_affine_stiffness
+    from yade_rev import Rev, RevState
+
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache, tangent="forward") as material:
+        material.evaluate(F, tangent=False)
+        material.commit()
+        keys, states = material.export_states()
+        runs = material.stats.total.runs
+        _, A = material.evaluate(F)
+        assert material.stats.total.runs == runs + 1, "the at-rest tangent runs no perturbation"
+    rev = Rev(small_spec, cache_dir=rev_cache)
+    rev.advance(RevState.from_bytes(states[keys[0]]), np.zeros((2, 2)), keep_state=False)
+    assert_reproduced("at-rest tangent", A, from_affine_stiffness(F, rev.affine_stiffness()[None]))
 
 
 def test_round_off_differences_share_runs(small_spec, rev_cache, compression):

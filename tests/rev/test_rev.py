@@ -143,7 +143,17 @@ def test_two_restores_give_bitwise_equal_stress(rev100, dF_shear):
     r1, s1 = rev100.advance(rev100.reference, dF_shear)
     r2, s2 = rev100.advance(rev100.reference, dF_shear)
     assert np.array_equal(r1.cauchy, r2.cauchy) and np.array_equal(r1.F, r2.F)
-    assert s1.payload == s2.payload or np.array_equal(s1.cauchy, s2.cauchy)
+    # The saved states differ in their bytes (YADE stores its wall-clock Scene.speed), so compare what
+    # they hold: restored, both give the same discs and contacts to the bit.
+    held = []
+    for state in (s1, s2):
+        rev100.restore(state)
+        centres, _ = rev100.discs()
+        c = rev100.contacts()
+        held.append((centres, c.ids, c.force, c.branch, rev100.cauchy_stress()))
+    for name, a, b in zip(("centres", "contact ids", "forces", "branches", "stress"), *held, strict=True):
+        assert a.shape == b.shape and np.array_equal(a, b), f"the two states hold different {name}"
+    assert len(held[0][1]) > 0
     # a bytes round trip follows the same trajectory
     s3 = RevState.from_bytes(s1.to_bytes())
     a, _ = rev100.advance(s1, -0.5 * dF_shear, keep_state=False, n_steps=300)
