@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from coupling import DemMaterial
-from coupling.run import load_run, material_arguments, run_two_scale
+from coupling.recorder import Checkpointable
+from coupling.run import material_arguments, run_two_scale
+from coupling.runfile import FORMAT, read_run
 from fem.boundary import Dirichlet, Pressure
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, Stepping, solve
@@ -78,7 +80,7 @@ def uninterrupted(small_spec, rev_cache, tmp_path_factory):
     return output
 
 
-def test_run_file_holds_history_fields_and_checkpoint(uninterrupted):
+def test_run_file_holds_history_fields_and_checkpoint(uninterrupted, small_spec):
     with h5py.File(uninterrupted.path) as h5:
         assert h5.attrs["status"] == "complete"
         assert h5["history/step"][()].tolist() == [0, 1, 2, 3]
@@ -86,6 +88,29 @@ def test_run_file_holds_history_fields_and_checkpoint(uninterrupted):
         assert h5["history/rev_runs"][1:].min() > 0
         assert set(h5["history/boundary_forces"]) >= {"left", "right", "top", "bottom"}
         assert "checkpoint/states" in h5 and h5["checkpoint"].attrs["step"] == 3
+        assert h5.attrs["format"] == FORMAT
+        # row 0 is the reference state: its mean stress is the initial stress, not a placeholder
+        assert np.array_equal(h5["history/mean_cauchy"][0], -small_spec.sigma0 * np.eye(2))
+        assert np.array_equal(h5["fields/cauchy"][0], np.tile(-small_spec.sigma0 * np.eye(2), (4, 1, 1)))
+
+
+def test_the_reader_gives_back_what_the_run_held(uninterrupted):
+    written, read = uninterrupted.data, read_run(uninterrupted.path)
+    assert (read.config, read.element_type, read.status, read.message) == ({"case": "test"}, "Q8", "complete", "")
+    assert np.array_equal(read.nodes, written.nodes) and np.array_equal(read.elements, written.elements)
+    for table in ("history", "boundary_forces", "fields"):
+        assert set(getattr(read, table)) == set(getattr(written, table)), table
+        for name, rows in getattr(written, table).items():
+            assert np.array_equal(np.stack(getattr(read, table)[name]), np.stack(rows), equal_nan=True), name
+    assert read.u.shape == (4, written.nodes.shape[0], 2) and read.P.shape == read.cauchy.shape == (4, 4, 2, 2)
+    assert read.column("step").tolist() == [0, 1, 2, 3] and read.void_ratio.shape == (4, 4)
+    assert read.checkpoint.keys == written.checkpoint.keys and read.checkpoint.states == written.checkpoint.states
+    assert read_run(uninterrupted.path, checkpoint=False).checkpoint is None
+
+
+def test_a_dem_material_is_checkpointable(small_spec, rev_cache):
+    with DemMaterial(small_spec, 2, pool="inprocess", cache_dir=rev_cache) as material:
+        assert isinstance(material, Checkpointable)
 
 
 class _WatchingMaterial:
@@ -124,7 +149,7 @@ def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, unin
             checkpoint_every=2,
             config=config,
         )
-    _data, checkpoint, _status = load_run(tmp_path / "run.h5")
+    checkpoint = read_run(tmp_path / "run.h5").checkpoint
     assert checkpoint.step == 2
     with DemMaterial(
         small_spec, 4, pool="inprocess", cache_dir=rev_cache, **material_arguments(tmp_path / "run.h5")
@@ -142,6 +167,9 @@ def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, unin
     for name in ("u", "F", "P", "cauchy"):
         assert_reproduced(name, np.stack(resumed.data.fields[name]), np.stack(full.fields[name]))
     assert resumed.data.history["step"] == full.history["step"]
+    for name, rows in full.boundary_forces.items():
+        assert len(resumed.data.boundary_forces[name]) == len(rows) == full.n_records - 1, name
+        assert_reproduced(f"boundary force {name}", resumed.data.forces(name), full.forces(name))
 
 
 def test_resume_refuses_another_configuration(small_spec, rev_cache, uninterrupted):
@@ -170,3 +198,21 @@ def test_progress_line_shows_runs_and_the_split_between_workers(small_spec, rev_
     assert len(lines) == 1, caplog.text
     assert f"split {split[0]}/{split[1]}" in lines[0] and min(split) > 0, lines[0]
     assert "REV runs" in lines[0] and "ETA" in lines[0] and "Newton" in lines[0]
+
+
+def test_format_1_files_read_with_the_reference_stress_in_row_0(uninterrupted, tmp_path):
+    import shutil
+
+    from coupling.errors import RunFileError
+
+    old = shutil.copy(uninterrupted.path, tmp_path / "format1.h5")
+    with h5py.File(old, "r+") as h5:
+        h5.attrs["format"] = 1
+        h5["history/mean_cauchy"][0] = np.nan  # what format 1 wrote
+    assert np.array_equal(read_run(old).column("mean_cauchy"), uninterrupted.data.column("mean_cauchy"))
+    with h5py.File(old, "r+") as h5:
+        h5.attrs["format"] = 99
+    with pytest.raises(RunFileError, match=r"format 99, expected one of \(1, 2\)"):
+        read_run(old)
+    with pytest.raises(RunFileError, match="no run file"):
+        read_run(tmp_path / "missing.h5")

@@ -1,0 +1,188 @@
+"""What a two-scale run records at each converged step: the history row, the progress line, the checkpoint.
+
+The recorder sees the material only through :class:`Checkpointable`, so any material that offers those
+few members (a DemMaterial on any pool: in-process, worker processes, MPI ranks, a pool that replaces
+dead workers) is recorded and checkpointed the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from coupling.protocol import CallStats
+from coupling.runfile import Checkpoint, RunData, write_run
+
+# Progress lines are the run's log: one logger for the whole run (coupling.run), wherever they are made.
+log = logging.getLogger("coupling.run")
+
+
+@runtime_checkable
+class Checkpointable(Protocol):
+    """What a material offers to be recorded and checkpointed by a RunRecorder.
+
+    n_gauss_points: number of Gauss points; committed_F: (n_gp, 2, 2) F of each committed state;
+    void_ratio: (n_gp,) void ratio of each committed state; stats: cumulative cost with ``total``
+    (a CallStats) and ``per_worker`` (one CallStats per worker, their number fixed for the run);
+    export_states(): each point's committed state key and every distinct committed state's bytes.
+    """
+
+    n_gauss_points: int
+    committed_F: np.ndarray
+    void_ratio: np.ndarray
+
+    @property
+    def stats(self): ...
+
+    def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]: ...
+
+
+def reference_record(initial_stress: np.ndarray) -> SimpleNamespace:
+    """The reference state (row 0) as a record like fem's StepRecord: step 0, no iteration, no residual,
+    the mean Cauchy stress of the initial stress (2, 2) (at F = I, P and sigma coincide)."""
+    return SimpleNamespace(
+        step=0,
+        load_factor=0.0,
+        iterations=0,
+        residuals=[],
+        energies=[],
+        cuts=0,
+        noise_floor=False,
+        mean_cauchy=np.asarray(initial_stress, dtype=float),
+    )
+
+
+def history_row(record, wall: float, delta: CallStats | None, worker_runs: list[int]) -> dict:
+    """One history row (coupling.runfile schema) from fem's StepRecord (or :func:`reference_record`),
+    the step's wall time, its REV cost ``delta`` (None: no run) and its runs per worker."""
+    residuals, energies = list(record.residuals), list(getattr(record, "energies", []) or [np.nan])
+    return {
+        "step": int(record.step),
+        "load_factor": float(record.load_factor),
+        "iterations": int(record.iterations),
+        "residual": float(residuals[-1]) if residuals else np.nan,
+        "energy": float(energies[-1]),
+        "wall_time": float(wall),
+        "rev_runs": 0 if delta is None else int(delta.runs),
+        "saved_runs": 0 if delta is None else int(delta.saved_runs),
+        "dem_steps": 0 if delta is None else int(delta.dem_steps),
+        "yade_time": 0.0 if delta is None else float(delta.step_time),
+        "switch_time": 0.0 if delta is None else float(delta.restore_time + delta.save_time),
+        "cuts": int(getattr(record, "cuts", 0)),
+        "noise_floor": bool(getattr(record, "noise_floor", False)),
+        "mean_cauchy": np.asarray(record.mean_cauchy, dtype=float),
+        "worker_runs": np.asarray(worker_runs, dtype=np.int64),
+    }
+
+
+def format_duration(seconds: float) -> str:
+    """A short human duration: 9s, 4m05s, 2h07m; "?" when unknown."""
+    if not np.isfinite(seconds):
+        return "?"
+    minutes, secs = divmod(round(float(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}h{minutes:02d}m" if hours else (f"{minutes}m{secs:02d}s" if minutes else f"{secs}s")
+
+
+class RunRecorder:
+    """Records a run into ``path`` (a run.h5): fem's ``on_step`` callback, and the final states.
+
+    data: the RunData to extend (a new run's reference record, or a resumed run's records up to its
+    checkpoint); material: the Checkpointable being solved; checkpoint_every: steps between checkpoints
+    (and at load factor 1); first_load_factor: the load factor the solve starts from (for the ETA).
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        data: RunData,
+        material: Checkpointable,
+        *,
+        checkpoint_every: int = 5,
+        first_load_factor: float = 0.0,
+    ):
+        self.path, self.data, self.material = Path(path), data, material
+        self.checkpoint_every = checkpoint_every
+        self.first_load_factor = float(first_load_factor)
+        self.started = self._step_started = time.perf_counter()
+        self._previous = dataclasses.replace(material.stats.total)
+        self._previous_workers = [dataclasses.replace(w) for w in material.stats.per_worker]
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the recorder was made (the solve's wall time so far)."""
+        return time.perf_counter() - self.started
+
+    def on_step(self, record, fields) -> None:
+        """fem's on_step: append the step's record and fields, log its progress line, checkpoint when due,
+        and rewrite the run file (so a killed run keeps every converged step; a resume restarts from the
+        last checkpoint and recomputes the steps after it identically)."""
+        now = time.perf_counter()
+        wall, self._step_started = now - self._step_started, now
+        delta, worker_runs = self._cost_since_last()
+        self.data.append(
+            history_row(record, wall, delta, worker_runs),
+            record.boundary_forces,
+            {
+                "u": fields.displacement,
+                "F": fields.F,
+                "P": fields.P,
+                "cauchy": fields.cauchy,
+                "void_ratio": self.material.void_ratio,
+            },
+        )
+        self._log_progress(record, delta, worker_runs, wall, now)
+        if record.step % self.checkpoint_every == 0 or record.load_factor >= 1.0 - 1e-12:
+            self.checkpoint(record.step, fields.state)
+        write_run(self.path, self.data)
+
+    def _cost_since_last(self) -> tuple[CallStats, list[int]]:
+        stats = self.material.stats
+        delta = dataclasses.replace(stats.total)
+        for name in delta.__dataclass_fields__:
+            setattr(delta, name, getattr(stats.total, name) - getattr(self._previous, name))
+        worker_runs = [w.runs - p.runs for w, p in zip(stats.per_worker, self._previous_workers, strict=True)]
+        self._previous = dataclasses.replace(stats.total)
+        self._previous_workers = [dataclasses.replace(w) for w in stats.per_worker]
+        return delta, worker_runs
+
+    def _log_progress(self, record, delta: CallStats, worker_runs: list[int], wall: float, now: float) -> None:
+        remaining = (1.0 - record.load_factor) / max(record.load_factor - self.first_load_factor, 1e-300)
+        eta = (now - self.started) * remaining if record.load_factor < 1.0 else 0.0
+        log.info(
+            "step %d  load %.4f  Newton %d (residuals %s)  REV runs %d (+%d shared)  split %s  %.1f s  ETA %s",
+            record.step,
+            record.load_factor,
+            record.iterations,
+            " ".join(f"{r:.1e}" for r in record.residuals),
+            delta.runs,
+            delta.saved_runs,
+            "/".join(str(r) for r in worker_runs),
+            wall,
+            format_duration(eta),
+        )
+
+    def checkpoint(self, step: int, solver_state) -> Checkpoint:
+        """Make fem's ``solver_state`` and the material's committed states the run's checkpoint."""
+        keys, states = self.material.export_states()
+        self.data.checkpoint = Checkpoint(
+            step=int(step),
+            solver=solver_state.to_arrays(),
+            keys=keys,
+            states=states,
+            committed_F=np.array(self.material.committed_F, dtype=float),
+        )
+        return self.data.checkpoint
+
+    def close(self, status: str, message: str = "", solver_state=None) -> None:
+        """Write the run file with its final ``status`` (and a last checkpoint at ``solver_state``)."""
+        if solver_state is not None:
+            self.checkpoint(solver_state.step, solver_state)
+        self.data.status, self.data.message = status, message
+        write_run(self.path, self.data)

@@ -1,0 +1,263 @@
+"""The run file, ``run.h5``: its schema, its one writer (:func:`write_run`) and its one reader (:func:`read_run`).
+
+Everything a two-scale run produces goes to this one HDF5 file, rewritten atomically (a temporary
+file in the same folder, then a rename) after every converged step and at the end. Format 2:
+
+- attributes ``format`` (2), ``config`` (JSON, sorted keys), ``status`` ("running", "complete",
+  "stopped": the solver could not converge a step, the steps before it stand, or "failed": an error),
+  ``message`` (the reason of "stopped" or "failed");
+- ``mesh/``: ``nodes`` (n_nodes, 2), ``elements`` (n_elements, n_per_element), attribute ``element_type``;
+- ``history/``: one row per record; row 0 is the reference state (F = I, the initial stress), row k the
+  k-th converged step: ``step``, ``load_factor``, ``iterations``, ``residual``, ``energy`` (NaN in row 0),
+  ``wall_time``, ``rev_runs``, ``saved_runs``, ``dem_steps``, ``yade_time``, ``switch_time``, ``cuts``,
+  ``noise_floor`` (accepted at its best iterate, see fem.NewtonSettings.acceptable_residual),
+  ``mean_cauchy`` (n, 2, 2) (row 0: the initial stress), ``worker_runs`` (n, n_workers), and
+  ``boundary_forces/<set>`` (n, 2) (from row 1: the reference state has no solve);
+- ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp);
+- ``checkpoint/`` (optional): the last checkpoint: attribute ``step``, ``solver/`` (fem's SolverState as
+  arrays), ``committed_F`` (n_gp, 2, 2), ``gauss_points`` (n_gp,) and ``keys`` (n_gp,) (each point's
+  committed REV state key), ``states/<key>`` (each distinct committed state's bytes). A run resumed from
+  it continues bitwise-identically.
+
+Format 1 (before 2026-12-16) is the same layout with NaN in row 0 of ``history/mean_cauchy``; the reader
+fills that row from ``fields/cauchy`` row 0 (the initial stress at every Gauss point), so every RunData
+it returns has the format-2 meaning.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from coupling.errors import RunFileError
+
+FORMAT = 2
+READABLE_FORMATS = (1, 2)
+STATUSES = ("running", "complete", "stopped", "failed")
+HISTORY_SCALARS = (
+    "step",
+    "load_factor",
+    "iterations",
+    "residual",
+    "energy",
+    "wall_time",
+    "rev_runs",
+    "saved_runs",
+    "dem_steps",
+    "yade_time",
+    "switch_time",
+    "cuts",
+    "noise_floor",
+)
+FIELDS = ("u", "F", "P", "cauchy", "void_ratio")
+
+
+@dataclass
+class Checkpoint:
+    """Everything needed to continue a run: fem's solver state and the committed REV states.
+
+    solver: fem.solver.SolverState.to_arrays(); keys: Gauss point -> committed state key; states: key ->
+    the state's bytes; committed_F: (n_gp, 2, 2) the F each point's committed state was reached at.
+    """
+
+    step: int
+    solver: dict[str, np.ndarray]
+    keys: dict[int, str]
+    states: dict[str, bytes]
+    committed_F: np.ndarray
+
+
+@dataclass
+class RunData:
+    """The content of one run file (schema in the module docstring), in memory.
+
+    Rows are kept as lists (one entry per record) so a running run appends in O(1); the accessors
+    (:meth:`column`, :meth:`forces`, :meth:`field` and ``u``, ``F``, ``P``, ``cauchy``, ``void_ratio``)
+    return them stacked, record axis first, or None when the file has no such entry.
+    """
+
+    config: dict
+    nodes: np.ndarray
+    elements: np.ndarray
+    element_type: str
+    status: str = "running"
+    message: str = ""
+    history: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    boundary_forces: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    fields: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    checkpoint: Checkpoint | None = None
+
+    @property
+    def n_records(self) -> int:
+        """Records held: the reference state plus the converged steps."""
+        return len(self.history.get("step", []))
+
+    def append(self, row: dict, forces: dict[str, np.ndarray], fields: dict[str, np.ndarray]) -> None:
+        """Add one record: history ``row`` (name -> scalar or array), boundary ``forces`` (set -> (2,)),
+        Gauss-point and nodal ``fields`` (name -> array, see the module docstring)."""
+        for name, value in row.items():
+            self.history.setdefault(name, []).append(np.asarray(value))
+        for name, value in forces.items():
+            self.boundary_forces.setdefault(name, []).append(np.asarray(value, dtype=float))
+        for name, value in fields.items():
+            self.fields.setdefault(name, []).append(np.asarray(value, dtype=float))
+
+    def truncate(self, n_records: int) -> None:
+        """Keep the first ``n_records`` records (resuming drops what came after the checkpoint).
+
+        boundary_forces start at record 1, so they keep ``n_records - 1`` rows."""
+        for table, keep in ((self.history, n_records), (self.fields, n_records), (self.boundary_forces, n_records - 1)):
+            for name in table:
+                del table[name][max(keep, 0) :]
+
+    def column(self, name: str) -> np.ndarray | None:
+        """History column ``name`` (n_records, ...) or None."""
+        return _stacked(self.history.get(name))
+
+    def forces(self, name: str) -> np.ndarray | None:
+        """Boundary force of node set ``name`` (n_records - 1, 2), from the first converged step, or None."""
+        return _stacked(self.boundary_forces.get(name))
+
+    def field(self, name: str) -> np.ndarray | None:
+        """Field ``name`` (n_records, ...) or None."""
+        return _stacked(self.fields.get(name))
+
+    @property
+    def u(self) -> np.ndarray | None:
+        """(n_records, n_nodes, 2) nodal displacements."""
+        return self.field("u")
+
+    @property
+    def F(self) -> np.ndarray | None:
+        """(n_records, n_gp, 2, 2) deformation gradients."""
+        return self.field("F")
+
+    @property
+    def P(self) -> np.ndarray | None:
+        """(n_records, n_gp, 2, 2) first Piola-Kirchhoff stresses."""
+        return self.field("P")
+
+    @property
+    def cauchy(self) -> np.ndarray | None:
+        """(n_records, n_gp, 2, 2) Cauchy stresses."""
+        return self.field("cauchy")
+
+    @property
+    def void_ratio(self) -> np.ndarray | None:
+        """(n_records, n_gp) REV void ratios."""
+        return self.field("void_ratio")
+
+
+def _stacked(values: list | None) -> np.ndarray | None:
+    return None if values is None else np.stack(values) if values else None
+
+
+def write_run(path: Path, data: RunData) -> None:
+    """Write ``data`` (with its status, message and checkpoint) to ``path`` atomically."""
+    if data.status not in STATUSES:
+        raise RunFileError(f"status {data.status!r}: expected one of {STATUSES}")
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with h5py.File(tmp, "w") as h5:
+            h5.attrs["format"] = FORMAT
+            h5.attrs["config"] = json.dumps(data.config, sort_keys=True)
+            h5.attrs["status"] = data.status
+            h5.attrs["message"] = data.message
+            mesh = h5.create_group("mesh")
+            mesh["nodes"], mesh["elements"] = data.nodes, data.elements
+            mesh.attrs["element_type"] = data.element_type
+            history = h5.create_group("history")
+            for name, values in data.history.items():
+                history[name] = np.stack(values)
+            forces = history.create_group("boundary_forces")
+            for name, values in data.boundary_forces.items():
+                forces[name] = np.stack(values)
+            fields = h5.create_group("fields")
+            for name, values in data.fields.items():
+                fields.create_dataset(name, data=np.stack(values), compression="gzip", compression_opts=1)
+            if data.checkpoint is not None:
+                _write_checkpoint(h5.create_group("checkpoint"), data.checkpoint)
+            h5.flush()
+        with open(tmp, "rb") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write_checkpoint(group, checkpoint: Checkpoint) -> None:
+    group.attrs["step"] = checkpoint.step
+    solver = group.create_group("solver")
+    for name, value in checkpoint.solver.items():
+        solver[name] = np.asarray(value)
+    group["committed_F"] = checkpoint.committed_F
+    points = np.array(sorted(checkpoint.keys), dtype=np.int64)
+    group["gauss_points"] = points
+    group["keys"] = np.array([checkpoint.keys[g] for g in points], dtype="S32")
+    states = group.create_group("states")
+    for key, blob in checkpoint.states.items():
+        states[key] = np.frombuffer(blob, dtype=np.uint8)
+
+
+def read_run(path: Path, *, checkpoint: bool = True) -> RunData:
+    """Read ``run.h5`` (format 1 or 2) into a RunData; ``checkpoint=False`` skips the REV states
+    (reports and figures need none). Raises RunFileError for a missing, unreadable or foreign file."""
+    path = Path(path)
+    if not path.is_file():
+        raise RunFileError(f"{path}: no run file")
+    try:
+        with h5py.File(path, "r") as h5:
+            version = h5.attrs.get("format")
+            if version not in READABLE_FORMATS:
+                raise RunFileError(f"{path}: run file format {version!r}, expected one of {READABLE_FORMATS}")
+            data = RunData(
+                config=json.loads(_text(h5.attrs["config"])),
+                nodes=h5["mesh/nodes"][()],
+                elements=h5["mesh/elements"][()],
+                element_type=_text(h5["mesh"].attrs["element_type"]),
+                status=_text(h5.attrs["status"]),
+                message=_text(h5.attrs.get("message", "")),
+            )
+            for name, values in h5["history"].items():
+                if isinstance(values, h5py.Dataset):
+                    data.history[name] = list(values[()])
+            for name, values in h5["history/boundary_forces"].items():
+                data.boundary_forces[name] = list(values[()])
+            for name, values in h5["fields"].items():
+                data.fields[name] = list(values[()])
+            if checkpoint and "checkpoint" in h5:
+                data.checkpoint = _read_checkpoint(h5["checkpoint"])
+    except (OSError, KeyError, ValueError) as error:
+        raise RunFileError(f"{path}: unreadable run file ({error})") from error
+    if version == 1:
+        _reference_stress_from_fields(data)
+    return data
+
+
+def _text(value) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _read_checkpoint(group) -> Checkpoint:
+    keys = [k.decode() for k in group["keys"][()]]
+    return Checkpoint(
+        step=int(group.attrs["step"]),
+        solver={name: value[()] for name, value in group["solver"].items()},
+        keys=dict(zip((int(g) for g in group["gauss_points"][()]), keys, strict=True)),
+        states={key: value[()].tobytes() for key, value in group["states"].items()},
+        committed_F=group["committed_F"][()],
+    )
+
+
+def _reference_stress_from_fields(data: RunData) -> None:
+    """Format 1 wrote NaN in row 0 of mean_cauchy; its fields row 0 holds the initial stress at every point."""
+    rows, cauchy = data.history.get("mean_cauchy"), data.fields.get("cauchy")
+    if rows and cauchy and not np.all(np.isfinite(rows[0])):
+        rows[0] = np.array(cauchy[0][0], dtype=float)
