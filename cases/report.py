@@ -10,7 +10,8 @@ import numpy as np
 
 from cases import plots
 from cases.config import CaseConfig, build_rev_spec, load_case
-from cases.results import Curve, deviation, direct_curve, fem_curve, history_value, read_run
+from cases.results import Curve, deviation, direct_curve, fem_curve
+from coupling.runfile import RunData, read_run
 
 logger = logging.getLogger(__name__)
 PAPER_CASES = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
@@ -26,23 +27,33 @@ def run_case_of(folder: Path) -> CaseConfig:
     return load_case(config)
 
 
-def curves_of(folder: Path, case: CaseConfig | None = None, label: str | None = None) -> dict[str, Curve]:
-    """The FEM x DEM curve ('fem', when run.h5 exists) and the direct-DEM one ('direct')."""
+def read_folder_run(folder: Path) -> RunData | None:
+    """The run of a run folder (read once, without its REV states), or None when it has no run.h5."""
+    path = Path(folder) / "run.h5"
+    return read_run(path, checkpoint=False) if path.is_file() else None
+
+
+def curves_of(
+    folder: Path, case: CaseConfig | None = None, label: str | None = None, run: RunData | None = None
+) -> dict[str, Curve]:
+    """The FEM x DEM curve ('fem', when run.h5 exists; ``run`` if already read) and the direct-DEM one."""
     folder = Path(folder)
     case = case or run_case_of(folder)
+    run = run if run is not None else read_folder_run(folder)
     out: dict[str, Curve] = {}
-    if (folder / "run.h5").is_file():
-        out["fem"] = fem_curve(case, read_run(folder / "run.h5"), label or f"FEM x DEM ({case.name})")
+    if run is not None:
+        out["fem"] = fem_curve(case, run, label or f"FEM x DEM ({case.name})")
     if (folder / "direct.h5").is_file():
         out["direct"] = direct_curve(folder / "direct.h5", case.sigma0, "direct DEM")
     return out
 
 
-def plot_run(folder: Path) -> list[Path]:
-    """Write the figures of one run folder; returns their paths."""
+def plot_run(folder: Path, run: RunData | None = None) -> list[Path]:
+    """Write the figures of one run folder (``run``: its run.h5, if already in memory); returns their paths."""
     folder = Path(folder)
     case = run_case_of(folder)
-    curves = curves_of(folder, case)
+    run = run if run is not None else read_folder_run(folder)
+    curves = curves_of(folder, case, run=run)
     ordered = [c for k in ("fem", "direct") if (c := curves.get(k)) is not None]
     written: list[Path] = []
     if not ordered:
@@ -58,14 +69,13 @@ def plot_run(folder: Path) -> list[Path]:
         if "fem" in curves:
             written.append(plots.area_check([curves["fem"]], title, folder / "area.png"))
     if "fem" in curves and not case.homogeneous:
-        written.append(_maps(folder, case, curves["fem"]))
+        written.append(_maps(folder, case, curves["fem"], run))
     return written
 
 
-def _maps(folder: Path, case: CaseConfig, curve: Curve) -> Path:
+def _maps(folder: Path, case: CaseConfig, curve: Curve, run: RunData) -> Path:
     from cases.build import make_mesh
 
-    run = read_run(folder / "run.h5")
     steps = list(case.output.field_steps) or [len(run.u) // 2, len(run.u) - 1]
     return plots.field_maps(
         make_mesh(case), run.u, run.F, run.void_ratio, steps, curve.eps_a, case.title(), folder / "fields.png"
@@ -75,18 +85,18 @@ def _maps(folder: Path, case: CaseConfig, curve: Curve) -> Path:
 # ----------------------------------------------------------------------------------------------
 # make figures: the four paper tests at the paper's sizes, Fig. 1, and REPORT.md
 # ----------------------------------------------------------------------------------------------
-def run_numbers(folder: Path) -> dict:
-    """Wall time, REV runs and DEM steps of a finished run (from run.h5 / direct.h5)."""
+def run_numbers(folder: Path, run: RunData | None = None) -> dict:
+    """Wall time, REV runs and DEM steps of a finished run (from run.h5, ``run`` if already read, and direct.h5)."""
     folder = Path(folder)
     numbers: dict = {}
-    if (folder / "run.h5").is_file():
-        run = read_run(folder / "run.h5")
+    run = run if run is not None else read_folder_run(folder)
+    if run is not None:
         for name in ("wall_time", "rev_runs", "saved_runs", "dem_steps", "iterations"):
-            value = history_value(run.history, name)
+            value = run.column(name)
             if value is not None:
                 numbers[name] = float(np.nansum(value))
-        numbers["steps"] = len(run.u) - 1 if run.u is not None else 0
-        numbers["status"] = str(run.attrs.get("status", "?"))
+        numbers["steps"] = run.n_records - 1
+        numbers["status"] = run.status
     if (folder / "direct.h5").is_file():
         import h5py
 
@@ -108,30 +118,39 @@ def figures(
 
     out = Path(out)
     folders: dict[str, Path] = {}
+    runs: dict[str, RunData | None] = {}
     cases: dict[str, CaseConfig] = {}
     for name in PAPER_CASES:
         case = with_workers(load_case(name, preset=preset, overrides=overrides), workers)
         cases[name] = case
         folder = out / name
-        if (folder / "run.h5").is_file() and read_run(folder / "run.h5").attrs.get("status") in ("complete", "stopped"):
+        run = read_folder_run(folder)
+        if run is not None and run.status in ("complete", "stopped"):
             logger.info("reusing the finished run %s", folder)
         else:
             resume = (out / f"{name}.partial" / "run.h5").is_file()
             t0 = time.perf_counter()
             run_case(case, folder, resume=resume, cache_dir=cache_dir)
             logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
-        folders[name] = folder
+            run = read_folder_run(folder)
+        folders[name], runs[name] = folder, run
     # Titles and captions from each run's own resolved case (a reused run may have had overrides).
     cases = {name: run_case_of(folder) for name, folder in folders.items()}
     fig = {}
-    c_oed = curves_of(folders["oedometer"], cases["oedometer"], "FEM x DEM")
+    c_oed = curves_of(folders["oedometer"], cases["oedometer"], "FEM x DEM", runs["oedometer"])
     fig["fig2"] = plots.fig2_oedometer(list(c_oed.values()), cases["oedometer"].title(), out / "fig2-oedometer.png")
     lub = curves_of(
         folders["biaxial-drained-lubricated"],
         cases["biaxial-drained-lubricated"],
         "FEM x DEM, lubricated platen",
+        runs["biaxial-drained-lubricated"],
     )
-    rough = curves_of(folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], "FEM x DEM, rough platen")
+    rough = curves_of(
+        folders["biaxial-drained-rough"],
+        cases["biaxial-drained-rough"],
+        "FEM x DEM, rough platen",
+        runs["biaxial-drained-rough"],
+    )
     drained = [lub["fem"], rough["fem"], lub["direct"]]
     fig["fig3"] = plots.fig3_drained(
         drained,
@@ -140,14 +159,17 @@ def figures(
         .replace("biaxial-drained-lubricated", "lubricated and rough platens"),
         out / "fig3-drained.png",
     )
-    c_und = curves_of(folders["biaxial-undrained"], cases["biaxial-undrained"], "FEM x DEM")
+    c_und = curves_of(folders["biaxial-undrained"], cases["biaxial-undrained"], "FEM x DEM", runs["biaxial-undrained"])
     fig["fig4"] = plots.fig4_undrained(
         list(c_und.values()), cases["biaxial-undrained"].title(), out / "fig4-undrained.png"
     )
-    fig["maps"] = _maps(folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], rough["fem"])
+    fig["maps"] = _maps(
+        folders["biaxial-drained-rough"], cases["biaxial-drained-rough"], rough["fem"], runs["biaxial-drained-rough"]
+    )
     fig["maps"] = _copy(fig["maps"], out / "fields-rough.png")
     fig["fig1"] = fig1_rev(cases["biaxial-drained-lubricated"], out / "fig1-rev.png", cache_dir=cache_dir)
-    report = write_report(out, cases, folders, fig, c_oed, lub, rough, c_und)
+    numbers = {name: run_numbers(folder, runs[name]) for name, folder in folders.items()}
+    report = write_report(out, cases, numbers, fig, c_oed, lub, rough, c_und)
     logger.info("report %s", report)
     return report
 
@@ -170,7 +192,8 @@ def _fmt(x: float, digits: int = 4) -> str:
     return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}g}"
 
 
-def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Path:
+def write_report(out: Path, cases, numbers, fig, c_oed, lub, rough, c_und) -> Path:
+    """REPORT.md from the runs' curves and ``numbers`` (case name -> run_numbers of its folder)."""
     lines = [
         "# FEM x DEM: the paper's tests",
         "",
@@ -184,7 +207,7 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
     ]
 
     def cost(name):
-        n = run_numbers(folders[name])
+        n = numbers[name]
         return (
             f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct)",
             f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))})",
@@ -259,10 +282,9 @@ def write_report(out: Path, cases, folders, fig, c_oed, lub, rough, c_und) -> Pa
     ):
         lines += [f"## {caption}", "", f"![{caption}]({Path(fig[key]).name})", ""]
     for name in cases:
-        numbers = run_numbers(folders[name])
-        steps = int(numbers.get("steps", 0))
-        status = numbers.get("status", "?")
-        ran = run_case_of(folders[name])  # the run's own resolved case (overrides included)
+        steps = int(numbers[name].get("steps", 0))
+        status = numbers[name].get("status", "?")
+        ran = cases[name]  # the run's own resolved case (overrides included)
         ended = f"{status} after {steps} of {ran.loading.n_steps} steps to eps_a = {ran.loading.axial_strain:g}"
         if status == "stopped":
             ended += " (a step did not converge even after its cuts; the converged steps are shown)"

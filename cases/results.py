@@ -1,4 +1,4 @@
-"""Macroscopic curves of a run, in soil-mechanics convention, from run.h5 and direct.h5.
+"""Macroscopic curves of a run, in soil-mechanics convention, from run.h5 (a coupling.runfile.RunData) and direct.h5.
 
 Code keeps tension positive; curves use compression positive (DESIGN.md, Conventions):
 p' = -(s1 + s2) / 2, q = |s1 - s2| (s1, s2 principal Cauchy stresses), eps_a = -(H - H0) / H0,
@@ -7,13 +7,16 @@ eps_v = (A - A0) / A0 (dilation positive), stresses divided by sigma0 where a pl
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy import ndarray
+
+if TYPE_CHECKING:
+    from coupling.runfile import RunData
 
 logger = logging.getLogger(__name__)
 
@@ -98,45 +101,8 @@ def direct_curve(path: Path, sigma0: float, label: str = "direct DEM") -> Curve:
     return Curve(label, eps_a, eps_v, cauchy, sigma0, extra)
 
 
-@dataclass
-class RunData:
-    """What plotting needs from a run folder's run.h5 (FEM x DEM)."""
-
-    config: dict
-    history: dict[str, ndarray]
-    u: ndarray | None
-    F: ndarray | None
-    cauchy: ndarray | None
-    void_ratio: ndarray | None
-    attrs: dict
-
-
-def read_run(path: Path) -> RunData:
-    """Read run.h5 (written by coupling.run_two_scale; layout in coupling/run.py)."""
-    import h5py
-
-    with h5py.File(path, "r") as h5:
-        raw = h5.attrs.get("config", "{}")
-        config = json.loads(raw if isinstance(raw, str) else raw.decode())
-        history: dict[str, ndarray] = {}
-        if "history" in h5:
-            for name, obj in h5["history"].items():
-                if isinstance(obj, h5py.Dataset):
-                    history[name] = obj[()]
-            if "boundary_forces" in h5["history"]:
-                for name, obj in h5["history/boundary_forces"].items():
-                    history[f"boundary_forces/{name}"] = obj[()]
-        fields = h5.get("fields")
-
-        def get(name):
-            return fields[name][()] if fields is not None and name in fields else None
-
-        attrs = {k: h5.attrs[k] for k in h5.attrs if k != "config"}
-        return RunData(config, history, get("u"), get("F"), get("cauchy"), get("void_ratio"), attrs)
-
-
 def fem_curve(case, run: RunData, label: str) -> Curve:
-    """The macroscopic curve of a FEM x DEM run.
+    """The macroscopic curve of a FEM x DEM run (``run`` from coupling.runfile.read_run).
 
     eps_a from the mean platen displacement over H0; eps_v from the current area of the mesh
     (integrated exactly, fem.assembly.Assembler.current_area); the stress is the Gauss-point average
@@ -158,30 +124,13 @@ def fem_curve(case, run: RunData, label: str) -> Curve:
     asm = Assembler(mesh)
     a0 = asm.reference_area
     eps_v = np.array([asm.current_area(ui) / a0 - 1.0 for ui in u])
-    cauchy = _history_get(run.history, "mean_cauchy")
+    cauchy = run.column("mean_cauchy")  # row 0 is the reference state's initial stress
     if cauchy is None and run.cauchy is not None:
         cauchy = run.cauchy.mean(axis=1)
     if cauchy is None:
         raise ValueError("run.h5 holds neither history/mean_cauchy nor fields/cauchy")
-    cauchy = np.asarray(cauchy)
-    if len(cauchy) == len(eps_a) - 1:  # history per converged step: prepend the reference state
-        cauchy = np.concatenate([-case.sigma0 * np.eye(2)[None], cauchy])
-    cauchy = cauchy.copy()
-    if not np.all(np.isfinite(cauchy[0])):  # row 0 is the prestressed reference state
-        cauchy[0] = -case.sigma0 * np.eye(2)
     n = min(len(eps_a), len(cauchy))
     return Curve(label, eps_a[:n], eps_v[:n], cauchy[:n], case.sigma0)
-
-
-def _history_get(history: dict, name: str):
-    for key, value in history.items():
-        if key.split("/")[-1] == name:
-            return value
-    return None
-
-
-def history_value(history: dict, name: str):
-    return _history_get(history, name)
 
 
 def deviation(fem: Curve, ref: Curve) -> dict:

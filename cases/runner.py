@@ -117,13 +117,14 @@ def run_case(
 
         if need_direct and not (resume and (stage / direct.FILE).is_file()):
             direct.save(direct.run(case, cache_dir=cache_dir), stage)
+        run = None
         if not direct_only:
-            _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir)
-            _write_xdmf(stage, case)
+            run = _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir)
+            _write_xdmf(stage, run)
         if plots:
             from cases.report import plot_run
 
-            for path in plot_run(stage):
+            for path in plot_run(stage, run=run):
                 logger.info("figure %s", out / path.name)
         logger.info("run finished in %.1f s", time.perf_counter() - started)
     _publish(stage, out)
@@ -167,8 +168,9 @@ def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resu
     )
 
 
-def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) -> None:
-    from coupling.run import run_two_scale
+def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir):
+    """The FEM x DEM run into ``stage/run.h5``; returns its coupling.runfile.RunData (complete or stopped)."""
+    from coupling.run import finish_run, open_run, solve_run
     from fem.errors import ConvergenceError
 
     material = make_material(
@@ -176,16 +178,15 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) 
     )
     try:
         problem = build.problem(case, material, mesh)
+        recorder, start = open_run(
+            problem,
+            stage,
+            config=coupling_config(case),
+            resume=resume,
+            checkpoint_every=case.output.checkpoint_every,
+        )
         try:
-            output = run_two_scale(
-                problem,
-                build.stepping(case),
-                build.newton(case),
-                stage,
-                checkpoint_every=case.output.checkpoint_every,
-                resume=resume,
-                config=coupling_config(case),
-            )
+            result = solve_run(recorder, problem, build.stepping(case), build.newton(case), start)
         except ConvergenceError as error:
             # A granular sample past its peak may lose the unique, homogeneous solution: keep what
             # converged (run.h5 says status "stopped", with the reason) and draw it.
@@ -196,7 +197,8 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) 
                 getattr(state, "load_factor", float("nan")),
                 error,
             )
-            return
+            return recorder.data
+        output = finish_run(recorder, result)
         total = output.material_stats["total"]
         logger.info(
             "FEM x DEM: %.1f s, %d REV runs (%d shared), %d DEM steps",
@@ -205,32 +207,27 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir) 
             total["saved_runs"],
             total["dem_steps"],
         )
+        return output.data
     finally:
         material.close()
 
 
-def _write_xdmf(stage: Path, case: CaseConfig) -> None:
-    """The ParaView time series (fem.output.write_xdmf): u at the nodes; per element, the Gauss-point
-    averages of the Cauchy stress, F, the shear strain and the void ratio."""
+def _write_xdmf(stage: Path, run) -> None:
+    """The ParaView time series (fem.output.write_xdmf) of ``run`` (a coupling.runfile.RunData, in memory):
+    u at the nodes; per element, the Gauss-point averages of the Cauchy stress, P, F, the shear strain
+    and the void ratio."""
     import numpy as np
 
     from cases.plots import shear_strain
-    from cases.results import read_run
     from fem.output import write_xdmf
-    from fem.solver import StepFields
 
-    run = read_run(stage / "run.h5")
-    if run.u is None or run.F is None or run.cauchy is None:
+    u, F = run.u, run.F
+    if u is None or F is None:
         return
-    mesh = build.make_mesh(case)
-    times = run.history.get("load_factor", np.arange(len(run.u)))
-    steps = [
-        # write_xdmf reads F, cauchy and u; P (not in RunData) is not written.
-        StepFields(k, float(times[k]), run.F[k], run.cauchy[k], run.cauchy[k], run.u[k])
-        for k in range(len(run.u))
-    ]
-    scalars = {"shear_strain": np.stack([shear_strain(F) for F in run.F])}
+    fields = {"cauchy": run.cauchy, "P": run.P, "F": F, "shear_strain": shear_strain(F)}
     if run.void_ratio is not None and np.ndim(run.void_ratio) == 2:
-        scalars["void_ratio"] = np.asarray(run.void_ratio)
-    write_xdmf(stage / "fields.xdmf", mesh, steps, gauss_scalars=scalars)
+        fields["void_ratio"] = run.void_ratio
+    fields = {name: values for name, values in fields.items() if values is not None}
+    times = run.column("load_factor")
+    write_xdmf(stage / "fields.xdmf", run.nodes, run.elements, run.element_type, times, u, fields)
     logger.info("wrote %s (and fields.h5) for ParaView", stage / "fields.xdmf")

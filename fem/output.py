@@ -1,86 +1,97 @@
-"""XDMF/HDF5 time series for ParaView through meshio."""
+"""XDMF/HDF5 time series for ParaView through meshio, from plain arrays."""
 
 from __future__ import annotations
 
 import contextlib
 import logging
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .errors import SettingsError
-from .mesh import Mesh
 
 logger = logging.getLogger(__name__)
 
 MESHIO_CELL = {"Q4": "quad", "Q8": "quad8", "Q9": "quad9"}
-STRESS_MODES = ("element", "gauss")
+CELL_MODES = ("element", "gauss")
 
 
 def write_xdmf(
     path: str | Path,
-    mesh: Mesh,
-    steps: Sequence,
-    stress: str = "element",
-    gauss_scalars: dict[str, np.ndarray] | None = None,
+    nodes: np.ndarray,
+    elements: np.ndarray,
+    element_type: str,
+    times: np.ndarray,
+    u: np.ndarray,
+    gauss_fields: dict[str, np.ndarray] | None = None,
+    *,
+    mode: str = "element",
+    unit_zz: tuple[str, ...] = ("F",),
 ) -> Path:
-    """Write one time step per item of ``steps`` (StepFields, time = load factor).
+    """Write one time step per entry of ``times`` (e.g. the load factors).
 
-    Point data: "displacement" (n_nodes, 3) with z = 0 (ready for Warp By Vector).
-    Cell data: "cauchy" and "F" as ParaView tensors (n_elements, 9), row-major 3x3 with the 2D tensor in
-    the upper-left block (zz = 1 for F, 0 for cauchy), element averages of the Gauss-point values
-    (stress="element"); with stress="gauss" one pair per Gauss point q instead: "cauchy_q", "F_q".
-    gauss_scalars: more Gauss-point fields, name -> (n_steps, n_gp), written like the tensors.
+    nodes (n_nodes, 2), elements (n_elements, n_per_element) of ``element_type`` ("Q4", "Q8", "Q9");
+    u (n_t, n_nodes, 2): point data "displacement" (n_nodes, 3) with z = 0 (ready for Warp By Vector).
+    gauss_fields: name -> (n_t, n_gp, 2, 2) tensors or (n_t, n_gp) scalars at the Gauss points
+    (element-major, n_gp a multiple of n_elements). Tensors are written as ParaView tensors (9 values,
+    row-major 3x3, the 2D tensor in the upper-left block, zz = 1 for the names in ``unit_zz``, deformation
+    gradients, and 0 for the others). mode="element" writes element averages of the Gauss-point values;
+    mode="gauss" one field per Gauss point q of the element instead, "<name>_<q>".
     The heavy data go to ``path`` with the suffix .h5, beside it.
     """
     import meshio
 
-    if stress not in STRESS_MODES:
-        raise SettingsError(f"stress must be one of {STRESS_MODES}, got {stress!r}")
-    path = Path(path)
-    n_q = mesh.n_gauss_per_element
-    points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
-    cells = [(MESHIO_CELL[mesh.element_type], mesh.elements)]
-
-    def tensors(name: str, values: np.ndarray, zz: float) -> dict[str, list[np.ndarray]]:
-        full = np.zeros((mesh.n_elements, n_q, 3, 3))
-        full[:, :, :2, :2] = np.asarray(values).reshape(mesh.n_elements, n_q, 2, 2)
-        full[:, :, 2, 2] = zz
-        if stress == "element":
-            return {name: [full.mean(axis=1).reshape(-1, 9)]}
-        return {f"{name}_{q}": [full[:, q].reshape(-1, 9)] for q in range(n_q)}
-
-    def scalars(name: str, values: np.ndarray) -> dict[str, list[np.ndarray]]:
-        per_point = np.asarray(values, dtype=float).reshape(mesh.n_elements, n_q)
-        if stress == "element":
-            return {name: [per_point.mean(axis=1)]}
-        return {f"{name}_{q}": [per_point[:, q]] for q in range(n_q)}
-
-    gauss_scalars = gauss_scalars or {}
-    for name, values in gauss_scalars.items():
-        if np.shape(values) != (len(steps), mesh.n_gauss_points):
-            raise SettingsError(
-                f"gauss_scalars[{name!r}] has shape {np.shape(values)}, expected {(len(steps), mesh.n_gauss_points)}"
-            )
-    path = path.resolve()
+    if mode not in CELL_MODES:
+        raise SettingsError(f"mode must be one of {CELL_MODES}, got {mode!r}")
+    if element_type not in MESHIO_CELL:
+        raise SettingsError(f"element_type {element_type!r}: expected one of {tuple(MESHIO_CELL)}")
+    nodes, elements, times, u = np.asarray(nodes, float), np.asarray(elements), np.asarray(times, float), np.asarray(u)
+    n_nodes, n_elements, n_t = len(nodes), len(elements), len(times)
+    if u.shape != (n_t, n_nodes, 2):
+        raise SettingsError(f"u has shape {u.shape}, expected {(n_t, n_nodes, 2)}")
+    cell_series = [
+        _cell_data(n_elements, name, values, n_t, mode, name in unit_zz)
+        for name, values in (gauss_fields or {}).items()
+    ]
+    path = Path(path).resolve()
+    points = np.column_stack([nodes, np.zeros(n_nodes)])
     # meshio 5.0 puts the .h5 file in the working directory, whatever the path: write from its folder.
     with contextlib.chdir(path.parent), meshio.xdmf.TimeSeriesWriter(path.name) as writer:
-        writer.write_points_cells(points, cells)
-        for k, fields in enumerate(steps):
-            if fields.displacement.shape != (mesh.n_nodes, 2):
-                raise SettingsError(
-                    f"step {fields.step}: displacement shape {fields.displacement.shape}, expected {(mesh.n_nodes, 2)}"
-                )
-            u = np.column_stack([fields.displacement, np.zeros(mesh.n_nodes)])
+        writer.write_points_cells(points, [(MESHIO_CELL[element_type], elements)])
+        for k, time in enumerate(times):
             writer.write_data(
-                fields.load_factor,
-                point_data={"displacement": u},
-                cell_data={
-                    **tensors("cauchy", fields.cauchy, 0.0),
-                    **tensors("F", fields.F, 1.0),
-                    **{k_: v for name, values in gauss_scalars.items() for k_, v in scalars(name, values[k]).items()},
-                },
+                float(time),
+                point_data={"displacement": np.column_stack([u[k], np.zeros(n_nodes)])},
+                cell_data={name: [values[k]] for series in cell_series for name, values in series.items()},
             )
-    logger.info("wrote %d steps to %s", len(steps), path)
+    logger.info("wrote %d steps to %s", n_t, path)
     return path
+
+
+def _cell_data(n_elements: int, name: str, values, n_t: int, mode: str, unit_zz: bool) -> dict[str, np.ndarray]:
+    """Cell fields name -> (n_t, n_elements, 9 or 1 values) of one Gauss-point series (n_t, n_gp[, 2, 2])."""
+    values = np.asarray(values, dtype=float)
+    n_gp = values.shape[1] if values.ndim >= 2 else 0
+    tensor = values.shape[2:] == (2, 2)
+    if (
+        values.ndim not in (2, 4)
+        or values.shape[0] != n_t
+        or n_gp == 0
+        or n_gp % n_elements
+        or (values.ndim == 4 and not tensor)
+    ):
+        raise SettingsError(
+            f"gauss_fields[{name!r}] has shape {values.shape}, expected ({n_t}, n_gp) or ({n_t}, n_gp, 2, 2) "
+            f"with n_gp a multiple of {n_elements} elements"
+        )
+    n_q = n_gp // n_elements
+    if tensor:
+        full = np.zeros((n_t, n_elements, n_q, 3, 3))
+        full[..., :2, :2] = values.reshape(n_t, n_elements, n_q, 2, 2)
+        full[..., 2, 2] = 1.0 if unit_zz else 0.0
+        per_point = full.reshape(n_t, n_elements, n_q, 9)
+    else:
+        per_point = values.reshape(n_t, n_elements, n_q)
+    if mode == "element":
+        return {name: per_point.mean(axis=2)}
+    return {f"{name}_{q}": per_point[:, :, q] for q in range(n_q)}

@@ -59,7 +59,12 @@ def test_xdmf_time_series_reads_back(tmp_path, monkeypatch):
     mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
     conditions = [Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.1)]
     result = solve(Problem(mesh, NeoHookean(1.0, 2.0), conditions), Stepping(n_steps=3))
-    path = write_xdmf(tmp_path / "run.xdmf", mesh, result.fields)
+    times = [f.load_factor for f in result.fields]
+    u = np.stack([f.displacement for f in result.fields])
+    fields = {name: np.stack([getattr(f, name) for f in result.fields]) for name in ("cauchy", "F", "P")}
+    fields["J"] = np.linalg.det(fields["F"])
+    arrays = (mesh.nodes, mesh.elements, mesh.element_type, times, u)
+    path = write_xdmf(tmp_path / "run.xdmf", *arrays, fields)
     with meshio.xdmf.TimeSeriesReader(path) as reader:
         _, cells = reader.read_points_cells()
         assert reader.num_steps == 3
@@ -67,17 +72,22 @@ def test_xdmf_time_series_reads_back(tmp_path, monkeypatch):
     assert cells[0].type == "quad8" and np.array_equal(cells[0].data, mesh.elements)
     assert t == pytest.approx(1.0)
     np.testing.assert_allclose(point_data["displacement"][:, :2], result.state.displacement, rtol=1e-15)
-    expected = result.fields[-1].cauchy.reshape(mesh.n_elements, 4, 2, 2).mean(axis=1)
-    np.testing.assert_allclose(cell_data["cauchy"][0].reshape(-1, 3, 3)[:, :2, :2], expected, rtol=1e-14)
+    for name in ("cauchy", "P"):
+        expected = fields[name][-1].reshape(mesh.n_elements, 4, 2, 2).mean(axis=1)
+        np.testing.assert_allclose(cell_data[name][0].reshape(-1, 3, 3)[:, :2, :2], expected, rtol=1e-14)
+        np.testing.assert_array_equal(cell_data[name][0].reshape(-1, 3, 3)[:, 2, 2], 0.0)
     np.testing.assert_allclose(cell_data["F"][0].reshape(-1, 3, 3)[:, 2, 2], 1.0)
-    gauss = write_xdmf(tmp_path / "gauss.xdmf", mesh, result.fields, stress="gauss")
+    np.testing.assert_allclose(cell_data["J"][0], fields["J"][-1].reshape(mesh.n_elements, 4).mean(axis=1))
+    gauss = write_xdmf(tmp_path / "gauss.xdmf", *arrays, fields, mode="gauss")
     with meshio.xdmf.TimeSeriesReader(gauss) as reader:
         reader.read_points_cells()
         _, _, cell_data = reader.read_data(0)
-    assert sorted(cell_data) == sorted([f"{n}_{q}" for n in ("cauchy", "F") for q in range(4)])
+    assert sorted(cell_data) == sorted([f"{n}_{q}" for n in ("cauchy", "F", "P", "J") for q in range(4)])
     np.testing.assert_allclose(
         cell_data["cauchy_3"][0].reshape(-1, 3, 3)[:, :2, :2], result.fields[0].cauchy[3::4], rtol=1e-14
     )
+    with pytest.raises(SettingsError, match=r"gauss_fields\['J'\] has shape \(3, 15\)"):
+        write_xdmf(tmp_path / "bad.xdmf", *arrays, {"J": fields["J"][:, :15]})
 
 
 def _block():
