@@ -169,18 +169,7 @@ class DemMaterial:
         if F.shape != (self.n_gauss_points, 2, 2):
             raise CouplingSettingsError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
-        increments = F - self.committed_F
-        largest = float(np.abs(increments).max())
-        if not largest <= self.max_increment:
-            worst = int(np.abs(increments).reshape(self.n_gauss_points, -1).max(axis=1).argmax())
-            raise MaterialFailure(
-                f"Gauss point {worst} was asked for an increment of F with |dF| = {largest:.3g} "
-                f"> max_increment = {self.max_increment:g} (a diverging Newton iterate)"
-            )
-        if self.increment_quantum is not None:
-            # Exact in binary floating point: a power-of-two scaling and an integer rounding;
-            # adding 0.0 turns -0.0 into 0.0, whose bytes differ.
-            increments = np.round(increments / self.increment_quantum) * self.increment_quantum + 0.0
+        increments = self._increments(F)
         at_rest = self.rest_tangent == "elastic" and not np.any(increments)
         want_stiffness = tangent and (self.strategy == "elastic" or at_rest)
         run_offsets = tangent and not want_stiffness and (self.strategy != "modified" or self._step_tangent is None)
@@ -197,25 +186,9 @@ class DemMaterial:
             else None
             for points in self._points
         ]
-        replies = self.pool.evaluate(messages)
-        P = np.empty((self.n_gauss_points, 2, 2))
-        perturbed = np.empty((self.n_gauss_points, len(offsets), 2, 2))
-        stiffness = np.empty((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
-        void_ratio = np.empty(self.n_gauss_points)
-        call = CallStats()
-        for worker, (points, reply) in enumerate(zip(self._points, replies, strict=True)):
-            if reply is None:
-                continue
-            P[points] = reply.stress
-            perturbed[points] = reply.perturbed
-            void_ratio[points] = reply.void_ratio
-            if want_stiffness:
-                stiffness[points] = reply.stiffness
-            call.add(dataclasses.replace(reply.stats, wall_time=0.0))
-            self.stats.per_worker[worker].add(reply.stats)
-        call.wall_time = time.perf_counter() - started
-        self.stats.last = call
-        self.stats.total.add(call)
+        P, perturbed, stiffness, void_ratio = self._gather(self.pool.evaluate(messages), len(offsets), want_stiffness)
+        self.stats.last.wall_time = time.perf_counter() - started
+        self.stats.total.add(self.stats.last)
         self.stats.evaluations += 1
         self._trial_F = F.copy()
         self._trial_void_ratio = void_ratio
@@ -231,6 +204,43 @@ class DemMaterial:
                 # modified Newton: the tangent of the step's first iteration
                 A = self._step_tangent
         return P, A
+
+    def _increments(self, F: np.ndarray) -> np.ndarray:
+        """dF = F - F_committed (n_gp, 2, 2) on the increment grid; MaterialFailure beyond max_increment."""
+        increments = F - self.committed_F
+        largest = float(np.abs(increments).max())
+        if not largest <= self.max_increment:
+            worst = int(np.abs(increments).reshape(self.n_gauss_points, -1).max(axis=1).argmax())
+            raise MaterialFailure(
+                f"Gauss point {worst} was asked for an increment of F with |dF| = {largest:.3g} "
+                f"> max_increment = {self.max_increment:g} (a diverging Newton iterate)"
+            )
+        if self.increment_quantum is not None:
+            # Exact in binary floating point: a power-of-two scaling and an integer rounding;
+            # adding 0.0 turns -0.0 into 0.0, whose bytes differ.
+            increments = np.round(increments / self.increment_quantum) * self.increment_quantum + 0.0
+        return increments
+
+    def _gather(self, replies, n_offsets: int, want_stiffness: bool):
+        """The workers' replies as P (n_gp, 2, 2), perturbed P (n_gp, m, 2, 2), stiffness (n_gp, 2, 2, 2, 2)
+        or None, void ratios (n_gp,); their cost goes to stats.last (wall time excluded) and per_worker."""
+        P = np.empty((self.n_gauss_points, 2, 2))
+        perturbed = np.empty((self.n_gauss_points, n_offsets, 2, 2))
+        stiffness = np.empty((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
+        void_ratio = np.empty(self.n_gauss_points)
+        call = CallStats()
+        for worker, (points, reply) in enumerate(zip(self._points, replies, strict=True)):
+            if reply is None:
+                continue
+            P[points] = reply.stress
+            perturbed[points] = reply.perturbed
+            void_ratio[points] = reply.void_ratio
+            if want_stiffness:
+                stiffness[points] = reply.stiffness
+            call.add(dataclasses.replace(reply.stats, wall_time=0.0))
+            self.stats.per_worker[worker].add(reply.stats)
+        self.stats.last = call
+        return P, perturbed, stiffness, void_ratio
 
     def commit(self) -> None:
         """The last evaluated trial of every Gauss point becomes its committed state."""

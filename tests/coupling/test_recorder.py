@@ -1,0 +1,144 @@
+"""The run recorder and the run file without YADE: a hyperelastic Checkpointable material stands in for
+the REVs (these tests check the bookkeeping of run.h5, not the coupling: test_run.py runs it with YADE).
+
+The material is deterministic, so a resumed run must give back every row bitwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coupling.material import MaterialStats
+from coupling.protocol import CallStats
+from coupling.recorder import Checkpointable, format_duration
+from coupling.run import run_two_scale
+from coupling.runfile import read_run
+from fem.boundary import Dirichlet, Pressure
+from fem.errors import ConvergenceError
+from fem.materials import NeoHookean
+from fem.mesh import rectangle
+from fem.solver import NewtonSettings, Problem, Stepping
+
+SIGMA0 = 0.01
+
+
+class ElasticPoints:
+    """A Neo-Hookean material with what a RunRecorder asks of a material (Checkpointable): its committed
+    F as the "state", one 'run' per point and evaluation (point g on 'worker' g mod 2), and a planted
+    failure at the first evaluation after ``fail_after`` commits."""
+
+    def __init__(self, n_gauss_points: int, fail_after: int | None = None):
+        self.inner = NeoHookean(1.0, 2.0)
+        self.n_gauss_points = n_gauss_points
+        self.committed_F = np.tile(np.eye(2), (n_gauss_points, 1, 1))
+        self.void_ratio = np.full(n_gauss_points, 0.2)
+        self.stats = MaterialStats(per_worker=[CallStats(), CallStats()])
+        self._trial_F, self._fail_after, self._commits = None, fail_after, 0
+
+    def evaluate(self, F, tangent=True):
+        if self._commits == self._fail_after:
+            raise RuntimeError("planted failure")
+        for g in range(self.n_gauss_points):
+            self.stats.per_worker[g % 2].runs += 1
+        self.stats.total.runs += self.n_gauss_points
+        self._trial_F = np.array(F, dtype=float)
+        P, A = self.inner.evaluate(F, tangent)
+        return P - SIGMA0 * np.swapaxes(np.linalg.inv(F), 1, 2) * np.linalg.det(F)[:, None, None], A
+
+    def commit(self):
+        self.committed_F = self._trial_F
+        self._commits += 1
+        self.void_ratio = self.void_ratio + 0.001
+
+    def revert(self):
+        self._trial_F = None
+
+    def export_states(self):
+        keys = {g: f"gp{g}" for g in range(self.n_gauss_points)}
+        return keys, {f"gp{g}": self.committed_F[g].tobytes() for g in range(self.n_gauss_points)}
+
+
+def _problem(material):
+    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
+    conditions = (
+        Dirichlet("right", 0, 0.0),
+        Dirichlet("bottom", 1, 0.0),
+        Dirichlet("top", 1, -0.05),
+        Pressure("left", initial=SIGMA0),
+    )
+    return Problem(mesh, material, conditions, initial_stress=-SIGMA0 * np.eye(2))
+
+
+NEWTON = NewtonSettings(residual_tolerance=1e-10)
+
+
+def _run(out, stepping, *, resume=False, material=None, checkpoint_every=2):
+    material = material or ElasticPoints(4)
+    if resume:
+        checkpoint = read_run(out / "run.h5").checkpoint
+        material.committed_F = checkpoint.committed_F.copy()
+    return run_two_scale(
+        _problem(material), stepping, NEWTON, out, checkpoint_every=checkpoint_every, resume=resume, config={"k": 1}
+    )
+
+
+def test_the_stand_in_is_checkpointable():
+    assert isinstance(ElasticPoints(4), Checkpointable)
+    assert not isinstance(NeoHookean(1.0, 2.0), Checkpointable)
+
+
+def test_rows_progress_and_checkpoints(tmp_path, caplog):
+    caplog.set_level("INFO", logger="coupling.run")
+    output = _run(tmp_path, Stepping(n_steps=3))
+    data = read_run(output.path)
+    assert data.status == "complete" and data.n_records == 4
+    assert data.column("step").tolist() == [0, 1, 2, 3]
+    assert np.array_equal(data.column("mean_cauchy")[0], -SIGMA0 * np.eye(2))
+    runs = data.column("rev_runs")
+    assert runs[0] == 0 and runs[1:].min() > 0 and runs.sum() == output.material_stats["total"]["runs"]
+    assert np.array_equal(data.column("worker_runs").sum(axis=1), runs) and data.column("worker_runs").shape == (4, 2)
+    assert all(len(rows) == 3 for rows in data.boundary_forces.values())
+    assert data.checkpoint.step == 3 and data.checkpoint.keys[0] == "gp0"
+    assert np.array_equal(data.checkpoint.committed_F, data.F[-1])
+    lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("step ")]
+    assert len(lines) == 3 and all("ETA" in line and "split" in line for line in lines), lines
+    assert lines[-1].endswith("ETA 0s")
+
+
+def test_resume_gives_back_every_row_bitwise(tmp_path):
+    full = _run(tmp_path / "full", Stepping(n_steps=4)).data
+    with pytest.raises(RuntimeError, match="planted failure"):  # killed in step 4: rows to step 3, checkpoint 2
+        _run(tmp_path / "cut", Stepping(n_steps=4), material=ElasticPoints(4, fail_after=3))
+    cut = read_run(tmp_path / "cut" / "run.h5")
+    assert (cut.n_records, cut.checkpoint.step, cut.status) == (4, 2, "failed")
+    resumed = _run(tmp_path / "cut", Stepping(n_steps=4), resume=True).data
+    assert resumed.column("step").tolist() == [0, 1, 2, 3, 4]
+    for name in ("load_factor", "iterations", "residual", "mean_cauchy"):
+        assert np.array_equal(resumed.column(name), full.column(name), equal_nan=True), name
+    for name in full.boundary_forces:
+        assert np.array_equal(resumed.forces(name), full.forces(name)), name
+    for name in ("u", "F", "P", "cauchy"):
+        assert np.array_equal(resumed.field(name), full.field(name)), name
+    assert np.array_equal(read_run(tmp_path / "cut" / "run.h5").u, full.u)
+
+
+def test_a_failed_solve_keeps_its_rows_and_says_why(tmp_path):
+    with pytest.raises(RuntimeError, match="planted failure"):
+        _run(tmp_path, Stepping(n_steps=4), material=ElasticPoints(4, fail_after=1))
+    data = read_run(tmp_path / "run.h5")
+    assert data.status == "failed" and data.message == "RuntimeError: planted failure"
+    assert data.n_records == 2 and data.checkpoint is None, "no checkpoint before step 2"
+
+
+def test_a_step_that_cannot_converge_is_stopped(tmp_path):
+    impossible = NewtonSettings(residual_tolerance=1e-30, max_iterations=1)
+    with pytest.raises(ConvergenceError):
+        run_two_scale(_problem(ElasticPoints(4)), Stepping(n_steps=2, min_increment=0.5), impossible, tmp_path)
+    data = read_run(tmp_path / "run.h5")
+    assert data.status == "stopped" and "min_increment" in data.message
+    assert data.column("step").tolist() == [0] and data.checkpoint is None
+
+
+def test_durations_read_well():
+    assert [format_duration(s) for s in (9.4, 245, 7620, float("inf"))] == ["9s", "4m05s", "2h07m", "?"]
