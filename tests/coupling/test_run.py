@@ -14,6 +14,7 @@ from fem.boundary import Dirichlet, Pressure
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, Stepping, solve
 from tests.coupling.reproduce import assert_reproduced
+from tests.coupling.tolerances import LATERAL_PRESSURE
 
 NEWTON = NewtonSettings(
     residual_tolerance=1e-3,
@@ -44,7 +45,7 @@ def test_one_element_drained_step_converges(small_spec, rev_cache):
     for record in result.history:
         assert record.residuals[-1] <= 1e-3
     final = result.history[-1].mean_cauchy
-    assert abs(final[0, 0] / -sigma0 - 1) < 0.01, "the lateral pressure holds sigma_xx at -sigma0"
+    assert abs(final[0, 0] / -sigma0 - 1) < LATERAL_PRESSURE, "the lateral pressure holds sigma_xx at -sigma0"
     assert final[1, 1] < -1.5 * sigma0, "0.2 % axial compression raises the vertical stress"
 
 

@@ -31,3 +31,7 @@ CHECK_TANGENT = 0.02
 #: Stress drift of a zero increment from a committed state, in units of sigma0: the relaxation of the
 #: committed state only (unbalanced force below the REV's tolerance), measured ~1e-4.
 RELAXATION_DRIFT = 1e-2
+
+#: Mean sigma_xx of a one-element drained step against the lateral pressure it carries, relative: the
+#: force balance holds to Newton's relative residual (1e-3 in test_run.py), not exactly.
+LATERAL_PRESSURE = 1e-2
