@@ -17,9 +17,10 @@ import numpy as np
 
 from cases import plots
 from cases.config import CaseConfig, load_case
-from cases.figures import curves_of, field_maps, run_case_of
-from cases.results import Curve, deviation, history_value, read_run
+from cases.figures import curves_of, field_maps, read_folder_run, run_case_of
+from cases.results import Curve, deviation
 from cases.runner import run_case, with_workers
+from coupling.runfile import RunData
 
 logger = logging.getLogger(__name__)
 #: The paper's tests: case name -> (its label in the report's table, its FEM x DEM curve's label).
@@ -31,18 +32,18 @@ PAPER_CASES = {
 }
 
 
-def run_numbers(folder: Path) -> dict:
-    """Wall time, REV runs and DEM steps of a finished run (from run.h5 / direct.h5)."""
+def run_numbers(folder: Path, run: RunData | None = None) -> dict:
+    """Wall time, REV runs and DEM steps of a finished run (from run.h5, ``run`` if already read, and direct.h5)."""
     folder = Path(folder)
     numbers: dict = {}
-    if (folder / "run.h5").is_file():
-        run = read_run(folder / "run.h5")
+    run = run if run is not None else read_folder_run(folder)
+    if run is not None:
         for name in ("wall_time", "rev_runs", "saved_runs", "dem_steps", "iterations"):
-            value = history_value(run.history, name)
+            value = run.column(name)
             if value is not None:
                 numbers[name] = float(np.nansum(value))
-        numbers["steps"] = len(run.u) - 1 if run.u is not None else 0
-        numbers["status"] = str(run.attrs.get("status", "?"))
+        numbers["steps"] = run.n_records - 1
+        numbers["status"] = run.status
     if (folder / "direct.h5").is_file():
         import h5py
 
@@ -61,6 +62,7 @@ class Entry:
     case: CaseConfig
     curves: dict[str, Curve]
     numbers: dict
+    run: RunData | None = None
 
     @property
     def fem(self) -> Curve:
@@ -75,11 +77,11 @@ class Entry:
         )
 
 
-def _entry(name: str, folder: Path) -> Entry:
+def _entry(name: str, folder: Path, run: RunData | None) -> Entry:
     # Titles and captions from each run's own resolved case (a reused run may have had overrides).
     label, curve_label = PAPER_CASES[name]
     case = run_case_of(folder)
-    return Entry(name, label, folder, case, curves_of(folder, case, curve_label), run_numbers(folder))
+    return Entry(name, label, folder, case, curves_of(folder, case, curve_label, run), run_numbers(folder, run), run)
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -168,16 +170,18 @@ def table_rows(entries: dict[str, Entry]) -> list[str]:
 # ----------------------------------------------------------------------------------------------
 # make figures
 # ----------------------------------------------------------------------------------------------
-def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None) -> Path:
+def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None) -> Entry:
+    """The report's entry of one case: its finished run folder under ``out``, run (or resumed) if need be."""
     folder = out / name
-    if (folder / "run.h5").is_file() and read_run(folder / "run.h5").attrs.get("status") in ("complete", "stopped"):
+    run = read_folder_run(folder)
+    if run is not None and run.status in ("complete", "stopped"):
         logger.info("reusing the finished run %s", folder)
-        return folder
+        return _entry(name, folder, run)
     resume = (out / f"{name}.partial" / "run.h5").is_file()
     t0 = time.perf_counter()
     run_case(case, folder, resume=resume, cache_dir=cache_dir)
     logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
-    return folder
+    return _entry(name, folder, read_folder_run(folder))
 
 
 def figures(
@@ -193,7 +197,7 @@ def figures(
     entries: dict[str, Entry] = {}
     for name in PAPER_CASES:
         case = with_workers(load_case(name, preset=preset, overrides=overrides), workers)
-        entries[name] = _entry(name, _run_or_reuse(name, out, case, cache_dir))
+        entries[name] = _run_or_reuse(name, out, case, cache_dir)
     report = write_report(out, entries, paper_figures(out, entries, cache_dir))
     logger.info("report %s", report)
     return report
@@ -207,7 +211,7 @@ def paper_figures(out: Path, entries: dict[str, Entry], cache_dir: Path | None =
         "fig2": plots.fig2_oedometer(list(oed.curves.values()), oed.case.title(), out / "fig2-oedometer.png"),
         "fig3": plots.fig3_drained([lub.fem, rough.fem, lub.curves["direct"]], both, out / "fig3-drained.png"),
         "fig4": plots.fig4_undrained(list(und.curves.values()), und.case.title(), out / "fig4-undrained.png"),
-        "maps": field_maps(rough.folder, rough.case, rough.fem, out / "fields-rough.png"),
+        "maps": field_maps(rough.folder, rough.case, rough.fem, out / "fields-rough.png", run=rough.run),
         "fig1": fig1_rev(lub.case, out / "fig1-rev.png", cache_dir=cache_dir),
     }
 

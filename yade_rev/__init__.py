@@ -19,10 +19,12 @@ the spec's (bitwise the same trajectory); no DEM step of a REV may run Python. C
 from yade_rev._finder import YADE_PATH, YadeNotFoundError, set_threads, yade, yade_threads
 from yade_rev.errors import (
     DeformationError,
+    PackingError,
     RelaxationError,
     RevError,
     SpecError,
     StateError,
+    ThreadsError,
     UnsafeStateError,
     UntrustedStateError,
 )
@@ -37,6 +39,7 @@ __all__ = [
     "Contacts",
     "DeformResult",
     "DeformationError",
+    "PackingError",
     "PreparationReport",
     "QuasiStatic",
     "RelaxationError",
@@ -46,6 +49,7 @@ __all__ = [
     "RevState",
     "SpecError",
     "StateError",
+    "ThreadsError",
     "UnsafeStateError",
     "UntrustedStateError",
     "YadeNotFoundError",

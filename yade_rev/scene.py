@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from yade_rev._finder import yade
-from yade_rev.errors import StateError, UnsafeStateError
+from yade_rev.errors import PackingError, StateError, UnsafeStateError
 from yade_rev.spec import RevSpec
 
 #: Every class a REV scene of any spec holds: engines and functors, shapes, bounds, materials, states,
@@ -287,7 +287,7 @@ def random_cloud(spec: RevSpec) -> tuple[np.ndarray, np.ndarray, float]:
                 centres[i] = c
                 break
         else:  # pragma: no cover - at packing fraction 0.4 this never happens
-            raise RuntimeError(f"could not place disc {i} of {spec.n_discs}")
+            raise PackingError(f"could not place disc {i} of {spec.n_discs}")
     return centres, radii, side
 
 

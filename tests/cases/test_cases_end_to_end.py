@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cases.report import curves_of
+from cases.figures import curves_of
 from cases.results import deviation
 from tests.cases.helpers import cli
 
