@@ -14,16 +14,17 @@ import numpy as np
 
 from fem.assembly import Assembler
 from fem.boundary import Dirichlet
+from fem.discretisation import Discretisation
 from fem.materials import NeoHookean
 from fem.mesh import rectangle
-from fem.solver import Problem, _Discretisation
+from fem.solver import Problem
 
 
 def one_iteration(n_side: int) -> dict[str, float]:
     mesh = rectangle(1.0, 1.0, n_side, n_side, "Q8")
     conditions = (Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.001))
     started = time.perf_counter()
-    disc = _Discretisation(Problem(mesh, NeoHookean(1.0, 2.0), conditions))
+    disc = Discretisation(Problem(mesh, NeoHookean(1.0, 2.0), conditions))
     setup = time.perf_counter() - started
     assembler: Assembler = disc.assembler
     u = np.zeros(assembler.n_dofs)

@@ -3,7 +3,9 @@
 It never imports YADE or ``coupling``: materials are arguments honouring the Material protocol
 (``fem.protocol.Material``). Modules: ``elements`` (Q4/Q8/Q9, Gauss rules), ``mesh``, ``assembly``
 (vectorised kernels), ``boundary`` (conditions and loads), ``materials`` (verification materials),
-``solver`` (Newton with step cutting), ``tangent_check``, ``output`` (XDMF).
+``problem`` (the problem and the records of a solve), ``settings``, ``discretisation`` (residual, tangent,
+constrained solves), ``newton`` (Newton over callables, convergence test, noise-floor acceptance),
+``solver`` (load stepping with step cutting), ``tangent_check``, ``output`` (XDMF).
 """
 
 from .errors import ConvergenceError, FemError

@@ -15,6 +15,8 @@ from .elements import edge_shape_functions, gauss_legendre_1d, gauss_rule_quad, 
 from .mesh import Mesh
 
 IDENTITY = np.eye(2)
+# R t: the outward normal (times the length element) of an edge of tangent t with the body on its left.
+ROTATION = np.array([[0.0, 1.0], [-1.0, 0.0]])
 
 
 def det2(M: ndarray) -> ndarray:
@@ -115,34 +117,56 @@ class Assembler:
         return float(np.einsum("eq,q->", det2(np.einsum("eai,qaj->eqij", x, dN)), weights))
 
 
-def pressure_load(mesh: Mesh, edges: ndarray, x: ndarray, pressure: float) -> tuple[ndarray, sp.csr_matrix]:
-    """Follower pressure on current edges: nodal forces and their derivative with respect to u.
+def _edge_rule(edges: ndarray) -> tuple[ndarray, ndarray, ndarray]:
+    """Gauss rule along edges (n_edges, 2|3) exact for their shape functions: weights w (n_q,), N and
+    dN/ds (n_q, n_edge_nodes)."""
+    s, w = gauss_legendre_1d(edges.shape[1])
+    N, dN = edge_shape_functions(edges.shape[1], s)
+    return w, N, dN
+
+
+def _edge_dofs(edges: ndarray) -> ndarray:
+    """Global DOFs (n_edges, 2 * n_edge_nodes) of each edge, node-major."""
+    return (2 * edges[:, :, None] + np.arange(2)).reshape(len(edges), -1)
+
+
+def _edge_matrix(mesh: Mesh, edges: ndarray, Ke: ndarray) -> sp.csr_matrix:
+    """Sparse (n_dofs, n_dofs) sum of edge matrices Ke (n_edges, n_edge_nodes, 2, n_edge_nodes, 2)."""
+    n_dofs = 2 * mesh.n_nodes
+    dofs = _edge_dofs(edges)
+    n_ed = dofs.shape[1]
+    rows = np.repeat(dofs, n_ed, axis=1).ravel()
+    cols = np.tile(dofs, (1, n_ed)).ravel()
+    return sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs))
+
+
+def pressure_force(mesh: Mesh, edges: ndarray, x: ndarray, pressure: float) -> ndarray:
+    """Nodal forces (n_dofs,) of a follower pressure on current edges.
 
     The traction on the current boundary is -p n (p > 0 pushes into the body); with the edge tangent
     t = dx/ds and the body on the left, n da = R t ds with R = [[0, 1], [-1, 0]].
 
     Args:
         edges: (n_edges, 2|3) node indices (start, end, middle); x: (n_nodes, 2) current coordinates.
-
-    Returns:
-        f_ext (n_dofs,) and K_load = d f_ext / d u, sparse (n_dofs, n_dofs), not symmetric in general.
     """
     n_dofs = 2 * mesh.n_nodes
     if len(edges) == 0 or pressure == 0.0:
-        return np.zeros(n_dofs), sp.csr_matrix((n_dofs, n_dofs))
-    n_edge_nodes = edges.shape[1]
-    s, w = gauss_legendre_1d(n_edge_nodes)
-    N, dN = edge_shape_functions(n_edge_nodes, s)
-    R = np.array([[0.0, 1.0], [-1.0, 0.0]])
+        return np.zeros(n_dofs)
+    w, N, dN = _edge_rule(edges)
     tangent = np.einsum("qa,nai->nqi", dN, x[edges])  # (n_edges, q, 2)
-    fe = -pressure * np.einsum("q,qa,ij,nqj->nai", w, N, R, tangent)
-    dofs = (2 * edges[:, :, None] + np.arange(2)).reshape(len(edges), -1)
-    f_ext = np.bincount(dofs.ravel(), weights=fe.ravel(), minlength=n_dofs)
+    fe = -pressure * np.einsum("q,qa,ij,nqj->nai", w, N, ROTATION, tangent)
+    return np.bincount(_edge_dofs(edges).ravel(), weights=fe.ravel(), minlength=n_dofs)
+
+
+def pressure_stiffness(mesh: Mesh, edges: ndarray, pressure: float) -> sp.csr_matrix:
+    """Load stiffness d f_ext / d u (n_dofs, n_dofs) of a follower pressure, not symmetric in general.
+
+    The forces are linear in x (see ``pressure_force``), so it does not depend on the configuration.
+    """
+    n_dofs = 2 * mesh.n_nodes
+    if len(edges) == 0 or pressure == 0.0:
+        return sp.csr_matrix((n_dofs, n_dofs))
+    w, N, dN = _edge_rule(edges)
     # The load stiffness of a uniform pressure is the same on every edge in reference parametrisation.
-    Ke_edge = -pressure * np.einsum("q,qa,ik,qb->aibk", w, N, R, dN)
-    Ke = np.broadcast_to(Ke_edge, (len(edges), *Ke_edge.shape))
-    n_ed = dofs.shape[1]
-    rows = np.repeat(dofs, n_ed, axis=1).ravel()
-    cols = np.tile(dofs, (1, n_ed)).ravel()
-    K_load = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(n_dofs, n_dofs))
-    return f_ext, K_load
+    Ke_edge = -pressure * np.einsum("q,qa,ik,qb->aibk", w, N, ROTATION, dN)
+    return _edge_matrix(mesh, edges, np.broadcast_to(Ke_edge, (len(edges), *Ke_edge.shape)))

@@ -34,6 +34,17 @@ class EquilibriumError(FemError):
     """The reference state with its initial stress is not balanced by the boundary loads at lam = 0."""
 
 
+class AttemptFailed(FemError):
+    """One Newton attempt of a load step failed: an unusable iterate (an inverted Gauss point, a failed or
+    non-finite material evaluation, a singular tangent), divergence, a stall or no convergence. The solver
+    reverts the material and cuts the increment. ``outcome`` names the reason (a ``fem.newton.Outcome``)
+    when Newton's convergence test gave it, None for an unusable iterate."""
+
+    def __init__(self, message: str, outcome: Any = None):
+        super().__init__(message)
+        self.outcome = outcome
+
+
 class ConvergenceError(FemError):
     """Newton could not converge even with the smallest allowed increment.
 
@@ -46,6 +57,12 @@ class ConvergenceError(FemError):
         super().__init__(message)
         self.last_state = last_state
         self.history = history
+
+
+def require(condition: bool, message: str) -> None:
+    """Raise SettingsError(message) unless condition holds (the check of every settings dataclass)."""
+    if not condition:
+        raise SettingsError(message)
 
 
 def unknown_name(kind: str, name: str, known) -> str:

@@ -1,0 +1,244 @@
+"""The problem on DOFs: residual and tangent of u and the load factor, the constrained linear solve.
+
+No stepping and no Newton logic here. Unknowns of Newton: the free DOFs x = u[free] (n_free,) and the
+Lagrange multipliers mu (n_constraints,) of ties and linear constraints; the Dirichlet DOFs of a step are
+held in the step's template displacement (``Discretisation.system``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy import ndarray
+
+from .assembly import Assembler, det2, pressure_force, pressure_stiffness
+from .boundary import CompiledConditions, compile_conditions
+from .errors import AttemptFailed, MaterialError, MaterialFailure, SettingsError
+from .mesh import gauss_points
+from .newton import Iterate, NewtonSystem
+from .problem import Problem
+
+# Constraint equations are linear: after one Newton correction they hold to round-off.
+CONSTRAINT_TOLERANCE = 1e-10
+LU_PIVOT_THRESHOLD = 0.1
+
+
+def relative_residual(r: ndarray, f_int: ndarray, f_ext: ndarray) -> float:
+    """|r| / max(|f_int|, |f_ext|): the relative residual of every test (0 for an unloaded, unstressed body)."""
+    scale = max(np.linalg.norm(f_int), np.linalg.norm(f_ext))
+    return float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
+
+
+@dataclass
+class Evaluation:
+    """The material's response at one iterate: F, P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) or None."""
+
+    F: ndarray
+    P: ndarray
+    A: ndarray | None
+
+
+@dataclass
+class Linearisation:
+    """What the tangent and the correction of an iterate need (``Iterate.data``).
+
+    u: (n_dofs,) the displacement; R_free: (n_free,) f_int - f_ext on the free DOFs (no constraint
+    forces); violation: (n_constraints,) C u - d(lam); f_int: (n_dofs,) of the residual's evaluation.
+    """
+
+    u: ndarray
+    lam: float
+    evaluation: Evaluation
+    f_int: ndarray
+    R_free: ndarray
+    violation: ndarray
+
+
+class Discretisation:
+    """Residual, tangent and constrained linear solves of one Problem (public: benchmarks, custom Newton).
+
+    ``evaluations`` counts material evaluations. Every method that evaluates the material raises
+    ``AttemptFailed`` on an unusable response (det F <= 0, MaterialFailure, NaN/inf) and ``MaterialError``
+    on a broken protocol (wrong shapes).
+    """
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        self.mesh = problem.mesh
+        self.assembler = Assembler(problem.mesh)
+        self.bc: CompiledConditions = compile_conditions(problem.mesh, problem.conditions)
+        self.C_free = self.bc.C[:, self.bc.free].tocsr()
+        self.C_fixed = self.bc.C[:, self.bc.fixed].tocsr()
+        self.X_gauss = gauss_points(problem.mesh) if problem.body_force is not None else None
+        self.evaluations = 0
+
+    def evaluate(self, u: ndarray, tangent: bool) -> Evaluation:
+        """Material response at displacement u (n_dofs,)."""
+        n_gp = self.mesh.n_gauss_points
+        F = self.assembler.deformation_gradient(u.reshape(-1, 2))
+        J = det2(F)
+        if not np.all(np.isfinite(J)) or np.any(J <= 0):
+            raise AttemptFailed(f"{int(np.sum(~(J > 0)))} Gauss point(s) inverted (det F <= 0)")
+        self.evaluations += 1
+        try:
+            P, A = self.problem.material.evaluate(F, tangent)
+        except MaterialFailure as error:
+            raise AttemptFailed(f"material evaluation failed: {error}") from error
+        P = np.asarray(P, dtype=float)
+        if P.shape != (n_gp, 2, 2):
+            raise MaterialError(f"material returned P of shape {P.shape}, expected {(n_gp, 2, 2)}")
+        if tangent:
+            if A is None:
+                raise MaterialError("material returned no tangent although tangent=True was asked")
+            A = np.asarray(A, dtype=float)
+            if A.shape != (n_gp, 2, 2, 2, 2):
+                raise MaterialError(f"material returned A of shape {A.shape}, expected {(n_gp, 2, 2, 2, 2)}")
+        if not np.all(np.isfinite(P)) or (tangent and not np.all(np.isfinite(A))):
+            raise AttemptFailed("material returned NaN or inf")
+        return Evaluation(F, P, A if tangent else None)
+
+    def external_force(self, u: ndarray, lam: float) -> ndarray:
+        """External nodal forces (n_dofs,) at displacement u (n_dofs,) and load factor lam."""
+        x = self.mesh.nodes + u.reshape(-1, 2)
+        f_ext = np.zeros(self.assembler.n_dofs)
+        for edges, pressure in self.bc.pressures:
+            f_ext += pressure_force(self.mesh, edges, x, pressure.value(lam))
+        if self.problem.body_force is not None:
+            b = np.asarray(self.problem.body_force(self.X_gauss, lam), dtype=float)
+            if b.shape != (self.mesh.n_gauss_points, 2):
+                raise SettingsError(f"body_force returned shape {b.shape}, expected {(self.mesh.n_gauss_points, 2)}")
+            f_ext += self.assembler.body_force(b)
+        return f_ext
+
+    def load_stiffness(self, lam: float) -> sp.csr_matrix | None:
+        """d f_ext / d u (n_dofs, n_dofs) of the follower loads, None without any."""
+        K_load = None
+        for edges, pressure in self.bc.pressures:
+            K = pressure_stiffness(self.mesh, edges, pressure.value(lam))
+            K_load = K if K_load is None else K_load + K
+        return K_load
+
+    def constraints_hold(self, u: ndarray, violation: ndarray, lam: float) -> bool:
+        """|C u - d| <= CONSTRAINT_TOLERANCE x the largest of |C u|, |d| and |u| (a pinned DOF has d = 0
+        and C u at round-off)."""
+        if not len(violation):
+            return True
+        bc = self.bc
+        scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), np.linalg.norm(u), 1e-300)
+        return bool(np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * scale)
+
+    def residual(self, u: ndarray, mu: ndarray, lam: float, tangent: bool) -> Iterate:
+        """The iterate at displacement u (n_dofs,) and multipliers mu: r = (f_int - f_ext)[free] + C_f^T mu,
+        its relative residual and constraint check; with ``tangent`` the material's tangent too."""
+        bc = self.bc
+        evaluation = self.evaluate(u, tangent)
+        f_int = self.assembler.internal_force(evaluation.P)
+        f_ext = self.external_force(u, lam)
+        R = f_int - f_ext
+        r = R[bc.free] + (self.C_free.T @ mu if len(mu) else 0.0)
+        violation = bc.C @ u - bc.constraint_rhs(lam)
+        return Iterate(
+            x=u[bc.free],
+            multipliers=mu,
+            r=r,
+            residual=relative_residual(r, f_int, f_ext),
+            constraints_ok=self.constraints_hold(u, violation, lam),
+            has_tangent=evaluation.A is not None,
+            data=Linearisation(u, lam, evaluation, f_int, R[bc.free], violation),
+        )
+
+    def tangent(self, iterate: Iterate) -> sp.csr_matrix:
+        """K - K_load (n_dofs, n_dofs) at an iterate; evaluates the material's tangent there if it lacks it."""
+        lin: Linearisation = iterate.data
+        if lin.evaluation.A is None:
+            lin.evaluation = self.evaluate(lin.u, tangent=True)
+            iterate.has_tangent = True
+        K = self.assembler.stiffness(lin.evaluation.A)
+        K_load = self.load_stiffness(lin.lam)
+        if K_load is not None:
+            K = K - K_load
+        return K
+
+    def correction(self, K: sp.csr_matrix, iterate: Iterate) -> tuple[ndarray, ndarray]:
+        """Newton's correction of the free DOFs (n_free,) and the new total multipliers at an iterate."""
+        lin: Linearisation = iterate.data
+        return self.solve_linear(K, lin.R_free, lin.violation)
+
+    def predict(self, u: ndarray, mu: ndarray, lam: float, jump: ndarray) -> tuple[ndarray, ndarray, float]:
+        """The tangent predictor: the converged state u (n_dofs,) moved by the linearised response to the
+        prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu and the relative
+        residual of the converged state at lam (the predictor's iterate)."""
+        bc = self.bc
+        iterate = self.residual(u, mu, lam, tangent=True)
+        lin: Linearisation = iterate.data
+        K = self.tangent(iterate)
+        R_free = lin.R_free + K[bc.free][:, bc.fixed] @ jump
+        du, mu_new = self.solve_linear(K, R_free, lin.violation + self.C_fixed @ jump)
+        u = u.copy()
+        u[bc.fixed] += jump
+        step_length = 1.0  # the predictor is a full step (same arithmetic as a Newton update)
+        u[bc.free] += step_length * du
+        return u, mu + step_length * (mu_new - mu), iterate.residual
+
+    def system(self, template: ndarray, lam: float) -> NewtonSystem:
+        """Newton's callables at load factor lam; ``template`` (n_dofs,) holds the Dirichlet values."""
+        free = self.bc.free
+
+        def residual(x: ndarray, mu: ndarray, tangent: bool) -> Iterate:
+            u = template.copy()
+            u[free] = x
+            return self.residual(u, mu, lam, tangent)
+
+        return NewtonSystem(residual=residual, tangent=self.tangent, correction=self.correction)
+
+    def solve_linear(self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray) -> tuple[ndarray, ndarray]:
+        """Solve [K_ff C_f^T; C_f 0] [du_f; mu] = -[R_f; c]; returns du_f and the total multipliers mu."""
+        free = self.bc.free
+        K_ff = K[free][:, free]
+        n_c = self.C_free.shape[0]
+        if n_c:
+            system = sp.bmat([[K_ff, self.C_free.T], [self.C_free, None]], format="csc")
+            rhs = -np.concatenate([residual_free, violation])
+        else:
+            system, rhs = K_ff.tocsc(), -residual_free
+        try:
+            # The pattern is structurally symmetric (even when the DEM tangent is not): minimum degree on
+            # A^T + A with preference for diagonal pivots is 3-6x faster than SuperLU's default here;
+            # the threshold still lets it pivot off the zero diagonal of the multiplier block.
+            factor = spla.splu(
+                system.tocsc(),
+                permc_spec="MMD_AT_PLUS_A",
+                diag_pivot_thresh=LU_PIVOT_THRESHOLD,
+                options={"SymmetricMode": True},
+            )
+        except RuntimeError as error:  # SuperLU: "Factor is exactly singular"
+            raise AttemptFailed(f"singular tangent: {error}") from None
+        solution = np.atleast_1d(factor.solve(rhs))
+        if not np.all(np.isfinite(solution)):
+            raise AttemptFailed("singular tangent (linear solve gave NaN/inf)")
+        return solution[: len(free)], solution[len(free) :]
+
+    def boundary_forces(self, f_int: ndarray) -> dict[str, ndarray]:
+        """name -> (2,) sum of the internal nodal forces f_int (n_dofs,) over each node set."""
+        nodal = f_int.reshape(-1, 2)
+        return {name: nodal[nodes].sum(axis=0) for name, nodes in self.mesh.node_sets.items()}
+
+    def mean_cauchy(self, F: ndarray, P: ndarray) -> ndarray:
+        """(2, 2) current-volume average of the Cauchy stress from F, P (n_gp, 2, 2)."""
+        w = self.assembler.weights.reshape(-1)
+        return np.einsum("g,giJ,gjJ->ij", w, P, F) / np.dot(w, det2(F))
+
+    def initial_imbalance(self, stress: ndarray) -> float:
+        """Relative residual of the uniform reference stress (2, 2) at u = 0, lam = 0, constraint forces removed."""
+        n_gp = self.mesh.n_gauss_points
+        f_int = self.assembler.internal_force(np.broadcast_to(stress, (n_gp, 2, 2)))
+        f_ext = self.external_force(np.zeros(self.assembler.n_dofs), 0.0)
+        r = (f_int - f_ext)[self.bc.free]
+        if self.C_free.shape[0]:
+            normal = (self.C_free @ self.C_free.T).tocsc()
+            mu = np.atleast_1d(spla.spsolve(normal, -(self.C_free @ r)))
+            r = r + self.C_free.T @ mu
+        return relative_residual(r, f_int, f_ext)

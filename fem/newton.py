@@ -1,0 +1,323 @@
+"""Newton-Raphson over plain callables, its pure convergence test, and the noise-floor acceptance policy.
+
+Newton knows nothing of meshes: a ``NewtonSystem`` gives the residual of an iterate (unknowns x and
+multipliers mu), the operator (tangent) at an iterate and the correction it gives. The caller may pass
+another ``tangent`` callable, asked at every iterate (a tangent reused over a step, a secant update, a
+positive-definite fallback), and an acceptance policy for noisy materials (``FloorAcceptance``).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy import ndarray
+
+from .errors import AttemptFailed
+from .settings import NewtonSettings
+
+logger = logging.getLogger(__name__)
+
+#: A relative residual below ROUND_OFF_FACTOR * eps * sqrt(n_unknowns) is round-off (measured: Newton on
+#: Neo-Hookean rough compression bottoms out at 3.7-4.2 eps sqrt(n) for 42 to 1666 DOFs).
+ROUND_OFF_FACTOR = 8.0
+#: A residual is progress when below this fraction of the last progress (FloorAcceptance's stall test).
+STALL_PROGRESS = 0.9
+
+
+class Outcome(enum.Enum):
+    """What the convergence test and the acceptance policy say of an iterate or an attempt."""
+
+    CONVERGED = "converged"
+    CONTINUE = "continue"
+    DIVERGED = "diverged"
+    STALLED = "stalled"
+    ACCEPTED_AT_FLOOR = "accepted at the noise floor"
+
+
+@dataclass
+class Iterate:
+    """One iterate: unknowns x (n,), multipliers (n_c,), residual vector r (n,) including the constraint
+    forces, its relative residual, whether the constraints hold, whether the caller's ``data`` (opaque
+    to Newton: the material's response) already holds a tangent."""
+
+    x: ndarray
+    multipliers: ndarray
+    r: ndarray
+    residual: float
+    constraints_ok: bool
+    has_tangent: bool
+    data: Any = None
+
+
+@dataclass(frozen=True)
+class NewtonSystem:
+    """Newton's callables at one load factor.
+
+    residual(x, mu, tangent) -> Iterate (tangent: also compute what the operator needs);
+    tangent(iterate) -> operator (may evaluate the material again; sets iterate.has_tangent);
+    correction(operator, iterate) -> (dx (n,), new total multipliers (n_c,)).
+    All raise AttemptFailed for an unusable iterate.
+    """
+
+    residual: Callable[[ndarray, ndarray, bool], Iterate]
+    tangent: Callable[[Iterate], Any]
+    correction: Callable[[Any, Iterate], tuple[ndarray, ndarray]]
+
+
+@dataclass
+class NewtonResult:
+    """A successful attempt: outcome CONVERGED or ACCEPTED_AT_FLOOR, the iterate taken, its index
+    (corrections before it), and the relative residual and energy of every iterate up to it."""
+
+    outcome: Outcome
+    iterate: Iterate
+    iterations: int
+    residuals: list[float]
+    energies: list[float]
+
+
+def round_off_floor(n_unknowns: int) -> float:
+    """The relative residual below which double precision cannot take an assembled residual."""
+    return ROUND_OFF_FACTOR * float(np.finfo(float).eps) * float(np.sqrt(max(n_unknowns, 1)))
+
+
+def convergence_test(
+    settings: NewtonSettings,
+    k: int,
+    residual: float,
+    energy: float,
+    constraints_ok: bool,
+    first_residual: float,
+    floor: float = 0.0,
+) -> Outcome:
+    """The convergence test of iterate k (counted from the attempt's first): a pure function.
+
+    CONVERGED by ``settings.criterion`` (see NewtonSettings; the energy is not tested at k = 0), or,
+    when residual_tolerance is below the round-off ``floor``, by the energy test alone once the
+    residual is at the floor; DIVERGED when the residual exceeds divergence_factor x first_residual
+    (and the tolerance); CONTINUE otherwise.
+    """
+    if constraints_ok:
+        residual_ok = residual <= settings.residual_tolerance
+        if k == 0:
+            if residual_ok and settings.criterion != "energy":
+                return Outcome.CONVERGED
+        else:
+            energy_ok = energy <= settings.energy_tolerance
+            converged = {
+                "both": residual_ok and energy_ok,
+                "residual": residual_ok,
+                "energy": energy_ok,
+                "either": residual_ok or energy_ok,
+            }[settings.criterion]
+            if converged or (energy_ok and settings.residual_tolerance < residual <= floor):
+                return Outcome.CONVERGED
+    if residual > settings.residual_tolerance and residual > settings.divergence_factor * first_residual:
+        return Outcome.DIVERGED
+    return Outcome.CONTINUE
+
+
+@dataclass
+class Candidate:
+    """An iterate kept by an acceptance policy, with the norms of the attempt up to it."""
+
+    residual: float
+    iterate: int
+    x: ndarray
+    multipliers: ndarray
+    residuals: list[float]
+    energies: list[float]
+
+
+@dataclass
+class FloorAcceptance:
+    """Noise-floor acceptance (NewtonSettings.acceptable_residual): an attempt that fails, or whose
+    residual makes no STALL_PROGRESS progress for ``stall_iterations`` iterates, keeps its best iterate
+    (lowest residual, constraints holding) when that one's residual is <= ``acceptable_residual``.
+
+    Newton calls ``reset`` at the start of each attempt, ``observe`` at every iterate after the
+    predictor, and ``fallback`` when the attempt failed.
+    """
+
+    acceptable_residual: float
+    stall_iterations: int
+    best: Candidate | None = field(default=None, init=False)
+    progress_residual: float = field(default=np.inf, init=False)
+    progress_iterate: int = field(default=0, init=False)
+
+    def reset(self) -> None:
+        self.best, self.progress_residual, self.progress_iterate = None, np.inf, 0
+
+    def observe(self, k: int, iterate: Iterate, residuals: list[float], energies: list[float]) -> Outcome:
+        """Note iterate k (whose norms are not yet in residuals, energies); STALLED or CONTINUE."""
+        if not iterate.constraints_ok:
+            return Outcome.CONTINUE
+        residual = iterate.residual
+        if self.best is None or residual < self.best.residual:
+            self.best = Candidate(
+                residual, k, iterate.x.copy(), iterate.multipliers.copy(), [*residuals, residual], [*energies, np.nan]
+            )
+        if residual < STALL_PROGRESS * self.progress_residual:
+            self.progress_residual, self.progress_iterate = residual, k
+        if k - self.progress_iterate >= self.stall_iterations and self.best.residual <= self.acceptable_residual:
+            return Outcome.STALLED
+        return Outcome.CONTINUE
+
+    def stall_message(self, k: int, residual: float) -> str:
+        return (
+            f"residual {residual:.3e}: no {1 - STALL_PROGRESS:.0%} progress on "
+            f"{self.progress_residual:.3e} (iterate {self.progress_iterate}) for "
+            f"{k - self.progress_iterate} iterates"
+        )
+
+    def fallback(self) -> Candidate | None:
+        """The iterate to accept after a failed or stalled attempt, or None."""
+        if self.best is None or self.best.residual > self.acceptable_residual:
+            return None
+        return self.best
+
+
+@dataclass
+class _History:
+    """The norms of an attempt so far; ``first`` is the index of its first Newton iterate."""
+
+    first: int
+    residuals: list[float]
+    energies: list[float]
+    first_energy: float = 0.0
+    first_residual: float = 0.0
+
+
+def newton(
+    system: NewtonSystem,
+    settings: NewtonSettings,
+    x: ndarray,
+    mu: ndarray,
+    *,
+    acceptance: FloorAcceptance | None = None,
+    tangent: Callable[[Iterate], Any] | None = None,
+    first: int = 0,
+    residuals: tuple[float, ...] = (),
+    energies: tuple[float, ...] = (),
+    label: str = "",
+) -> NewtonResult:
+    """Newton's iterations from x, mu; raises AttemptFailed (outcome DIVERGED, STALLED or None).
+
+    ``first`` iterates (a predictor's) came before, with norms ``residuals``, ``energies``; iterate
+    numbers count them. ``tangent`` replaces system.tangent. With an ``acceptance`` policy, a failed or
+    stalled attempt falls back on the policy's candidate (outcome ACCEPTED_AT_FLOOR).
+    """
+    history = _History(first, list(residuals), list(energies))
+    if acceptance is None:
+        return _iterate(system, settings, x, mu, history, None, tangent or system.tangent, label)
+    acceptance.reset()
+    try:
+        return _iterate(system, settings, x, mu, history, acceptance, tangent or system.tangent, label)
+    except AttemptFailed as failure:
+        chosen = acceptance.fallback()
+        if chosen is None:
+            raise AttemptFailed(str(failure), failure.outcome) from None
+        iterate = system.residual(chosen.x, chosen.multipliers, False)
+        logger.warning(
+            "step to %s: accepted iterate %d at the noise floor (residual %.2e <= acceptable_residual "
+            "%.2e) after: %s",
+            label, chosen.iterate, chosen.residual, acceptance.acceptable_residual, failure,
+        )  # fmt: skip
+        return NewtonResult(Outcome.ACCEPTED_AT_FLOOR, iterate, chosen.iterate, chosen.residuals, chosen.energies)
+
+
+def _converged_without_tangent(settings: NewtonSettings, k: int, first: int, iterate: Iterate) -> bool:
+    """Stress only so far (tangent_on_demand): whether the residual alone declares iterate k converged,
+    when it decides alone (the first iterate, or the "residual" and "either" criteria)."""
+    decides = (k == first and settings.criterion != "energy") or settings.criterion in ("residual", "either")
+    return decides and iterate.constraints_ok and iterate.residual <= settings.residual_tolerance
+
+
+def _iterate(
+    system: NewtonSystem,
+    settings: NewtonSettings,
+    x: ndarray,
+    mu: ndarray,
+    history: _History,
+    acceptance: FloorAcceptance | None,
+    tangent: Callable[[Iterate], Any],
+    label: str,
+) -> NewtonResult:
+    """The iterations of one attempt (see ``newton``)."""
+    residuals, energies, first = history.residuals, history.energies, history.first
+    floor = round_off_floor(len(x))
+    for k in range(first, settings.max_iterations + first + 1):
+        iterate = system.residual(x, mu, not settings.tangent_on_demand)
+        residual = iterate.residual
+        if acceptance is not None and acceptance.observe(k, iterate, residuals, energies) is Outcome.STALLED:
+            raise AttemptFailed(acceptance.stall_message(k, residual), Outcome.STALLED)
+        if not iterate.has_tangent and _converged_without_tangent(settings, k, first, iterate):
+            residuals.append(residual)
+            energies.append(1.0 if k == first else float("nan"))
+            return NewtonResult(Outcome.CONVERGED, iterate, k, residuals, energies)
+        dx, mu_new = system.correction(tangent(iterate), iterate)
+        energy_abs = abs(float(dx @ iterate.r))
+        if k == first:
+            history.first_energy, history.first_residual = energy_abs, residual
+        energy = energy_abs / history.first_energy if history.first_energy > 0 else 0.0
+        residuals.append(residual)
+        energies.append(energy)
+        logger.debug("  %s iterate %d: residual %.3e energy %.3e", label, k, residual, energy)
+        outcome = convergence_test(
+            settings, k - first, residual, energy, iterate.constraints_ok, history.first_residual, floor
+        )
+        if outcome is Outcome.CONVERGED:
+            if residual > settings.residual_tolerance and settings.criterion in ("both", "residual"):
+                logger.warning(
+                    "step to %s: residual %.3e is at the round-off floor (%.1e) above residual_tolerance %.1e: "
+                    "converged by the energy test (energy %.3e <= %.1e)",
+                    label, residual, floor, settings.residual_tolerance, energy, settings.energy_tolerance,
+                )  # fmt: skip
+            return NewtonResult(Outcome.CONVERGED, iterate, k, residuals, energies)
+        if k == settings.max_iterations + first:
+            break
+        if outcome is Outcome.DIVERGED:
+            raise AttemptFailed(
+                f"diverged: residual {residual:.3e} > {settings.divergence_factor:g} x {history.first_residual:.3e}",
+                Outcome.DIVERGED,
+            )
+        step_length = 1.0
+        if settings.line_search:
+            step_length = line_search(system, settings, x, mu, dx, mu_new, float(dx @ iterate.r))
+        x = x + step_length * dx
+        mu = mu + step_length * (mu_new - mu)
+    raise AttemptFailed(
+        f"no convergence in {settings.max_iterations} iterations (residual {residuals[-1]:.3e}, "
+        f"energy {energies[-1]:.3e})"
+    )
+
+
+def line_search(
+    system: NewtonSystem,
+    settings: NewtonSettings,
+    x: ndarray,
+    mu: ndarray,
+    dx: ndarray,
+    mu_new: ndarray,
+    g0: float,
+) -> float:
+    """Step length s along dx from g(s) = dx . r(x + s dx) with stress-only evaluations (an unusable
+    trial halves s)."""
+    s = 1.0
+    for _ in range(settings.line_search_max):
+        try:
+            trial = system.residual(x + s * dx, mu + s * (mu_new - mu), False)
+        except AttemptFailed:
+            s *= 0.5
+            continue
+        g = float(dx @ trial.r)
+        if abs(g) <= settings.line_search_tolerance * abs(g0):
+            return s
+        ratio = g0 / (g0 - g) if g0 != g else 0.5
+        s = s * ratio if 0.1 < ratio < 1.0 else 0.5 * s
+    return s

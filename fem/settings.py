@@ -1,0 +1,135 @@
+"""Settings of the solve: Newton's iterations (``NewtonSettings``) and the load stepping (``Stepping``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import pairwise
+
+import numpy as np
+
+from .errors import require
+
+CRITERIA = ("both", "residual", "energy", "either")
+PREDICTORS = ("dirichlet", "extrapolate", "tangent")
+
+
+@dataclass(frozen=True)
+class NewtonSettings:
+    """Newton-Raphson settings.
+
+    Convergence (``criterion``): "both" needs relative residual <= residual_tolerance and relative energy
+    <= energy_tolerance; "residual", "energy", or "either" of them. The relative residual is
+    |r_free| / max(|f_int|, |f_ext|); the relative energy is |du . r| / |du_0 . r_0| (first iterate of the
+    step), so it is not tested at the first iterate: a predictor that already balances is converged.
+    A step fails (and is cut) after max_iterations corrections, when the residual grows beyond
+    divergence_factor times its first value, or on a failed material evaluation (NaN/inf, MaterialFailure,
+    inverted Gauss point).
+    predictor: "dirichlet" (previous u, prescribed increment on Dirichlet DOFs only), "extrapolate"
+    (previous u plus the last step's increment scaled to this one, then the Dirichlet values), or
+    "tangent" (the first iterate is the converged state itself; its tangent carries the prescribed
+    increment into the interior through the linear solve, so a homogeneous problem stays homogeneous
+    from the first iterate: what lets identical DEM Gauss points share their runs).
+    tangent_on_demand: evaluate the stress alone first and ask for the tangent only when the iterate
+    is not converged (for materials whose tangent costs extra work, such as the DEM perturbation
+    tangent; a material that caches the stress of a repeated F pays nothing for the second call).
+    line_search: backtracking on du . r(u + s du) with evaluate(tangent=False), accepted when
+    |g(s)| <= line_search_tolerance |g(0)|, at most line_search_max trials.
+    acceptable_residual: for materials whose stress is noisy on the scale of Newton's last corrections
+    (a DEM REV): when an attempt fails (max_iterations, divergence, a failed evaluation) or its residual
+    has made no real progress (below STALL_PROGRESS = 0.9 times the last progress) for stall_iterations
+    iterates, the best iterate of the attempt is accepted if its relative residual is <= acceptable_residual
+    (and its constraints hold); it is evaluated again (a material that caches repeated trials pays nothing)
+    and the step is converged "at the noise floor" (StepRecord.noise_floor). None (default) never accepts
+    such an iterate.
+    """
+
+    residual_tolerance: float = 1e-8
+    energy_tolerance: float = 1e-16
+    max_iterations: int = 20
+    line_search: bool = False
+    line_search_tolerance: float = 0.5
+    line_search_max: int = 6
+    divergence_factor: float = 1e4
+    criterion: str = "both"
+    predictor: str = "dirichlet"
+    tangent_on_demand: bool = False
+    acceptable_residual: float | None = None
+    stall_iterations: int = 3
+
+    def __post_init__(self):
+        for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
+            value = getattr(self, name)
+            require(np.isfinite(value) and value > 0, f"{name} must be finite and > 0, got {value!r}")
+        require(
+            isinstance(self.max_iterations, int) and self.max_iterations >= 1,
+            f"max_iterations must be an integer >= 1, got {self.max_iterations!r}",
+        )
+        require(self.line_search_max >= 1, f"line_search_max must be >= 1, got {self.line_search_max!r}")
+        if self.acceptable_residual is not None:
+            require(
+                np.isfinite(self.acceptable_residual) and self.acceptable_residual >= self.residual_tolerance,
+                f"acceptable_residual must be None or finite and >= residual_tolerance "
+                f"({self.residual_tolerance!r}), got {self.acceptable_residual!r}",
+            )
+        require(
+            isinstance(self.stall_iterations, int) and self.stall_iterations >= 1,
+            f"stall_iterations must be an integer >= 1, got {self.stall_iterations!r}",
+        )
+        require(self.criterion in CRITERIA, f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
+        require(self.predictor in PREDICTORS, f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
+
+
+@dataclass(frozen=True)
+class Stepping:
+    """Load stepping.
+
+    The solve visits the milestones load_factors (default: i / n_steps, i = 1..n_steps) in order and
+    never steps across one. A failed step is retried with increment * cut_factor down to min_increment;
+    after a step with at most easy_iterations corrections the increment grows by grow_factor up to
+    max_increment (default: the largest milestone spacing).
+    """
+
+    n_steps: int = 10
+    load_factors: tuple[float, ...] | None = None
+    min_increment: float = 1e-4
+    max_increment: float | None = None
+    cut_factor: float = 0.5
+    grow_factor: float = 1.5
+    easy_iterations: int = 4
+
+    def __post_init__(self):
+        require(
+            isinstance(self.n_steps, int) and self.n_steps >= 1,
+            f"n_steps must be an integer >= 1, got {self.n_steps!r}",
+        )
+        if self.load_factors is not None:
+            factors = tuple(float(v) for v in self.load_factors)
+            require(len(factors) >= 1 and all(np.isfinite(factors)), f"load_factors must be finite, got {factors}")
+            require(
+                all(a != b for a, b in pairwise(factors)),
+                f"consecutive load_factors must differ, got {factors}",
+            )
+            object.__setattr__(self, "load_factors", factors)
+        require(0 < self.min_increment, f"min_increment must be > 0, got {self.min_increment!r}")
+        if self.max_increment is not None:
+            require(
+                self.max_increment >= self.min_increment,
+                f"max_increment must be >= min_increment = {self.min_increment}, got {self.max_increment!r}",
+            )
+        require(0 < self.cut_factor < 1, f"cut_factor must lie in (0, 1), got {self.cut_factor!r}")
+        require(self.grow_factor >= 1, f"grow_factor must be >= 1, got {self.grow_factor!r}")
+        require(self.easy_iterations >= 0, f"easy_iterations must be >= 0, got {self.easy_iterations!r}")
+
+    @property
+    def milestones(self) -> tuple[float, ...]:
+        if self.load_factors is not None:
+            return self.load_factors
+        return tuple(i / self.n_steps for i in range(1, self.n_steps + 1))
+
+    @property
+    def largest_increment(self) -> float:
+        if self.max_increment is not None:
+            return float(self.max_increment)
+        points = (0.0, *self.milestones)
+        spacing = max(abs(b - a) for a, b in pairwise(points))
+        return max(spacing, self.min_increment)
