@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -157,17 +158,6 @@ Condition = Dirichlet | Pressure | Tie | LinearConstraint | Periodic
 
 
 @dataclass(frozen=True)
-class IsochoricTop:
-    """v(lam) = -axial_strain * height * lam (a picklable callable)."""
-
-    axial_strain: float
-    height: float
-
-    def __call__(self, lam: float) -> float:
-        return -self.axial_strain * self.height * lam
-
-
-@dataclass(frozen=True)
 class IsochoricSide:
     """u(lam) of a side such that (W + |u|)(H + v(lam)) = W H exactly; ``outward`` = +1 for a side at
     the larger coordinate (it moves in +x), -1 for one at the smaller."""
@@ -180,23 +170,6 @@ class IsochoricSide:
     def __call__(self, lam: float) -> float:
         current_height = self.height * (1.0 - self.axial_strain * lam)
         return self.outward * (self.width * self.height / current_height - self.width)
-
-
-def isochoric_rectangle(
-    mesh: Mesh, top: str = "top", right: str = "right", axial_strain: float = 0.1
-) -> list[Condition]:
-    """Undrained (isochoric) programme of a rectangle whose left and bottom sides the caller holds
-    (u_x = 0 on the left, u_y = 0 at the bottom): the top is displaced down by axial_strain * H * lam,
-    the right side is tied in x and moved out so that (W + u)(H + v) = W H exactly."""
-    if not np.isfinite(axial_strain) or not 0.0 <= axial_strain < 1.0:
-        raise BoundaryError(f"axial_strain must lie in [0, 1), got {axial_strain!r}")
-    width, height = np.ptp(mesh.nodes, axis=0)
-    master = int(mesh.node_set(right)[0])
-    return [
-        Dirichlet(top, 1, IsochoricTop(axial_strain, float(height))),
-        Tie(right, 0),
-        LinearConstraint(((master, 0, 1.0),), rhs=IsochoricSide(axial_strain, float(width), float(height))),
-    ]
 
 
 def _rows(columns: ndarray, coefficients: Sequence[float], n_dofs: int) -> sp.csr_matrix:
@@ -238,101 +211,157 @@ class CompiledConditions:
         return np.concatenate([part(lam) for part in self.rhs_parts])
 
 
-def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledConditions:
-    """Resolve named sets to DOFs and check for contradictions (two Dirichlet on one DOF, etc.)."""
-    n_dofs = 2 * mesh.n_nodes
-    set_by = np.full(n_dofs, -1)
-    probed = np.zeros((len(PROBE_LOAD_FACTORS), n_dofs))
-    dirichlet: list[tuple[ndarray, Dirichlet]] = []
-    rows: list[sp.csr_matrix] = []
-    rhs_parts: list[Callable[[float], ndarray]] = []
-    pressures: list[tuple[ndarray, Pressure]] = []
-    periodic: list[Periodic] = []
+@dataclass
+class _Compilation:
+    """The state of compile_conditions while it visits the conditions in order.
 
-    def nodes_of(name: str) -> ndarray:
+    set_by: (n_dofs,) index of the Dirichlet condition prescribing each DOF, -1 for none; probed:
+    (len(PROBE_LOAD_FACTORS), n_dofs) their values at the probe load factors.
+    """
+
+    mesh: Mesh
+    conditions: Sequence[Condition]
+    n_dofs: int = 0
+    set_by: ndarray = field(default_factory=lambda: np.zeros(0, int))
+    probed: ndarray = field(default_factory=lambda: np.zeros((len(PROBE_LOAD_FACTORS), 0)))
+    dirichlet: list[tuple[ndarray, Dirichlet]] = field(default_factory=list)
+    rows: list[sp.csr_matrix] = field(default_factory=list)
+    rhs_parts: list[Callable[[float], ndarray]] = field(default_factory=list)
+    pressures: list[tuple[ndarray, Pressure]] = field(default_factory=list)
+    periodic: list[Periodic] = field(default_factory=list)
+
+    def __post_init__(self):
+        self.n_dofs = 2 * self.mesh.n_nodes
+        self.set_by = np.full(self.n_dofs, -1)
+        self.probed = np.zeros((len(PROBE_LOAD_FACTORS), self.n_dofs))
+
+    def nodes_of(self, name: str) -> ndarray:
         try:
-            return mesh.node_set(name)
+            return self.mesh.node_set(name)
         except MeshError as error:
             raise BoundaryError(str(error)) from None
 
-    for index, condition in enumerate(conditions):
-        if isinstance(condition, Dirichlet):
-            nodes = nodes_of(condition.node_set)
-            value = condition.value
-            if not callable(value) and np.ndim(value) == 1 and len(value) != len(nodes):
-                raise BoundaryError(f"Dirichlet({condition.node_set!r}): {len(value)} values for {len(nodes)} nodes")
-            dofs = 2 * nodes + condition.component
-            probe = np.stack([condition.values(lam, len(dofs)) for lam in PROBE_LOAD_FACTORS])
-            taken = set_by[dofs] >= 0
-            clash = taken & np.any(~np.isclose(probe, probed[:, dofs], rtol=1e-12, atol=1e-14), axis=0)
-            if clash.any():
-                dof = int(dofs[np.argmax(clash)])
-                raise BoundaryError(
-                    f"contradictory Dirichlet conditions on node {dof // 2} component {dof % 2}: "
-                    f"{conditions[set_by[dof]]} and {condition}"
-                )
-            set_by[dofs] = index
-            probed[:, dofs] = probe
-            dirichlet.append((dofs, condition))
-        elif isinstance(condition, Pressure):
-            try:
-                edges = mesh.edge_set(condition.edge_set)
-            except MeshError as error:
-                raise BoundaryError(str(error)) from None
-            pressures.append((edges, condition))
-        elif isinstance(condition, Tie):
-            nodes = nodes_of(condition.node_set)
-            if len(nodes) < 2:
-                continue
-            dofs = 2 * nodes + condition.component
+    def edges_of(self, name: str) -> ndarray:
+        try:
+            return self.mesh.edge_set(name)
+        except MeshError as error:
+            raise BoundaryError(str(error)) from None
+
+    def add_rows(self, rows: sp.csr_matrix, rhs: Callable[[float], ndarray]) -> None:
+        self.rows.append(rows)
+        self.rhs_parts.append(rhs)
+
+
+def _zeros(n: int) -> Callable[[float], ndarray]:
+    """The right-hand side of n homogeneous constraint rows."""
+    return lambda lam: np.zeros(n)
+
+
+def _compile_dirichlet(comp: _Compilation, index: int, condition: Dirichlet) -> None:
+    nodes = comp.nodes_of(condition.node_set)
+    value = condition.value
+    if not callable(value) and np.ndim(value) == 1 and len(value) != len(nodes):
+        raise BoundaryError(f"Dirichlet({condition.node_set!r}): {len(value)} values for {len(nodes)} nodes")
+    dofs = 2 * nodes + condition.component
+    probe = np.stack([condition.values(lam, len(dofs)) for lam in PROBE_LOAD_FACTORS])
+    taken = comp.set_by[dofs] >= 0
+    clash = taken & np.any(~np.isclose(probe, comp.probed[:, dofs], rtol=1e-12, atol=1e-14), axis=0)
+    if clash.any():
+        dof = int(dofs[np.argmax(clash)])
+        raise BoundaryError(
+            f"contradictory Dirichlet conditions on node {dof // 2} component {dof % 2}: "
+            f"{comp.conditions[comp.set_by[dof]]} and {condition}"
+        )
+    comp.set_by[dofs] = index
+    comp.probed[:, dofs] = probe
+    comp.dirichlet.append((dofs, condition))
+
+
+def _compile_pressure(comp: _Compilation, index: int, condition: Pressure) -> None:
+    comp.pressures.append((comp.edges_of(condition.edge_set), condition))
+
+
+def _compile_tie(comp: _Compilation, index: int, condition: Tie) -> None:
+    nodes = comp.nodes_of(condition.node_set)
+    if len(nodes) < 2:
+        return
+    dofs = 2 * nodes + condition.component
+    n = len(dofs) - 1
+    comp.add_rows(_rows(np.column_stack([dofs[1:], np.full(n, dofs[0])]), (1.0, -1.0), comp.n_dofs), _zeros(n))
+
+
+def _compile_linear(comp: _Compilation, index: int, condition: LinearConstraint) -> None:
+    nodes = np.array([t[0] for t in condition.terms])
+    if np.any((nodes < 0) | (nodes >= comp.mesh.n_nodes)):
+        raise BoundaryError(f"LinearConstraint nodes {nodes.tolist()} outside [0, {comp.mesh.n_nodes - 1}]")
+    dofs = 2 * nodes + np.array([t[1] for t in condition.terms])
+    coefficients = np.array([t[2] for t in condition.terms], dtype=float)
+    row = sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, comp.n_dofs))
+    comp.add_rows(row, lambda lam: np.array([condition.value(lam)]))
+
+
+def _defer_periodic(comp: _Compilation, index: int, condition: Periodic) -> None:
+    comp.periodic.append(condition)  # after every Dirichlet: which pairs need an equation depends on them
+
+
+def _compile_periodic(comp: _Compilation, condition: Periodic) -> None:
+    pairs = condition.pairs(comp.mesh, comp.nodes_of(condition.source), comp.nodes_of(condition.image))
+    for component in (0, 1):
+        dofs = 2 * pairs + component
+        if condition.offset[component] is None:
+            # A common unknown offset: every pair's difference equals the first pair's.
             n = len(dofs) - 1
-            rows.append(_rows(np.column_stack([dofs[1:], np.full(n, dofs[0])]), (1.0, -1.0), n_dofs))
-            rhs_parts.append(lambda lam, n=n: np.zeros(n))
-        elif isinstance(condition, LinearConstraint):
-            nodes = np.array([t[0] for t in condition.terms])
-            if np.any((nodes < 0) | (nodes >= mesh.n_nodes)):
-                raise BoundaryError(f"LinearConstraint nodes {nodes.tolist()} outside [0, {mesh.n_nodes - 1}]")
-            dofs = 2 * nodes + np.array([t[1] for t in condition.terms])
-            coefficients = np.array([t[2] for t in condition.terms], dtype=float)
-            rows.append(sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, n_dofs)))
-            rhs_parts.append(lambda lam, condition=condition: np.array([condition.value(lam)]))
-        elif isinstance(condition, Periodic):
-            periodic.append(condition)  # after every Dirichlet: which pairs need an equation depends on them
-        else:
-            raise BoundaryError(
-                f"unknown condition {condition!r}; expected Dirichlet, Pressure, Tie, LinearConstraint or Periodic"
-            )
-    for condition in periodic:
-        pairs = condition.pairs(mesh, nodes_of(condition.source), nodes_of(condition.image))
-        for component in (0, 1):
-            dofs = 2 * pairs + component
-            if condition.offset[component] is None:
-                # A common unknown offset: every pair's difference equals the first pair's.
-                n = len(dofs) - 1
-                if n == 0:
-                    continue
+            if n > 0:
                 first = np.broadcast_to(dofs[0], (n, 2))
-                rows.append(_rows(np.column_stack([dofs[1:, ::-1], first[:, ::-1]]), (1.0, -1.0, -1.0, 1.0), n_dofs))
-                rhs_parts.append(lambda lam, n=n: np.zeros(n))
-                continue
-            both_fixed = (set_by[dofs[:, 0]] >= 0) & (set_by[dofs[:, 1]] >= 0)
-            for lam_index, lam in enumerate(PROBE_LOAD_FACTORS):
-                given = probed[lam_index, dofs[both_fixed, 1]] - probed[lam_index, dofs[both_fixed, 0]]
-                if not np.allclose(given, condition.value(component, lam), rtol=1e-12, atol=1e-14):
-                    raise BoundaryError(
-                        f"{condition}: Dirichlet conditions on both nodes of a pair contradict its offset "
-                        f"in component {component}"
-                    )
-            tied = dofs[~both_fixed]
-            n = len(tied)
-            if n == 0:
-                continue
-            rows.append(_rows(tied[:, ::-1], (1.0, -1.0), n_dofs))
-            rhs_parts.append(lambda lam, n=n, c=condition, k=component: np.full(n, c.value(k, lam)))
-    fixed = np.flatnonzero(set_by >= 0)
+                columns = np.column_stack([dofs[1:, ::-1], first[:, ::-1]])
+                comp.add_rows(_rows(columns, (1.0, -1.0, -1.0, 1.0), comp.n_dofs), _zeros(n))
+            continue
+        both_fixed = (comp.set_by[dofs[:, 0]] >= 0) & (comp.set_by[dofs[:, 1]] >= 0)
+        for lam_index, lam in enumerate(PROBE_LOAD_FACTORS):
+            given = comp.probed[lam_index, dofs[both_fixed, 1]] - comp.probed[lam_index, dofs[both_fixed, 0]]
+            if not np.allclose(given, condition.value(component, lam), rtol=1e-12, atol=1e-14):
+                raise BoundaryError(
+                    f"{condition}: Dirichlet conditions on both nodes of a pair contradict its offset "
+                    f"in component {component}"
+                )
+        tied = dofs[~both_fixed]
+        n = len(tied)
+        if n > 0:
+            comp.add_rows(
+                _rows(tied[:, ::-1], (1.0, -1.0), comp.n_dofs),
+                lambda lam, n=n, k=component: np.full(n, condition.value(k, lam)),
+            )
+
+
+#: One builder per condition class, called in the order of the conditions.
+COMPILERS: dict[type, Callable[[_Compilation, int, Any], None]] = {
+    Dirichlet: _compile_dirichlet,
+    Pressure: _compile_pressure,
+    Tie: _compile_tie,
+    LinearConstraint: _compile_linear,
+    Periodic: _defer_periodic,
+}
+
+
+def _compiler_of(condition) -> Callable[[_Compilation, int, Any], None]:
+    for cls in type(condition).__mro__:
+        if cls in COMPILERS:
+            return COMPILERS[cls]
+    known = ", ".join(cls.__name__ for cls in COMPILERS)
+    raise BoundaryError(f"unknown condition {condition!r}; expected one of {known}")
+
+
+def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledConditions:
+    """Resolve named sets to DOFs and check for contradictions (two Dirichlet on one DOF, etc.)."""
+    comp = _Compilation(mesh, conditions)
+    for index, condition in enumerate(conditions):
+        _compiler_of(condition)(comp, index, condition)
+    for condition in comp.periodic:
+        _compile_periodic(comp, condition)
+    n_dofs = comp.n_dofs
+    fixed = np.flatnonzero(comp.set_by >= 0)
     free = np.setdiff1d(np.arange(n_dofs), fixed)
-    C = sp.vstack(rows).tocsr() if rows else sp.csr_matrix((0, n_dofs))
-    compiled = CompiledConditions(n_dofs, fixed, free, dirichlet, C, rhs_parts, pressures)
+    C = sp.vstack(comp.rows).tocsr() if comp.rows else sp.csr_matrix((0, n_dofs))
     if C.shape[0]:
         # A constraint on Dirichlet DOFs only is either redundant or contradictory: refuse both.
         only_fixed = np.flatnonzero(np.diff(C[:, free].tocsr().indptr) == 0)
@@ -341,4 +370,4 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
                 f"constraint rows {only_fixed[:10].tolist()} act on Dirichlet DOFs only "
                 "(a Tie or LinearConstraint over nodes that are all prescribed): remove one of them"
             )
-    return compiled
+    return CompiledConditions(n_dofs, fixed, free, comp.dirichlet, C, comp.rhs_parts, comp.pressures)

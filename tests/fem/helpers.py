@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
+from fem.boundary import Condition, Dirichlet, IsochoricSide, LinearConstraint, Tie
+from fem.errors import BoundaryError
 from fem.mesh import Mesh, rectangle
 
 
@@ -19,3 +22,31 @@ def distorted_rectangle(element: str, nx: int = 3, ny: int = 3, amplitude: float
     nodes = mesh.nodes.copy()
     nodes[interior] += amplitude / max(nx, ny) * (rng.random((interior.size, 2)) - 0.5)
     return dataclasses.replace(mesh, nodes=nodes, node_sets={**mesh.node_sets, "boundary": boundary})
+
+
+@dataclass(frozen=True)
+class IsochoricTop:
+    """v(lam) = -axial_strain * height * lam (a picklable callable)."""
+
+    axial_strain: float
+    height: float
+
+    def __call__(self, lam: float) -> float:
+        return -self.axial_strain * self.height * lam
+
+
+def isochoric_rectangle(
+    mesh: Mesh, top: str = "top", right: str = "right", axial_strain: float = 0.1
+) -> list[Condition]:
+    """Undrained (isochoric) programme of a rectangle whose left and bottom sides the caller holds
+    (u_x = 0 on the left, u_y = 0 at the bottom): the top is displaced down by axial_strain * H * lam,
+    the right side is tied in x and moved out so that (W + u)(H + v) = W H exactly."""
+    if not np.isfinite(axial_strain) or not 0.0 <= axial_strain < 1.0:
+        raise BoundaryError(f"axial_strain must lie in [0, 1), got {axial_strain!r}")
+    width, height = np.ptp(mesh.nodes, axis=0)
+    master = int(mesh.node_set(right)[0])
+    return [
+        Dirichlet(top, 1, IsochoricTop(axial_strain, float(height))),
+        Tie(right, 0),
+        LinearConstraint(((master, 0, 1.0),), rhs=IsochoricSide(axial_strain, float(width), float(height))),
+    ]

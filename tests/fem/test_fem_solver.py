@@ -6,11 +6,11 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
-from helpers import distorted_rectangle
+from helpers import distorted_rectangle, isochoric_rectangle
 from scipy.optimize import fsolve
 
 from fem.assembly import Assembler
-from fem.boundary import Dirichlet, Pressure, isochoric_rectangle
+from fem.boundary import Dirichlet, Pressure
 from fem.errors import ConvergenceError, EquilibriumError
 from fem.materials import NeoHookean, Prestressed, SaintVenantKirchhoff
 from fem.mesh import rectangle
