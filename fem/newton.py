@@ -22,9 +22,10 @@ from .settings import NewtonSettings
 
 logger = logging.getLogger(__name__)
 
-#: A relative residual below ROUND_OFF_FACTOR * eps * sqrt(n_unknowns) is round-off (measured: Newton on
-#: Neo-Hookean rough compression bottoms out at 3.7-4.2 eps sqrt(n) for 42 to 1666 DOFs).
-ROUND_OFF_FACTOR = 8.0
+#: No assembled relative residual falls below ROUND_OFF_FACTOR * eps * sqrt(n_unknowns) (measured: Newton
+#: on a Neo-Hookean rough compression to 30 % bottoms out at 3.7-4.2 eps sqrt(n) for 42 to 1666 DOFs; at
+#: small loads the floor is higher, the stress itself cancelling to round-off, F - F^-T).
+ROUND_OFF_FACTOR = 4.0
 #: A residual is progress when below this fraction of the last progress (FloorAcceptance's stall test).
 STALL_PROGRESS = 0.9
 
@@ -82,7 +83,7 @@ class NewtonResult:
 
 
 def round_off_floor(n_unknowns: int) -> float:
-    """The relative residual below which double precision cannot take an assembled residual."""
+    """A lower bound of the relative residual that double precision reaches with n_unknowns unknowns."""
     return ROUND_OFF_FACTOR * float(np.finfo(float).eps) * float(np.sqrt(max(n_unknowns, 1)))
 
 
@@ -97,10 +98,10 @@ def convergence_test(
 ) -> Outcome:
     """The convergence test of iterate k (counted from the attempt's first): a pure function.
 
-    CONVERGED by ``settings.criterion`` (see NewtonSettings; the energy is not tested at k = 0), or,
-    when residual_tolerance is below the round-off ``floor``, by the energy test alone once the
-    residual is at the floor; DIVERGED when the residual exceeds divergence_factor x first_residual
-    (and the tolerance); CONTINUE otherwise.
+    CONVERGED by ``settings.criterion`` (see NewtonSettings; the energy is not tested at k = 0); when
+    residual_tolerance is below the round-off ``floor`` the residual test cannot be met, and the energy
+    test alone decides for the "both" and "residual" criteria. DIVERGED when the residual exceeds
+    divergence_factor x first_residual (and the tolerance); CONTINUE otherwise.
     """
     if constraints_ok:
         residual_ok = residual <= settings.residual_tolerance
@@ -109,13 +110,16 @@ def convergence_test(
                 return Outcome.CONVERGED
         else:
             energy_ok = energy <= settings.energy_tolerance
+            criterion = settings.criterion
+            if settings.residual_tolerance < floor and criterion in ("both", "residual"):
+                criterion = "energy"
             converged = {
                 "both": residual_ok and energy_ok,
                 "residual": residual_ok,
                 "energy": energy_ok,
                 "either": residual_ok or energy_ok,
-            }[settings.criterion]
-            if converged or (energy_ok and settings.residual_tolerance < residual <= floor):
+            }[criterion]
+            if converged:
                 return Outcome.CONVERGED
     if residual > settings.residual_tolerance and residual > settings.divergence_factor * first_residual:
         return Outcome.DIVERGED
@@ -274,9 +278,9 @@ def _iterate(
         if outcome is Outcome.CONVERGED:
             if residual > settings.residual_tolerance and settings.criterion in ("both", "residual"):
                 logger.warning(
-                    "step to %s: residual %.3e is at the round-off floor (%.1e) above residual_tolerance %.1e: "
-                    "converged by the energy test (energy %.3e <= %.1e)",
-                    label, residual, floor, settings.residual_tolerance, energy, settings.energy_tolerance,
+                    "step to %s: residual_tolerance %.1e is below the round-off floor (%.1e): converged by the "
+                    "energy test (energy %.3e <= %.1e) at residual %.3e",
+                    label, settings.residual_tolerance, floor, energy, settings.energy_tolerance, residual,
                 )  # fmt: skip
             return NewtonResult(Outcome.CONVERGED, iterate, k, residuals, energies)
         if k == settings.max_iterations + first:

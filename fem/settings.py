@@ -21,6 +21,8 @@ class NewtonSettings:
     <= energy_tolerance; "residual", "energy", or "either" of them. The relative residual is
     |r_free| / max(|f_int|, |f_ext|); the relative energy is |du . r| / |du_0 . r_0| (first iterate of the
     step), so it is not tested at the first iterate: a predictor that already balances is converged.
+    A residual_tolerance below the round-off floor of a relative residual (fem.newton.round_off_floor,
+    4 eps sqrt(n_free)) cannot be met: the energy test alone then decides, with a warning per step.
     A step fails (and is cut) after max_iterations corrections, when the residual grows beyond
     divergence_factor times its first value, or on a failed material evaluation (NaN/inf, MaterialFailure,
     inverted Gauss point).

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from itertools import pairwise
 
 import numpy as np
@@ -329,3 +330,19 @@ def test_cuts_reach_min_increment_despite_round_off():
         solve(Problem(problem.mesh, material, problem.conditions), Stepping(n_steps=10, min_increment=0.025), TIGHT)
     # the step from 0.8 was tried at 0.1, 0.05 and 0.025 of the load (cut_factor 0.5): three reverts
     assert material.commits == 8 and material.reverts == 3, (material.commits, material.reverts)
+
+
+def test_a_tolerance_below_round_off_converges_by_the_energy_test(caplog):
+    """residual_tolerance 1e-18 cannot be met in double precision: each step ends converged by the
+    energy test, with a warning, instead of being cut down to min_increment (as it was before)."""
+    problem = _rough_compression(nx=4, strain=0.1)
+    settings = NewtonSettings(residual_tolerance=1e-18, max_iterations=12, predictor="tangent")
+    with caplog.at_level(logging.WARNING, logger="fem"):
+        result = solve(problem, Stepping(n_steps=2), settings)
+    assert result.state.load_factor == 1.0
+    for record in result.history:
+        assert record.cuts == 0 and record.iterations < 12
+        assert 1e-18 < record.residuals[-1] < 1e-9 and record.energies[-1] <= settings.energy_tolerance
+    assert "below the round-off floor" in caplog.text and "converged by the energy test" in caplog.text
+    reference = solve(problem, Stepping(n_steps=2), TIGHT)
+    np.testing.assert_allclose(result.state.displacement, reference.state.displacement, atol=1e-10)
