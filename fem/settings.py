@@ -26,11 +26,12 @@ class NewtonSettings:
     A step fails (and is cut) after max_iterations corrections, when the residual grows beyond
     divergence_factor times its first value, or on a failed material evaluation (NaN/inf, MaterialFailure,
     inverted Gauss point).
-    predictor: "dirichlet" (previous u, prescribed increment on Dirichlet DOFs only), "extrapolate"
-    (previous u plus the last step's increment scaled to this one, then the Dirichlet values), or
-    "tangent" (the first iterate is the converged state itself; its tangent carries the prescribed
-    increment into the interior through the linear solve, so a homogeneous problem stays homogeneous
-    from the first iterate: what lets identical DEM Gauss points share their runs).
+    predictor: "tangent" (default: the first iterate is the converged state itself; its tangent carries
+    the prescribed increment into the interior through the linear solve, so a homogeneous problem stays
+    homogeneous from the first iterate: what lets identical DEM Gauss points share their runs),
+    "dirichlet" (previous u, prescribed increment on Dirichlet DOFs only: on a rough-ends block it
+    inverted the first element row and made the solve 10x slower), or "extrapolate" (previous u plus
+    the last step's increment scaled to this one, then the Dirichlet values).
     tangent_on_demand: evaluate the stress alone first and ask for the tangent only when the iterate
     is not converged (for materials whose tangent costs extra work, such as the DEM perturbation
     tangent; a material that caches the stress of a repeated F pays nothing for the second call).
@@ -53,7 +54,7 @@ class NewtonSettings:
     line_search_max: int = 6
     divergence_factor: float = 1e4
     criterion: str = "both"
-    predictor: str = "dirichlet"
+    predictor: str = "tangent"
     tangent_on_demand: bool = False
     acceptable_residual: float | None = None
     stall_iterations: int = 3

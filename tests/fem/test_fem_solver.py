@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from itertools import pairwise
 
@@ -49,13 +50,17 @@ def _rough_compression(nx=4, strain=0.3):
     return Problem(mesh, NeoHookean(MU, LAM), conditions)
 
 
-def test_quadratic_convergence_on_rough_compression():
-    result = solve(_rough_compression(), Stepping(n_steps=10), TIGHT)
+@pytest.mark.parametrize("predictor", ["dirichlet", "tangent"])
+def test_quadratic_convergence_on_rough_compression(predictor):
+    settings = dataclasses.replace(TIGHT, predictor=predictor)
+    result = solve(_rough_compression(), Stepping(n_steps=10), settings)
     assert result.state.load_factor == 1.0
     ratios = []
     for record in result.history:
-        assert len(record.energies) == len(record.residuals) and record.energies[0] == 1.0
-        ratios += asymptotic_ratios(record.residuals)
+        # The tangent predictor's iterate (the converged state at the new load, energy 0) comes first.
+        first = 1 if predictor == "tangent" else 0
+        assert len(record.energies) == len(record.residuals) and record.energies[first] == 1.0
+        ratios += asymptotic_ratios(record.residuals[first:])
     assert len(ratios) >= 8
     assert 1.7 < min(ratios) and max(ratios) < 2.6, ratios
     # Rough ends carry a vertical reaction only in the mean; horizontal reactions cancel by symmetry.
@@ -189,17 +194,19 @@ def test_unrecoverable_failure_raises_with_last_state():
     assert F[:, 1, 1].min() >= 0.9
 
 
-def test_restart_from_state_is_bitwise_identical():
-    problem = _rough_compression(nx=3, strain=0.3)
-    stepping = Stepping(n_steps=3, min_increment=1e-3)
+@pytest.mark.parametrize(("predictor", "strain", "n_steps", "resume_after"), [("dirichlet", 0.3, 3, 3), ("tangent", 0.6, 1, 1)])
+def test_restart_from_state_is_bitwise_identical(predictor, strain, n_steps, resume_after):
+    problem = _rough_compression(nx=3, strain=strain)
+    stepping = Stepping(n_steps=n_steps, min_increment=1e-3)
+    newton = NewtonSettings(predictor=predictor)
     states = []
-    full = solve(problem, stepping, on_step=lambda record, fields: states.append(fields.state))
+    full = solve(problem, stepping, newton, on_step=lambda record, fields: states.append(fields.state))
     assert sum(r.cuts for r in full.history) >= 1  # the run cuts and grows: the state must carry that
-    checkpoint = SolverState.from_arrays(states[2].to_arrays())
-    resumed = solve(problem, stepping, start=checkpoint)
-    assert [r.step for r in resumed.history] == [r.step for r in full.history[3:]]
+    checkpoint = SolverState.from_arrays(states[resume_after - 1].to_arrays())
+    resumed = solve(problem, stepping, newton, start=checkpoint)
+    assert [r.step for r in resumed.history] == [r.step for r in full.history[resume_after:]]
     np.testing.assert_array_equal(resumed.state.displacement, full.state.displacement)
-    for a, b in zip(resumed.history, full.history[3:], strict=True):
+    for a, b in zip(resumed.history, full.history[resume_after:], strict=True):
         assert a.load_factor == b.load_factor and a.residuals == b.residuals and a.cuts == b.cuts
 
 
@@ -213,19 +220,20 @@ def test_extrapolating_predictor_and_line_search_converge_to_the_same_state():
         other = solve(problem, Stepping(n_steps=4), settings)
         np.testing.assert_allclose(other.state.displacement, base.state.displacement, atol=1e-12)
     extrapolated = solve(problem, Stepping(n_steps=4), NewtonSettings(predictor="extrapolate"))
-    plain = solve(problem, Stepping(n_steps=4))
+    plain = solve(problem, Stepping(n_steps=4), NewtonSettings(predictor="dirichlet"))
     assert sum(r.iterations for r in extrapolated.history[1:]) < sum(r.iterations for r in plain.history[1:])
 
 
-def test_one_evaluation_per_iterate():
-    result = solve(_rough_compression(nx=2, strain=0.1), Stepping(n_steps=2))
+@pytest.mark.parametrize("predictor", ["dirichlet", "extrapolate", "tangent"])
+def test_one_evaluation_per_iterate(predictor):
+    result = solve(_rough_compression(nx=2, strain=0.1), Stepping(n_steps=2), NewtonSettings(predictor=predictor))
     for record in result.history:
         assert record.evaluations == record.iterations + 1
 
 
 def test_tangent_predictor_converges_to_the_same_state():
     problem = _rough_compression(nx=2, strain=0.2)
-    base = solve(problem, Stepping(n_steps=4), TIGHT)
+    base = solve(problem, Stepping(n_steps=4), dataclasses.replace(TIGHT, predictor="dirichlet"))
     settings = NewtonSettings(residual_tolerance=1e-13, criterion="residual", predictor="tangent")
     other = solve(problem, Stepping(n_steps=4), settings)
     np.testing.assert_allclose(other.state.displacement, base.state.displacement, atol=1e-12)
@@ -330,6 +338,19 @@ def test_cuts_reach_min_increment_despite_round_off():
         solve(Problem(problem.mesh, material, problem.conditions), Stepping(n_steps=10, min_increment=0.025), TIGHT)
     # the step from 0.8 was tried at 0.1, 0.05 and 0.025 of the load (cut_factor 0.5): three reverts
     assert material.commits == 8 and material.reverts == 3, (material.commits, material.reverts)
+
+
+def test_the_default_predictor_is_tangent_and_spares_the_rough_block_the_dirichlet_trouble():
+    """The "dirichlet" predictor puts the whole platen displacement on the first element row: at 30 %
+    rough compression in one step it inverts Gauss points and the step is cut; "tangent" is not."""
+    assert NewtonSettings().predictor == "tangent"
+    problem = _rough_compression(nx=4, strain=0.3)
+    tangent = solve(problem, Stepping(n_steps=1), NewtonSettings())
+    dirichlet = solve(problem, Stepping(n_steps=1), NewtonSettings(predictor="dirichlet"))
+    assert tangent.history[0].cuts == 0 and len(tangent.history) == 1
+    assert dirichlet.history[0].cuts >= 1
+    assert sum(r.evaluations for r in tangent.history) < sum(r.evaluations for r in dirichlet.history)
+    np.testing.assert_allclose(tangent.state.displacement, dirichlet.state.displacement, atol=1e-7)
 
 
 def test_a_tolerance_below_round_off_converges_by_the_energy_test(caplog):
