@@ -170,3 +170,45 @@ def pressure_stiffness(mesh: Mesh, edges: ndarray, pressure: float) -> sp.csr_ma
     # The load stiffness of a uniform pressure is the same on every edge in reference parametrisation.
     Ke_edge = -pressure * np.einsum("q,qa,ik,qb->aibk", w, N, ROTATION, dN)
     return _edge_matrix(mesh, edges, np.broadcast_to(Ke_edge, (len(edges), *Ke_edge.shape)))
+
+
+def _as_complex(v: ndarray) -> ndarray:
+    return v[..., 0] + 1j * v[..., 1]
+
+
+def traction_force(mesh: Mesh, edges: ndarray, x: ndarray, t: ndarray, follower: bool) -> ndarray:
+    """Nodal forces (n_dofs,) of a uniform edge traction t (2,) on edges (n_edges, 2|3).
+
+    Dead: f_a = int N_a t dS over the reference edges (x unused). Follower: f_a = int N_a Q dx/ds ds, with
+    Q (a rotation times a stretch) mapping the unit reference tangent onto t, so that at x = X it is the
+    dead load and it turns and stretches with the edge; x: (n_nodes, 2) current coordinates.
+    """
+    n_dofs = 2 * mesh.n_nodes
+    if len(edges) == 0 or not np.any(t):
+        return np.zeros(n_dofs)
+    w, N, dN = _edge_rule(edges)
+    if follower:
+        tangent = np.einsum("qa,nai->nqi", dN, x[edges])
+        fe = np.einsum("q,qa,nqik,nqk->nai", w, N, _follower_map(mesh, edges, dN, t), tangent)
+    else:
+        length = np.linalg.norm(np.einsum("qa,nai->nqi", dN, mesh.nodes[edges]), axis=2)  # dS/ds (n_edges, q)
+        fe = np.einsum("q,qa,nq,i->nai", w, N, length, t)
+    return np.bincount(_edge_dofs(edges).ravel(), weights=fe.ravel(), minlength=n_dofs)
+
+
+def traction_stiffness(mesh: Mesh, edges: ndarray, t: ndarray) -> sp.csr_matrix:
+    """Load stiffness d f / d u (n_dofs, n_dofs) of a follower traction t (2,); constant (f is linear in x)."""
+    n_dofs = 2 * mesh.n_nodes
+    if len(edges) == 0 or not np.any(t):
+        return sp.csr_matrix((n_dofs, n_dofs))
+    w, N, dN = _edge_rule(edges)
+    Ke = np.einsum("q,qa,nqik,qb->naibk", w, N, _follower_map(mesh, edges, dN, t), dN)
+    return _edge_matrix(mesh, edges, Ke)
+
+
+def _follower_map(mesh: Mesh, edges: ndarray, dN: ndarray, t: ndarray) -> ndarray:
+    """(n_edges, n_q, 2, 2) the rotation-stretch Q = [[a, -b], [b, a]] with Q T = t, T the unit reference
+    tangent at each edge point (a + i b = t / T as complex numbers)."""
+    T = np.einsum("qa,nai->nqi", dN, mesh.nodes[edges])
+    q = _as_complex(t) * np.conj(_as_complex(T)) / np.abs(_as_complex(T))
+    return np.stack([np.stack([q.real, -q.imag], -1), np.stack([q.imag, q.real], -1)], -2)

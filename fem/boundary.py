@@ -1,8 +1,9 @@
-"""Boundary conditions and loads, and their compilation into DOF constraints.
+"""Compilation of boundary conditions and loads into DOF constraints (the conditions: fem.conditions,
+re-exported here).
 
-Values grow with the load factor lam in [0, 1] unless said. DOF numbering: dof = 2 * node + component.
-Dirichlet DOFs are eliminated; ties and linear constraints are enforced with Lagrange multipliers
-(the multipliers are the constraint forces, reported as reactions).
+DOF numbering: dof = 2 * node + component. Dirichlet DOFs are eliminated; ties, linear constraints and
+periodic pairs are enforced with Lagrange multipliers (the multipliers are the constraint forces,
+reported as reactions).
 """
 
 from __future__ import annotations
@@ -15,161 +16,34 @@ import numpy as np
 import scipy.sparse as sp
 from numpy import ndarray
 
+from .conditions import (
+    Condition,
+    Dirichlet,
+    IsochoricSide,
+    LinearConstraint,
+    Periodic,
+    Pressure,
+    Tie,
+    Traction,
+)
 from .errors import BoundaryError, MeshError
 from .mesh import Mesh
 
+__all__ = [
+    "CompiledConditions",
+    "Condition",
+    "Dirichlet",
+    "IsochoricSide",
+    "LinearConstraint",
+    "Periodic",
+    "Pressure",
+    "Tie",
+    "Traction",
+    "compile_conditions",
+]
+
 # Two Dirichlet conditions on one DOF agree when their values agree at these load factors.
 PROBE_LOAD_FACTORS = (0.37, 1.0)
-
-Value = float | Callable[[float], float] | ndarray
-
-
-def _check_component(component: int, where: str) -> None:
-    if component not in (0, 1):
-        raise BoundaryError(f"{where}: component must be 0 (x) or 1 (y), got {component!r}")
-
-
-@dataclass(frozen=True)
-class Dirichlet:
-    """Prescribed displacement component on a node set.
-
-    u_component = value * lam for a float; value(lam) for a callable (nonlinear programmes); for an
-    array (n_set_nodes,) in the order of the node set, value[n] * lam on each node.
-    """
-
-    node_set: str
-    component: int
-    value: Value = 0.0
-
-    def __post_init__(self):
-        _check_component(self.component, f"Dirichlet({self.node_set!r})")
-        if not callable(self.value) and not np.all(np.isfinite(np.asarray(self.value, dtype=float))):
-            raise BoundaryError(f"Dirichlet({self.node_set!r}): value must be finite, got {self.value!r}")
-
-    def values(self, lam: float, n_nodes: int) -> ndarray:
-        """Prescribed values (n_nodes,) at load factor lam."""
-        if callable(self.value):
-            return np.full(n_nodes, float(self.value(lam)))
-        value = np.asarray(self.value, dtype=float)
-        return np.broadcast_to(value * lam, (n_nodes,)).copy()
-
-
-@dataclass(frozen=True)
-class Pressure:
-    """Follower pressure p(lam) = initial + lam * increment on an edge set, positive = compressive
-    (pushes into the body); acts on the current boundary, its load stiffness enters the tangent."""
-
-    edge_set: str
-    initial: float = 0.0
-    increment: float = 0.0
-
-    def __post_init__(self):
-        if not (np.isfinite(self.initial) and np.isfinite(self.increment)):
-            raise BoundaryError(f"Pressure({self.edge_set!r}): initial and increment must be finite")
-
-    def value(self, lam: float) -> float:
-        return self.initial + lam * self.increment
-
-
-@dataclass(frozen=True)
-class Tie:
-    """All nodes of the set share one displacement in ``component`` (rigid platen)."""
-
-    node_set: str
-    component: int
-
-    def __post_init__(self):
-        _check_component(self.component, f"Tie({self.node_set!r})")
-
-
-@dataclass(frozen=True)
-class LinearConstraint:
-    """sum_terms coefficient * u[node, component] = rhs (a float scaled by lam, or rhs(lam))."""
-
-    terms: tuple[tuple[int, int, float], ...]
-    rhs: float | Callable[[float], float] = 0.0
-
-    def __post_init__(self):
-        if len(self.terms) == 0:
-            raise BoundaryError("LinearConstraint needs at least one (node, component, coefficient) term")
-        for term in self.terms:
-            if len(term) != 3:
-                raise BoundaryError(f"LinearConstraint term must be (node, component, coefficient), got {term}")
-            _check_component(term[1], "LinearConstraint")
-
-    def value(self, lam: float) -> float:
-        return float(self.rhs(lam)) if callable(self.rhs) else float(self.rhs) * lam
-
-
-@dataclass(frozen=True)
-class Periodic:
-    """The nodes of ``image`` follow their partners on ``source``: u(image) - u(source) = offset(lam).
-
-    The sides of a periodic cell: partners are matched by one translation X_image = X_source + d
-    (d from the sets' centres), so both sets must be congruent. ``offset`` = (x, y), each a float
-    scaled by lam, a callable of lam (an isochoric stretch, say), or None: an unknown offset common
-    to every pair, the cell's stretch, which pressures on both sides then load (its work-conjugate
-    is their resultant: a mean lateral stress, whatever the tilt of the sides). Unlike two walls, a periodic
-    pair lets a homogeneous field shear (u_x = gamma y on both sides), which an anisotropic material
-    needs in order to deform homogeneously under shear-free boundaries. A pair whose DOFs of one
-    component are both Dirichlet gets no equation there; their prescribed values must then agree
-    with the offset.
-    """
-
-    source: str
-    image: str
-    offset: tuple[float | Callable[[float], float] | None, float | Callable[[float], float] | None] = (0.0, 0.0)
-
-    def __post_init__(self):
-        if self.source == self.image:
-            raise BoundaryError(f"Periodic: source and image are both {self.source!r}; expected two sets")
-        if len(self.offset) != 2:
-            raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be (x, y), got {self.offset}")
-        for value in self.offset:
-            if value is not None and not callable(value) and not np.isfinite(float(value)):
-                raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be finite, got {value}")
-
-    def value(self, component: int, lam: float) -> float:
-        """The prescribed offset of ``component`` at lam (not for a None, unknown, offset)."""
-        offset = self.offset[component]
-        return float(offset(lam)) if callable(offset) else float(offset) * lam
-
-    def pairs(self, mesh: Mesh, source: ndarray, image: ndarray) -> ndarray:
-        """(n_pairs, 2) node pairs (source node, its image), or BoundaryError if the sets are not congruent."""
-        if len(source) != len(image):
-            raise BoundaryError(
-                f"Periodic: set {self.source!r} has {len(source)} nodes and {self.image!r} {len(image)}; "
-                "expected congruent sides"
-            )
-        translation = mesh.nodes[image].mean(axis=0) - mesh.nodes[source].mean(axis=0)
-        target = mesh.nodes[source] + translation
-        distance = np.linalg.norm(target[:, None, :] - mesh.nodes[image][None, :, :], axis=2)
-        partner = distance.argmin(axis=1)
-        size = float(np.ptp(mesh.nodes, axis=0).max())
-        if np.any(distance[np.arange(len(source)), partner] > 1e-9 * size) or len(set(partner)) != len(source):
-            raise BoundaryError(
-                f"Periodic: the nodes of {self.image!r} are not those of {self.source!r} translated by "
-                f"{translation.tolist()}; expected congruent sides"
-            )
-        return np.column_stack([source, image[partner]])
-
-
-Condition = Dirichlet | Pressure | Tie | LinearConstraint | Periodic
-
-
-@dataclass(frozen=True)
-class IsochoricSide:
-    """u(lam) of a side such that (W + |u|)(H + v(lam)) = W H exactly; ``outward`` = +1 for a side at
-    the larger coordinate (it moves in +x), -1 for one at the smaller."""
-
-    axial_strain: float
-    width: float
-    height: float
-    outward: float = 1.0
-
-    def __call__(self, lam: float) -> float:
-        current_height = self.height * (1.0 - self.axial_strain * lam)
-        return self.outward * (self.width * self.height / current_height - self.width)
 
 
 def _rows(columns: ndarray, coefficients: Sequence[float], n_dofs: int) -> sp.csr_matrix:
@@ -186,7 +60,7 @@ class CompiledConditions:
     Attributes:
         fixed: (n_fixed,) Dirichlet DOFs, sorted; free: (n_free,) the others.
         C: (n_constraints, n_dofs) sparse constraint matrix of ties and linear constraints.
-        pressures: (edges (n_edges, 2|3), Pressure) pairs.
+        pressures: (edges (n_edges, 2|3), Pressure) pairs; tractions: (edges, Traction) pairs.
     """
 
     n_dofs: int
@@ -196,6 +70,7 @@ class CompiledConditions:
     C: sp.csr_matrix
     rhs_parts: list[Callable[[float], ndarray]] = field(default_factory=list)
     pressures: list[tuple[ndarray, Pressure]] = field(default_factory=list)
+    tractions: list[tuple[ndarray, Traction]] = field(default_factory=list)
 
     def prescribed(self, lam: float) -> ndarray:
         """Full-length vector (n_dofs,) holding the Dirichlet values at lam (zero elsewhere)."""
@@ -228,6 +103,7 @@ class _Compilation:
     rows: list[sp.csr_matrix] = field(default_factory=list)
     rhs_parts: list[Callable[[float], ndarray]] = field(default_factory=list)
     pressures: list[tuple[ndarray, Pressure]] = field(default_factory=list)
+    tractions: list[tuple[ndarray, Traction]] = field(default_factory=list)
     periodic: list[Periodic] = field(default_factory=list)
 
     def __post_init__(self):
@@ -279,6 +155,10 @@ def _compile_dirichlet(comp: _Compilation, index: int, condition: Dirichlet) -> 
 
 def _compile_pressure(comp: _Compilation, index: int, condition: Pressure) -> None:
     comp.pressures.append((comp.edges_of(condition.edge_set), condition))
+
+
+def _compile_traction(comp: _Compilation, index: int, condition: Traction) -> None:
+    comp.tractions.append((comp.edges_of(condition.edge_set), condition))
 
 
 def _compile_tie(comp: _Compilation, index: int, condition: Tie) -> None:
@@ -337,6 +217,7 @@ def _compile_periodic(comp: _Compilation, condition: Periodic) -> None:
 COMPILERS: dict[type, Callable[[_Compilation, int, Any], None]] = {
     Dirichlet: _compile_dirichlet,
     Pressure: _compile_pressure,
+    Traction: _compile_traction,
     Tie: _compile_tie,
     LinearConstraint: _compile_linear,
     Periodic: _defer_periodic,
@@ -370,4 +251,4 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
                 f"constraint rows {only_fixed[:10].tolist()} act on Dirichlet DOFs only "
                 "(a Tie or LinearConstraint over nodes that are all prescribed): remove one of them"
             )
-    return CompiledConditions(n_dofs, fixed, free, comp.dirichlet, C, comp.rhs_parts, comp.pressures)
+    return CompiledConditions(n_dofs, fixed, free, comp.dirichlet, C, comp.rhs_parts, comp.pressures, comp.tractions)

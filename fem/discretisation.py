@@ -14,7 +14,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy import ndarray
 
-from .assembly import Assembler, det2, pressure_force, pressure_stiffness
+from .assembly import Assembler, det2, pressure_force, pressure_stiffness, traction_force, traction_stiffness
 from .boundary import CompiledConditions, compile_conditions
 from .errors import AttemptFailed, MaterialError, MaterialFailure, SettingsError
 from .mesh import gauss_points
@@ -106,19 +106,27 @@ class Discretisation:
         f_ext = np.zeros(self.assembler.n_dofs)
         for edges, pressure in self.bc.pressures:
             f_ext += pressure_force(self.mesh, edges, x, pressure.value(lam))
+        for edges, traction in self.bc.tractions:
+            f_ext += traction_force(self.mesh, edges, x, traction.value(lam), traction.follower)
         if self.problem.body_force is not None:
             b = np.asarray(self.problem.body_force(self.X_gauss, lam), dtype=float)
             if b.shape != (self.mesh.n_gauss_points, 2):
                 raise SettingsError(f"body_force returned shape {b.shape}, expected {(self.mesh.n_gauss_points, 2)}")
             f_ext += self.assembler.body_force(b)
+        if self.problem.nodal_forces is not None:
+            f_ext += self.problem.nodal_force_vector(lam)
         return f_ext
 
     def load_stiffness(self, lam: float) -> sp.csr_matrix | None:
-        """d f_ext / d u (n_dofs, n_dofs) of the follower loads, None without any."""
+        """d f_ext / d u (n_dofs, n_dofs) of the follower loads (pressures, follower tractions), None without any."""
         K_load = None
         for edges, pressure in self.bc.pressures:
             K = pressure_stiffness(self.mesh, edges, pressure.value(lam))
             K_load = K if K_load is None else K_load + K
+        for edges, traction in self.bc.tractions:
+            if traction.follower:
+                K = traction_stiffness(self.mesh, edges, traction.value(lam))
+                K_load = K if K_load is None else K_load + K
         return K_load
 
     def constraints_hold(self, u: ndarray, violation: ndarray, lam: float) -> bool:

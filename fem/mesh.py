@@ -6,7 +6,9 @@ eta-major index of the tensor-product rule (see ``fem.elements.gauss_rule_quad``
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -124,6 +126,35 @@ class Mesh:
         if name not in self.edge_sets:
             raise MeshError(unknown_name("edge set", name, self.edge_sets))
         return self.edge_sets[name]
+
+    def find_nodes(self, predicate: Callable[[ndarray], ndarray]) -> ndarray:
+        """Indices (sorted) of the nodes whose reference coordinates satisfy ``predicate``, a function of
+        X (n_nodes, 2) returning a boolean array (n_nodes,)."""
+        selected = np.asarray(predicate(self.nodes))
+        if selected.shape != (self.n_nodes,) or selected.dtype != bool:
+            raise MeshError(
+                f"the predicate must return a boolean array of shape {(self.n_nodes,)}, "
+                f"got {selected.dtype} {selected.shape}"
+            )
+        return np.flatnonzero(selected)
+
+    def nodes_at(self, x: float | None = None, y: float | None = None, tol: float = 1e-9) -> ndarray:
+        """Indices (sorted) of the nodes at X = x and/or Y = y (None: any), within tol x the mesh size.
+
+        ``mesh.nodes_at(x=48.0, y=60.0)`` is the node at a corner; ``mesh.nodes_at(y=0.0)`` a whole side.
+        """
+        if x is None and y is None:
+            raise MeshError("nodes_at needs x, y or both; got neither")
+        slack = tol * float(np.ptp(self.nodes, axis=0).max())
+        selected = np.ones(self.n_nodes, dtype=bool)
+        for component, value in enumerate((x, y)):
+            if value is not None:
+                selected &= np.abs(self.nodes[:, component] - value) <= slack
+        return np.flatnonzero(selected)
+
+    def with_node_set(self, name: str, nodes: ndarray) -> Mesh:
+        """A copy of the mesh with the node set ``name`` (node indices (n,)) added or replaced."""
+        return dataclasses.replace(self, node_sets={**self.node_sets, name: np.asarray(nodes, dtype=np.int64)})
 
     def _check_jacobians(self) -> None:
         """Raise MeshError naming inverted or degenerate elements (det J <= 0 at a Gauss point or node)."""

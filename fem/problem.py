@@ -24,6 +24,8 @@ class Problem:
         initial_stress: (2, 2) uniform first Piola-Kirchhoff stress of the reference state; when given,
             solve checks that it is balanced by the loads at lam = 0 (no material evaluation) and reports it.
         body_force: optional b(X, lam): X (n_gp, 2) Gauss points -> (n_gp, 2) dead load per reference area.
+        nodal_forces: optional external nodal forces (dead loads): an array (n_nodes, 2) scaled by lam, or
+            a callable lam -> (n_nodes, 2).
         equilibrium_tolerance: largest accepted |imbalance| / |f_int| of the prestressed reference state.
     """
 
@@ -33,6 +35,7 @@ class Problem:
     initial_stress: ndarray | None = None
     body_force: Callable[[ndarray, float], ndarray] | None = None
     equilibrium_tolerance: float = 1e-8
+    nodal_forces: ndarray | Callable[[float], ndarray] | None = None
 
     def __post_init__(self):
         require(isinstance(self.mesh, Mesh), f"mesh must be a fem.mesh.Mesh, got {type(self.mesh).__name__}")
@@ -43,6 +46,23 @@ class Problem:
             stress = np.asarray(self.initial_stress, dtype=float)
             require(stress.shape == (2, 2), f"initial_stress must have shape (2, 2), got {stress.shape}")
             object.__setattr__(self, "initial_stress", stress)
+        if self.nodal_forces is not None and not callable(self.nodal_forces):
+            forces = np.array(self.nodal_forces, dtype=float)
+            self._check_nodal_forces(forces, "nodal_forces")
+            object.__setattr__(self, "nodal_forces", forces)
+
+    def _check_nodal_forces(self, forces: ndarray, what: str) -> None:
+        expected = (self.mesh.n_nodes, 2)
+        require(forces.shape == expected, f"{what} must have shape {expected}, got {forces.shape}")
+        require(bool(np.all(np.isfinite(forces))), f"{what} must be finite")
+
+    def nodal_force_vector(self, lam: float) -> ndarray:
+        """The external nodal forces at lam as a DOF vector (n_dofs,) (dof = 2 * node + component)."""
+        if callable(self.nodal_forces):
+            forces = np.asarray(self.nodal_forces(lam), dtype=float)
+            self._check_nodal_forces(forces, f"nodal_forces(lam={lam})")
+            return forces.reshape(-1)
+        return (self.nodal_forces * lam).reshape(-1)
 
 
 @dataclass

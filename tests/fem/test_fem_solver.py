@@ -194,7 +194,9 @@ def test_unrecoverable_failure_raises_with_last_state():
     assert F[:, 1, 1].min() >= 0.9
 
 
-@pytest.mark.parametrize(("predictor", "strain", "n_steps", "resume_after"), [("dirichlet", 0.3, 3, 3), ("tangent", 0.6, 1, 1)])
+@pytest.mark.parametrize(
+    ("predictor", "strain", "n_steps", "resume_after"), [("dirichlet", 0.3, 3, 3), ("tangent", 0.6, 1, 1)]
+)
 def test_restart_from_state_is_bitwise_identical(predictor, strain, n_steps, resume_after):
     problem = _rough_compression(nx=3, strain=strain)
     stepping = Stepping(n_steps=n_steps, min_increment=1e-3)
