@@ -220,8 +220,25 @@ def rectangle(
     offsets = offsets[: NODES_PER_ELEMENT[element]]
     elements = np.column_stack([grid[j0 + dj, i0 + di] for di, dj in offsets])
 
-    def side(indices: ndarray) -> tuple[ndarray, ndarray]:
-        nodes_along = indices
+    used = np.unique(elements)
+    renumber = np.full(gx * gy, -1, dtype=np.int64)
+    renumber[used] = np.arange(used.size)
+    node_sets, edge_sets = _rectangle_sets(grid, renumber, quadratic)
+    return Mesh(
+        nodes=coords[used],
+        elements=renumber[elements],
+        element_type=element,
+        node_sets=node_sets,
+        edge_sets=edge_sets,
+        gauss_order=gauss_order,
+    )
+
+
+def _rectangle_sets(grid: ndarray, renumber: ndarray, quadratic: bool) -> tuple[dict, dict]:
+    """Node and edge sets of the sides and corners of a structured grid (gy, gx) of node indices,
+    renumbered to the used nodes; edges counter-clockwise (start, end[, middle])."""
+
+    def side(nodes_along: ndarray) -> tuple[ndarray, ndarray]:
         if quadratic:
             edges = np.column_stack([nodes_along[:-2:2], nodes_along[2::2], nodes_along[1:-1:2]])
         else:
@@ -234,9 +251,6 @@ def rectangle(
         "top": side(grid[-1, ::-1]),
         "left": side(grid[::-1, 0]),
     }
-    used = np.unique(elements)
-    renumber = np.full(gx * gy, -1, dtype=np.int64)
-    renumber[used] = np.arange(used.size)
     node_sets = {name: np.sort(renumber[nodes_along]) for name, (nodes_along, _) in sides.items()}
     corners = {
         "bottom-left": grid[0, 0],
@@ -246,14 +260,7 @@ def rectangle(
     }
     node_sets.update({name: renumber[[node]] for name, node in corners.items()})
     edge_sets = {name: renumber[edges] for name, (_, edges) in sides.items()}
-    return Mesh(
-        nodes=coords[used],
-        elements=renumber[elements],
-        element_type=element,
-        node_sets=node_sets,
-        edge_sets=edge_sets,
-        gauss_order=gauss_order,
-    )
+    return node_sets, edge_sets
 
 
 def _orient_edges(nodes: ndarray, elements: ndarray, edges: ndarray) -> ndarray:
@@ -279,6 +286,36 @@ def _orient_edges(nodes: ndarray, elements: ndarray, edges: ndarray) -> ndarray:
     oriented = edges.copy()
     oriented[flip, 0], oriented[flip, 1] = edges[flip, 1], edges[flip, 0]
     return oriented
+
+
+def _physical_sets(raw, renumber: ndarray, element: str, path) -> tuple[dict[str, ndarray], dict[str, list]]:
+    """gmsh physical groups of a meshio mesh: node sets (n,) and lists of edge blocks (n_edges, 2|3) by
+    name, in the numbering ``renumber`` of the used nodes."""
+    physical = raw.cell_data.get("gmsh:physical")
+    names = {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
+    node_sets: dict[str, ndarray] = {}
+    edge_sets: dict[str, list] = {}
+    n_edge_nodes = NODES_PER_EDGE[element]
+    for index, block in enumerate(raw.cells):
+        if physical is None or block.type not in (*MESHIO_LINES, "vertex"):
+            continue
+        tags = np.asarray(physical[index]).ravel()
+        for tag in np.unique(tags):
+            name = names.get(int(tag), (f"physical_{int(tag)}", 0))[0]
+            members = renumber[block.data[tags == tag]]
+            if np.any(members < 0):
+                raise MeshError(f"{path}: physical group {name!r} uses nodes outside the {element} elements")
+            if block.type == "vertex":
+                node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
+                continue
+            if members.shape[1] != n_edge_nodes:
+                raise MeshError(
+                    f"{path}: physical group {name!r} has {block.type} edges ({members.shape[1]} nodes) "
+                    f"but {element} elements need {n_edge_nodes}-node edges"
+                )
+            edge_sets.setdefault(name, []).append(members)
+            node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
+    return node_sets, edge_sets
 
 
 def read(path: str | Path, element: str | None = None, gauss_order: int | None = None) -> Mesh:
@@ -322,30 +359,7 @@ def read(path: str | Path, element: str | None = None, gauss_order: int | None =
     nodes = points[used]
     elements = renumber[elements]
 
-    physical = raw.cell_data.get("gmsh:physical")
-    names = {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
-    node_sets: dict[str, ndarray] = {}
-    edge_sets: dict[str, list] = {}
-    n_edge_nodes = NODES_PER_EDGE[element]
-    for index, block in enumerate(raw.cells):
-        if physical is None or block.type not in (*MESHIO_LINES, "vertex"):
-            continue
-        tags = np.asarray(physical[index]).ravel()
-        for tag in np.unique(tags):
-            name = names.get(int(tag), (f"physical_{int(tag)}", 0))[0]
-            members = renumber[block.data[tags == tag]]
-            if np.any(members < 0):
-                raise MeshError(f"{path}: physical group {name!r} uses nodes outside the {element} elements")
-            if block.type == "vertex":
-                node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
-                continue
-            if members.shape[1] != n_edge_nodes:
-                raise MeshError(
-                    f"{path}: physical group {name!r} has {block.type} edges ({members.shape[1]} nodes) "
-                    f"but {element} elements need {n_edge_nodes}-node edges"
-                )
-            edge_sets.setdefault(name, []).append(members)
-            node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
+    node_sets, edge_sets = _physical_sets(raw, renumber, element, path)
     oriented = {name: _orient_edges(nodes, elements, np.vstack(parts)) for name, parts in edge_sets.items()}
     logger.info(
         "read %s: %d %s elements, %d nodes, sets %s",

@@ -128,7 +128,9 @@ class SolverState:
 class StepRecord:
     """History of one converged step.
 
-    residuals, energies: per Newton iterate (relative residual, relative energy; energies[0] = 1).
+    residuals, energies: per Newton iterate (relative residual, relative energy; energies[0] = 1; with the
+        tangent predictor entry 0 is its iterate, the converged state at the new load, with energy 0, and
+        energies[1] = 1).
     boundary_forces: name -> (2,) sum of internal nodal forces over the named node set (the reaction of
         the supports plus the external load applied on those nodes).
     mean_cauchy: (2, 2) volume average of the Cauchy stress over the current configuration.
