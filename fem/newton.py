@@ -12,7 +12,7 @@ import enum
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy import ndarray
@@ -138,6 +138,20 @@ class Candidate:
     energies: list[float]
 
 
+class AcceptancePolicy(Protocol):
+    """What Newton asks of an acceptance policy (``FloorAcceptance``; a measured-floor one may follow)."""
+
+    acceptable_residual: float
+
+    def reset(self) -> None: ...
+
+    def observe(self, k: int, iterate: Iterate, residuals: list[float], energies: list[float]) -> Outcome: ...
+
+    def stall_message(self, k: int, residual: float) -> str: ...
+
+    def fallback(self) -> Candidate | None: ...
+
+
 @dataclass
 class FloorAcceptance:
     """Noise-floor acceptance (NewtonSettings.acceptable_residual): an attempt that fails, or whose
@@ -203,7 +217,7 @@ def newton(
     x: ndarray,
     mu: ndarray,
     *,
-    acceptance: FloorAcceptance | None = None,
+    acceptance: AcceptancePolicy | None = None,
     tangent: Callable[[Iterate], Any] | None = None,
     first: int = 0,
     residuals: tuple[float, ...] = (),
@@ -248,7 +262,7 @@ def _iterate(
     x: ndarray,
     mu: ndarray,
     history: _History,
-    acceptance: FloorAcceptance | None,
+    acceptance: AcceptancePolicy | None,
     tangent: Callable[[Iterate], Any],
     label: str,
 ) -> NewtonResult:
