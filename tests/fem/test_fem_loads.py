@@ -6,6 +6,7 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
+from numpy import ndarray
 from scipy.optimize import fsolve
 
 from fem.assembly import traction_force, traction_stiffness
@@ -109,12 +110,15 @@ def test_follower_shear_keeps_quadratic_convergence():
     assert np.abs(result.state.displacement - reference.state.displacement).max() > 1e-3
 
 
-def cook_membrane(n: int) -> Mesh:
-    """Cook's tapered panel, corners (0, 0), (48, 44), (48, 60), (0, 44), n x n Q8 elements."""
-    square = rectangle(1.0, 1.0, n, n, "Q8")
-    xi, eta = square.nodes.T
-    nodes = np.column_stack([48.0 * xi, 44.0 * xi * (1 - eta) + (44.0 + 16.0 * xi) * eta])
-    return Mesh(nodes, square.elements, "Q8", square.node_sets, square.edge_sets)
+def cook_geometry(xi: ndarray, eta: ndarray) -> ndarray:
+    """Cook's tapered panel, corners (0, 0), (48, 44), (48, 60), (0, 44), from the unit square (n, 2)."""
+    return np.column_stack([48.0 * xi, 44.0 * xi * (1 - eta) + (44.0 + 16.0 * xi) * eta])
+
+
+def cook_membrane(n: int, element: str = "Q8") -> Mesh:
+    """Cook's panel meshed by n x n elements (straight sides: the map is affine along grid lines)."""
+    square = rectangle(1.0, 1.0, n, n, element)
+    return Mesh(cook_geometry(*square.nodes.T), square.elements, element, square.node_sets, square.edge_sets)
 
 
 def test_cooks_membrane_tip_displacement_converges_to_the_reference_value():
@@ -136,6 +140,52 @@ def test_cooks_membrane_tip_displacement_converges_to_the_reference_value():
     errors = np.abs(np.array(tips) - 22.57)
     assert np.all(np.diff(tips) > 0), tips  # monotonic from below
     assert np.all(errors[1:] < errors[:-1]) and errors[-1] < 0.005 * 22.57, tips
+
+
+def _independent_plane_stress_q4(n: int, E: float, nu: float) -> float:
+    """Tip deflection of Cook's membrane (total shear 1) by a separate small-strain plane-stress Q4 code
+    (2x2 Gauss, lumped edge load), sharing nothing with fem but the geometry."""
+    D = E / (1 - nu**2) * np.array([[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu) / 2]])
+    xi, eta = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    nodes = cook_geometry(xi.ravel(), eta.ravel())
+    grid = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    elements = [[grid[j, i], grid[j, i + 1], grid[j + 1, i + 1], grid[j + 1, i]] for j in range(n) for i in range(n)]
+    g = 1 / np.sqrt(3)
+    K = np.zeros((2 * len(nodes), 2 * len(nodes)))
+    for element in elements:
+        Ke = np.zeros((8, 8))
+        for s, t in ((-g, -g), (g, -g), (g, g), (-g, g)):
+            dN = 0.25 * np.array([[-(1 - t), 1 - t, 1 + t, -(1 + t)], [-(1 - s), -(1 + s), 1 + s, 1 - s]])
+            J = dN @ nodes[element]
+            dNx = np.linalg.solve(J, dN)
+            B = np.zeros((3, 8))
+            B[0, 0::2], B[1, 1::2], B[2, 0::2], B[2, 1::2] = dNx[0], dNx[1], dNx[1], dNx[0]
+            Ke += B.T @ D @ B * np.linalg.det(J)
+        dofs = np.ravel(np.column_stack([2 * np.array(element), 2 * np.array(element) + 1]))
+        K[np.ix_(dofs, dofs)] += Ke
+    f = np.zeros(len(K))
+    for a, b in pairwise(grid[:, n]):
+        f[[2 * a + 1, 2 * b + 1]] += 0.5 * np.linalg.norm(nodes[b] - nodes[a]) / 16.0
+    free = np.setdiff1d(np.arange(len(K)), np.ravel(np.column_stack([2 * grid[:, 0], 2 * grid[:, 0] + 1])))
+    u = np.zeros(len(K))
+    u[free] = np.linalg.solve(K[np.ix_(free, free)], f[free])
+    return float(u[2 * grid[n, n] + 1])
+
+
+def test_cooks_membrane_in_plane_stress_matches_an_independent_code():
+    """Plane stress E = 1, nu = 1/3 is plane strain with E = 0.9375, nu = 1/4 (E' = E / (1 - nu^2),
+    nu' = nu / (1 - nu)). Both codes converge to about 25.2 (fem's Q8 16 x 16: 25.13), not to the 23.96
+    often quoted for this load case: the setup here (clamped x = 0, total shear 1 on x = 48) is checked
+    by the independent code, and the plane-strain test above meets its reference."""
+    load = 1e-4
+    for n in (4, 8):
+        mesh = cook_membrane(n, "Q4")
+        conditions = [Dirichlet("left", 0), Dirichlet("left", 1), Traction("right", (0.0, load / 16.0))]
+        material = SaintVenantKirchhoff(E=0.9375, nu=0.25)
+        settings = NewtonSettings(residual_tolerance=1e-9, criterion="residual")
+        result = solve(Problem(mesh, material, conditions), Stepping(n_steps=1), settings)
+        tip = result.state.displacement[mesh.nodes_at(x=48.0, y=60.0)[0], 1] / load
+        assert tip == pytest.approx(_independent_plane_stress_q4(n, 1.0, 1 / 3), rel=2e-4)
 
 
 def test_nodal_forces_equal_the_consistent_forces_of_a_traction():
