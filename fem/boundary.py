@@ -1,202 +1,49 @@
-"""Boundary conditions and loads, and their compilation into DOF constraints.
+"""Compilation of boundary conditions and loads into DOF constraints (the conditions: fem.conditions,
+re-exported here).
 
-Values grow with the load factor lam in [0, 1] unless said. DOF numbering: dof = 2 * node + component.
-Dirichlet DOFs are eliminated; ties and linear constraints are enforced with Lagrange multipliers
-(the multipliers are the constraint forces, reported as reactions).
+DOF numbering: dof = 2 * node + component. Dirichlet DOFs are eliminated; ties, linear constraints and
+periodic pairs are enforced with Lagrange multipliers (the multipliers are the constraint forces,
+reported as reactions).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 from numpy import ndarray
 
+from .conditions import (
+    Condition,
+    Dirichlet,
+    IsochoricSide,
+    LinearConstraint,
+    Periodic,
+    Pressure,
+    Tie,
+    Traction,
+)
 from .errors import BoundaryError, MeshError
 from .mesh import Mesh
 
+__all__ = [
+    "CompiledConditions",
+    "Condition",
+    "Dirichlet",
+    "IsochoricSide",
+    "LinearConstraint",
+    "Periodic",
+    "Pressure",
+    "Tie",
+    "Traction",
+    "compile_conditions",
+]
+
 # Two Dirichlet conditions on one DOF agree when their values agree at these load factors.
 PROBE_LOAD_FACTORS = (0.37, 1.0)
-
-Value = float | Callable[[float], float] | ndarray
-
-
-def _check_component(component: int, where: str) -> None:
-    if component not in (0, 1):
-        raise BoundaryError(f"{where}: component must be 0 (x) or 1 (y), got {component!r}")
-
-
-@dataclass(frozen=True)
-class Dirichlet:
-    """Prescribed displacement component on a node set.
-
-    u_component = value * lam for a float; value(lam) for a callable (nonlinear programmes); for an
-    array (n_set_nodes,) in the order of the node set, value[n] * lam on each node.
-    """
-
-    node_set: str
-    component: int
-    value: Value = 0.0
-
-    def __post_init__(self):
-        _check_component(self.component, f"Dirichlet({self.node_set!r})")
-        if not callable(self.value) and not np.all(np.isfinite(np.asarray(self.value, dtype=float))):
-            raise BoundaryError(f"Dirichlet({self.node_set!r}): value must be finite, got {self.value!r}")
-
-    def values(self, lam: float, n_nodes: int) -> ndarray:
-        """Prescribed values (n_nodes,) at load factor lam."""
-        if callable(self.value):
-            return np.full(n_nodes, float(self.value(lam)))
-        value = np.asarray(self.value, dtype=float)
-        return np.broadcast_to(value * lam, (n_nodes,)).copy()
-
-
-@dataclass(frozen=True)
-class Pressure:
-    """Follower pressure p(lam) = initial + lam * increment on an edge set, positive = compressive
-    (pushes into the body); acts on the current boundary, its load stiffness enters the tangent."""
-
-    edge_set: str
-    initial: float = 0.0
-    increment: float = 0.0
-
-    def __post_init__(self):
-        if not (np.isfinite(self.initial) and np.isfinite(self.increment)):
-            raise BoundaryError(f"Pressure({self.edge_set!r}): initial and increment must be finite")
-
-    def value(self, lam: float) -> float:
-        return self.initial + lam * self.increment
-
-
-@dataclass(frozen=True)
-class Tie:
-    """All nodes of the set share one displacement in ``component`` (rigid platen)."""
-
-    node_set: str
-    component: int
-
-    def __post_init__(self):
-        _check_component(self.component, f"Tie({self.node_set!r})")
-
-
-@dataclass(frozen=True)
-class LinearConstraint:
-    """sum_terms coefficient * u[node, component] = rhs (a float scaled by lam, or rhs(lam))."""
-
-    terms: tuple[tuple[int, int, float], ...]
-    rhs: float | Callable[[float], float] = 0.0
-
-    def __post_init__(self):
-        if len(self.terms) == 0:
-            raise BoundaryError("LinearConstraint needs at least one (node, component, coefficient) term")
-        for term in self.terms:
-            if len(term) != 3:
-                raise BoundaryError(f"LinearConstraint term must be (node, component, coefficient), got {term}")
-            _check_component(term[1], "LinearConstraint")
-
-    def value(self, lam: float) -> float:
-        return float(self.rhs(lam)) if callable(self.rhs) else float(self.rhs) * lam
-
-
-@dataclass(frozen=True)
-class Periodic:
-    """The nodes of ``image`` follow their partners on ``source``: u(image) - u(source) = offset(lam).
-
-    The sides of a periodic cell: partners are matched by one translation X_image = X_source + d
-    (d from the sets' centres), so both sets must be congruent. ``offset`` = (x, y), each a float
-    scaled by lam, a callable of lam (an isochoric stretch, say), or None: an unknown offset common
-    to every pair, the cell's stretch, which pressures on both sides then load (its work-conjugate
-    is their resultant: a mean lateral stress, whatever the tilt of the sides). Unlike two walls, a periodic
-    pair lets a homogeneous field shear (u_x = gamma y on both sides), which an anisotropic material
-    needs in order to deform homogeneously under shear-free boundaries. A pair whose DOFs of one
-    component are both Dirichlet gets no equation there; their prescribed values must then agree
-    with the offset.
-    """
-
-    source: str
-    image: str
-    offset: tuple[float | Callable[[float], float] | None, float | Callable[[float], float] | None] = (0.0, 0.0)
-
-    def __post_init__(self):
-        if self.source == self.image:
-            raise BoundaryError(f"Periodic: source and image are both {self.source!r}; expected two sets")
-        if len(self.offset) != 2:
-            raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be (x, y), got {self.offset}")
-        for value in self.offset:
-            if value is not None and not callable(value) and not np.isfinite(float(value)):
-                raise BoundaryError(f"Periodic({self.source!r}, {self.image!r}): offset must be finite, got {value}")
-
-    def value(self, component: int, lam: float) -> float:
-        """The prescribed offset of ``component`` at lam (not for a None, unknown, offset)."""
-        offset = self.offset[component]
-        return float(offset(lam)) if callable(offset) else float(offset) * lam
-
-    def pairs(self, mesh: Mesh, source: ndarray, image: ndarray) -> ndarray:
-        """(n_pairs, 2) node pairs (source node, its image), or BoundaryError if the sets are not congruent."""
-        if len(source) != len(image):
-            raise BoundaryError(
-                f"Periodic: set {self.source!r} has {len(source)} nodes and {self.image!r} {len(image)}; "
-                "expected congruent sides"
-            )
-        translation = mesh.nodes[image].mean(axis=0) - mesh.nodes[source].mean(axis=0)
-        target = mesh.nodes[source] + translation
-        distance = np.linalg.norm(target[:, None, :] - mesh.nodes[image][None, :, :], axis=2)
-        partner = distance.argmin(axis=1)
-        size = float(np.ptp(mesh.nodes, axis=0).max())
-        if np.any(distance[np.arange(len(source)), partner] > 1e-9 * size) or len(set(partner)) != len(source):
-            raise BoundaryError(
-                f"Periodic: the nodes of {self.image!r} are not those of {self.source!r} translated by "
-                f"{translation.tolist()}; expected congruent sides"
-            )
-        return np.column_stack([source, image[partner]])
-
-
-Condition = Dirichlet | Pressure | Tie | LinearConstraint | Periodic
-
-
-@dataclass(frozen=True)
-class IsochoricTop:
-    """v(lam) = -axial_strain * height * lam (a picklable callable)."""
-
-    axial_strain: float
-    height: float
-
-    def __call__(self, lam: float) -> float:
-        return -self.axial_strain * self.height * lam
-
-
-@dataclass(frozen=True)
-class IsochoricSide:
-    """u(lam) of a side such that (W + |u|)(H + v(lam)) = W H exactly; ``outward`` = +1 for a side at
-    the larger coordinate (it moves in +x), -1 for one at the smaller."""
-
-    axial_strain: float
-    width: float
-    height: float
-    outward: float = 1.0
-
-    def __call__(self, lam: float) -> float:
-        current_height = self.height * (1.0 - self.axial_strain * lam)
-        return self.outward * (self.width * self.height / current_height - self.width)
-
-
-def isochoric_rectangle(
-    mesh: Mesh, top: str = "top", right: str = "right", axial_strain: float = 0.1
-) -> list[Condition]:
-    """Undrained (isochoric) programme of a rectangle whose left and bottom sides the caller holds
-    (u_x = 0 on the left, u_y = 0 at the bottom): the top is displaced down by axial_strain * H * lam,
-    the right side is tied in x and moved out so that (W + u)(H + v) = W H exactly."""
-    if not np.isfinite(axial_strain) or not 0.0 <= axial_strain < 1.0:
-        raise BoundaryError(f"axial_strain must lie in [0, 1), got {axial_strain!r}")
-    width, height = np.ptp(mesh.nodes, axis=0)
-    master = int(mesh.node_set(right)[0])
-    return [
-        Dirichlet(top, 1, IsochoricTop(axial_strain, float(height))),
-        Tie(right, 0),
-        LinearConstraint(((master, 0, 1.0),), rhs=IsochoricSide(axial_strain, float(width), float(height))),
-    ]
 
 
 def _rows(columns: ndarray, coefficients: Sequence[float], n_dofs: int) -> sp.csr_matrix:
@@ -213,7 +60,7 @@ class CompiledConditions:
     Attributes:
         fixed: (n_fixed,) Dirichlet DOFs, sorted; free: (n_free,) the others.
         C: (n_constraints, n_dofs) sparse constraint matrix of ties and linear constraints.
-        pressures: (edges (n_edges, 2|3), Pressure) pairs.
+        pressures: (edges (n_edges, 2|3), Pressure) pairs; tractions: (edges, Traction) pairs.
     """
 
     n_dofs: int
@@ -223,6 +70,7 @@ class CompiledConditions:
     C: sp.csr_matrix
     rhs_parts: list[Callable[[float], ndarray]] = field(default_factory=list)
     pressures: list[tuple[ndarray, Pressure]] = field(default_factory=list)
+    tractions: list[tuple[ndarray, Traction]] = field(default_factory=list)
 
     def prescribed(self, lam: float) -> ndarray:
         """Full-length vector (n_dofs,) holding the Dirichlet values at lam (zero elsewhere)."""
@@ -238,101 +86,163 @@ class CompiledConditions:
         return np.concatenate([part(lam) for part in self.rhs_parts])
 
 
-def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledConditions:
-    """Resolve named sets to DOFs and check for contradictions (two Dirichlet on one DOF, etc.)."""
-    n_dofs = 2 * mesh.n_nodes
-    set_by = np.full(n_dofs, -1)
-    probed = np.zeros((len(PROBE_LOAD_FACTORS), n_dofs))
-    dirichlet: list[tuple[ndarray, Dirichlet]] = []
-    rows: list[sp.csr_matrix] = []
-    rhs_parts: list[Callable[[float], ndarray]] = []
-    pressures: list[tuple[ndarray, Pressure]] = []
-    periodic: list[Periodic] = []
+@dataclass
+class _Compilation:
+    """The state of compile_conditions while it visits the conditions in order.
 
-    def nodes_of(name: str) -> ndarray:
+    set_by: (n_dofs,) index of the Dirichlet condition prescribing each DOF, -1 for none; probed:
+    (len(PROBE_LOAD_FACTORS), n_dofs) their values at the probe load factors.
+    """
+
+    mesh: Mesh
+    conditions: Sequence[Condition]
+    n_dofs: int = 0
+    set_by: ndarray = field(default_factory=lambda: np.zeros(0, int))
+    probed: ndarray = field(default_factory=lambda: np.zeros((len(PROBE_LOAD_FACTORS), 0)))
+    dirichlet: list[tuple[ndarray, Dirichlet]] = field(default_factory=list)
+    rows: list[sp.csr_matrix] = field(default_factory=list)
+    rhs_parts: list[Callable[[float], ndarray]] = field(default_factory=list)
+    pressures: list[tuple[ndarray, Pressure]] = field(default_factory=list)
+    tractions: list[tuple[ndarray, Traction]] = field(default_factory=list)
+    periodic: list[Periodic] = field(default_factory=list)
+
+    def __post_init__(self):
+        self.n_dofs = 2 * self.mesh.n_nodes
+        self.set_by = np.full(self.n_dofs, -1)
+        self.probed = np.zeros((len(PROBE_LOAD_FACTORS), self.n_dofs))
+
+    def nodes_of(self, name: str) -> ndarray:
         try:
-            return mesh.node_set(name)
+            return self.mesh.node_set(name)
         except MeshError as error:
             raise BoundaryError(str(error)) from None
 
-    for index, condition in enumerate(conditions):
-        if isinstance(condition, Dirichlet):
-            nodes = nodes_of(condition.node_set)
-            value = condition.value
-            if not callable(value) and np.ndim(value) == 1 and len(value) != len(nodes):
-                raise BoundaryError(f"Dirichlet({condition.node_set!r}): {len(value)} values for {len(nodes)} nodes")
-            dofs = 2 * nodes + condition.component
-            probe = np.stack([condition.values(lam, len(dofs)) for lam in PROBE_LOAD_FACTORS])
-            taken = set_by[dofs] >= 0
-            clash = taken & np.any(~np.isclose(probe, probed[:, dofs], rtol=1e-12, atol=1e-14), axis=0)
-            if clash.any():
-                dof = int(dofs[np.argmax(clash)])
-                raise BoundaryError(
-                    f"contradictory Dirichlet conditions on node {dof // 2} component {dof % 2}: "
-                    f"{conditions[set_by[dof]]} and {condition}"
-                )
-            set_by[dofs] = index
-            probed[:, dofs] = probe
-            dirichlet.append((dofs, condition))
-        elif isinstance(condition, Pressure):
-            try:
-                edges = mesh.edge_set(condition.edge_set)
-            except MeshError as error:
-                raise BoundaryError(str(error)) from None
-            pressures.append((edges, condition))
-        elif isinstance(condition, Tie):
-            nodes = nodes_of(condition.node_set)
-            if len(nodes) < 2:
-                continue
-            dofs = 2 * nodes + condition.component
+    def edges_of(self, name: str) -> ndarray:
+        try:
+            return self.mesh.edge_set(name)
+        except MeshError as error:
+            raise BoundaryError(str(error)) from None
+
+    def add_rows(self, rows: sp.csr_matrix, rhs: Callable[[float], ndarray]) -> None:
+        self.rows.append(rows)
+        self.rhs_parts.append(rhs)
+
+
+def _zeros(n: int) -> Callable[[float], ndarray]:
+    """The right-hand side of n homogeneous constraint rows."""
+    return lambda lam: np.zeros(n)
+
+
+def _compile_dirichlet(comp: _Compilation, index: int, condition: Dirichlet) -> None:
+    nodes = comp.nodes_of(condition.node_set)
+    value = condition.value
+    if not callable(value) and np.ndim(value) == 1 and len(value) != len(nodes):
+        raise BoundaryError(f"Dirichlet({condition.node_set!r}): {len(value)} values for {len(nodes)} nodes")
+    dofs = 2 * nodes + condition.component
+    probe = np.stack([condition.values(lam, len(dofs)) for lam in PROBE_LOAD_FACTORS])
+    taken = comp.set_by[dofs] >= 0
+    clash = taken & np.any(~np.isclose(probe, comp.probed[:, dofs], rtol=1e-12, atol=1e-14), axis=0)
+    if clash.any():
+        dof = int(dofs[np.argmax(clash)])
+        raise BoundaryError(
+            f"contradictory Dirichlet conditions on node {dof // 2} component {dof % 2}: "
+            f"{comp.conditions[comp.set_by[dof]]} and {condition}"
+        )
+    comp.set_by[dofs] = index
+    comp.probed[:, dofs] = probe
+    comp.dirichlet.append((dofs, condition))
+
+
+def _compile_pressure(comp: _Compilation, index: int, condition: Pressure) -> None:
+    comp.pressures.append((comp.edges_of(condition.edge_set), condition))
+
+
+def _compile_traction(comp: _Compilation, index: int, condition: Traction) -> None:
+    comp.tractions.append((comp.edges_of(condition.edge_set), condition))
+
+
+def _compile_tie(comp: _Compilation, index: int, condition: Tie) -> None:
+    nodes = comp.nodes_of(condition.node_set)
+    if len(nodes) < 2:
+        return
+    dofs = 2 * nodes + condition.component
+    n = len(dofs) - 1
+    comp.add_rows(_rows(np.column_stack([dofs[1:], np.full(n, dofs[0])]), (1.0, -1.0), comp.n_dofs), _zeros(n))
+
+
+def _compile_linear(comp: _Compilation, index: int, condition: LinearConstraint) -> None:
+    nodes = np.array([t[0] for t in condition.terms])
+    if np.any((nodes < 0) | (nodes >= comp.mesh.n_nodes)):
+        raise BoundaryError(f"LinearConstraint nodes {nodes.tolist()} outside [0, {comp.mesh.n_nodes - 1}]")
+    dofs = 2 * nodes + np.array([t[1] for t in condition.terms])
+    coefficients = np.array([t[2] for t in condition.terms], dtype=float)
+    row = sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, comp.n_dofs))
+    comp.add_rows(row, lambda lam: np.array([condition.value(lam)]))
+
+
+def _defer_periodic(comp: _Compilation, index: int, condition: Periodic) -> None:
+    comp.periodic.append(condition)  # after every Dirichlet: which pairs need an equation depends on them
+
+
+def _compile_periodic(comp: _Compilation, condition: Periodic) -> None:
+    pairs = condition.pairs(comp.mesh, comp.nodes_of(condition.source), comp.nodes_of(condition.image))
+    for component in (0, 1):
+        dofs = 2 * pairs + component
+        if condition.offset[component] is None:
+            # A common unknown offset: every pair's difference equals the first pair's.
             n = len(dofs) - 1
-            rows.append(_rows(np.column_stack([dofs[1:], np.full(n, dofs[0])]), (1.0, -1.0), n_dofs))
-            rhs_parts.append(lambda lam, n=n: np.zeros(n))
-        elif isinstance(condition, LinearConstraint):
-            nodes = np.array([t[0] for t in condition.terms])
-            if np.any((nodes < 0) | (nodes >= mesh.n_nodes)):
-                raise BoundaryError(f"LinearConstraint nodes {nodes.tolist()} outside [0, {mesh.n_nodes - 1}]")
-            dofs = 2 * nodes + np.array([t[1] for t in condition.terms])
-            coefficients = np.array([t[2] for t in condition.terms], dtype=float)
-            rows.append(sp.csr_matrix((coefficients, (np.zeros(len(dofs), int), dofs)), shape=(1, n_dofs)))
-            rhs_parts.append(lambda lam, condition=condition: np.array([condition.value(lam)]))
-        elif isinstance(condition, Periodic):
-            periodic.append(condition)  # after every Dirichlet: which pairs need an equation depends on them
-        else:
-            raise BoundaryError(
-                f"unknown condition {condition!r}; expected Dirichlet, Pressure, Tie, LinearConstraint or Periodic"
-            )
-    for condition in periodic:
-        pairs = condition.pairs(mesh, nodes_of(condition.source), nodes_of(condition.image))
-        for component in (0, 1):
-            dofs = 2 * pairs + component
-            if condition.offset[component] is None:
-                # A common unknown offset: every pair's difference equals the first pair's.
-                n = len(dofs) - 1
-                if n == 0:
-                    continue
+            if n > 0:
                 first = np.broadcast_to(dofs[0], (n, 2))
-                rows.append(_rows(np.column_stack([dofs[1:, ::-1], first[:, ::-1]]), (1.0, -1.0, -1.0, 1.0), n_dofs))
-                rhs_parts.append(lambda lam, n=n: np.zeros(n))
-                continue
-            both_fixed = (set_by[dofs[:, 0]] >= 0) & (set_by[dofs[:, 1]] >= 0)
-            for lam_index, lam in enumerate(PROBE_LOAD_FACTORS):
-                given = probed[lam_index, dofs[both_fixed, 1]] - probed[lam_index, dofs[both_fixed, 0]]
-                if not np.allclose(given, condition.value(component, lam), rtol=1e-12, atol=1e-14):
-                    raise BoundaryError(
-                        f"{condition}: Dirichlet conditions on both nodes of a pair contradict its offset "
-                        f"in component {component}"
-                    )
-            tied = dofs[~both_fixed]
-            n = len(tied)
-            if n == 0:
-                continue
-            rows.append(_rows(tied[:, ::-1], (1.0, -1.0), n_dofs))
-            rhs_parts.append(lambda lam, n=n, c=condition, k=component: np.full(n, c.value(k, lam)))
-    fixed = np.flatnonzero(set_by >= 0)
+                columns = np.column_stack([dofs[1:, ::-1], first[:, ::-1]])
+                comp.add_rows(_rows(columns, (1.0, -1.0, -1.0, 1.0), comp.n_dofs), _zeros(n))
+            continue
+        both_fixed = (comp.set_by[dofs[:, 0]] >= 0) & (comp.set_by[dofs[:, 1]] >= 0)
+        for lam_index, lam in enumerate(PROBE_LOAD_FACTORS):
+            given = comp.probed[lam_index, dofs[both_fixed, 1]] - comp.probed[lam_index, dofs[both_fixed, 0]]
+            if not np.allclose(given, condition.value(component, lam), rtol=1e-12, atol=1e-14):
+                raise BoundaryError(
+                    f"{condition}: Dirichlet conditions on both nodes of a pair contradict its offset "
+                    f"in component {component}"
+                )
+        tied = dofs[~both_fixed]
+        n = len(tied)
+        if n > 0:
+            comp.add_rows(
+                _rows(tied[:, ::-1], (1.0, -1.0), comp.n_dofs),
+                lambda lam, n=n, k=component: np.full(n, condition.value(k, lam)),
+            )
+
+
+#: One builder per condition class, called in the order of the conditions.
+COMPILERS: dict[type, Callable[[_Compilation, int, Any], None]] = {
+    Dirichlet: _compile_dirichlet,
+    Pressure: _compile_pressure,
+    Traction: _compile_traction,
+    Tie: _compile_tie,
+    LinearConstraint: _compile_linear,
+    Periodic: _defer_periodic,
+}
+
+
+def _compiler_of(condition) -> Callable[[_Compilation, int, Any], None]:
+    for cls in type(condition).__mro__:
+        if cls in COMPILERS:
+            return COMPILERS[cls]
+    known = ", ".join(cls.__name__ for cls in COMPILERS)
+    raise BoundaryError(f"unknown condition {condition!r}; expected one of {known}")
+
+
+def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledConditions:
+    """Resolve named sets to DOFs and check for contradictions (two Dirichlet on one DOF, etc.)."""
+    comp = _Compilation(mesh, conditions)
+    for index, condition in enumerate(conditions):
+        _compiler_of(condition)(comp, index, condition)
+    for condition in comp.periodic:
+        _compile_periodic(comp, condition)
+    n_dofs = comp.n_dofs
+    fixed = np.flatnonzero(comp.set_by >= 0)
     free = np.setdiff1d(np.arange(n_dofs), fixed)
-    C = sp.vstack(rows).tocsr() if rows else sp.csr_matrix((0, n_dofs))
-    compiled = CompiledConditions(n_dofs, fixed, free, dirichlet, C, rhs_parts, pressures)
+    C = sp.vstack(comp.rows).tocsr() if comp.rows else sp.csr_matrix((0, n_dofs))
     if C.shape[0]:
         # A constraint on Dirichlet DOFs only is either redundant or contradictory: refuse both.
         only_fixed = np.flatnonzero(np.diff(C[:, free].tocsr().indptr) == 0)
@@ -341,4 +251,4 @@ def compile_conditions(mesh: Mesh, conditions: Sequence[Condition]) -> CompiledC
                 f"constraint rows {only_fixed[:10].tolist()} act on Dirichlet DOFs only "
                 "(a Tie or LinearConstraint over nodes that are all prescribed): remove one of them"
             )
-    return compiled
+    return CompiledConditions(n_dofs, fixed, free, comp.dirichlet, C, comp.rhs_parts, comp.pressures, comp.tractions)
