@@ -1,0 +1,45 @@
+"""bench.study end to end on a two-point sweep (real FEM x DEM runs and direct DEMs, 50-100 discs)."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from bench import study
+
+
+def test_pareto_front_keeps_only_undominated_points():
+    points = np.array([[1.0, 0.5], [2.0, 0.2], [3.0, 0.3], [0.5, 0.9], [4.0, 0.1], [2.5, np.nan]])
+    assert sorted(study.pareto(points).tolist()) == [0, 1, 3, 4]
+
+
+def test_fit_exponent_recovers_a_power_law():
+    x = np.array([100.0, 200.0, 400.0, 800.0])
+    assert study.fit_exponent(x, 3.0 * x**1.3) == pytest.approx(1.3)
+
+
+def test_unknown_knob_is_one_line_and_status_2(capsys):
+    assert study.main(["--quick", "--only", "no_such_knob"]) == 2
+    assert "unknown knob" in capsys.readouterr().err
+
+
+def test_two_point_sweep_writes_csv_and_figures(tmp_path, cache_dir, monkeypatch):
+    monkeypatch.setenv("FEMXDEM_CACHE", str(cache_dir))
+    out = tmp_path / "study"
+    assert study.main(["--quick", "--only", "n_discs", "--out", str(out), "--workers", "1"]) == 0
+    with open(out / "study.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [r["value"] for r in rows] == ["50", "100"]
+    for row in rows:
+        assert row["status"] == "complete"
+        assert int(row["rev_runs"]) > 0 and int(row["dem_steps"]) > 0
+        for name in ("wall_time", "coupling_error", "physics_error", "peak_error"):
+            assert math.isfinite(float(row[name])), (name, row[name])
+        # Two small steps from the same sample: the coupling reproduces its own direct DEM closely.
+        assert float(row["coupling_error"]) < 0.05
+    for name in ("study-front.png", "study-cost.png", "STUDY.md"):
+        assert (out / name).stat().st_size > 0
+    assert "| n_discs | 50 |" in (out / "STUDY.md").read_text()
