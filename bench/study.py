@@ -184,7 +184,7 @@ def ratio_error(curve, reference) -> dict:
 
 def measure(folder: Path, slow: Path) -> dict:
     """One CSV row's measured part: cost (wall time, REV runs, DEM steps, Newton) and errors."""
-    from cases.report import curves_of, run_case_of
+    from cases.figures import curves_of, run_case_of
     from cases.results import direct_curve, read_run
 
     case = run_case_of(folder)
