@@ -10,7 +10,7 @@ PYTEST := $(PYTHON) -m pytest
 export OMP_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: help deps test test-slow run figures bench batch lint clean
+.PHONY: help deps test test-slow run figures bench study batch lint clean
 
 help:
 	@echo "make run        run the default case and print where its figures are"
@@ -18,6 +18,7 @@ help:
 	@echo "make test-slow  the fast suite plus the long checks"
 	@echo "make figures    reproduce the paper's figures at the paper's sizes, with a report"
 	@echo "make bench      run the benchmarks in bench/ (they print measured ratios)"
+	@echo "make study      what accuracy costs in time: the sweep of bench/study.py (STUDY_ARGS=--quick)"
 	@echo "make batch      run cases/paper.table with yade-batch (ports kept on loopback)"
 	@echo "make lint       ruff, from a project-local tools venv"
 	@echo "make deps       install the Debian packages that are missing (apt-get only if needed)"
@@ -51,6 +52,10 @@ figures: deps
 
 bench: deps
 	@for b in bench/bench_*.py; do echo "== $$b"; PYTHONPATH=$(CURDIR) $(PYTHON) $$b || exit 1; done
+
+# STUDY_ARGS="--quick" (a few minutes), "--only n_discs delta", "--out DIR".
+study: deps
+	$(PYTHON) -m bench.study $(STUDY_ARGS)
 
 batch: deps
 	$(PYTHON) -m cases batch cases/paper.table --out runs/batch --jobs 1 --job-threads 1
