@@ -139,7 +139,9 @@ def run_point(out: Path, overrides: tuple[str, ...], workers: int) -> Path:
     if not (folder / "run.h5").is_file():
         sets = [a for o in overrides for a in ("--set", o)]
         folder.parent.mkdir(parents=True, exist_ok=True)
-        _cli(["run", CASE, "--out", str(folder), "--workers", str(workers), *sets], folder.parent / f"{folder.name}.log")
+        _cli(
+            ["run", CASE, "--out", str(folder), "--workers", str(workers), *sets], folder.parent / f"{folder.name}.log"
+        )
     return folder
 
 
@@ -284,7 +286,9 @@ def plan(extent: Extent, only: tuple[str, ...]) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python3 -m bench.study", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a few minutes: 100 discs, two steps, two knobs")
-    parser.add_argument("--only", nargs="+", default=(), metavar="KNOB", help="only these knobs (grid, gauss_points too)")
+    parser.add_argument(
+        "--only", nargs="+", default=(), metavar="KNOB", help="only these knobs (grid, gauss_points too)"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "study")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
