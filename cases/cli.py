@@ -45,6 +45,11 @@ def _add_run(sub) -> None:
     r.add_argument("--resume", action="store_true", help="continue the interrupted run OUT.partial")
     r.add_argument("--direct-dem", action="store_true", help="run only the direct-DEM reference (YADE alone)")
     r.add_argument("--no-direct", action="store_true", help="skip the direct-DEM reference")
+    r.add_argument(
+        "--trust-states",
+        action="store_true",
+        help="resume from REV states signed by another user (a run folder handed to you); the scene checks stay",
+    )
 
 
 def _add_figures(sub) -> None:
@@ -134,7 +139,14 @@ def _dispatch(args) -> int:
 
         case = with_workers(config.load_case(args.case, preset=args.preset, overrides=args.overrides), args.workers)
         out = args.out or Path("runs") / case.name
-        done = run_case(case, out, resume=args.resume, direct_only=args.direct_dem, with_direct=not args.no_direct)
+        done = run_case(
+            case,
+            out,
+            resume=args.resume,
+            direct_only=args.direct_dem,
+            with_direct=not args.no_direct,
+            trust_states=args.trust_states,
+        )
         pngs = sorted(done.glob("*.png"))
         print(f"run folder: {done}")
         for png in pngs:

@@ -10,8 +10,10 @@ An existing finished ``OUT`` is replaced only when the new run has completed.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import logging
+import os
 import shutil
 import time
 from dataclasses import replace
@@ -66,16 +68,82 @@ def with_workers(case: CaseConfig, workers: int | None) -> CaseConfig:
     return replace(case, pool=replace(case.pool, workers=workers))
 
 
-def _check_out(out: Path, resume: bool) -> Path:
+def _check_out(out: Path, resume: bool, case: CaseConfig) -> Path:
+    """The staging folder of ``out`` once every check passed (nothing written yet)."""
     stage = staging_dir(out)
     if resume:
         if not (stage / "run.h5").is_file():
             if (out / "run.h5").is_file():
                 raise RunFolderError(f"--resume: {out} is a finished run; nothing to resume")
             raise RunFolderError(f"--resume: no interrupted run at {stage} (expected {stage / 'run.h5'})")
+        _check_resumable(stage, case)
     elif out.exists() and not (out / CONFIG).is_file():
         raise RunFolderError(f"--out {out} exists and is not a run folder (no {CONFIG}): choose another folder")
+    elif (stage / "run.h5").is_file() and _checkpoint_step(stage) is not None:
+        raise RunFolderError(
+            f"{stage} holds an interrupted run checkpointed at step {_checkpoint_step(stage)}: continue it with "
+            "--resume, or remove that folder to start again"
+        )
     return stage
+
+
+def _checkpoint_step(stage: Path) -> int | None:
+    from coupling.runfile import read_run
+
+    checkpoint = read_run(stage / "run.h5").checkpoint
+    return None if checkpoint is None else checkpoint.step
+
+
+def _check_resumable(stage: Path, case: CaseConfig) -> None:
+    """Refuse a resume of another configuration, naming the differing settings, before anything is loaded."""
+    from coupling.errors import RunFileError
+    from coupling.runfile import read_run
+
+    try:
+        saved = read_run(stage / "run.h5", checkpoint=False).config
+    except RunFileError as error:
+        raise RunFolderError(f"--resume: {error}") from None
+    differing = sorted(_differences(saved, coupling_config(case)))
+    if differing:
+        shown = ", ".join(differing[:6]) + (f" and {len(differing) - 6} more" if len(differing) > 6 else "")
+        raise RunFolderError(f"--resume: {stage} was run with other settings: {shown} differ; resume with the same ones")
+
+
+def _differences(a, b, prefix: str = "") -> set[str]:
+    """Dotted keys whose values differ between two nested tables."""
+    if not (isinstance(a, dict) and isinstance(b, dict)):
+        return set() if a == b else {prefix.rstrip(".") or "(the whole configuration)"}
+    return {d for key in set(a) | set(b) for d in _differences(a.get(key), b.get(key), f"{prefix}{key}.")}
+
+
+#: The lock file of a run in its staging folder (removed just before the folder is published).
+LOCK = ".lock"
+
+
+@contextlib.contextmanager
+def run_lock(stage: Path):
+    """One run per folder: an exclusive lock on ``OUT.partial/.lock`` (the folder is created), released by the
+    kernel when the process ends however it ends; a second run into the same folder is refused with one line."""
+    path = stage / LOCK
+    try:
+        stage.mkdir(parents=True, exist_ok=True)
+        handle = open(path, "a+")
+    except OSError as error:
+        raise RunFolderError(f"--out {stage.with_suffix('')}: cannot create {path} ({error.strerror})") from None
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "?"
+            raise RunFolderError(f"--out {stage.with_suffix('')}: another run (pid {holder}) is writing into it") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(str(os.getpid()))
+        handle.flush()
+        yield
+    finally:
+        handle.close()
 
 
 def run_case(
@@ -87,18 +155,28 @@ def run_case(
     with_direct: bool = True,
     plots: bool = True,
     cache_dir: Path | None = None,
+    trust_states: bool = False,
 ) -> Path:
-    """Run ``case`` into ``out``; returns ``out``. Raises CaseError before anything is written."""
+    """Run ``case`` into ``out``; returns ``out``. Raises CaseError before anything is written.
+    trust_states: resume from checkpoint states not signed by this user (see yade_rev.state)."""
     out = Path(out)
     mesh = build.prepare(case)  # every check first: nothing exists on disk yet
-    need_direct = (direct_only or with_direct) and case.direct.path != "none"
     if direct_only and case.direct.path == "none":
         raise CaseError(f"--direct-dem: case {case.name!r} has no direct-DEM path (direct.path = 'none')")
-    stage = _check_out(out, resume)
-    if stage.exists() and not resume:
-        logger.info("removing the unfinished run %s (not resumed)", stage)
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True, exist_ok=True)
+    stage = _check_out(out, resume, case)
+    with run_lock(stage):
+        _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, cache_dir, trust_states)
+    return out
+
+
+def _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, cache_dir, trust_states) -> None:
+    """The run itself, into ``stage``, published as ``out`` when finished (run_case holds the folder's lock)."""
+    need_direct = (direct_only or with_direct) and case.direct.path != "none"
+    leftovers = [child for child in stage.iterdir() if child.name != LOCK] if not resume else []
+    if leftovers:
+        logger.info("removing the unfinished run %s (no checkpoint, not resumed)", stage)
+        for child in leftovers:
+            shutil.rmtree(child) if child.is_dir() else child.unlink()
     started = time.perf_counter()
     with log_to(stage / LOG):
         logger.info("case %s (%s) -> %s%s", case.name, case.source, out, " (resumed)" if resume else "")
@@ -107,18 +185,19 @@ def run_case(
             direct.save(direct.run(case, cache_dir=cache_dir), stage)
         run = None
         if not direct_only:
-            run = _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir)
+            run = _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir, trust_states=trust_states)
             _write_xdmf(stage, run)
         if plots:
             for path in plot_run(stage, run=run):
                 logger.info("figure %s", out / path.name)
         logger.info("run finished in %.1f s", time.perf_counter() - started)
     _publish(stage, out)
-    return out
 
 
 def _publish(stage: Path, out: Path) -> None:
-    """Rename the finished staging folder to ``out`` (replacing a previous finished run)."""
+    """Rename the finished staging folder to ``out`` (replacing a previous finished run); its lock file goes
+    first (the lock itself is held until run_case returns)."""
+    (stage / LOCK).unlink(missing_ok=True)
     old = None
     if out.exists():
         old = out.with_name(f".{out.name}.old-{time.time_ns()}")
@@ -144,7 +223,9 @@ def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
     return options
 
 
-def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resume_from: Path | None = None):
+def make_material(
+    case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resume_from: Path | None = None, trust_states=False
+):
     """The case's coupling.DemMaterial (restored from ``resume_from``'s checkpoint when given)."""
     import coupling
 
@@ -152,17 +233,21 @@ def make_material(case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resu
     if resume_from is not None:
         from coupling.run import material_arguments
 
-        options.update(material_arguments(resume_from))
+        options.update(material_arguments(resume_from, trust=trust_states))
     return coupling.DemMaterial(case.rev_spec, n_gauss_points, cache_dir=cache_dir, **options)
 
 
-def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir):
+def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, trust_states: bool = False):
     """The FEM x DEM run into ``stage/run.h5``; returns its coupling.runfile.RunData (complete or stopped)."""
     from coupling.run import finish_run, open_run, solve_run
     from fem.errors import ConvergenceError
 
     material = make_material(
-        case, mesh.n_gauss_points, cache_dir=cache_dir, resume_from=stage / "run.h5" if resume else None
+        case,
+        mesh.n_gauss_points,
+        cache_dir=cache_dir,
+        resume_from=stage / "run.h5" if resume else None,
+        trust_states=trust_states,
     )
     try:
         problem = build.problem(case, material, mesh)

@@ -17,6 +17,7 @@ import numpy as np
 
 from coupling import tangent as tangents
 from coupling.errors import CallOrderError, CouplingSettingsError
+from coupling.identity import StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, Setup
 from fem.errors import MaterialFailure
@@ -72,6 +73,11 @@ class DemMaterial:
     branch of an incrementally non-linear response: nearly zero stiffness in the direction of
     plastic flow, and a nearly singular predictor (measured: a drained biaxial at 400 discs asked
     its REVs for |dF| ~ 0.1 in the second step). An upper-bound stiffness predicts too little, safely.
+
+    With dedupe, points of equal state key and equal increment get their first point's answer whichever
+    worker computed them (coupling.identity: YADE's rare round-off alternative in one worker split a
+    homogeneous field otherwise). trust_states: accept checkpoint states (``states``) not signed by this
+    user's key (the CLI's --trust-states); yade_rev's scene checks apply whatever it says.
     """
 
     def __init__(
@@ -92,6 +98,7 @@ class DemMaterial:
         increment_quantum: float | None = 2.0**-40,
         max_increment: float = 0.05,
         rest_tangent: str = "elastic",
+        trust_states: bool = False,
     ):
         if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
             raise CouplingSettingsError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
@@ -131,6 +138,14 @@ class DemMaterial:
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
         self._trial_void_ratio: np.ndarray | None = None
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
+        # Identical points get identical answers across workers (coupling.identity); with dedupe only.
+        self._identity = (
+            StateIdentity(spec, self.n_gauss_points, seeds, None if states is None else states[0])
+            if self.dedupe
+            else None
+        )
+        self._trial_increments: np.ndarray | None = None
+        self.trust_states = bool(trust_states)
         self._setup(cache_dir, threads, states)
 
     def _setup(self, cache_dir, threads: int, states) -> None:
@@ -148,6 +163,7 @@ class DemMaterial:
                     keys=keys,
                     states=shipped,
                     threads=threads,
+                    trust=self.trust_states,
                 )
             )
         started = time.perf_counter()
@@ -187,6 +203,11 @@ class DemMaterial:
             for points in self._points
         ]
         P, perturbed, stiffness, void_ratio = self._gather(self.pool.evaluate(messages), len(offsets), want_stiffness)
+        if self._identity is not None:
+            same = self._identity.representatives(increments)
+            P, perturbed, void_ratio = P[same], perturbed[same], void_ratio[same]
+            stiffness = None if stiffness is None else stiffness[same]
+        self._trial_increments = increments
         self.stats.last.wall_time = time.perf_counter() - started
         self.stats.total.add(self.stats.last)
         self.stats.evaluations += 1
@@ -247,6 +268,8 @@ class DemMaterial:
         if self._trial_F is None:
             raise CallOrderError("commit() without a preceding evaluate()")
         self.pool.commit()
+        if self._identity is not None:
+            self._identity.commit(self._trial_increments)
         self.committed_F = self._trial_F
         self.void_ratio = self._trial_void_ratio
         self._trial_F = None
@@ -265,7 +288,10 @@ class DemMaterial:
         states: dict[str, bytes] = {}
         for reply in self.pool.export_states():
             keys.update(reply.keys)
-            states.update(reply.states)
+            for key, blob in reply.states.items():
+                # Equal keys are the same state; keep the first worker's copy, whose results the
+                # material gave its identical points (coupling.identity).
+                states.setdefault(key, blob)
         return keys, states
 
     def close(self) -> None:

@@ -29,7 +29,9 @@ class Setup:
 
     spec: ``RevSpec.to_dict()``; seeds: one REV seed per owned Gauss point (heterogeneous field)
     or None (every point starts from the spec's sample); keys/states: committed state keys per
-    point and the state bytes by key, when resuming from a checkpoint (then seeds are ignored).
+    point and the state bytes by key, when resuming from a checkpoint (then seeds are ignored);
+    trust: accept states not signed by this user's key (the CLI's --trust-states; the scene checks of
+    yade_rev still apply).
     """
 
     gauss_points: tuple[int, ...]
@@ -39,6 +41,7 @@ class Setup:
     keys: dict[int, str] | None = None
     states: dict[str, bytes] | None = None
     threads: int = 1
+    trust: bool = False
     version: int = PROTOCOL_VERSION
 
 

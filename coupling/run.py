@@ -164,9 +164,19 @@ def run_two_scale(
     return finish_run(recorder, result)
 
 
-def material_arguments(path: Path) -> dict:
-    """Keyword arguments that recreate a DemMaterial at the checkpoint of ``path`` (for resuming)."""
+def material_arguments(path: Path, *, trust: bool = False) -> dict:
+    """Keyword arguments that recreate a DemMaterial at the checkpoint of ``path`` (for resuming). Every
+    state is checked here first (yade_rev.RevState.from_bytes: damage, and a signature of another user
+    unless ``trust``), so a foreign checkpoint is refused before any worker starts."""
+    from yade_rev.state import RevState
+
     checkpoint = read_run(Path(path)).checkpoint
     if checkpoint is None:
         raise CheckpointError(f"{path}: the run has no checkpoint to resume from")
-    return {"states": (checkpoint.keys, checkpoint.states), "committed_F": checkpoint.committed_F}
+    for key, blob in checkpoint.states.items():
+        RevState.from_bytes(blob, source=f"{path} checkpoint state {key}", trust=trust)
+    return {
+        "states": (checkpoint.keys, checkpoint.states),
+        "committed_F": checkpoint.committed_F,
+        "trust_states": trust,
+    }

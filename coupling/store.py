@@ -85,7 +85,7 @@ class GaussPointStore:
             if missing:
                 raise ProtocolError(f"Setup names states it does not carry: {missing[:3]}")
             for key, blob in message.states.items():
-                self._states[key] = RevState.from_bytes(blob)
+                self._states[key] = RevState.from_bytes(blob, trust=message.trust)
             for gp in message.gauss_points:
                 self._committed[gp] = message.keys[gp]
             return

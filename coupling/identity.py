@@ -1,0 +1,54 @@
+"""Which Gauss points hold the same REV state: the driver's mirror of the workers' state keys.
+
+A worker names a state by its history (coupling.store.state_key of the sample and of every increment
+committed since), so two points whose keys are equal hold bitwise-identical states, and two points with
+equal keys and equal increments must get bitwise-equal answers. Within one worker the store's dedupe
+guarantees it (one run); across workers it holds only as long as YADE repeats a run bitwise, which it
+does not always: about one run in 1000 takes a round-off alternative 1e-10 apart (bench/bench_determinism.py).
+Measured at paper size (lubricated, 16 points on 2 workers): one such event at step 12 split the
+homogeneous field (F spread 1e-10, then 3e-4 two steps later, past the peak), and every later step ran
+16 distinct REVs (542 runs instead of 24-51). The material therefore answers each group of identical
+(key, increment) points with its first point's results, whichever worker computed the others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from coupling.store import state_key
+
+
+class StateIdentity:
+    """The state key of every Gauss point, kept as the workers keep theirs (dedupe on).
+
+    spec: the RevSpec; seeds: one seed per point or None (all the spec's sample); keys: the committed
+    keys of a checkpoint (gauss point -> key) when resuming.
+    """
+
+    def __init__(self, spec, n_gauss_points: int, seeds=None, keys: dict[int, str] | None = None):
+        if keys is not None:
+            self.keys = [keys[g] for g in range(n_gauss_points)]
+            return
+        seeds = [spec.seed] * n_gauss_points if seeds is None else list(seeds)
+        samples = {seed: spec if seed == spec.seed else dataclasses.replace(spec, seed=seed) for seed in set(seeds)}
+        self.keys = [state_key("reference", samples[seed].key()) for seed in seeds]
+
+    def representatives(self, increments: np.ndarray) -> np.ndarray:
+        """For increments (n_gp, 2, 2) on the increment grid: the index (n_gp,) of the first point with the
+        same key and the same increment (a point is its own representative when it has no twin before it)."""
+        first: dict[tuple[str, bytes], int] = {}
+        return np.array(
+            [first.setdefault((key, _canonical(inc)), g) for g, (key, inc) in enumerate(zip(self.keys, increments))],
+            dtype=np.int64,
+        )
+
+    def commit(self, increments: np.ndarray) -> None:
+        """The increments (n_gp, 2, 2) of the committed trials extend every point's history."""
+        self.keys = [state_key(key, _canonical(inc), b"") for key, inc in zip(self.keys, increments, strict=True)]
+
+
+def _canonical(increment: np.ndarray) -> bytes:
+    """The bytes a worker hashes for an increment (contiguous float64, -0.0 as 0.0)."""
+    return (np.ascontiguousarray(increment, dtype=float) + 0.0).tobytes()
