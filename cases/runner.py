@@ -106,7 +106,9 @@ def _check_resumable(stage: Path, case: CaseConfig) -> None:
     differing = sorted(_differences(saved, coupling_config(case)))
     if differing:
         shown = ", ".join(differing[:6]) + (f" and {len(differing) - 6} more" if len(differing) > 6 else "")
-        raise RunFolderError(f"--resume: {stage} was run with other settings: {shown} differ; resume with the same ones")
+        raise RunFolderError(
+            f"--resume: {stage} was run with other settings: {shown} differ; resume with the same ones"
+        )
 
 
 def _differences(a, b, prefix: str = "") -> set[str]:
@@ -136,7 +138,8 @@ def run_lock(stage: Path):
         except BlockingIOError:
             handle.seek(0)
             holder = handle.read().strip() or "?"
-            raise RunFolderError(f"--out {stage.with_suffix('')}: another run (pid {holder}) is writing into it") from None
+            out = stage.with_suffix("")
+            raise RunFolderError(f"--out {out}: another run (pid {holder}) is writing into it") from None
         handle.seek(0)
         handle.truncate()
         handle.write(str(os.getpid()))

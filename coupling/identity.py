@@ -40,7 +40,10 @@ class StateIdentity:
         same key and the same increment (a point is its own representative when it has no twin before it)."""
         first: dict[tuple[str, bytes], int] = {}
         return np.array(
-            [first.setdefault((key, _canonical(inc)), g) for g, (key, inc) in enumerate(zip(self.keys, increments))],
+            [
+                first.setdefault((key, _canonical(inc)), g)
+                for g, (key, inc) in enumerate(zip(self.keys, increments, strict=True))
+            ],
             dtype=np.int64,
         )
 
