@@ -186,27 +186,30 @@ def ratio_error(curve, reference) -> dict:
 
 def measure(folder: Path, slow: Path) -> dict:
     """One CSV row's measured part: cost (wall time, REV runs, DEM steps, Newton) and errors."""
-    from cases.figures import curves_of, run_case_of
-    from cases.results import direct_curve, read_run
+    from cases.figures import curves_of, read_folder_run, run_case_of
+    from cases.results import direct_curve
 
     case = run_case_of(folder)
-    curves = curves_of(folder, case)
+    run = read_folder_run(folder)
+    curves = curves_of(folder, case, run=run)
     fem, own = curves["fem"], curves["direct"]
     reference = direct_curve(slow / "direct.h5", case.sigma0, "slow limit")
-    run = read_run(folder / "run.h5")
-    history = run.history
     coupling, physics = ratio_error(fem, own), ratio_error(fem, reference)
+
+    def total(name: str) -> float:
+        return float(np.sum(run.column(name)))
+
     return {
-        "status": str(run.attrs.get("status", "?")),
+        "status": run.status,
         "eps_reached": float(fem.eps_a[-1]),
-        "wall_time": float(np.sum(history["wall_time"])),
+        "wall_time": total("wall_time"),
         "direct_wall_time": float(own.extra.get("wall_time", np.nan)),
-        "rev_runs": int(np.sum(history["rev_runs"])),
-        "shared_runs": int(np.sum(history["saved_runs"])),
-        "dem_steps": int(np.sum(history["dem_steps"])),
-        "newton_iterations": int(np.sum(history["iterations"])),
-        "steps": int(len(history["iterations"]) - 1),
-        "cuts": int(np.sum(history["cuts"])),
+        "rev_runs": int(total("rev_runs")),
+        "shared_runs": int(total("saved_runs")),
+        "dem_steps": int(total("dem_steps")),
+        "newton_iterations": int(total("iterations")),
+        "steps": run.n_records - 1,
+        "cuts": int(total("cuts")),
         "coupling_error": coupling["max"],
         "physics_error": physics["max"],
         "peak_error": physics["peak"],
