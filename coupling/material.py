@@ -44,6 +44,22 @@ class MaterialStats:
         }
 
 
+def _check_settings(delta: float, increment_quantum: float | None, max_increment: float, rest_tangent: str) -> None:
+    """DemMaterial's numeric settings, each refused with the value and what is expected."""
+    if not np.isfinite(delta) or delta <= 0:
+        raise CouplingSettingsError(f"delta must be a positive finite number, got {delta!r}")
+    if increment_quantum is not None:
+        exponent = np.log2(increment_quantum) if increment_quantum > 0 else np.nan
+        if not (np.isfinite(exponent) and exponent == round(exponent) and -60 <= exponent <= -20):
+            raise CouplingSettingsError(
+                f"increment_quantum must be a power of two between 2^-60 and 2^-20, got {increment_quantum!r}"
+            )
+    if not (np.isfinite(max_increment) and max_increment > 0):
+        raise CouplingSettingsError(f"max_increment must be a positive finite number, got {max_increment!r}")
+    if rest_tangent not in ("elastic", "strategy"):
+        raise CouplingSettingsError(f"rest_tangent must be 'elastic' or 'strategy', got {rest_tangent!r}")
+
+
 class DemMaterial:
     """The DEM constitutive module (a ``fem`` Material): one REV state per Gauss point.
 
@@ -104,20 +120,9 @@ class DemMaterial:
             raise CouplingSettingsError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
-        if not np.isfinite(self.delta) or self.delta <= 0:
-            raise CouplingSettingsError(f"delta must be a positive finite number, got {delta!r}")
-        if increment_quantum is not None:
-            exponent = np.log2(increment_quantum) if increment_quantum > 0 else np.nan
-            if not (np.isfinite(exponent) and exponent == round(exponent) and -60 <= exponent <= -20):
-                raise CouplingSettingsError(
-                    f"increment_quantum must be a power of two between 2^-60 and 2^-20, got {increment_quantum!r}"
-                )
+        _check_settings(self.delta, increment_quantum, max_increment, rest_tangent)
         self.increment_quantum = increment_quantum
-        if not (np.isfinite(max_increment) and max_increment > 0):
-            raise CouplingSettingsError(f"max_increment must be a positive finite number, got {max_increment!r}")
         self.max_increment = float(max_increment)
-        if rest_tangent not in ("elastic", "strategy"):
-            raise CouplingSettingsError(f"rest_tangent must be 'elastic' or 'strategy', got {rest_tangent!r}")
         self.rest_tangent = rest_tangent
         self.spec = spec
         self.n_gauss_points = int(n_gauss_points)
