@@ -76,16 +76,8 @@ class PathResult:
         return np.sqrt((s[:, 0, 0] - s[:, 1, 1]) ** 2 + 4 * s[:, 0, 1] ** 2)
 
 
-def run_path(
-    rev: Rev,
-    kind: str,
-    axial_strain: float,
-    n_records: int,
-    lateral_stress: float | None = None,
-    quasi_static: QuasiStatic | None = None,
-    shear: str = "stress",
-) -> PathResult:
-    """Load ``rev``'s reference sample along ``kind`` to ``axial_strain`` and record ``n_records`` times."""
+def _checked_path(rev: Rev, kind, axial_strain, n_records, lateral_stress, shear) -> float | None:
+    """run_path's arguments checked (SpecError naming the bad one); returns the lateral stress it uses."""
     if kind not in KINDS:
         raise SpecError(f"kind = {kind!r}: expected one of {KINDS}")
     if shear not in SHEAR_CONTROLS:
@@ -100,6 +92,20 @@ def run_path(
             raise SpecError(f"lateral_stress = {lateral_stress!r}: expected a positive number (compression)")
     elif lateral_stress is not None:
         raise SpecError(f"lateral_stress = {lateral_stress!r}: expected None for kind {kind!r}")
+    return lateral_stress
+
+
+def run_path(
+    rev: Rev,
+    kind: str,
+    axial_strain: float,
+    n_records: int,
+    lateral_stress: float | None = None,
+    quasi_static: QuasiStatic | None = None,
+    shear: str = "stress",
+) -> PathResult:
+    """Load ``rev``'s reference sample along ``kind`` to ``axial_strain`` and record ``n_records`` times."""
+    lateral_stress = _checked_path(rev, kind, axial_strain, n_records, lateral_stress, shear)
     qs = quasi_static or rev.spec.quasi_static
     t0 = time.perf_counter()
     rev.restore(rev.reference)

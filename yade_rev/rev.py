@@ -71,6 +71,28 @@ def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
     return (root - np.eye(2)) / dt
 
 
+def _relax(qs: QuasiStatic, step) -> tuple[int, float]:
+    """Relax the live scene (velGrad 0) by ``step()`` calls as ``qs`` says; returns the relaxation steps and
+    the final unbalanced-force ratio."""
+    for _ in range(qs.min_relax_steps):
+        step()
+    relax_steps = qs.min_relax_steps
+    unb = scene.unbalanced()
+    while unb > qs.relax_tolerance and relax_steps < qs.max_relax_steps:
+        for _ in range(RELAX_CHECK_EVERY):
+            step()
+        relax_steps += RELAX_CHECK_EVERY
+        unb = scene.unbalanced()
+    if unb > qs.relax_tolerance:
+        log.warning(
+            "relaxation stopped at max_relax_steps = %d with unbalanced %.2e > %.2e",
+            qs.max_relax_steps,
+            unb,
+            qs.relax_tolerance,
+        )
+    return relax_steps, unb
+
+
 class Rev:
     """The process-wide handle on YADE's Omega for one REV spec: many states, one live scene.
 
@@ -206,25 +228,7 @@ class Rev:
             step()
         scene.set_velgrad(np.zeros((2, 2)))
         step()
-        relax_steps = 0
-        unb = float("nan")
-        if relax:
-            for _ in range(qs.min_relax_steps):
-                step()
-            relax_steps = qs.min_relax_steps
-            unb = scene.unbalanced()
-            while unb > qs.relax_tolerance and relax_steps < qs.max_relax_steps:
-                for _ in range(RELAX_CHECK_EVERY):
-                    step()
-                relax_steps += RELAX_CHECK_EVERY
-                unb = scene.unbalanced()
-            if unb > qs.relax_tolerance:
-                log.warning(
-                    "relaxation stopped at max_relax_steps = %d with unbalanced %.2e > %.2e",
-                    qs.max_relax_steps,
-                    unb,
-                    qs.relax_tolerance,
-                )
+        relax_steps, unb = _relax(qs, step) if relax else (0, float("nan"))
         step_time = time.perf_counter() - t_step
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
