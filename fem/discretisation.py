@@ -32,6 +32,18 @@ def relative_residual(r: ndarray, f_int: ndarray, f_ext: ndarray) -> float:
     return float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
 
 
+def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
+    """The largest s in [0, 1] with |offset + s slope| <= radius for every entry inside the radius
+    (offset = F - F_committed, slope = dF per unit step, both (n_gp, 2, 2): F is linear in u). Entries
+    already beyond it (a prescribed jump's, in the predictor) do not limit s; 0 means that an entry on
+    the radius would leave it at once."""
+    inside = np.abs(offset) <= radius * (1 + 1e-9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(slope > 0, (radius - offset) / slope, np.where(slope < 0, (-radius - offset) / slope, np.inf))
+    bound = bound[inside & np.isfinite(bound)]
+    return float(np.clip(bound.min(), 0.0, 1.0)) if bound.size else 1.0
+
+
 @dataclass
 class Evaluation:
     """The material's response at one iterate: F, P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) or None."""
@@ -175,32 +187,59 @@ class Discretisation:
         lin: Linearisation = iterate.data
         return self.solve_linear(K, lin.R_free, lin.violation)
 
-    def predict(self, u: ndarray, mu: ndarray, lam: float, jump: ndarray) -> tuple[ndarray, ndarray, float]:
+    def predict(
+        self, u: ndarray, mu: ndarray, lam: float, jump: ndarray, trust_radius: float | None = None
+    ) -> tuple[ndarray, ndarray, float]:
         """The tangent predictor: the converged state u (n_dofs,) moved by the linearised response to the
         prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu and the relative
-        residual of the converged state at lam (the predictor's iterate)."""
+        residual of the converged state at lam (the predictor's iterate). With ``trust_radius`` the response
+        of the free DOFs is shortened so that no entry of F - F(u) exceeds it where the jump alone does not."""
         bc = self.bc
         iterate = self.residual(u, mu, lam, tangent=True)
         lin: Linearisation = iterate.data
         K = self.tangent(iterate)
         R_free = lin.R_free + K[bc.free][:, bc.fixed] @ jump
         du, mu_new = self.solve_linear(K, R_free, lin.violation + self.C_fixed @ jump)
+        committed = u
         u = u.copy()
         u[bc.fixed] += jump
         step_length = 1.0  # the predictor is a full step (same arithmetic as a Newton update)
+        if trust_radius is not None:
+            step_length = self._limit(committed, u, du, trust_radius)
         u[bc.free] += step_length * du
         return u, mu + step_length * (mu_new - mu), iterate.residual
 
-    def system(self, template: ndarray, lam: float) -> NewtonSystem:
-        """Newton's callables at load factor lam; ``template`` (n_dofs,) holds the Dirichlet values."""
+    def system(
+        self, template: ndarray, lam: float, committed: ndarray | None = None, trust_radius: float | None = None
+    ) -> NewtonSystem:
+        """Newton's callables at load factor lam; ``template`` (n_dofs,) holds the Dirichlet values. With
+        ``trust_radius`` and the ``committed`` displacement (n_dofs,), corrections are limited so that no
+        entry of F - F_committed exceeds it at any Gauss point (``step_limit``)."""
         free = self.bc.free
 
-        def residual(x: ndarray, mu: ndarray, tangent: bool) -> Iterate:
+        def displacement(x: ndarray) -> ndarray:
             u = template.copy()
             u[free] = x
-            return self.residual(u, mu, lam, tangent)
+            return u
 
-        return NewtonSystem(residual=residual, tangent=self.tangent, correction=self.correction)
+        def residual(x: ndarray, mu: ndarray, tangent: bool) -> Iterate:
+            return self.residual(displacement(x), mu, lam, tangent)
+
+        step_limit = None
+        if trust_radius is not None and committed is not None:
+
+            def step_limit(x: ndarray, dx: ndarray) -> float:
+                return self._limit(committed, displacement(x), dx, trust_radius)
+
+        return NewtonSystem(residual=residual, tangent=self.tangent, correction=self.correction, step_limit=step_limit)
+
+    def _limit(self, committed: ndarray, u: ndarray, du_free: ndarray, radius: float) -> float:
+        """largest_step of the correction du_free (n_free,) from u (n_dofs,), F measured from ``committed``."""
+        gradient = self.assembler.deformation_gradient
+        offset = gradient(u.reshape(-1, 2)) - gradient(committed.reshape(-1, 2))
+        du = np.zeros(self.assembler.n_dofs)
+        du[self.bc.free] = du_free
+        return largest_step(offset, gradient(du.reshape(-1, 2)) - np.eye(2), radius)
 
     def solve_linear(self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray) -> tuple[ndarray, ndarray]:
         """Solve [K_ff C_f^T; C_f 0] [du_f; mu] = -[R_f; c]; returns du_f and the total multipliers mu."""

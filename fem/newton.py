@@ -61,13 +61,16 @@ class NewtonSystem:
 
     residual(x, mu, tangent) -> Iterate (tangent: also compute what the operator needs);
     tangent(iterate) -> operator (may evaluate the material again; sets iterate.has_tangent);
-    correction(operator, iterate) -> (dx (n,), new total multipliers (n_c,)).
+    correction(operator, iterate) -> (dx (n,), new total multipliers (n_c,));
+    step_limit(x, dx) -> the largest step length s in (0, 1] along dx that the caller allows (a trust
+    region), or None for no limit.
     All raise AttemptFailed for an unusable iterate.
     """
 
     residual: Callable[[ndarray, ndarray, bool], Iterate]
     tangent: Callable[[Iterate], Any]
     correction: Callable[[Any, Iterate], tuple[ndarray, ndarray]]
+    step_limit: Callable[[ndarray, ndarray], float] | None = None
 
 
 @dataclass
@@ -182,7 +185,8 @@ class FloorAcceptance:
             )
         if residual < STALL_PROGRESS * self.progress_residual:
             self.progress_residual, self.progress_iterate = residual, k
-        if k - self.progress_iterate >= self.stall_iterations and self.best.residual <= self.acceptable_residual:
+        if k - self.progress_iterate >= self.stall_iterations:
+            # Accepted by fallback() when the best is acceptable; otherwise the step is cut at once.
             return Outcome.STALLED
         return Outcome.CONTINUE
 
@@ -304,9 +308,13 @@ def _iterate(
                 f"diverged: residual {residual:.3e} > {settings.divergence_factor:g} x {history.first_residual:.3e}",
                 Outcome.DIVERGED,
             )
-        step_length = 1.0
+        step_length = 1.0 if system.step_limit is None else system.step_limit(x, dx)
+        if step_length <= 0.0:
+            raise AttemptFailed(f"iterate {k}: the correction would leave the trust region at once", Outcome.STALLED)
+        if step_length < 1.0:
+            logger.debug("  %s iterate %d: correction shortened to %.3g by the trust region", label, k, step_length)
         if settings.line_search:
-            step_length = line_search(system, settings, x, mu, dx, mu_new, float(dx @ iterate.r))
+            step_length = line_search(system, settings, x, mu, dx, mu_new, float(dx @ iterate.r), step_length)
         x = x + step_length * dx
         mu = mu + step_length * (mu_new - mu)
     raise AttemptFailed(
@@ -323,10 +331,10 @@ def line_search(
     dx: ndarray,
     mu_new: ndarray,
     g0: float,
+    s: float = 1.0,
 ) -> float:
-    """Step length s along dx from g(s) = dx . r(x + s dx) with stress-only evaluations (an unusable
-    trial halves s)."""
-    s = 1.0
+    """Step length along dx from g(s) = dx . r(x + s dx) with stress-only evaluations, starting from s
+    (an unusable trial halves s)."""
     for _ in range(settings.line_search_max):
         try:
             trial = system.residual(x + s * dx, mu + s * (mu_new - mu), False)

@@ -43,7 +43,13 @@ class NewtonSettings:
     iterates, the best iterate of the attempt is accepted if its relative residual is <= acceptable_residual
     (and its constraints hold); it is evaluated again (a material that caches repeated trials pays nothing)
     and the step is converged "at the noise floor" (StepRecord.noise_floor). None (default) never accepts
-    such an iterate.
+    such an iterate. A stalled attempt whose best residual is above acceptable_residual fails at once (the
+    step is cut) instead of running on to max_iterations: measured on the rough-platen case, such attempts
+    crawl at about 1 % per iterate for minutes and the half step converges in 4-5 iterates.
+    trust_radius: the largest entry of F - F_committed (at any Gauss point) an iterate may reach. A
+    correction that would take some Gauss point beyond it is shortened to the largest step length that
+    does not (a trust region on the material's increment; line search then starts from that length),
+    instead of the material refusing the iterate and the step being cut. None (default): no limit.
     """
 
     residual_tolerance: float = 1e-8
@@ -58,6 +64,7 @@ class NewtonSettings:
     tangent_on_demand: bool = False
     acceptable_residual: float | None = None
     stall_iterations: int = 3
+    trust_radius: float | None = None
 
     def __post_init__(self):
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
@@ -78,6 +85,11 @@ class NewtonSettings:
             isinstance(self.stall_iterations, int) and self.stall_iterations >= 1,
             f"stall_iterations must be an integer >= 1, got {self.stall_iterations!r}",
         )
+        if self.trust_radius is not None:
+            require(
+                np.isfinite(self.trust_radius) and self.trust_radius > 0,
+                f"trust_radius must be None or finite and > 0, got {self.trust_radius!r}",
+            )
         require(self.criterion in CRITERIA, f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         require(self.predictor in PREDICTORS, f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
 

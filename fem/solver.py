@@ -180,13 +180,13 @@ def _attempt(
     first, residuals, energies = 0, (), ()
     if np.any(jump != 0.0):
         # The predictor's iterate (the unchanged state) is not a candidate: Newton's norms start after it.
-        u, mu, residual = disc.predict(u, mu, lam, jump)
+        u, mu, residual = disc.predict(u, mu, lam, jump, settings.trust_radius)
         first, residuals, energies = 1, (residual,), (0.0,)
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None
     if settings.acceptable_residual is not None:
         acceptance = FloorAcceptance(settings.acceptable_residual, settings.stall_iterations)
-    system = disc.system(u, lam)
+    system = disc.system(u, lam, state.displacement.reshape(-1), settings.trust_radius)
     return newton(
         system, settings, u[bc.free], mu,
         acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",

@@ -97,3 +97,36 @@ def test_a_failed_attempt_names_its_outcome():
     with pytest.raises(AttemptFailed, match="diverged") as caught:
         newton(_scalar_system([]), diverging, np.array([0.01]), np.zeros(0))  # the first step overshoots
     assert caught.value.outcome is Outcome.DIVERGED
+
+
+def _arctan_system(x_committed: float, refuse_beyond: float, radius: float | None):
+    """atan(x) = 0, Newton's classic overshoot: from x = 1.5 the full step lands at -1.69. The 'material'
+    refuses an x further than ``refuse_beyond`` from x_committed (AttemptFailed, like a REV asked for
+    too large an increment); ``radius``: the trust region offered as step_limit."""
+
+    def residual(x, mu, tangent):
+        if abs(x[0] - x_committed) > refuse_beyond:
+            raise AttemptFailed(f"x = {x[0]:.3f} is beyond the material's range")
+        r = np.arctan(x)
+        return Iterate(x, mu, r, float(abs(r[0])), True, True, data=x)
+
+    def step_limit(x, dx):
+        from fem.discretisation import largest_step
+
+        return largest_step((x - x_committed).reshape(1, 1, 1), dx.reshape(1, 1, 1), radius)
+
+    return NewtonSystem(
+        residual=residual,
+        tangent=lambda it: 1.0 / (1.0 + it.x[0] ** 2),
+        correction=lambda K, it: (-it.r / K, it.multipliers),
+        step_limit=None if radius is None else step_limit,
+    )
+
+
+def test_a_trust_region_turns_an_overshooting_newton_step_into_a_converging_one():
+    settings = NewtonSettings(residual_tolerance=1e-12, criterion="residual", max_iterations=20)
+    start = (np.array([1.5]), np.zeros(0))
+    with pytest.raises(AttemptFailed, match="beyond the material's range"):  # companion: no trust region
+        newton(_arctan_system(1.5, 2.0, None), settings, *start)
+    result = newton(_arctan_system(1.5, 2.0, 1.6), settings, *start)
+    assert result.outcome is Outcome.CONVERGED and abs(result.iterate.x[0]) < 1e-12

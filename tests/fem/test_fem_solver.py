@@ -369,3 +369,71 @@ def test_a_tolerance_below_round_off_converges_by_the_energy_test(caplog):
     assert "below the round-off floor" in caplog.text and "converged by the energy test" in caplog.text
     reference = solve(problem, Stepping(n_steps=2), TIGHT)
     np.testing.assert_allclose(result.state.displacement, reference.state.displacement, atol=1e-10)
+
+
+class _Crawling(_Noisy):
+    """The noisy material with a larger noise: its floor (about 4e-3) lies above acceptable_residual."""
+
+    amplitude = 5e-2
+
+
+def test_a_stall_above_acceptable_residual_cuts_at_once():
+    """The early cut: an attempt that stalls above acceptable_residual fails after stall_iterations
+    iterates without progress, not after max_iterations (companion: the same attempt with
+    acceptable_residual None, i.e. without the stall rule, spends all max_iterations)."""
+    mesh = _noisy_problem().mesh
+    problem = Problem(mesh, _Crawling(mu=1.0, lam=2.0), _noisy_problem().conditions)
+    common = dict(residual_tolerance=1e-6, criterion="residual", max_iterations=30)
+    early = NewtonSettings(**common, acceptable_residual=1e-5, stall_iterations=2)
+    with pytest.raises(ConvergenceError, match="no 10% progress") as caught:
+        solve(problem, Stepping(n_steps=1, min_increment=1.0), early)
+    assert "no convergence" not in str(caught.value)
+    with pytest.raises(ConvergenceError, match="no convergence in 30 iterations"):
+        solve(problem, Stepping(n_steps=1, min_increment=1.0), NewtonSettings(**common))
+
+
+def test_largest_step_keeps_every_entry_inside_the_radius():
+    from fem.discretisation import largest_step
+
+    offset = np.array([[[0.0, 0.002], [0.0, -0.004]]])
+    slope = np.array([[[0.01, 0.0], [0.0, -0.01]]])
+    s = largest_step(offset, slope, 0.005)
+    assert s == pytest.approx(0.1)  # the yy entry reaches -0.005 at s = 0.1
+    assert np.abs(offset + s * slope).max() <= 0.005 + 1e-15
+    assert largest_step(offset, 0.001 * slope, 0.005) == 1.0  # the full step stays inside
+    # An entry already outside (a predictor's) does not limit the step; the others still do.
+    assert largest_step(np.array([[[0.01, 0.0], [0.0, 0.0]]]), np.array([[[0.1, 0.0], [0.0, 0.1]]]), 0.005) == pytest.approx(0.05)
+
+
+def test_trust_radius_bounds_every_evaluated_increment():
+    """The solver wires the trust region into Newton: under a pressure load (no prescribed jump, so every
+    iterate starts inside) no evaluated F leaves it, and a step that needs more is cut until it fits."""
+    asked = []
+
+    class Recording(Prestressed):
+        committed = np.eye(2)
+
+        def evaluate(self, F, tangent=True):
+            asked.append(np.abs(F - self.committed).max())
+            self.trial = F
+            return super().evaluate(F, tangent)
+
+        def commit(self):
+            self.committed = self.trial
+
+    base = _prestressed(p0=0.1, dp=0.6)
+    material = Recording(NeoHookean(MU, LAM), base.initial_stress)
+    problem = dataclasses.replace(base, material=material)
+    free = solve(dataclasses.replace(base, material=Prestressed(NeoHookean(MU, LAM), base.initial_stress)),
+                 Stepping(n_steps=1), TIGHT)  # fmt: skip
+    needed = np.abs(free.fields[-1].F - np.eye(2)).max()
+    radius = 0.6 * needed
+    result = solve(problem, Stepping(n_steps=1, min_increment=1e-3), dataclasses.replace(TIGHT, trust_radius=radius))
+    assert result.state.load_factor == 1.0 and sum(r.cuts for r in result.history) >= 1
+    assert max(asked) <= radius * (1 + 1e-12)
+    np.testing.assert_allclose(result.state.displacement, free.state.displacement, atol=1e-10)
+
+
+def test_trust_radius_is_validated():
+    with pytest.raises(ValueError, match="trust_radius must be None or finite and > 0"):
+        NewtonSettings(trust_radius=0.0)
