@@ -402,7 +402,9 @@ def test_largest_step_keeps_every_entry_inside_the_radius():
     assert np.abs(offset + s * slope).max() <= 0.005 + 1e-15
     assert largest_step(offset, 0.001 * slope, 0.005) == 1.0  # the full step stays inside
     # An entry already outside (a predictor's) does not limit the step; the others still do.
-    assert largest_step(np.array([[[0.01, 0.0], [0.0, 0.0]]]), np.array([[[0.1, 0.0], [0.0, 0.1]]]), 0.005) == pytest.approx(0.05)
+    assert largest_step(
+        np.array([[[0.01, 0.0], [0.0, 0.0]]]), np.array([[[0.1, 0.0], [0.0, 0.1]]]), 0.005
+    ) == pytest.approx(0.05)
 
 
 def test_trust_radius_bounds_every_evaluated_increment():
