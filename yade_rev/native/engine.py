@@ -12,10 +12,13 @@ deforms the contacts exactly like the cell.
 Contact law (paper section 3, with YADE FrictViscoMat's viscous form). For overlap ``delta > 0``:
 ``f_n = k_n delta - c_n v_n`` with ``c_n = beta 2 sqrt(m_i m_j / (m_i + m_j) k_n)`` (not clipped: the
 viscous part may pull when discs separate fast, as in YADE); the tangential force is a scalar along
-``t = (-n_y, n_x)`` incremented by ``-k_t v_t dt`` (so it turns with the normal exactly) and clipped at
+``t = (-n_y, n_x)`` incremented by ``-k_t du_t`` (so it turns with the normal exactly) and clipped at
 ``mu k_n delta`` (``coulomb="elastic"``: the paper's ``|f_t| <= mu f_n``) or at ``mu |f_n|``
 (``coulomb="total"``: YADE's FrictViscoMat, which includes the viscous part). A contact that opens
 forgets its tangential force. Torques act at the contact point, ``r - delta / 2`` from each centre.
+``du_t`` is the tangential displacement of the contact point since the last force evaluation, taken
+from the two configurations (with Gear's scheme the positions are not the integral of the predicted
+velocities: a velocity-based increment made the tangential spring lose energy at first order in dt).
 
 Gear predictor-corrector, scaled derivatives r1 = dt w, r2 = dt^2 a / 2, r3 = dt^3 b / 6 for
 translations (and the same for rotations): predict with the Pascal triangle, evaluate forces at the
@@ -117,6 +120,8 @@ class NativeDem:
         self.time, self.iteration = s.time, s.iteration
         self.dissipated_viscous = self.dissipated_friction = self.boundary_work = 0.0
         self.rebuilds = 0
+        # The configuration of the last force evaluation: tangential increments are measured from it.
+        self.x_eval, self.h_eval, self.theta_eval = self.x.copy(), self.h.copy(), self.theta.copy()
         self._build(s.i, s.j, s.k, s.ft)
         self.force = np.zeros((n, 2))
         self.torque = np.zeros(n)
@@ -127,6 +132,7 @@ class NativeDem:
         """Wrap the centres, rebuild the candidate pairs and carry the tangential history over."""
         n = len(self.radius)
         self.x, shift = neighbours.wrap(self.x, self.h)
+        self.x_eval = self.x_eval - shift @ self.h_eval.T
         k_old = k_old + shift[j_old] - shift[i_old]  # the same images after wrapping
         self.i, self.j, self.k = neighbours.build(self.x, self.radius, self.h, self.model.skin)
         # A pair's tangential force is zero unless it touched in the last step: it is its history.
@@ -189,17 +195,28 @@ class NativeDem:
         a_i = self.radius[i] - 0.5 * overlap
         a_j = self.radius[j] - 0.5 * overlap
         v_n = np.einsum("ci,ci->c", v, nrm)
-        v_t = np.einsum("ci,ci->c", v, t) - a_i * omega[i] - a_j * omega[j]
+        # The tangential increment from the configurations (Gear's positions are not the integral of
+        # its predicted velocities): relative displacement of the contact point since the last evaluation.
+        dx = self.x - self.x_eval
+        dd = dx[j] - dx[i] + self.k @ (self.h - self.h_eval).T
+        dtheta = self.theta - self.theta_eval
+        du_t = np.einsum("ci,ci->c", dd, t) - a_i * dtheta[i] - a_j * dtheta[j]
         fn_el = np.where(touching, model.k_n * overlap, 0.0)
         f_visc = np.where(touching, -self.c_n * v_n, 0.0)
         fn = fn_el + f_visc
-        trial = np.where(touching, self.ft - model.k_t * v_t * dt, 0.0)
+        trial = np.where(touching, self.ft - model.k_t * du_t, 0.0)
         limit = model.mu * (fn_el if model.coulomb == "elastic" else np.abs(fn))
         ft = np.clip(trial, -limit, limit)
         if commit:
             self.dissipated_viscous += float(np.sum(self.c_n * v_n * v_n * touching)) * dt
-            self.dissipated_friction += float(np.sum(np.abs(trial - ft) * np.abs(ft))) / model.k_t
+            # Work of the step's tangential displacement on the spring minus its elastic energy change.
+            # A contact that opens loses its tangential spring's energy: friction's too.
+            ft_old = np.where(touching, self.ft, 0.0)
+            work = -0.5 * (ft_old + ft) * du_t * touching
+            lost = 0.5 * float(np.sum(np.where(touching, 0.0, self.ft) ** 2)) / model.k_t
+            self.dissipated_friction += float(np.sum(work - 0.5 * (ft * ft - ft_old * ft_old) / model.k_t)) + lost
             self.ft = ft
+            self.x_eval, self.h_eval, self.theta_eval = self.x.copy(), self.h.copy(), self.theta.copy()
         f = fn[:, None] * nrm + ft[:, None] * t
         n = len(self.radius)
         self.force = np.stack(
