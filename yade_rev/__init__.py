@@ -8,6 +8,7 @@ loaded on first use, with one OpenMP thread per process unless told otherwise
 
 from yade_rev._finder import YADE_PATH, YadeNotFoundError, set_threads, yade, yade_threads
 from yade_rev.errors import DeformationError, RelaxationError, RevError, SpecError, StateError
+from yade_rev.factory import make_rev
 from yade_rev.inspection import Contacts
 from yade_rev.rev import Rev, default_cache_dir, first_piola
 from yade_rev.spec import KNOWN_EFFECTS, QuasiStatic, RevSpec
@@ -31,6 +32,7 @@ __all__ = [
     "YadeNotFoundError",
     "default_cache_dir",
     "first_piola",
+    "make_rev",
     "set_threads",
     "yade",
     "yade_threads",

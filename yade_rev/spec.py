@@ -22,6 +22,8 @@ from yade_rev.errors import SpecError
 KNOWN_EFFECTS = ("friction", "normal_damping", "rolling_resistance", "cohesion")
 #: Bumped whenever the preparation procedure changes: it is part of every cache key.
 PREPARATION_VERSION = 1
+#: The DEM engines a REV may run on: YADE, or the native NumPy DEM (yade_rev.native, issue 14).
+ENGINES = ("yade", "native")
 
 
 def _positive(name: str, value: Any, *, integer: bool = False) -> None:
@@ -117,6 +119,9 @@ class RevSpec:
     - ``dt = timestep_safety * 2 sqrt(m_min / k_n)`` (a fraction of the critical step of the lightest disc
       on one contact).
     - ``numerical_damping``: YADE's non-viscous NewtonIntegrator damping during loading (0: none).
+    - ``engine``: "yade" (default) or "native" (yade_rev.native: the same micro model in NumPy, started
+      from YADE's prepared sample; "friction" and "normal_damping" only, no numerical damping). The
+      default is left out of ``to_dict()`` and ``key()``, so specs and caches from before it are the same.
     """
 
     n_discs: int = 400
@@ -137,6 +142,7 @@ class RevSpec:
     timestep_safety: float = 0.1
     pressure_tolerance: float = 5e-3
     quasi_static: QuasiStatic = field(default_factory=QuasiStatic)
+    engine: str = "yade"
 
     def __post_init__(self) -> None:
         _positive("RevSpec.n_discs", self.n_discs, integer=True)
@@ -173,6 +179,13 @@ class RevSpec:
             )
         if not isinstance(self.quasi_static, QuasiStatic):
             raise SpecError(f"RevSpec.quasi_static = {self.quasi_static!r}: expected a QuasiStatic")
+        if self.engine not in ENGINES:
+            raise SpecError(f"RevSpec.engine = {self.engine!r}: expected one of {ENGINES}")
+        if self.engine == "native" and (self.uses_cohfrict or self.numerical_damping):
+            raise SpecError(
+                f"RevSpec.engine = 'native' with effects {self.effects!r} and numerical_damping = "
+                f"{self.numerical_damping!r}: expected only 'friction' / 'normal_damping' and no numerical damping"
+            )
 
     # -- derived quantities -------------------------------------------------------------------------
     @property
@@ -211,6 +224,8 @@ class RevSpec:
     def to_dict(self) -> dict[str, Any]:
         data = dataclasses.asdict(self)
         data["effects"] = list(self.effects)
+        if self.engine == "yade":  # the default leaves the dict (and the cache key) as before the field
+            del data["engine"]
         return data
 
     @classmethod

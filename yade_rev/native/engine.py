@@ -97,35 +97,35 @@ class Forces:
 class NativeDem:
     """A periodic 2D disc assembly advanced by the Gear predictor-corrector; arrays of the whole REV.
 
-    ``step(L)`` advances one step under the velocity gradient L (2, 2). Energies: ``kinetic_energy``,
+    ``step(L)`` advances one step under the velocity gradient L (2, 2). Energies (with ``track_energy``;
+    they cost about a tenth of a step): ``kinetic_energy``,
     ``elastic_energy`` and the cumulated ``dissipated_viscous``, ``dissipated_friction`` and
     ``boundary_work`` (the work of the cell on the sample, ``S sigma : L dt`` summed, sigma tension
     positive), so that ``kinetic + elastic + dissipated - boundary_work`` stays constant.
     """
 
-    def __init__(self, sample: Sample, model: ContactModel) -> None:
+    def __init__(self, sample: Sample, model: ContactModel, *, track_energy: bool = True) -> None:
         s = sample.copy()
         self.model = model
+        self.track_energy = track_energy
         self.radius, self.mass, self.inertia = s.radius, s.mass, s.inertia
+        n = s.n
         self.r_max = float(s.radius.max())
         self.h, self.F = s.h, s.F
         self.x, self.theta = s.x, s.theta
-        n = s.n
         dt = model.dt
-        # Gear's scaled derivatives of the fluctuating displacement and of the rotation.
-        self.r = np.zeros((3, n, 2))
-        self.r[0] = dt * s.w
-        self.q = np.zeros((3, n))
-        self.q[0] = dt * s.omega
+        # Gear's scaled derivatives r1, r2, r3 of the generalised fluctuation (u_x, u_y, theta), (3, n, 3).
+        self.r = np.zeros((3, n, 3))
+        self.r[0, :, :2] = dt * s.w
+        self.r[0, :, 2] = dt * s.omega
+        self._half_dt2_over_m = 0.5 * dt * dt / np.stack([s.mass, s.mass, s.inertia], axis=1)
         self.time, self.iteration = s.time, s.iteration
         self.dissipated_viscous = self.dissipated_friction = self.boundary_work = 0.0
         self.rebuilds = 0
         # The configuration of the last force evaluation: tangential increments are measured from it.
         self.x_eval, self.h_eval, self.theta_eval = self.x.copy(), self.h.copy(), self.theta.copy()
         self._build(s.i, s.j, s.k, s.ft)
-        self.force = np.zeros((n, 2))
-        self.torque = np.zeros(n)
-        self.forces = self._contact_forces(np.zeros((2, 2)), self.r[0] / dt, self.q[0] / dt, commit=False)
+        self.forces = self._contact_forces(np.zeros((2, 2)), self.r[0] / dt, commit=False)
 
     # -- neighbour list ---------------------------------------------------------------------------------
     def _build(self, i_old: np.ndarray, j_old: np.ndarray, k_old: np.ndarray, ft_old: np.ndarray) -> None:
@@ -147,60 +147,67 @@ class NativeDem:
         self.rebuilds += 1
         m_i, m_j = self.mass[self.i], self.mass[self.j]
         self.c_n = self.model.damping_ratio * 2.0 * np.sqrt(m_i * m_j / (m_i + m_j) * self.model.k_n)
+        self.r_sum = self.radius[self.i] + self.radius[self.j]
+        # One bincount scatters (f_x, f_y, torque) of every pair onto both discs.
+        self._scatter = np.concatenate([self.j, self.i, self.j + n, self.i + n, self.i + 2 * n, self.j + 2 * n])
 
     # -- one step -----------------------------------------------------------------------------------------
     def step(self, L: np.ndarray) -> None:
         """Advance one time step under the velocity gradient L (2, 2)."""
         dt = self.model.dt
-        A = np.eye(2) + L * dt
-        r, q = self.r, self.q
+        moving = bool(np.any(L))
+        work = moving and self.track_energy
+        power_old = self.area * float(np.sum(self._raw_stress() * L)) if work else 0.0
+        r = self.r
         du = r[0] + r[1] + r[2]
-        r_p = np.stack([r[0] + 2.0 * r[1] + 3.0 * r[2], r[1] + 3.0 * r[2], r[2]])
-        dtheta = q[0] + q[1] + q[2]
-        q_p = np.stack([q[0] + 2.0 * q[1] + 3.0 * q[2], q[1] + 3.0 * q[2], q[2]])
-        sigma_old = self._raw_stress()
-        area_old = self.area
-        self.h = A @ self.h
-        self.F = A @ self.F
-        self.x = self.x @ A.T + du
-        self.theta = self.theta + dtheta
+        r[0] += 2.0 * r[1] + 3.0 * r[2]  # Gear's predictor (Pascal's triangle), in place
+        r[1] += 3.0 * r[2]
+        if moving:
+            A = np.eye(2) + L * dt
+            self.h = A @ self.h
+            self.F = A @ self.F
+            self.x = self.x @ A.T + du[:, :2]
+        else:
+            self.x = self.x + du[:, :2]
+        self.theta = self.theta + du[:, 2]
         if neighbours.needs_rebuild(self.x, self.h, self.x_built, self.h_built, self.model.skin, self.r_max):
             keep = self.ft != 0.0
             self._build(self.i[keep], self.j[keep], self.k[keep], self.ft[keep])
-        self.forces = self._contact_forces(L, r_p[0] / dt, q_p[0] / dt, commit=True)
+        self.forces = self._contact_forces(L, r[0] / dt, commit=True)
         c0, c1, c2, c3 = GEAR
-        corr = 0.5 * dt * dt * self.force / self.mass[:, None] - r_p[1]
-        self.x = self.x + c0 * corr
-        self.r = np.stack([r_p[0] + c1 * corr, r_p[1] + c2 * corr, r_p[2] + c3 * corr])
-        corr_q = 0.5 * dt * dt * self.torque / self.inertia - q_p[1]
-        self.theta = self.theta + c0 * corr_q
-        self.q = np.stack([q_p[0] + c1 * corr_q, q_p[1] + c2 * corr_q, q_p[2] + c3 * corr_q])
-        # Trapezoidal rule for the work the cell does on the sample (sigma tension positive).
-        power_old = area_old * float(np.sum(sigma_old * L))
-        self.boundary_work += 0.5 * dt * (power_old + self.area * float(np.sum(self._raw_stress() * L)))
+        corr = self.force * self._half_dt2_over_m - r[1]
+        self.x += c0 * corr[:, :2]
+        self.theta += c0 * corr[:, 2]
+        r[0] += c1 * corr
+        r[1] += c2 * corr
+        r[2] += c3 * corr
+        if work:  # trapezoidal rule for the work the cell does on the sample (sigma tension positive)
+            self.boundary_work += 0.5 * dt * (power_old + self.area * float(np.sum(self._raw_stress() * L)))
         self.time += dt
         self.iteration += 1
 
-    def _contact_forces(self, L: np.ndarray, w: np.ndarray, omega: np.ndarray, *, commit: bool) -> Forces:
-        """Forces and torques on the discs from every touching pair, at positions x, velocities w, omega."""
-        model, dt = self.model, self.model.dt
+    def _contact_forces(self, L: np.ndarray, v: np.ndarray, *, commit: bool) -> Forces:
+        """Forces and torques (``self.force`` (n, 3): f_x, f_y, torque) at the current configuration.
+
+        ``v`` (n, 3) the generalised fluctuating velocities (w_x, w_y, omega) for the viscous force.
+        """
+        model = self.model
         i, j = self.i, self.j
-        d = self.x[j] + self.k @ self.h.T - self.x[i]
-        dist = np.sqrt(np.einsum("ci,ci->c", d, d))
+        d = self.x[j] - self.x[i] + self.k @ self.h.T
+        dist = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
         nrm = d / dist[:, None]
-        t = np.stack([-nrm[:, 1], nrm[:, 0]], axis=1)
-        overlap = self.radius[i] + self.radius[j] - dist
+        overlap = self.r_sum - dist
         touching = overlap > 0.0
-        v = d @ L.T + w[j] - w[i]
         a_i = self.radius[i] - 0.5 * overlap
         a_j = self.radius[j] - 0.5 * overlap
-        v_n = np.einsum("ci,ci->c", v, nrm)
+        dv = d @ L.T + v[j, :2] - v[i, :2]
+        v_n = dv[:, 0] * nrm[:, 0] + dv[:, 1] * nrm[:, 1]
         # The tangential increment from the configurations (Gear's positions are not the integral of
         # its predicted velocities): relative displacement of the contact point since the last evaluation.
         dx = self.x - self.x_eval
         dd = dx[j] - dx[i] + self.k @ (self.h - self.h_eval).T
         dtheta = self.theta - self.theta_eval
-        du_t = np.einsum("ci,ci->c", dd, t) - a_i * dtheta[i] - a_j * dtheta[j]
+        du_t = dd[:, 1] * nrm[:, 0] - dd[:, 0] * nrm[:, 1] - a_i * dtheta[i] - a_j * dtheta[j]
         fn_el = np.where(touching, model.k_n * overlap, 0.0)
         f_visc = np.where(touching, -self.c_n * v_n, 0.0)
         fn = fn_el + f_visc
@@ -208,36 +215,44 @@ class NativeDem:
         limit = model.mu * (fn_el if model.coulomb == "elastic" else np.abs(fn))
         ft = np.clip(trial, -limit, limit)
         if commit:
-            self.dissipated_viscous += float(np.sum(self.c_n * v_n * v_n * touching)) * dt
-            # Work of the step's tangential displacement on the spring minus its elastic energy change.
-            # A contact that opens loses its tangential spring's energy: friction's too.
-            ft_old = np.where(touching, self.ft, 0.0)
-            work = -0.5 * (ft_old + ft) * du_t * touching
-            lost = 0.5 * float(np.sum(np.where(touching, 0.0, self.ft) ** 2)) / model.k_t
-            self.dissipated_friction += float(np.sum(work - 0.5 * (ft * ft - ft_old * ft_old) / model.k_t)) + lost
+            if self.track_energy:
+                self._account(touching, v_n, du_t, ft)
             self.ft = ft
             self.x_eval, self.h_eval, self.theta_eval = self.x.copy(), self.h.copy(), self.theta.copy()
-        f = fn[:, None] * nrm + ft[:, None] * t
-        n = len(self.radius)
-        self.force = np.stack(
-            [np.bincount(j, f[:, c], n) - np.bincount(i, f[:, c], n) for c in (0, 1)], axis=1
-        )
-        self.torque = -np.bincount(i, a_i * ft, n) - np.bincount(j, a_j * ft, n)
+        fx = fn * nrm[:, 0] - ft * nrm[:, 1]
+        fy = fn * nrm[:, 1] + ft * nrm[:, 0]
+        weights = np.concatenate([fx, -fx, fy, -fy, -a_i * ft, -a_j * ft])
+        self.force = np.bincount(self._scatter, weights, 3 * len(self.radius)).reshape(3, -1).T
         return Forces(touching, d, nrm, overlap, fn, fn_el, ft)
+
+    def _account(self, touching: np.ndarray, v_n: np.ndarray, du_t: np.ndarray, ft: np.ndarray) -> None:
+        """Dissipation of the step: viscous, and friction (the tangential spring's work minus its energy
+        change; a contact that opens loses its spring's energy too)."""
+        dt, k_t = self.model.dt, self.model.k_t
+        self.dissipated_viscous += float(np.sum(self.c_n * v_n * v_n * touching)) * dt
+        ft_old = np.where(touching, self.ft, 0.0)
+        work = -0.5 * (ft_old + ft) * du_t * touching
+        lost = 0.5 * float(np.sum(np.where(touching, 0.0, self.ft) ** 2)) / k_t
+        self.dissipated_friction += float(np.sum(work - 0.5 * (ft * ft - ft_old * ft_old) / k_t)) + lost
+
+    @property
+    def torque(self) -> np.ndarray:
+        return self.force[:, 2]
 
     # -- observables -----------------------------------------------------------------------------------
     @property
     def area(self) -> float:
-        return float(abs(np.linalg.det(self.h)))
+        h = self.h
+        return float(abs(h[0, 0] * h[1, 1] - h[0, 1] * h[1, 0]))
 
     @property
     def w(self) -> np.ndarray:
         """(n, 2) fluctuating velocities (Gear's first derivative; corrected)."""
-        return self.r[0] / self.model.dt
+        return self.r[0, :, :2] / self.model.dt
 
     @property
     def omega(self) -> np.ndarray:
-        return self.q[0] / self.model.dt
+        return self.r[0, :, 2] / self.model.dt
 
     def _raw_stress(self) -> np.ndarray:
         c = self.forces
@@ -255,7 +270,7 @@ class NativeDem:
         if n_contacts == 0:
             return float("inf")
         mean_contact = float(np.sum(np.linalg.norm(c.vector, axis=1))) / n_contacts
-        return float(np.mean(np.linalg.norm(self.force, axis=1))) / mean_contact
+        return float(np.mean(np.linalg.norm(self.force[:, :2], axis=1))) / mean_contact
 
     def kinetic_energy(self) -> float:
         w, om = self.w, self.omega

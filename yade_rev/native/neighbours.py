@@ -18,9 +18,15 @@ CENTRE = 4
 _KBITS = 16
 
 
+def inv2(a: np.ndarray) -> np.ndarray:
+    """Inverse of a (2, 2) matrix in closed form (LAPACK's call costs more than a step of 100 discs)."""
+    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    return np.array([[a[1, 1], -a[0, 1]], [-a[1, 0], a[0, 0]]]) / det
+
+
 def wrap(x: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Centres (n, 2) moved into the cell and the integer shifts (n, 2) taken off: x = x_w + h @ shift."""
-    s = x @ np.linalg.inv(h).T
+    s = x @ inv2(h).T
     shift = np.floor(s).astype(np.int64)
     return (s - shift) @ h.T, shift
 
@@ -64,8 +70,8 @@ def needs_rebuild(
     A gap changes by at most ``2 max|delta| + |A - I| (2 r_max + skin)``, where A = h h_built^-1 is the
     cell's deformation since the build and delta the discs' non-affine displacements.
     """
-    A = h @ np.linalg.inv(h_built)
+    A = h @ inv2(h_built)
     delta = x - x_built @ A.T
     move = float(np.sqrt(np.max(np.einsum("ci,ci->c", delta, delta))))
-    strain = float(np.linalg.norm(A - np.eye(2), 2))
+    strain = float(np.sqrt(np.sum((A - np.eye(2)) ** 2)))  # Frobenius: a bound of the spectral norm
     return 2.0 * move + strain * (2.0 * r_max + skin) >= skin
