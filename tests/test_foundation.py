@@ -46,6 +46,41 @@ def test_import_graph_points_one_way(package):
     assert not offenders, f"{package} may import only {sorted(ALLOWED[package])}, found {offenders}"
 
 
+#: The native DEM (issue 14) never imports YADE nor a yade_rev module that does: only these.
+NATIVE_ALLOWED = {"yade_rev.native", "yade_rev.spec", "yade_rev.errors", "yade_rev.state"}
+
+
+def test_native_dem_imports_no_yade():
+    offenders = {}
+    for path in sorted((ROOT / "yade_rev" / "native").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module] if node.level == 0 else []
+            bad = [
+                name
+                for name in names
+                if name.split(".")[0] == "yade"
+                or (name.split(".")[0] == "yade_rev" and not any(name == a or name.startswith(a + ".") for a in NATIVE_ALLOWED))
+            ]
+            if bad:
+                offenders[str(path.relative_to(ROOT))] = bad
+    assert not offenders, f"yade_rev.native may import only {sorted(NATIVE_ALLOWED)} of yade_rev, found {offenders}"
+    probe = _run(
+        "import sys, numpy as np, yade_rev.native.rev\n"
+        "from yade_rev.native import ContactModel, NativeDem, Sample\n"
+        "s = Sample(x=np.array([[0.0, 0.0], [1.9, 0.0]]), w=np.zeros((2, 2)), omega=np.zeros(2), theta=np.zeros(2),\n"
+        "           radius=np.ones(2), mass=np.ones(2), inertia=np.ones(2), h=10 * np.eye(2))\n"
+        "d = NativeDem(s, ContactModel(k_n=1.0, k_t=1.0, mu=0.5, damping_ratio=0.5, dt=0.01, skin=0.1))\n"
+        "[d.step(np.zeros((2, 2))) for _ in range(10)]\n"
+        "print('yade' in sys.modules)"
+    )
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.strip().splitlines()[-1] == "False", "running the native DEM loaded YADE"
+
+
 def _run(code: str, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
 
