@@ -1,4 +1,4 @@
-"""``python3 -m cases``: list, run, plot, figures and batch.
+"""``python3 -m cases``: list, run, plot, figures, batch and crosscheck.
 
 Bad input (unknown case or key, wrong type, inconsistent boundary conditions, a mesh file without
 the named sets, an unusable output folder) prints one line ``cases: error: ...`` and exits with
@@ -80,7 +80,25 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--jobs", "-j", type=int, default=1, help="simultaneous jobs (yade-batch -j)")
     b.add_argument("--job-threads", type=int, default=1, help="threads per job (yade-batch --job-threads)")
     b.add_argument("--lines", help="table lines to run, e.g. 2,4-5 (yade-batch --lines)")
+    _crosscheck_parser(sub)
     return p
+
+
+def _crosscheck_parser(sub) -> None:
+    from cases.crosscheck import PATHS
+
+    c = sub.add_parser(
+        "crosscheck",
+        help="YADE vs the native DEM on the same sample and strain path",
+        description="Run YADE and the native DEM from the same consolidated sample along one strain path; "
+        "write a figure, a CSV and a table of differences into --out.",
+    )
+    c.add_argument("--discs", type=int, default=100, help="discs in the REV (default 100)")
+    c.add_argument("--path", choices=PATHS, default="isotropic")
+    c.add_argument("--strain", type=float, default=1e-3, help="final axial strain (default 1e-3)")
+    c.add_argument("--records", type=int, default=10, help="increments (records) along the path")
+    c.add_argument("--coulomb", choices=("elastic", "total"), default="elastic", help="native Coulomb bound")
+    c.add_argument("--out", type=Path, default=Path("runs/crosscheck"))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,4 +157,14 @@ def _dispatch(args) -> int:
         code = run_batch(args.table, args.out, jobs=args.jobs, job_threads=args.job_threads, lines=args.lines)
         print(f"batch folder: {args.out} (logs in {args.out / 'logs'})")
         return code
+    if args.command == "crosscheck":
+        from cases.crosscheck import compare
+
+        s = compare(args.path, n_discs=args.discs, strain=args.strain, n_records=args.records, out=args.out,
+                    coulomb=args.coulomb)
+        print(f"largest stress difference {s['max_rel_stress']:.3%} of |sigma|; wall time YADE "
+              f"{s['wall_time'][0]:.1f} s, native {s['wall_time'][1]:.1f} s")
+        print(f"figure: {args.out / f'crosscheck-{args.path}.png'}")
+        print(f"table: {args.out / f'crosscheck-{args.path}.md'}")
+        return 0
     raise AssertionError(args.command)

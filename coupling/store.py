@@ -95,11 +95,11 @@ class GaussPointStore:
             self._committed[gp] = key
 
     def _rev(self, spec, cache_dir=None):
-        from yade_rev import Rev
+        from yade_rev import make_rev
 
         key = spec.key()
         if key not in self._revs:
-            self._revs[key] = Rev(spec, cache_dir=cache_dir)
+            self._revs[key] = make_rev(spec, cache_dir=cache_dir)  # Rev, or NativeRev for engine "native"
         return self._revs[key]
 
     def _rev_for(self, state):

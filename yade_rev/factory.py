@@ -14,8 +14,11 @@ from yade_rev.rev import Rev, default_cache_dir
 from yade_rev.spec import RevSpec
 
 
-def make_rev(spec: RevSpec, cache_dir: Path | str | None = None):
-    """A ``Rev`` or a ``NativeRev`` for ``spec`` (both have the interface coupling/store.py uses)."""
+def make_rev(spec: RevSpec, cache_dir: Path | str | None = None, *, coulomb: str = "elastic"):
+    """A ``Rev`` or a ``NativeRev`` for ``spec`` (both have the interface coupling/store.py uses).
+
+    ``coulomb``: the native engine's Coulomb bound (``yade_rev.native.COULOMB_LIMITS``); YADE ignores it.
+    """
     if not isinstance(spec, RevSpec):
         raise TypeError(f"spec: expected a RevSpec, got {type(spec).__name__}")
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
@@ -23,7 +26,7 @@ def make_rev(spec: RevSpec, cache_dir: Path | str | None = None):
         return Rev(spec, cache_dir=cache_dir)
     from yade_rev.native.rev import NativeRev
 
-    return NativeRev(spec, cache_dir, reference_source=lambda s: yade_reference_sample(s, cache_dir))
+    return NativeRev(spec, cache_dir, reference_source=lambda s: yade_reference_sample(s, cache_dir), coulomb=coulomb)
 
 
 def yade_reference_sample(spec: RevSpec, cache_dir: Path | str | None = None):
