@@ -160,10 +160,18 @@ def _dispatch(args) -> int:
     if args.command == "crosscheck":
         from cases.crosscheck import compare
 
-        s = compare(args.path, n_discs=args.discs, strain=args.strain, n_records=args.records, out=args.out,
-                    coulomb=args.coulomb)
-        print(f"largest stress difference {s['max_rel_stress']:.3%} of |sigma|; wall time YADE "
-              f"{s['wall_time'][0]:.1f} s, native {s['wall_time'][1]:.1f} s")
+        s = compare(
+            args.path,
+            n_discs=args.discs,
+            strain=args.strain,
+            n_records=args.records,
+            out=args.out,
+            coulomb=args.coulomb,
+        )
+        print(
+            f"largest stress difference {s['max_rel_stress']:.3%} of |sigma|; wall time YADE "
+            f"{s['wall_time'][0]:.1f} s, native {s['wall_time'][1]:.1f} s"
+        )
         print(f"figure: {args.out / f'crosscheck-{args.path}.png'}")
         print(f"table: {args.out / f'crosscheck-{args.path}.md'}")
         return 0

@@ -203,7 +203,11 @@ def plot(path: Path, name: str, n_discs: int, tracks: list[Track]) -> Path:
     styles = {"yade": dict(ls="-", marker="o", ms=3), "native": dict(ls="--", marker="x", ms=4)}
     scale = float(np.abs(tracks[0].cauchy[0]).max())
     for t in tracks:
-        for label, (r, c), color in (("xx", (0, 0), "tab:blue"), ("yy", (1, 1), "tab:red"), ("xy", (0, 1), "tab:green")):
+        for label, (r, c), color in (
+            ("xx", (0, 0), "tab:blue"),
+            ("yy", (1, 1), "tab:red"),
+            ("xy", (0, 1), "tab:green"),
+        ):
             ax1.plot(t.eps, -t.cauchy[:, r, c] / scale, color=color, label=f"{t.engine} -s{label}", **styles[t.engine])
         ax2.plot(t.eps, t.coordination, color="k", label=t.engine, **styles[t.engine])
     ax1.set_xlabel("eps (axial, compression positive)")

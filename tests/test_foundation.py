@@ -63,7 +63,10 @@ def test_native_dem_imports_no_yade():
                 name
                 for name in names
                 if name.split(".")[0] == "yade"
-                or (name.split(".")[0] == "yade_rev" and not any(name == a or name.startswith(a + ".") for a in NATIVE_ALLOWED))
+                or (
+                    name.split(".")[0] == "yade_rev"
+                    and not any(name == a or name.startswith(a + ".") for a in NATIVE_ALLOWED)
+                )
             ]
             if bad:
                 offenders[str(path.relative_to(ROOT))] = bad

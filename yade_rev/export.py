@@ -24,8 +24,17 @@ def sample_from_scene() -> Sample:
     h = scene.from_matrix3(O.cell.hSize)
     L_prev = scene.from_matrix3(O.cell.prevVelGrad)
     rows = [
-        (b.state.pos[0], b.state.pos[1], b.state.vel[0], b.state.vel[1], b.state.angVel[2], _angle(b.state.ori),
-         b.shape.radius, b.state.mass, b.state.inertia[2])
+        (
+            b.state.pos[0],
+            b.state.pos[1],
+            b.state.vel[0],
+            b.state.vel[1],
+            b.state.angVel[2],
+            _angle(b.state.ori),
+            b.shape.radius,
+            b.state.mass,
+            b.state.inertia[2],
+        )
         for b in O.bodies
     ]
     a = np.array(rows, dtype=float)
@@ -46,9 +55,21 @@ def sample_from_scene() -> Sample:
     i, j, k = np.where(swap, j, i), np.where(swap, i, j), np.where(swap[:, None], -k, k)
     order = np.lexsort((k[:, 1], k[:, 0], j, i))
     return Sample(
-        x=x, w=w, omega=a[:, 4], theta=a[:, 5], radius=a[:, 6], mass=a[:, 7], inertia=a[:, 8], h=h,
-        F=scene.deformation_gradient(), i=i[order], j=j[order], k=k[order], ft=c[order, 4],
-        time=float(O.time), iteration=int(O.iter),
+        x=x,
+        w=w,
+        omega=a[:, 4],
+        theta=a[:, 5],
+        radius=a[:, 6],
+        mass=a[:, 7],
+        inertia=a[:, 8],
+        h=h,
+        F=scene.deformation_gradient(),
+        i=i[order],
+        j=j[order],
+        k=k[order],
+        ft=c[order, 4],
+        time=float(O.time),
+        iteration=int(O.iter),
     )
 
 

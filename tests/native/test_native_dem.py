@@ -29,8 +29,15 @@ def discs(x, w, h, *, mass=MASS, radius=R, **kw) -> Sample:
     m = np.broadcast_to(np.asarray(mass, dtype=float), (n,)).copy()
     r = np.broadcast_to(np.asarray(radius, dtype=float), (n,)).copy()
     return Sample(
-        x=x, w=np.asarray(w, dtype=float), omega=np.zeros(n), theta=np.zeros(n), radius=r, mass=m,
-        inertia=0.5 * m * r**2, h=np.asarray(h, dtype=float), **kw,
+        x=x,
+        w=np.asarray(w, dtype=float),
+        omega=np.zeros(n),
+        theta=np.zeros(n),
+        radius=r,
+        mass=m,
+        inertia=0.5 * m * r**2,
+        h=np.asarray(h, dtype=float),
+        **kw,
     )
 
 

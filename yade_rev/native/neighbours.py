@@ -48,7 +48,7 @@ def build(x: np.ndarray, radius: np.ndarray, h: np.ndarray, skin: float) -> tupl
     i = np.where(swap, ib, ia)
     j = np.where(swap, ia, ib)
     k = np.where(swap[:, None], -k, k)
-    keys, first = np.unique(contact_keys(i, j, k, n), return_index=True)
+    _, first = np.unique(contact_keys(i, j, k, n), return_index=True)
     i, j, k = i[first], j[first], k[first]
     d = x[j] + k @ h.T - x[i]
     close = np.sqrt(np.einsum("ci,ci->c", d, d)) - radius[i] - radius[j] < skin

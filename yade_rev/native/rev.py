@@ -1,10 +1,11 @@
 """The native DEM behind the REV interface of :class:`yade_rev.Rev` (``RevSpec.engine = "native"``).
 
-Same spec, same increments, same protocol: an increment ``dF_rel = F_new F^-1`` is imposed over n REV steps
-(``SUBSTEPS`` native steps each) at the constant L with ``(I + L dt)^(n SUBSTEPS) = dF_rel`` (the native cell applies L in the step it is given, so
-there is no deferral to compensate), one step at L = 0 (counted in ``dem_steps`` = n + 1, as YADE's),
-then the relaxation to ``relax_tolerance`` of the same unbalanced-force ratio. States are
-:class:`yade_rev.RevState` whose payload is a native :class:`Sample` (``Sample.to_bytes``).
+Same spec, same increments, same protocol: an increment ``dF_rel = F_new F^-1`` is imposed over n REV
+steps (``SUBSTEPS`` native steps of ``spec.timestep / SUBSTEPS`` each) at the constant L with
+``(I + L dt)^(n SUBSTEPS) = dF_rel`` (the native cell applies L in the step it is given: no deferral to
+compensate), one REV step at L = 0 (counted in ``dem_steps`` = n + 1, as YADE's), then the relaxation
+to ``relax_tolerance`` of the same unbalanced-force ratio. States are :class:`yade_rev.RevState` whose
+payload is a native :class:`Sample` (``Sample.to_bytes``).
 
 The reference sample is not prepared here: ``reference_source(spec)`` returns it as a :class:`Sample`
 (``yade_rev.make_rev`` imports YADE's prepared sample, so both engines start from the same discs); it
@@ -67,7 +68,9 @@ def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
     root = fractional_matrix_power(dF_rel, 1.0 / n)
     if np.iscomplexobj(root):
         if np.max(np.abs(root.imag)) > 1e-12 * max(1.0, np.max(np.abs(root.real))):
-            raise DeformationError(f"the relative increment {dF_rel.tolist()} has no real {n}-th root: expected a smaller one")
+            raise DeformationError(
+                f"the relative increment {dF_rel.tolist()} has no real {n}-th root: expected a smaller one"
+            )
         root = root.real
     return (root - np.eye(2)) / dt
 
@@ -163,7 +166,9 @@ class NativeRev:
         if not isinstance(state, RevState):
             raise StateError(f"expected a RevState, got {type(state).__name__}")
         if state.spec_key != self.spec.key():
-            raise StateError(f"state of spec {state.spec_key!r} cannot be restored into a NativeRev of {self.spec.key()!r}")
+            raise StateError(
+                f"state of spec {state.spec_key!r} cannot be restored into a NativeRev of {self.spec.key()!r}"
+            )
         t0 = time.perf_counter()
         self._set_live(Sample.from_bytes(state.payload))
         return time.perf_counter() - t0
@@ -172,8 +177,12 @@ class NativeRev:
         dem = self._live()
         F, sigma = dem.F.copy(), dem.stress()
         return RevState(
-            F=F, P=first_piola(F, sigma), cauchy=sigma, spec_key=self.spec.key(),
-            payload=dem.sample().to_bytes(), iteration=dem.iteration,
+            F=F,
+            P=first_piola(F, sigma),
+            cauchy=sigma,
+            spec_key=self.spec.key(),
+            payload=dem.sample().to_bytes(),
+            iteration=dem.iteration,
         )
 
     def sample(self) -> Sample:
@@ -225,8 +234,14 @@ class NativeRev:
         sigma = dem.stress()
         wall = time.perf_counter() - t0
         return DeformResult(
-            F=dem.F.copy(), cauchy=sigma, P=first_piola(dem.F, sigma), dem_steps=int(n) + 1,
-            relax_steps=relax_steps, unbalanced=unb, wall_time=wall, step_time=wall,
+            F=dem.F.copy(),
+            cauchy=sigma,
+            P=first_piola(dem.F, sigma),
+            dem_steps=int(n) + 1,
+            relax_steps=relax_steps,
+            unbalanced=unb,
+            wall_time=wall,
+            step_time=wall,
         )
 
     def advance(
