@@ -12,7 +12,9 @@ positive, F stays diagonal):
   both engines.
 
 Writes ``crosscheck-PATH.png`` (stress components and coordination against eps, both engines),
-``crosscheck-PATH.csv`` (every record) and ``crosscheck-PATH.md`` (the table of differences) into ``--out``.
+``crosscheck-PATH.csv`` (every record), ``crosscheck-PATH.md`` (the table of differences) and the
+force chains of both final states (``chains-PATH-yade.png``, ``chains-PATH-native.png``: the native state
+exported into YADE and drawn by ``yade_rev.inspection``) into ``--out``.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ MAX_LATERAL_RUNS = 5
 
 @dataclass(frozen=True)
 class Track:
-    """Records of one engine: eps (k,), cauchy (k, 2, 2), coordination (k,), runs (k,) REV runs per record."""
+    """Records of one engine: eps (k,), cauchy (k, 2, 2), coordination (k,), runs (k,) REV runs per record;
+    ``final`` the last record's state."""
 
     engine: str
     eps: np.ndarray
@@ -44,6 +47,7 @@ class Track:
     coordination: np.ndarray
     runs: np.ndarray
     wall_time: float
+    final: object = None
 
 
 def target_F(path: str, eps: float, fxx: float | None = None) -> np.ndarray:
@@ -89,6 +93,7 @@ def run_track(rev, path: str, strain: float, n_records: int) -> Track:
         coordination=np.array(coordination),
         runs=np.array(runs),
         wall_time=time.perf_counter() - t0,
+        final=state,
     )
 
 
@@ -113,8 +118,20 @@ def _drained_record(rev, state, eps, fxx, dfxx, sigma0):
     return new_state, result, run, guess, guess - fxx
 
 
-def compare(path: str, *, n_discs: int, strain: float, n_records: int, out: Path, coulomb: str = "elastic") -> dict:
-    """Run both engines, write the figure, the CSV and the table; return the summary numbers."""
+def compare(
+    path: str,
+    *,
+    n_discs: int,
+    strain: float,
+    n_records: int,
+    out: Path,
+    coulomb: str = "elastic",
+    cache_dir: Path | None = None,
+) -> dict:
+    """Run both engines, write the figure, the CSV and the table; return the summary numbers.
+
+    The summary: see :func:`differences`, plus ``tracks`` (the two :class:`Track`).
+    """
     from yade_rev import RevSpec, make_rev
 
     if path not in PATHS:
@@ -125,15 +142,29 @@ def compare(path: str, *, n_discs: int, strain: float, n_records: int, out: Path
         raise CaseError(f"--strain {strain!r} / --records {n_records!r}: expected 0 < strain < 0.2, records >= 1")
     out.mkdir(parents=True, exist_ok=True)
     spec = RevSpec(n_discs=n_discs)
-    yade_rev = make_rev(spec)
-    native = make_rev(dataclasses.replace(spec, engine="native"), coulomb=coulomb)
+    yade_rev = make_rev(spec, cache_dir)
+    native = make_rev(dataclasses.replace(spec, engine="native"), cache_dir, coulomb=coulomb)
     tracks = [run_track(yade_rev, path, strain, n_records), run_track(native, path, strain, n_records)]
     summary = differences(*tracks, spec.sigma0)
     stem = out / f"crosscheck-{path}"
     _write_csv(stem.with_suffix(".csv"), tracks)
     stem.with_suffix(".md").write_text(_table(path, n_discs, coulomb, tracks, summary))
     plot(stem.with_suffix(".png"), path, n_discs, tracks)
-    return summary
+    force_chains(yade_rev, native, tracks, out / f"chains-{path}")
+    return dict(summary, tracks=tracks)
+
+
+def force_chains(yade_rev, native, tracks: list[Track], stem: Path) -> list[Path]:
+    """Force-chain pictures of both final states, drawn by YADE's inspection (the native state exported)."""
+    from yade_rev import export, inspection
+
+    yade_rev.restore(tracks[0].final)
+    paths = [inspection.plot_force_chains(stem.with_name(stem.name + "-yade.png"), sigma0=yade_rev.spec.sigma0)]
+    native.restore(tracks[1].final)
+    export.scene_from_sample(yade_rev.spec, native.sample())
+    paths.append(inspection.plot_force_chains(stem.with_name(stem.name + "-native.png"), sigma0=yade_rev.spec.sigma0))
+    yade_rev.restore(yade_rev.reference)
+    return paths
 
 
 def differences(a: Track, b: Track, sigma0: float) -> dict:
@@ -214,6 +245,8 @@ def plot(path: Path, name: str, n_discs: int, tracks: list[Track]) -> Path:
     ax1.set_ylabel("-sigma / |sigma(0)|")
     ax1.legend(fontsize=7, ncol=2)
     ax2.set_xlabel("eps")
+    for ax in (ax1, ax2):
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
     ax2.set_ylabel("coordination 2 Nc / N")
     ax2.legend(fontsize=8)
     fig.suptitle(f"YADE vs native DEM, {name} path, {n_discs} discs, same consolidated sample", fontsize=10)

@@ -28,6 +28,7 @@ def test_crosscheck_command_writes_the_figure_and_the_table(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     for suffix in ("png", "csv", "md"):
         assert (tmp_path / f"crosscheck-shear.{suffix}").is_file()
+    assert (tmp_path / "chains-shear-yade.png").is_file() and (tmp_path / "chains-shear-native.png").is_file()
     data = np.genfromtxt(tmp_path / "crosscheck-shear.csv", delimiter=",", names=True)
     assert len(data) == 3
     for c in ("sxx", "syy", "sxy"):
