@@ -81,6 +81,8 @@ class Rev:
     def __init__(self, spec: RevSpec, cache_dir: Path | str | None = None) -> None:
         if not isinstance(spec, RevSpec):
             raise TypeError(f"spec: expected a RevSpec, got {type(spec).__name__}")
+        if spec.engine != "yade":  # a Rev is YADE (e.g. the direct DEM of a native case): yade_rev.make_rev
+            spec = dataclasses.replace(spec, engine="yade")
         self.spec = spec
         self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
         self._reference: RevState | None = None

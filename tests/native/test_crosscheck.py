@@ -76,3 +76,12 @@ def test_a_native_spec_runs_without_yade_once_cached(native100, cache_dir):
     r2, s2 = make_rev(native100.spec, cache_dir).advance(native100.reference, INCREMENTS["isotropic-1e-5"])
     assert s1.to_bytes() == s2.to_bytes()  # deterministic: bitwise the same state
     np.testing.assert_array_equal(r1.P, r2.P)
+
+
+def test_a_rev_of_a_native_spec_is_yade(spec100, cache_dir):
+    """yade_rev.Rev always runs YADE (the direct DEM of a native case): its cache never meets the native one."""
+    from yade_rev import Rev
+
+    native_spec = dataclasses.replace(spec100, engine="native")
+    rev = Rev(native_spec, cache_dir)
+    assert rev.spec.engine == "yade" and rev.cache_path != make_rev(native_spec, cache_dir).cache_path

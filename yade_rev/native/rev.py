@@ -99,7 +99,7 @@ class NativeRev:
     # -- the reference ------------------------------------------------------------------------------
     @property
     def cache_path(self) -> Path:
-        return self.cache_dir / f"rev-{self.spec.key()}.state"
+        return self.cache_dir / f"native-{self.spec.key()}.state"
 
     @property
     def reference(self) -> RevState:
