@@ -11,7 +11,8 @@ from yade_rev import RevSpec, make_rev
 
 @pytest.fixture(scope="session")
 def spec100() -> RevSpec:
-    return RevSpec(n_discs=100)
+    # Its own seed: tests/rev's session fixture must be the one that prepares RevSpec(n_discs=100).
+    return RevSpec(n_discs=100, seed=7)
 
 
 @pytest.fixture(scope="session")
