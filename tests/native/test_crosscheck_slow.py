@@ -1,9 +1,12 @@
-"""The 400-disc cross-check along the drained biaxial path to 2 % axial strain (slow: about 15 minutes).
+"""The 400-disc cross-check along the drained biaxial path to 2 % axial strain (slow: 6-10 minutes here).
 
 Stated tolerance: up to YADE's peak of q/p, every record's stress within 3 % (max entry difference over
 max |sigma|), and the peak q/p within 5 %. After the peak the two engines follow different rearrangements
 of the same sample (YADE alone differs by up to 0.25 in q/p between loading rates, YADE-NOTES): the
 difference there is reported (in the table the run writes), not bounded.
+
+Measured (2026-12-16): 0.84 % up to the peak at eps_a = 0.008, peak q/p 0.917 (YADE) and 0.921 (native);
+after the peak 0.2-5.5 %.
 """
 
 from __future__ import annotations
