@@ -12,6 +12,7 @@ import logging
 import sys
 from pathlib import Path
 
+from cases import crosscheck
 from cases.errors import CaseError
 
 log = logging.getLogger("cases")
@@ -80,25 +81,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--jobs", "-j", type=int, default=1, help="simultaneous jobs (yade-batch -j)")
     b.add_argument("--job-threads", type=int, default=1, help="threads per job (yade-batch --job-threads)")
     b.add_argument("--lines", help="table lines to run, e.g. 2,4-5 (yade-batch --lines)")
-    _crosscheck_parser(sub)
+    crosscheck.add_parser(sub)
     return p
-
-
-def _crosscheck_parser(sub) -> None:
-    from cases.crosscheck import PATHS
-
-    c = sub.add_parser(
-        "crosscheck",
-        help="YADE vs the native DEM on the same sample and strain path",
-        description="Run YADE and the native DEM from the same consolidated sample along one strain path; "
-        "write a figure, a CSV and a table of differences into --out.",
-    )
-    c.add_argument("--discs", type=int, default=100, help="discs in the REV (default 100)")
-    c.add_argument("--path", choices=PATHS, default="isotropic")
-    c.add_argument("--strain", type=float, default=1e-3, help="final axial strain (default 1e-3)")
-    c.add_argument("--records", type=int, default=10, help="increments (records) along the path")
-    c.add_argument("--coulomb", choices=("elastic", "total"), default="elastic", help="native Coulomb bound")
-    c.add_argument("--out", type=Path, default=Path("runs/crosscheck"))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -158,21 +142,8 @@ def _dispatch(args) -> int:
         print(f"batch folder: {args.out} (logs in {args.out / 'logs'})")
         return code
     if args.command == "crosscheck":
-        from cases.crosscheck import compare
-
-        s = compare(
-            args.path,
-            n_discs=args.discs,
-            strain=args.strain,
-            n_records=args.records,
-            out=args.out,
-            coulomb=args.coulomb,
-        )
-        print(
-            f"largest stress difference {s['max_rel_stress']:.3%} of |sigma|; wall time YADE "
-            f"{s['wall_time'][0]:.1f} s, native {s['wall_time'][1]:.1f} s"
-        )
-        print(f"figure: {args.out / f'crosscheck-{args.path}.png'}")
-        print(f"table: {args.out / f'crosscheck-{args.path}.md'}")
+        s = crosscheck.compare(args.path, n_discs=args.discs, strain=args.strain, n_records=args.records,
+                               out=args.out, coulomb=args.coulomb)  # fmt: skip
+        print(f"largest stress difference {s['max_rel_stress']:.3%} of |sigma|; figures and table in {args.out}")
         return 0
     raise AssertionError(args.command)

@@ -50,6 +50,22 @@ class Track:
     final: object = None
 
 
+def add_parser(sub) -> None:
+    """The ``crosscheck`` sub-command of ``python3 -m cases`` (cases/cli.py)."""
+    c = sub.add_parser(
+        "crosscheck",
+        help="YADE vs the native DEM on the same sample and strain path",
+        description="Run YADE and the native DEM from the same consolidated sample along one strain path; "
+        "write a figure, a CSV and a table of differences into --out.",
+    )
+    c.add_argument("--discs", type=int, default=100, help="discs in the REV (default 100)")
+    c.add_argument("--path", choices=PATHS, default="isotropic")
+    c.add_argument("--strain", type=float, default=1e-3, help="final axial strain (default 1e-3)")
+    c.add_argument("--records", type=int, default=10, help="increments (records) along the path")
+    c.add_argument("--coulomb", choices=("elastic", "total"), default="elastic", help="native Coulomb bound")
+    c.add_argument("--out", type=Path, default=Path("runs/crosscheck"))
+
+
 def target_F(path: str, eps: float, fxx: float | None = None) -> np.ndarray:
     """The deformation gradient of ``path`` at axial strain ``eps`` (``fxx`` for the drained path)."""
     fyy = 1.0 - eps
