@@ -1,4 +1,4 @@
-"""``python3 -m cases``: list, run, plot, figures and batch.
+"""``python3 -m cases``: list, run, plot, figures, batch and crosscheck.
 
 Bad input (unknown case or key, wrong type, inconsistent boundary conditions, a mesh file without
 the named sets, an unusable output folder) prints one line ``cases: error: ...`` and exits with
@@ -13,6 +13,7 @@ import logging
 import sys
 from pathlib import Path
 
+from cases import crosscheck
 from cases.errors import CaseError
 from coupling.errors import CouplingError
 from fem.errors import FemError
@@ -96,6 +97,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     _add_figures(sub)
     _add_batch(sub)
+    crosscheck.add_parser(sub)
     return p
 
 
@@ -172,4 +174,9 @@ def _dispatch(args) -> int:
         code = run_batch(args.table, args.out, jobs=args.jobs, job_threads=args.job_threads, lines=args.lines)
         print(f"batch folder: {args.out} (logs in {args.out / 'logs'})")
         return code
+    if args.command == "crosscheck":
+        s = crosscheck.compare(args.path, n_discs=args.discs, strain=args.strain, n_records=args.records,
+                               out=args.out, coulomb=args.coulomb)  # fmt: skip
+        print(f"largest stress difference {s['max_rel_stress']:.3%} of |sigma|; figures and table in {args.out}")
+        return 0
     raise AssertionError(args.command)

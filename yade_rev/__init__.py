@@ -28,6 +28,7 @@ from yade_rev.errors import (
     UnsafeStateError,
     UntrustedStateError,
 )
+from yade_rev.factory import make_rev
 from yade_rev.inspection import Contacts
 from yade_rev.rev import Rev, default_cache_dir, first_piola
 from yade_rev.spec import KNOWN_EFFECTS, QuasiStatic, RevSpec
@@ -55,6 +56,7 @@ __all__ = [
     "YadeNotFoundError",
     "default_cache_dir",
     "first_piola",
+    "make_rev",
     "set_threads",
     "yade",
     "yade_threads",
