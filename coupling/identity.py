@@ -35,17 +35,29 @@ class StateIdentity:
         samples = {seed: spec if seed == spec.seed else dataclasses.replace(spec, seed=seed) for seed in set(seeds)}
         self.keys = [state_key("reference", samples[seed].key()) for seed in seeds]
 
-    def representatives(self, increments: np.ndarray) -> np.ndarray:
-        """For increments (n_gp, 2, 2) on the increment grid: the index (n_gp,) of the first point with the
-        same key and the same increment (a point is its own representative when it has no twin before it)."""
-        first: dict[tuple[str, bytes], int] = {}
-        return np.array(
-            [
-                first.setdefault((key, _canonical(inc)), g)
-                for g, (key, inc) in enumerate(zip(self.keys, increments, strict=True))
-            ],
-            dtype=np.int64,
-        )
+    def snap(self, increments: np.ndarray, tolerance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Group the points: a point whose key equals an earlier point's and whose increment is within
+        ``tolerance`` of that point's (largest entry of the difference) is its twin. Returns the increments
+        (n_gp, 2, 2) with every twin given its representative's, and the representative (n_gp,) of each
+        point (a point without an earlier twin is its own).
+
+        Why a tolerance: the FEM computes the F of points that should be equal through different shape
+        functions, so they differ by round-off (1e-15 to 1e-14), and rounding to the material's 2^-40 grid
+        puts a pair that straddles a grid line one grid step apart. Measured at paper size (oedometer, 16
+        points): from step 7 on, every step ran 97-112 REV runs instead of 14 for that reason alone.
+        """
+        increments = np.array(increments, dtype=float)
+        same = np.arange(len(increments))
+        groups: dict[str, list[int]] = {}
+        for g, key in enumerate(self.keys):
+            for rep in groups.setdefault(key, []):
+                if np.abs(increments[g] - increments[rep]).max() <= tolerance:
+                    same[g] = rep
+                    increments[g] = increments[rep]
+                    break
+            else:
+                groups[key].append(g)
+        return increments, same
 
     def commit(self, increments: np.ndarray) -> None:
         """The increments (n_gp, 2, 2) of the committed trials extend every point's history."""

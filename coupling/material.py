@@ -191,6 +191,9 @@ class DemMaterial:
             raise CouplingSettingsError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
         increments = self._increments(F)
+        same = None
+        if self._identity is not None:
+            increments, same = self._identity.snap(increments, self.increment_quantum or 0.0)
         at_rest = self.rest_tangent == "elastic" and not np.any(increments)
         want_stiffness = tangent and (self.strategy == "elastic" or at_rest)
         run_offsets = tangent and not want_stiffness and (self.strategy != "modified" or self._step_tangent is None)
@@ -208,8 +211,7 @@ class DemMaterial:
             for points in self._points
         ]
         P, perturbed, stiffness, void_ratio = self._gather(self.pool.evaluate(messages), len(offsets), want_stiffness)
-        if self._identity is not None:
-            same = self._identity.representatives(increments)
+        if same is not None:
             P, perturbed, void_ratio = P[same], perturbed[same], void_ratio[same]
             stiffness = None if stiffness is None else stiffness[same]
         self._trial_increments = increments

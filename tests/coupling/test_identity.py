@@ -78,6 +78,21 @@ def test_state_identity_mirrors_the_workers_keys():
     assert identity.keys[0] == identity.keys[1] == reference != identity.keys[2]
     increments = np.zeros((3, 2, 2))
     increments[:, 0, 0] = [-0.0, 0.0, 1e-4]  # -0.0 and 0.0 are one increment (the store adds 0.0)
-    assert identity.representatives(increments).tolist() == [0, 0, 2]
+    snapped, same = identity.snap(increments)
+    assert same.tolist() == [0, 0, 2] and np.array_equal(snapped, increments)
     identity.commit(increments)
     assert identity.keys[0] == state_key(reference, (increments[1] + 0.0).tobytes(), b"")
+
+
+def test_increments_one_grid_step_apart_are_one_increment():
+    """Points of one key whose increments straddle a grid line (one 2^-40 step apart) are twins: they get
+    the first one's increment; a point two steps away, or of another key, keeps its own."""
+    identity = StateIdentity(RevSpec(n_discs=50), 4, seeds=[0, 0, 0, 1])
+    step = 2.0**-40
+    increments = np.zeros((4, 2, 2))
+    increments[:, 1, 1] = -1e-3 + np.array([0.0, step, 2 * step, 0.0])
+    snapped, same = identity.snap(increments, step)
+    assert same.tolist() == [0, 0, 2, 3]
+    assert np.array_equal(snapped[1], increments[0]) and np.array_equal(snapped[2], increments[2])
+    # Without a tolerance only exact equality makes twins.
+    assert identity.snap(increments)[1].tolist() == [0, 1, 2, 3]
