@@ -43,6 +43,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--preset", help="apply a [presets.NAME] table of the case file first (e.g. quick)")
     r.add_argument("--workers", type=int, help="number of worker processes (pool.workers)")
+    r.add_argument(
+        "--pool",
+        choices=("process", "inprocess", "mpi"),
+        help="worker pool (pool.kind); mpi: launch under mpiexec, rank 0 runs the FEM, the others the REVs",
+    )
     r.add_argument("--resume", action="store_true", help="continue the interrupted run OUT.partial")
     r.add_argument("--direct-dem", action="store_true", help="run only the direct-DEM reference (YADE alone)")
     r.add_argument("--no-direct", action="store_true", help="skip the direct-DEM reference")
@@ -109,9 +114,15 @@ def _dispatch(args) -> int:
             print(f"{case.name:30s} {case.description}")
         return 0
     if args.command == "run":
-        from cases.runner import run_case, with_workers
+        from cases.runner import run_case, with_pool, with_workers
 
-        case = with_workers(config.load_case(args.case, preset=args.preset, overrides=args.overrides), args.workers)
+        case = config.load_case(args.case, preset=args.preset, overrides=args.overrides)
+        case = with_pool(with_workers(case, args.workers), args.pool)
+        if case.pool.kind == "mpi":
+            from coupling import mpi
+
+            if not mpi.start():
+                return 0  # an MPI worker rank: it served its Gauss points until rank 0 closed the pool
         out = args.out or Path("runs") / case.name
         done = run_case(case, out, resume=args.resume, direct_only=args.direct_dem, with_direct=not args.no_direct)
         pngs = sorted(done.glob("*.png"))

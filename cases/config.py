@@ -23,7 +23,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
     [tangent]   kind (forward | central | modified | elastic), delta
     [solver]    Newton settings (the fields of fem.solver.NewtonSettings); [solver.stepping]
                 extra fields of fem.solver.Stepping (n_steps comes from [loading])
-    [pool]      kind (process | inprocess), workers, dedupe, heterogeneous_seeds
+    [pool]      kind (process | inprocess | mpi: under mpiexec, see coupling/README.md), workers, dedupe, heterogeneous_seeds
     [output]    checkpoint_every, field_steps (steps whose Gauss-point fields are mapped)
     [direct]    path (oedometer | drained | undrained | none), n_records, lateral_stress
     [presets.X] dotted overrides, e.g. "rev.n_discs" = 100
@@ -51,7 +51,7 @@ RECT_SETS = ("left", "right", "bottom", "top", "bottom-left", "bottom-right", "t
 NORMAL_COMPONENT = {"left": "x", "right": "x", "bottom": "y", "top": "y"}
 ELEMENTS = ("Q8", "Q9", "Q4")
 TANGENTS = ("forward", "central", "modified", "elastic")
-POOLS = ("process", "inprocess")
+POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
 SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
 

@@ -69,6 +69,15 @@ def with_workers(case: CaseConfig, workers: int | None) -> CaseConfig:
     return replace(case, pool=replace(case.pool, workers=workers), raw=raw)
 
 
+def with_pool(case: CaseConfig, kind: str | None) -> CaseConfig:
+    """``case`` with ``pool.kind`` replaced (``--pool``); the kind is checked by PoolConfig."""
+    if kind is None:
+        return case
+    raw = dict(case.raw)
+    raw["pool"] = {**raw.get("pool", {}), "kind": kind}
+    return replace(case, pool=replace(case.pool, kind=kind), raw=raw)
+
+
 def _check_out(out: Path, resume: bool) -> Path:
     stage = staging_dir(out)
     if resume:

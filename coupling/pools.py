@@ -1,9 +1,10 @@
-"""Worker pools behind one interface: in-process (tests, debugging) and local worker processes.
+"""Worker pools behind one interface: in-process (tests, debugging), local worker processes, MPI ranks.
 
 Gauss point ``g`` lives in worker ``g % n_workers`` for the whole run and its REV states stay
 there. A call sends each worker the ids and increments of its points and waits for every reply;
 all workers compute at the same time. Every REV run starts from a restored state, so the
 results do not depend on which worker ran what: 1 and N workers give bitwise-equal results.
+The MPI pool (coupling.mpi, ranks 1..K-1 as workers) is imported only when asked for.
 """
 
 from __future__ import annotations
@@ -74,6 +75,14 @@ def handle(store: GaussPointStore, message):
     return Ack(store.worker)
 
 
+def raise_failures(replies: list) -> None:
+    """Raise WorkerError for the first Failure among ``replies`` (with the worker's traceback)."""
+    failures = [reply for reply in replies if isinstance(reply, Failure)]
+    if failures:
+        first = failures[0]
+        raise WorkerError(first.worker, f"{first.error}\n--- worker traceback ---\n{first.traceback}")
+
+
 class _Exchanging:
     """The Pool methods in terms of one primitive, ``_exchange``: a message (or None) per worker
     in, their replies out, in worker order."""
@@ -84,7 +93,9 @@ class _Exchanging:
         raise NotImplementedError
 
     def setup(self, messages: list[Setup]) -> None:
-        self._exchange(messages)
+        # The first worker prepares (or loads) the shared sample alone, so the others find it cached.
+        self._exchange([messages[0]] + [None] * (self.n_workers - 1))
+        self._exchange([None, *messages[1:]])
 
     def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]:
         return self._exchange(messages)
@@ -195,16 +206,8 @@ class ProcessPool(_Exchanging):
             except EOFError:
                 raise WorkerError(worker, f"died (exit code {self._processes[worker].poll()})") from None
             replies.append(reply)
-        failures = [reply for reply in replies if isinstance(reply, Failure)]
-        if failures:
-            first = failures[0]
-            raise WorkerError(first.worker, f"{first.error}\n--- worker traceback ---\n{first.traceback}")
+        raise_failures(replies)
         return replies
-
-    def setup(self, messages: list[Setup]) -> None:
-        # The first worker prepares (or loads) the shared sample alone, so the others find it cached.
-        self._exchange([messages[0]] + [None] * (self.n_workers - 1))
-        self._exchange([None, *messages[1:]])
 
     def close(self) -> None:
         for connection, process in zip(self._connections, self._processes, strict=True):
@@ -245,9 +248,14 @@ class _Duplex:
 
 
 def make_pool(kind: str = "process", workers: int | None = None, threads: int = 1) -> Pool:
-    """A pool by name: "process" (default, one worker per core unless told) or "inprocess"."""
+    """A pool by name: "process" (default, one worker per core unless told), "inprocess", or "mpi"
+    (this process is rank 0 of an mpiexec launch; ranks 1..K-1 are the workers, see coupling.mpi)."""
     if kind == "process":
         return ProcessPool(workers, threads=threads)
     if kind == "inprocess":
         return InProcessPool(workers or 1)
-    raise ValueError(f"unknown pool kind {kind!r}, expected 'process' or 'inprocess'")
+    if kind == "mpi":
+        from coupling.mpi import MpiPool  # imports mpi4py, which initialises MPI: only when asked
+
+        return MpiPool(workers, threads=threads)
+    raise ValueError(f"unknown pool kind {kind!r}, expected 'process', 'inprocess' or 'mpi'")
