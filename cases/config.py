@@ -23,7 +23,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
     [tangent]   kind (forward | central | modified | elastic), delta
     [solver]    Newton settings (the fields of fem.solver.NewtonSettings); [solver.stepping]
                 extra fields of fem.solver.Stepping (n_steps comes from [loading])
-    [pool]      kind (process | inprocess | mpi: under mpiexec, see coupling/README.md), workers, dedupe, heterogeneous_seeds
+    [pool]      kind (process | inprocess | mpi, under mpiexec), workers, dedupe, heterogeneous_seeds
     [output]    checkpoint_every, field_steps (steps whose Gauss-point fields are mapped)
     [direct]    path (oedometer | drained | undrained | none), n_records, lateral_stress
     [presets.X] dotted overrides, e.g. "rev.n_discs" = 100
