@@ -10,10 +10,13 @@ small messages travel (states only for Setup when resuming and for checkpoints).
 
 No receive waits for ever. Each rank sends its peers (rank 0 <-> every worker) a heartbeat every
 ``HEARTBEAT`` s from a thread, and every receive polls (``improbe``) and gives up on a peer silent for
-``timeout`` s (``$COUPLING_MPI_TIMEOUT``, default 60): rank 0 raises WorkerError naming the rank, a
-worker that lost rank 0 aborts the job. Open MPI itself aborts the whole job as soon as a rank dies
-unless recovery is enabled (``OMPI_MCA_orte_enable_recovery=1``, set by :func:`loopback_env`); with
-it, rank 0 writes the failure into run.h5 (whose checkpoint stays) before stopping.
+``timeout`` s (``$COUPLING_MPI_TIMEOUT``, default 60): rank 0 raises WorkerError naming the rank (the
+run file keeps its last checkpoint), a worker that lost rank 0 aborts the job. Open MPI itself stops
+the whole job when a rank dies: SIGCONT at once, SIGTERM ``odls_base_sigkill_timeout`` s later (default
+1, :data:`LOOPBACK_MCA` sets 10), then SIGKILL. Rank 0 turns that SIGTERM into the same WorkerError,
+naming the rank whose heartbeats stopped, so run.h5 says "failed" with its last checkpoint.
+(Open MPI's ``orte_enable_recovery`` would keep the job alive, but mpiexec then exits 0 whatever the
+ranks return: not used.)
 
 ``mpi4py`` is imported only inside these functions: importing it initialises MPI.
 """
@@ -23,6 +26,7 @@ from __future__ import annotations
 import atexit
 import logging
 import os
+import signal
 import sys
 import threading
 import time
@@ -41,14 +45,14 @@ DEFAULT_TIMEOUT = 60.0
 HEARTBEAT = 1.0
 #: Longest pause between two polls of a waiting receive (s): the latency added to an exchange.
 MAX_PAUSE = 2e-3
-#: Open MPI on one machine, loopback only (tests, benchmarks, a workstation), with recovery on so
-#: that a dead rank is reported by rank 0 instead of killing the job at once.
+#: Open MPI on one machine, loopback only (tests, benchmarks, a workstation); when a rank dies, the
+#: others get SIGTERM 10 s later (not 1 s): time for rank 0 to name it and write the run file.
 LOOPBACK_MCA = {
     "OMPI_MCA_btl": "self,vader",
     "OMPI_MCA_btl_vader_single_copy_mechanism": "none",
     "OMPI_MCA_oob_tcp_if_include": "lo",
     "OMPI_MCA_rmaps_base_oversubscribe": "1",
-    "OMPI_MCA_orte_enable_recovery": "1",
+    "OMPI_MCA_odls_base_sigkill_timeout": "10",
 }
 
 
@@ -143,7 +147,7 @@ class _Link:
     def stop(self) -> None:
         """Stop the heartbeats (before MPI finalises)."""
         self._stop.set()
-        self._thread.join(timeout=10 * self.heartbeat)
+        self._thread.join(timeout=2 * self.heartbeat)
         with self._lock:
             self._drain()
 
@@ -178,6 +182,8 @@ def start(timeout: float | None = None) -> bool:
         _session = _Session(timeout)
         if _session.rank == 0:
             atexit.register(_release_at_exit)
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGTERM, _on_sigterm)
     session = _session
     if session.rank == 0:
         if session.size < 2:
@@ -328,13 +334,32 @@ def _release(session: _Session) -> None:
 
 
 def _release_at_exit() -> None:
-    """Rank 0 leaving: release the workers if no pool did (an error before or during the run); abort
-    the job if a rank was lost, as MPI_Finalize would wait for it."""
+    """Rank 0 leaving: release the workers if no pool did (an error before or during the run); end the
+    job if a rank was lost."""
     session = _session
     if session is None:
         return
     if not session.released:
         _release(session)
     if session.lost:
+        # Leave without MPI_Finalize (it would wait for the lost rank): mpiexec then ends the job, non-zero.
+        logging.shutdown()
+        sys.stdout.flush()
         sys.stderr.flush()
-        session.link.comm.Abort(1)
+        os._exit(1)
+
+
+def _on_sigterm(signum, frame) -> None:
+    """Rank 0 told to stop (mpiexec stopping the job after a rank died, or a scheduler): raise in the
+    main thread, so the run writes its failure (and keeps its checkpoint), naming the silent rank."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process at once
+    session = _session
+    silent = {rank: session.link.silence(rank) for rank in range(1, session.size)}
+    lost = [rank for rank, silence in silent.items() if silence > 3 * session.link.heartbeat]
+    if lost:
+        session.lost.update(lost)
+        raise WorkerError(
+            lost[0] - 1,
+            f"MPI rank {lost[0]} silent for {silent[lost[0]]:.0f} s and mpiexec stops the job (SIGTERM): the rank died",
+        )
+    raise CouplingError("rank 0 got SIGTERM: mpiexec or a scheduler stops the job (every worker rank was alive)")
