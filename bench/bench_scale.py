@@ -1,0 +1,111 @@
+"""Scale benchmark of the MPI pool: wall time of a Newton iteration's REV work and parallel efficiency.
+
+For each mesh size N (Gauss points) and each number W of worker ranks, one ``mpiexec -n W+1`` launch
+(rank 0 the FEM side, W ranks the REVs, Open MPI on loopback) times ``DemMaterial.evaluate`` with
+a forward tangent (1 + 4 REV runs per Gauss point) on a field of distinct small increments of F,
+dedupe off (every point runs), small REVs; a first, untimed evaluation builds each rank's YADE
+scenes. That is the part of a Newton iteration that grows with N; the FEM assembly and solve on
+rank 0 take milliseconds at these sizes (bench_fem_assembly.py).
+
+Model: the points are split evenly (owner_of), so with W ranks on C cores
+    T(N, W) = N * t_gp / min(W, C) + W * t_msg,
+t_gp the cost of one point (measured at W = 1), t_msg a message's latency (~1e-4 s, negligible);
+efficiency E = T(N, 1) / (W * T(N, W)) is then at most min(W, C) / W. On this machine C = 2 and
+other jobs share the cores: 4 and 8 ranks are oversubscribed, measuring the pool's overhead, not
+a speed-up.
+
+    PYTHONPATH=. /usr/bin/python3 bench/bench_scale.py [--sizes 64 256 1024] [--ranks 1 2 4 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def child(n_points: int, n_discs: int, iterations: int) -> None:
+    """One launch: rank 0 times the evaluations and prints a RESULT line; the other ranks serve."""
+    from coupling import DemMaterial, mpi
+    from yade_rev import RevSpec
+
+    if not mpi.start():
+        return
+    pool = mpi.MpiPool()
+    rng = np.random.default_rng(7)
+    quantum = 2.0**-40
+    with DemMaterial(RevSpec(n_discs=n_discs, seed=5), n_points, pool=pool, dedupe=False) as material:
+        walls, busy = [], np.zeros(pool.n_workers)
+        for iteration in range(iterations + 1):
+            # distinct per point and per iteration, so neither dedupe nor the trial cache saves a run
+            dF = np.round(rng.uniform(-1e-4, 1e-4, (n_points, 2, 2)) / quantum) * quantum
+            before = pool.busy.copy()
+            started = time.perf_counter()
+            material.evaluate(np.eye(2) + dF, tangent=True)
+            material.revert()
+            if iteration:  # the first evaluation of a launch builds each rank's YADE scenes: not timed
+                walls.append(time.perf_counter() - started)
+                busy += pool.busy - before
+        runs = material.stats.total.runs
+    print("RESULT " + json.dumps({"walls": walls, "busy": busy.tolist(), "runs": runs}), flush=True)
+
+
+def launch(n_points: int, n_workers: int, n_discs: int, iterations: int) -> dict:
+    from coupling.mpi import loopback_env, mpiexec_command
+
+    argv = [str(Path(__file__).resolve()), "--child", str(n_points), "--discs", str(n_discs)]
+    command = mpiexec_command(n_workers + 1, [*argv, "--iterations", str(iterations)])
+    env = loopback_env(
+        {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    )
+    done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=7200)
+    lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
+    if done.returncode != 0 or not lines:
+        raise SystemExit(f"bench_scale: N={n_points} W={n_workers} failed ({done.returncode}):\n{done.stderr[-3000:]}")
+    return json.loads(lines[-1].removeprefix("RESULT "))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[64, 256, 1024], help="Gauss points")
+    parser.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 4, 8], help="worker ranks (W)")
+    parser.add_argument("--discs", type=int, default=50, help="discs per REV")
+    parser.add_argument("--iterations", type=int, default=2, help="timed evaluations per launch")
+    parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child is not None:
+        child(args.child, args.discs, args.iterations)
+        return
+    cores = os.cpu_count() or 1
+    print(f"MPI scale: {args.discs}-disc REVs, forward tangent (5 REV runs per point), dedupe off, {cores} cores")
+    print("| Gauss points | worker ranks | s / iteration | speed-up | efficiency | model s | balance |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for n_points in args.sizes:
+        base = None
+        for n_workers in args.ranks:
+            result = launch(n_points, n_workers, args.discs, args.iterations)
+            wall = float(np.median(result["walls"]))
+            base = base or (wall, n_workers)
+            t_gp = base[0] * base[1] / n_points  # per point and core, from the first (smallest) W
+            model = n_points * t_gp / min(n_workers, cores)
+            speedup = base[0] / wall
+            efficiency = speedup * base[1] / n_workers
+            busy = np.asarray(result["busy"])
+            balance = busy.mean() / busy.max() if busy.max() > 0 else math.nan
+            print(
+                f"| {n_points} | {n_workers} | {wall:.2f} | {speedup:.2f} | {100 * efficiency:.0f} % "
+                f"| {model:.2f} | {100 * balance:.0f} % |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
