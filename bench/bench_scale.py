@@ -3,8 +3,8 @@
 For each mesh size N (Gauss points) and each number W of worker ranks, one ``mpiexec -n W+1`` launch
 (rank 0 the FEM side, W ranks the REVs, Open MPI on loopback) times ``DemMaterial.evaluate`` with
 a forward tangent (1 + 4 REV runs per Gauss point) on a field of distinct small increments of F,
-dedupe off (every point runs), small REVs; a first, untimed evaluation builds each rank's YADE
-scenes. That is the part of a Newton iteration that grows with N; the FEM assembly and solve on
+dedupe off (every point runs), small REVs; a first, untimed evaluation (at rest, no REV run) builds
+each rank's YADE scenes. That is the part of a Newton iteration that grows with N; the FEM assembly and solve on
 rank 0 take milliseconds at these sizes (bench_fem_assembly.py).
 
 Model: the points are split evenly (owner_of), so with W ranks on C cores
@@ -43,17 +43,19 @@ def child(n_points: int, n_discs: int, iterations: int) -> None:
     rng = np.random.default_rng(7)
     quantum = 2.0**-40
     with DemMaterial(RevSpec(n_discs=n_discs, seed=5), n_points, pool=pool, dedupe=False) as material:
+        # Untimed: the elastic tangent at rest restores every point's state once (no REV run), which
+        # builds each rank's YADE scene; the first restore costs seconds.
+        material.evaluate(np.tile(np.eye(2), (n_points, 1, 1)), tangent=True)
         walls, busy = [], np.zeros(pool.n_workers)
-        for iteration in range(iterations + 1):
+        for _ in range(iterations):
             # distinct per point and per iteration, so neither dedupe nor the trial cache saves a run
             dF = np.round(rng.uniform(-1e-4, 1e-4, (n_points, 2, 2)) / quantum) * quantum
             before = pool.busy.copy()
             started = time.perf_counter()
             material.evaluate(np.eye(2) + dF, tangent=True)
+            walls.append(time.perf_counter() - started)
+            busy += pool.busy - before
             material.revert()
-            if iteration:  # the first evaluation of a launch builds each rank's YADE scenes: not timed
-                walls.append(time.perf_counter() - started)
-                busy += pool.busy - before
         runs = material.stats.total.runs
     print("RESULT " + json.dumps({"walls": walls, "busy": busy.tolist(), "runs": runs}), flush=True)
 
