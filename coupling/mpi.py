@@ -286,12 +286,14 @@ class MpiPool(_Exchanging):
         self.busy += busy
         self.idle += idle
         self.evaluations += 1
+        # balance: mean over max busy time (100 % when every rank works as long as the slowest)
+        balance = f"{100.0 * busy.mean() / busy.max():.0f} %" if busy.max() > 1e-3 else "-"
         log.info(
-            "MPI evaluate %d: %.3f s, busy/idle s by rank %s, balance %.0f %%",
+            "MPI evaluate %d: %.3f s, busy/idle s by rank %s, balance %s",
             self.evaluations,
             wall,
             " ".join(f"{w + 1}:{b:.3f}/{i:.3f}" for w, (b, i) in enumerate(zip(busy, idle, strict=True))),
-            100.0 * busy.mean() / max(busy.max(), 1e-300),
+            balance,
         )
         return replies
 
