@@ -2,8 +2,9 @@
 one-element case through the CLI, ranks 1 and 2 its four Gauss points.
 
 Results equal the process pool with 2 workers bitwise (same owners, same messages) and the in-process
-pool up to YADE's round-off alternative; checkpoints resume across pools both ways; a killed rank
-stops the run within a bounded time naming the rank, a stopped (hung) rank within the timeout.
+pool up to YADE's round-off alternative; a killed rank stops the run within a bounded time naming the
+rank, and its checkpoint resumes under the process pool, whose checkpoint resumes under MPI; a stopped
+(hung) rank stops the run after the timeout.
 """
 
 from __future__ import annotations
@@ -50,14 +51,15 @@ def _env(cache_dir, **extra) -> dict:
     return loopback_env({**os.environ, "FEMXDEM_CACHE": str(cache_dir), "MPLBACKEND": "Agg", **extra})
 
 
-def _launch(pool: str, out: Path, cache_dir, *extra: str, timeout: str = "60") -> subprocess.Popen:
-    """Start ``python3 -m cases run TINY`` with ``pool`` (mpi: under mpiexec with 3 ranks)."""
+def _launch(pool: str, out: Path, cache_dir, *extra: str, timeout: str = "60", grace: str = "10") -> subprocess.Popen:
+    """Start ``python3 -m cases run TINY`` with ``pool`` (mpi: under mpiexec with 3 ranks); ``timeout``: the
+    MPI pool's silence timeout; ``grace``: Open MPI's delay from a rank's death to SIGTERM, then to SIGKILL."""
     args = ["-m", "cases", "run", *TINY, "--out", str(out), "--pool", pool, *extra]
     if pool == "mpi":
         command = mpiexec_command(3, args)
     else:
         command = [sys.executable, *args, *(["--workers", "2"] if pool == "process" else [])]
-    env = _env(cache_dir, COUPLING_MPI_TIMEOUT=timeout)
+    env = _env(cache_dir, COUPLING_MPI_TIMEOUT=timeout) | {"OMPI_MCA_odls_base_sigkill_timeout": grace}
     return subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -108,14 +110,14 @@ def _worker_pid(coordinator: int) -> int:
     raise AssertionError(f"no coupling.worker child of {coordinator}")
 
 
-def _wait_for_checkpoint(process: subprocess.Popen, stage: Path, timeout: float = 300) -> int:
-    """Wait until the unfinished run has a checkpoint at step >= 1 (the run still going); its step."""
+def _wait_for_checkpoint(process: subprocess.Popen, stage: Path, after: int = 0, timeout: float = 300) -> int:
+    """Wait until the unfinished run has a checkpoint beyond step ``after`` (the run still going); its step."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         assert process.poll() is None, f"the run ended (exit {process.returncode}) before it could be interrupted"
         try:
             with h5py.File(stage / "run.h5") as h5:
-                if "checkpoint" in h5 and h5["checkpoint"].attrs["step"] >= 1:
+                if "checkpoint" in h5 and h5["checkpoint"].attrs["step"] > after:
                     return int(h5["checkpoint"].attrs["step"])
         except (OSError, KeyError):
             pass
@@ -155,11 +157,12 @@ def test_run_log_has_busy_and_idle_time_of_every_rank(complete):
         assert all(float(value) >= 0 for entry in busy_idle for value in entry.split(":")[1].split("/")), line
 
 
-def test_killed_rank_stops_the_run_naming_it_and_resumes_under_the_process_pool(complete, tmp_path, cache_dir):
+def test_killed_rank_stops_the_run_naming_it_and_checkpoints_resume_across_pools(complete, tmp_path, cache_dir):
+    """MPI, a rank killed -> resumed under the process pool, a worker killed -> resumed under MPI to the end."""
     out = tmp_path / "killed"
     stage = out.with_name("killed.partial")
     process = _launch("mpi", out, cache_dir)
-    _wait_for_checkpoint(process, stage)
+    first = _wait_for_checkpoint(process, stage, after=0)
     os.kill(_mpi_rank_pid(process.pid, 2), signal.SIGKILL)
     killed = time.monotonic()
     code, stderr = _finish(process, timeout=STOP_WITHIN + 30)
@@ -168,28 +171,22 @@ def test_killed_rank_stops_the_run_naming_it_and_resumes_under_the_process_pool(
     assert "MPI rank 2" in stderr and "worker 1" in stderr, stderr[-3000:]
     stopped = _read(stage / "run.h5")
     assert stopped["status"] == "failed" and "MPI rank 2" in stopped["message"]
-    _run("process", out, cache_dir, "--resume")
-    resumed, reference = _read(out / "run.h5"), _read(complete["process"] / "run.h5")
-    for name in ("fields/P", "fields/u", "checkpoint/committed_F"):
-        assert_reproduced(f"{name} resumed under the process pool", resumed[name], reference[name])
 
-
-def test_process_pool_checkpoint_resumes_under_mpi(complete, tmp_path, cache_dir):
-    out = tmp_path / "process-killed"
-    process = _launch("process", out, cache_dir)
-    _wait_for_checkpoint(process, out.with_name("process-killed.partial"))
+    process = _launch("process", out, cache_dir, "--resume")
+    _wait_for_checkpoint(process, stage, after=first)
     os.kill(_worker_pid(process.pid), signal.SIGKILL)
     code, stderr = _finish(process, timeout=STOP_WITHIN)
     assert code == 1 and "died" in stderr, stderr[-3000:]
+
     _run("mpi", out, cache_dir, "--resume")
-    resumed, reference = _read(out / "run.h5"), _read(complete["mpi"] / "run.h5")
+    resumed, reference = _read(out / "run.h5"), _read(complete["process"] / "run.h5")
     for name in ("fields/P", "fields/u", "checkpoint/committed_F"):
-        assert_reproduced(f"{name} resumed under MPI", resumed[name], reference[name])
+        assert_reproduced(f"{name} resumed MPI -> process -> MPI", resumed[name], reference[name])
 
 
 def test_hung_rank_stops_the_run_after_the_timeout(tmp_path, cache_dir):
     out = tmp_path / "hung"
-    process = _launch("mpi", out, cache_dir, timeout="5")
+    process = _launch("mpi", out, cache_dir, timeout="5", grace="1")  # rank 0 itself stops the job here
     _wait_for_checkpoint(process, out.with_name("hung.partial"))
     rank = _mpi_rank_pid(process.pid, 1)
     os.kill(rank, signal.SIGSTOP)  # alive, silent: only the heartbeat timeout can tell
