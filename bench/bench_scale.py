@@ -12,7 +12,9 @@ Model: the points are split evenly (owner_of), so with W ranks on C cores
 t_gp the cost of one point (measured at W = 1), t_msg a message's latency (~1e-4 s, negligible);
 efficiency E = T(N, 1) / (W * T(N, W)) is then at most min(W, C) / W. On this machine C = 2 and
 other jobs share the cores: 4 and 8 ranks are oversubscribed, measuring the pool's overhead, not
-a speed-up.
+a speed-up. Columns: "cores used" = the worker ranks' CPU time (from /proc) / wall time, what the
+machine gave them; "CPU ms / point" = their CPU time per Gauss point (constant when the pool adds no
+work); "balance" = mean / max busy time over the ranks; "load" = the 1-minute load average at launch.
 
     PYTHONPATH=. /usr/bin/python3 bench/bench_scale.py [--sizes 64 256 1024] [--ranks 1 2 4 8]
 """
@@ -32,6 +34,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _worker_cpu() -> float:
+    """CPU seconds (user + system) used so far by the other ranks of this launch, read from /proc (a local
+    launch: mpiexec started every rank, so they are this process's siblings)."""
+    total = 0
+    for entry in Path("/proc").iterdir():
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if entry.name.isdigit() and int(fields[1]) == os.getppid() and int(entry.name) != os.getpid():
+            total += int(fields[11]) + int(fields[12])  # utime, stime in clock ticks
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def child(n_points: int, n_discs: int, iterations: int) -> None:
     """One launch: rank 0 times the evaluations and prints a RESULT line; the other ranks serve."""
     from coupling import DemMaterial, mpi
@@ -46,18 +62,19 @@ def child(n_points: int, n_discs: int, iterations: int) -> None:
         # Untimed: the elastic tangent at rest restores every point's state once (no REV run), which
         # builds each rank's YADE scene; the first restore costs seconds.
         material.evaluate(np.tile(np.eye(2), (n_points, 1, 1)), tangent=True)
-        walls, busy = [], np.zeros(pool.n_workers)
+        walls, busy, cpu = [], np.zeros(pool.n_workers), 0.0
         for _ in range(iterations):
             # distinct per point and per iteration, so neither dedupe nor the trial cache saves a run
             dF = np.round(rng.uniform(-1e-4, 1e-4, (n_points, 2, 2)) / quantum) * quantum
-            before = pool.busy.copy()
+            before, cpu_before = pool.busy.copy(), _worker_cpu()
             started = time.perf_counter()
             material.evaluate(np.eye(2) + dF, tangent=True)
             walls.append(time.perf_counter() - started)
             busy += pool.busy - before
+            cpu += _worker_cpu() - cpu_before
             material.revert()
         runs = material.stats.total.runs
-    print("RESULT " + json.dumps({"walls": walls, "busy": busy.tolist(), "runs": runs}), flush=True)
+    print("RESULT " + json.dumps({"walls": walls, "busy": busy.tolist(), "runs": runs, "cpu": cpu}), flush=True)
 
 
 def launch(n_points: int, n_workers: int, n_discs: int, iterations: int) -> dict:
@@ -88,11 +105,15 @@ def main() -> None:
         return
     cores = os.cpu_count() or 1
     print(f"MPI scale: {args.discs}-disc REVs, forward tangent (5 REV runs per point), dedupe off, {cores} cores")
-    print("| Gauss points | worker ranks | s / iteration | speed-up | efficiency | model s | balance |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+    print(
+        "| Gauss points | worker ranks | s / iteration | speed-up | efficiency | model s | balance "
+        "| cores used | CPU ms / point | load |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n_points in args.sizes:
         base = None
         for n_workers in args.ranks:
+            load = os.getloadavg()[0]
             result = launch(n_points, n_workers, args.discs, args.iterations)
             wall = float(np.median(result["walls"]))
             base = base or (wall, n_workers)
@@ -102,9 +123,11 @@ def main() -> None:
             efficiency = speedup * base[1] / n_workers
             busy = np.asarray(result["busy"])
             balance = busy.mean() / busy.max() if busy.max() > 0 else math.nan
+            cpu = result["cpu"] / len(result["walls"])  # worker ranks' CPU seconds per iteration
             print(
                 f"| {n_points} | {n_workers} | {wall:.2f} | {speedup:.2f} | {100 * efficiency:.0f} % "
-                f"| {model:.2f} | {100 * balance:.0f} % |",
+                f"| {model:.2f} | {100 * balance:.0f} % | {cpu / wall:.2f} | {1000 * cpu / n_points:.0f} "
+                f"| {load:.1f} |",
                 flush=True,
             )
 
