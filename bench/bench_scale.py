@@ -1,20 +1,23 @@
 """Scale benchmark of the MPI pool: wall time of a Newton iteration's REV work and parallel efficiency.
 
 For each mesh size N (Gauss points) and each number W of worker ranks, one ``mpiexec -n W+1`` launch
-(rank 0 the FEM side, W ranks the REVs, Open MPI on loopback) times ``DemMaterial.evaluate`` with
-a forward tangent (1 + 4 REV runs per Gauss point) on a field of distinct small increments of F,
-dedupe off (every point runs), small REVs; a first, untimed evaluation (at rest, no REV run) builds
-each rank's YADE scenes. That is the part of a Newton iteration that grows with N; the FEM assembly and solve on
-rank 0 take milliseconds at these sizes (bench_fem_assembly.py).
+(rank 0 the FEM side, W ranks the REVs, Open MPI on loopback) times ``DemMaterial.evaluate`` with a
+forward tangent (1 + 4 REV runs per Gauss point) on a field of distinct small increments of F, dedupe
+off (every point runs), small REVs; a first, untimed evaluation (at rest, no REV run) builds each
+rank's YADE scenes. That is the part of a Newton iteration that grows with N; the FEM assembly and
+solve on rank 0 take milliseconds at these sizes (bench_fem_assembly.py).
 
-Model: the points are split evenly (owner_of), so with W ranks on C cores
-    T(N, W) = N * t_gp / min(W, C) + W * t_msg,
-t_gp the cost of one point (measured at W = 1), t_msg a message's latency (~1e-4 s, negligible);
-efficiency E = T(N, 1) / (W * T(N, W)) is then at most min(W, C) / W. On this machine C = 2 and
-other jobs share the cores: 4 and 8 ranks are oversubscribed, measuring the pool's overhead, not
-a speed-up. Columns: "cores used" = the worker ranks' CPU time (from /proc) / wall time, what the
-machine gave them; "CPU ms / point" = their CPU time per Gauss point (constant when the pool adds no
-work); "balance" = mean / max busy time over the ranks; "load" = the 1-minute load average at launch.
+Model: the points are split evenly (owner_of), so with W ranks on C free cores
+
+    T(N, W) = ceil(N / W) * c * max(1, W / C) + t_msg(W),
+
+c the CPU time of one point (measured at the first W), t_msg an exchange's round trip with no work
+(measured: "exchange ms"). Efficiency E = T(N, 1) / (W T(N, W)) is then at most min(W, C) / W. Here
+C = 2 and other jobs share the cores, so the model is what a quiet machine would give; 4 and 8 ranks
+are oversubscribed and measure the pool's overhead, not a speed-up. "cores used": the worker ranks'
+CPU time (from /proc) over the wall time, what the machine actually gave them; "CPU ms / point":
+constant when the pool adds no work; "balance": mean over max busy time of the ranks; "load": the
+1-minute load average at launch.
 
     PYTHONPATH=. /usr/bin/python3 bench/bench_scale.py [--sizes 64 256 1024] [--ranks 1 2 4 8]
 """
@@ -74,7 +77,14 @@ def child(n_points: int, n_discs: int, iterations: int) -> None:
             cpu += _worker_cpu() - cpu_before
             material.revert()
         runs = material.stats.total.runs
-    print("RESULT " + json.dumps({"walls": walls, "busy": busy.tolist(), "runs": runs, "cpu": cpu}), flush=True)
+        started = time.perf_counter()
+        for _ in range(20):  # a round trip to every rank with no work: the pool's own latency
+            pool.revert()
+        exchange = (time.perf_counter() - started) / 20
+    print(
+        "RESULT " + json.dumps({"walls": walls, "busy": busy.tolist(), "runs": runs, "cpu": cpu, "exchange": exchange}),
+        flush=True,
+    )
 
 
 def launch(n_points: int, n_workers: int, n_discs: int, iterations: int) -> dict:
@@ -107,27 +117,26 @@ def main() -> None:
     print(f"MPI scale: {args.discs}-disc REVs, forward tangent (5 REV runs per point), dedupe off, {cores} cores")
     print(
         "| Gauss points | worker ranks | s / iteration | speed-up | efficiency | model s | balance "
-        "| cores used | CPU ms / point | load |"
+        "| cores used | CPU ms / point | exchange ms | load |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n_points in args.sizes:
         base = None
         for n_workers in args.ranks:
             load = os.getloadavg()[0]
             result = launch(n_points, n_workers, args.discs, args.iterations)
             wall = float(np.median(result["walls"]))
-            base = base or (wall, n_workers)
-            t_gp = base[0] * base[1] / n_points  # per point and core, from the first (smallest) W
-            model = n_points * t_gp / min(n_workers, cores)
+            cpu = result["cpu"] / len(result["walls"])  # worker ranks' CPU seconds per iteration
+            base = base or (wall, n_workers, cpu / n_points)
+            model = math.ceil(n_points / n_workers) * base[2] * max(1.0, n_workers / cores) + result["exchange"]
             speedup = base[0] / wall
             efficiency = speedup * base[1] / n_workers
             busy = np.asarray(result["busy"])
             balance = busy.mean() / busy.max() if busy.max() > 0 else math.nan
-            cpu = result["cpu"] / len(result["walls"])  # worker ranks' CPU seconds per iteration
             print(
                 f"| {n_points} | {n_workers} | {wall:.2f} | {speedup:.2f} | {100 * efficiency:.0f} % "
                 f"| {model:.2f} | {100 * balance:.0f} % | {cpu / wall:.2f} | {1000 * cpu / n_points:.0f} "
-                f"| {load:.1f} |",
+                f"| {1000 * result['exchange']:.1f} | {load:.1f} |",
                 flush=True,
             )
 
