@@ -51,10 +51,14 @@ def _env(cache_dir, **extra) -> dict:
     return loopback_env({**os.environ, "FEMXDEM_CACHE": str(cache_dir), "MPLBACKEND": "Agg", **extra})
 
 
-def _launch(pool: str, out: Path, cache_dir, *extra: str, timeout: str = "60", grace: str = "10") -> subprocess.Popen:
+def _launch(
+    pool: str, out: Path, cache_dir, *extra: str, timeout: str = "60", grace: str = "10", via_case: bool = False
+) -> subprocess.Popen:
     """Start ``python3 -m cases run TINY`` with ``pool`` (mpi: under mpiexec with 3 ranks); ``timeout``: the
-    MPI pool's silence timeout; ``grace``: Open MPI's delay from a rank's death to SIGTERM, then to SIGKILL."""
-    args = ["-m", "cases", "run", *TINY, "--out", str(out), "--pool", pool, *extra]
+    MPI pool's silence timeout; ``grace``: Open MPI's delay from a rank's death to SIGTERM, then to SIGKILL;
+    ``via_case``: choose the pool with ``--set pool.kind=...`` (the case's [pool] kind), not ``--pool``."""
+    chosen = ["--set", f'pool.kind="{pool}"'] if via_case else ["--pool", pool]
+    args = ["-m", "cases", "run", *TINY, "--out", str(out), *chosen, *extra]
     if pool == "mpi":
         command = mpiexec_command(3, args)
     else:
@@ -186,7 +190,7 @@ def test_killed_rank_stops_the_run_naming_it_and_checkpoints_resume_across_pools
 
 def test_hung_rank_stops_the_run_after_the_timeout(tmp_path, cache_dir):
     out = tmp_path / "hung"
-    process = _launch("mpi", out, cache_dir, timeout="5", grace="1")  # rank 0 itself stops the job here
+    process = _launch("mpi", out, cache_dir, timeout="5", grace="1", via_case=True)
     _wait_for_checkpoint(process, out.with_name("hung.partial"))
     rank = _mpi_rank_pid(process.pid, 1)
     os.kill(rank, signal.SIGSTOP)  # alive, silent: only the heartbeat timeout can tell
