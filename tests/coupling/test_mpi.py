@@ -1,10 +1,10 @@
 """The MPI pool under a real ``mpiexec -n 3`` on loopback (Open MPI, mpi4py): rank 0 runs the FEM of a
 one-element case through the CLI, ranks 1 and 2 its four Gauss points.
 
-Results equal the process pool with 2 workers bitwise (same owners, same messages) and the in-process
-pool up to YADE's round-off alternative; a killed rank stops the run within a bounded time naming the
-rank, and its checkpoint resumes under the process pool, whose checkpoint resumes under MPI; a stopped
-(hung) rank stops the run after the timeout.
+Results equal the process pool with 2 workers (same owners, same messages: bitwise) and the in-process
+pool, both up to YADE's round-off alternative (tests/coupling/reproduce.py); a killed rank stops the
+run within a bounded time naming the rank, and its checkpoint resumes under the process pool, whose
+checkpoint resumes under MPI; a stopped (hung) rank stops the run after the timeout.
 """
 
 from __future__ import annotations
@@ -139,8 +139,12 @@ def complete(tmp_path_factory, cache_dir):
 def test_mpi_equals_process_pool_bitwise_and_inprocess_pool(complete):
     mpi, process, inprocess = (_read(complete[pool] / "run.h5") for pool in ("mpi", "process", "inprocess"))
     assert mpi["status"] == "complete"
-    for name in FIELDS:
-        assert np.array_equal(mpi[name], process[name]), f"{name}: MPI (2 worker ranks) != process pool (2 workers)"
+    # Same owners, messages and stores as 2 worker processes: bitwise equal, except when YADE takes its rare
+    # round-off alternative in one of the runs (seen once in about ten comparisons: P bitwise, u ~round-off).
+    bitwise = [assert_reproduced(f"{name} MPI vs process pool", mpi[name], process[name]) for name in FIELDS[:3]]
+    if all(bitwise):
+        for name in FIELDS[3:]:
+            assert np.array_equal(mpi[name], process[name]), f"{name}: MPI (2 worker ranks) != process pool (2 workers)"
     for name in ("fields/P", "fields/u", "checkpoint/committed_F"):
         assert_reproduced(f"{name} MPI vs in-process", mpi[name], inprocess[name])
     # Dedupe: identical Gauss points share runs within each rank (as within each worker process);
