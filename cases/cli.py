@@ -12,6 +12,7 @@ import logging
 import sys
 from pathlib import Path
 
+from cases.config import POOLS
 from cases.errors import CaseError
 
 log = logging.getLogger("cases")
@@ -45,7 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--workers", type=int, help="number of worker processes (pool.workers)")
     r.add_argument(
         "--pool",
-        choices=("process", "inprocess", "mpi"),
+        choices=POOLS,
         help="worker pool (pool.kind); mpi: launch under mpiexec, rank 0 runs the FEM, the others the REVs",
     )
     r.add_argument("--resume", action="store_true", help="continue the interrupted run OUT.partial")
