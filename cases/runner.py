@@ -68,6 +68,13 @@ def with_workers(case: CaseConfig, workers: int | None) -> CaseConfig:
     return replace(case, pool=replace(case.pool, workers=workers))
 
 
+def with_pool(case: CaseConfig, kind: str | None) -> CaseConfig:
+    """``case`` with ``pool.kind`` replaced (``--pool``); the kind is checked by PoolConfig."""
+    if kind is None:
+        return case
+    return replace(case, pool=replace(case.pool, kind=kind))
+
+
 def _check_out(out: Path, resume: bool, case: CaseConfig) -> Path:
     """The staging folder of ``out`` once every check passed (nothing written yet)."""
     stage = staging_dir(out)
