@@ -65,10 +65,12 @@ class DemMaterial:
 
     spec: a ``yade_rev.RevSpec``; n_gauss_points: number of points (element-major, as fem numbers
     them); tangent: "forward" (paper eq. 6, default), "central", "modified" (forward perturbation
-    at the first tangent of a step only), or "elastic" (YADE's contact stiffness, no extra run);
-    delta: perturbation of F for the finite-difference tangents; pool: "process" or "inprocess",
-    or a ready Pool; seeds: one REV seed per Gauss point for a heterogeneous field (default: all
-    points start from the spec's sample); dedupe: identical (state, increment) pairs run once.
+    at the first tangent of a step only), "lagged" (the forward tangent of a step reused, predictor
+    included, through the next tangent.LAGGED_STEPS - 1 steps; a step cut drops it), or "elastic"
+    (YADE's contact stiffness, no extra run); delta: perturbation of F for the finite-difference
+    tangents; pool: "process", "inprocess", "mpi", or a ready Pool; seeds: one REV seed per Gauss
+    point for a heterogeneous field (default: all points start from the spec's sample); dedupe:
+    identical (state, increment) pairs run once.
 
     increment_quantum: increments of F are rounded to multiples of this power of two before they
     reach the REVs (default 2^-40, about 1e-12, far below the DEM stress noise of ~1e-4), so
@@ -140,6 +142,7 @@ class DemMaterial:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
         self._trial_F: np.ndarray | None = None
         self._step_tangent: np.ndarray | None = None
+        self._tangent_age = 0
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
         self._trial_void_ratio: np.ndarray | None = None
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
@@ -194,9 +197,13 @@ class DemMaterial:
         same = None
         if self._identity is not None:
             increments, same = self._identity.snap(increments, self.increment_quantum or 0.0)
-        at_rest = self.rest_tangent == "elastic" and not np.any(increments)
+        reusing = self.strategy in ("modified", "lagged") and self._step_tangent is not None
+        # A lagged tangent measured on a loading branch predicts better than the affine one at rest.
+        at_rest = (
+            self.rest_tangent == "elastic" and not np.any(increments) and not (reusing and self.strategy == "lagged")
+        )
         want_stiffness = tangent and (self.strategy == "elastic" or at_rest)
-        run_offsets = tangent and not want_stiffness and (self.strategy != "modified" or self._step_tangent is None)
+        run_offsets = tangent and not want_stiffness and not reusing
         offsets = tangents.offsets(self.strategy, self.delta) if run_offsets else np.zeros((0, 2, 2))
         messages = [
             Evaluate(
@@ -226,10 +233,10 @@ class DemMaterial:
                 A = tangents.from_affine_stiffness(self._trial_F, stiffness)
             elif run_offsets:
                 A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
-                if self.strategy == "modified":
-                    self._step_tangent = A
+                if self.strategy in ("modified", "lagged"):
+                    self._step_tangent, self._tangent_age = A, 0
             else:
-                # modified Newton: the tangent of the step's first iteration
+                # modified: the tangent of the step's first iteration; lagged: of an earlier step
                 A = self._step_tangent
         return P, A
 
@@ -280,7 +287,9 @@ class DemMaterial:
         self.committed_F = self._trial_F
         self.void_ratio = self._trial_void_ratio
         self._trial_F = None
-        self._step_tangent = None
+        self._tangent_age += 1
+        if self.strategy != "lagged" or self._tangent_age >= tangents.LAGGED_STEPS:
+            self._step_tangent = None
 
     def revert(self) -> None:
         """Forget the trials; every Gauss point is back at its committed state."""

@@ -11,7 +11,10 @@ import numpy as np
 
 from coupling.errors import CouplingSettingsError
 
-STRATEGIES = ("forward", "central", "modified", "elastic")
+STRATEGIES = ("forward", "central", "modified", "lagged", "elastic")
+#: Steps a "lagged" tangent serves (the forward tangent of its first step, reused through the next ones,
+#: predictor included) before it is measured again; a step cut drops it.
+LAGGED_STEPS = 4
 # Unit two-point tensors e_kL in the order (k, L) = (0,0), (0,1), (1,0), (1,1).
 UNIT_DIRECTIONS = np.eye(4).reshape(4, 2, 2)
 # Default perturbation of F for the finite-difference tangents (coupling/README.md, "delta").
@@ -34,7 +37,7 @@ def check_strategy(name: str) -> str:
 
 def offsets(strategy: str, delta: float) -> np.ndarray:
     """Offsets (m, 2, 2) added to the increment for the tangent runs of ``strategy``."""
-    if strategy in ("forward", "modified"):
+    if strategy in ("forward", "modified", "lagged"):
         return delta * UNIT_DIRECTIONS
     if strategy == "central":
         return np.concatenate([delta * UNIT_DIRECTIONS, -delta * UNIT_DIRECTIONS])

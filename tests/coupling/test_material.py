@@ -102,6 +102,33 @@ def test_modified_newton_runs_perturbations_once_per_step(small_spec, rev_cache,
         assert material.stats.total.runs == runs + 1 + 5
 
 
+def test_lagged_tangent_serves_the_next_steps_and_the_predictor(small_spec, rev_cache, compression):
+    """'lagged': the forward tangent of one step is reused (no perturbation run), at rest too, through
+    LAGGED_STEPS steps; then measured again; a revert (step cut) drops it."""
+    from coupling.tangent import LAGGED_STEPS
+
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache, tangent="lagged") as material:
+        _, measured = material.evaluate(F)
+        runs = material.stats.total.runs
+        assert runs == 5
+        for step in range(1, LAGGED_STEPS):
+            material.commit()
+            _, at_rest = material.evaluate(material.committed_F)  # the tangent predictor's call
+            runs += 1  # its main run (zero increment), no perturbation
+            assert at_rest is measured and material.stats.total.runs == runs, step
+            F = F + compression[None]
+            _, A = material.evaluate(F)
+            runs += 1
+            assert A is measured and material.stats.total.runs == runs, step
+        material.commit()
+        _, fresh = material.evaluate(F + compression[None])
+        assert fresh is not measured and material.stats.total.runs == runs + 5
+        material.revert()
+        _, again = material.evaluate(F + compression[None])
+        assert again is not fresh  # measured anew after the cut (its runs are the trial cache's)
+
+
 def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compression):
     # Bitwise, except YADE's rare round-off alternative (about 1 run in 1000: tests/coupling/reproduce.py).
     rng = np.random.default_rng(5)
