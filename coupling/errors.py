@@ -25,11 +25,22 @@ class ProtocolError(CouplingError):
 
 
 class WorkerError(CouplingError):
-    """A worker failed while computing Gauss points; carries the worker's traceback text."""
+    """A worker failed while computing Gauss points; carries the worker's traceback text. ``material``:
+    its REV could not follow an increment (a yade_rev.RevError), not a broken worker."""
 
-    def __init__(self, worker: int, message: str):
+    def __init__(self, worker: int, message: str, *, material: bool = False):
         super().__init__(f"worker {worker}: {message}")
         self.worker = worker
+        self.material = material
+
+
+class WorkerDied(WorkerError):
+    """A worker process ended (killed, crashed) while the driver waited for it; the other workers' replies
+    of that exchange were read, so the pool is consistent and the worker can be replaced."""
+
+    def __init__(self, worker: int, message: str, replies: list | None = None):
+        super().__init__(worker, message)
+        self.replies = replies
 
 
 class RunFileError(CouplingError):

@@ -16,10 +16,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coupling import tangent as tangents
-from coupling.errors import CallOrderError, CouplingSettingsError
+from coupling.errors import CallOrderError, CouplingSettingsError, WorkerError
 from coupling.identity import StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, Setup
+from coupling.recovery import Recovery
 from fem.errors import MaterialFailure
 
 log = logging.getLogger(__name__)
@@ -176,6 +177,7 @@ class DemMaterial:
             )
         started = time.perf_counter()
         self.pool.setup(messages)
+        self._recovery = Recovery(self.pool, messages)
         log.info(
             "DemMaterial: %d Gauss points on %d %s worker(s), tangent %s (delta %.1e), set up in %.1f s",
             self.n_gauss_points,
@@ -217,7 +219,13 @@ class DemMaterial:
             else None
             for points in self._points
         ]
-        P, perturbed, stiffness, void_ratio = self._gather(self.pool.evaluate(messages), len(offsets), want_stiffness)
+        try:
+            replies = self._recovery.evaluate(messages)
+        except WorkerError as error:
+            if not error.material:
+                raise
+            raise MaterialFailure(f"a REV could not follow its increment ({error})") from error
+        P, perturbed, stiffness, void_ratio = self._gather(replies, len(offsets), want_stiffness)
         if same is not None:
             P, perturbed, void_ratio = P[same], perturbed[same], void_ratio[same]
             stiffness = None if stiffness is None else stiffness[same]
@@ -281,7 +289,7 @@ class DemMaterial:
         """The last evaluated trial of every Gauss point becomes its committed state."""
         if self._trial_F is None:
             raise CallOrderError("commit() without a preceding evaluate()")
-        self.pool.commit()
+        self._recovery.commit(self._export_from_workers)
         if self._identity is not None:
             self._identity.commit(self._trial_increments)
         self.committed_F = self._trial_F
@@ -299,7 +307,12 @@ class DemMaterial:
 
     # -- checkpoints and life cycle -------------------------------------------------------------
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
-        """Committed state key per Gauss point and each distinct state's bytes (for checkpoints)."""
+        """Committed state key per Gauss point and each distinct state's bytes (for checkpoints): the
+        copy the worker recovery took at the last commit when it has one, else asked of the workers."""
+        copy = self._recovery.committed_states
+        return copy if copy is not None else self._export_from_workers()
+
+    def _export_from_workers(self) -> tuple[dict[int, str], dict[str, bytes]]:
         keys: dict[int, str] = {}
         states: dict[str, bytes] = {}
         for reply in self.pool.export_states():

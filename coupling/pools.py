@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import subprocess
 import sys
 import traceback
@@ -20,7 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
-from coupling.errors import CouplingSettingsError, ProtocolError, WorkerError
+from coupling.errors import CouplingSettingsError, ProtocolError, WorkerDied, WorkerError
 from coupling.protocol import (
     Ack,
     Commit,
@@ -76,11 +77,14 @@ def handle(store: GaussPointStore, message):
 
 
 def raise_failures(replies: list) -> None:
-    """Raise WorkerError for the first Failure among ``replies`` (with the worker's traceback)."""
-    failures = [reply for reply in replies if isinstance(reply, Failure)]
+    """Raise WorkerError for the first Failure among ``replies`` (with the worker's traceback); a REV's
+    own failure first (WorkerError.material: the driver turns it into a failed evaluation)."""
+    failures = sorted((reply for reply in replies if isinstance(reply, Failure)), key=lambda f: not f.material)
     if failures:
         first = failures[0]
-        raise WorkerError(first.worker, f"{first.error}\n--- worker traceback ---\n{first.traceback}")
+        raise WorkerError(
+            first.worker, f"{first.error}\n--- worker traceback ---\n{first.traceback}", material=first.material
+        )
 
 
 class _Exchanging:
@@ -128,9 +132,28 @@ class InProcessPool(_Exchanging):
         self._stores = []
 
 
+#: Fault injection for the tests (read by a worker when it starts): "W:kill@N" makes worker W kill
+#: itself (SIGKILL) on its N-th Evaluate, "W:raise@N" makes that Evaluate fail as a REV failure would.
+FAULT_ENV = "COUPLING_FAULT"
+
+
+def _fault(worker: int) -> tuple[str, int] | None:
+    """This worker's injected fault (action, evaluate count) from FAULT_ENV, or None."""
+    spec = os.environ.get(FAULT_ENV, "")
+    for item in filter(None, spec.split(",")):
+        target, _, rest = item.partition(":")
+        action, _, count = rest.partition("@")
+        if target.strip() == str(worker) and action in ("kill", "raise") and count.isdigit():
+            return action, int(count)
+    return None
+
+
 def serve(worker: int, connection) -> None:
     """A worker's loop: a store, and one reply for every pickled message until Shutdown."""
+    from yade_rev.errors import RevError
+
     store = GaussPointStore(worker)
+    fault, evaluations = _fault(worker), 0
     while True:
         try:
             message = connection.recv()
@@ -140,9 +163,16 @@ def serve(worker: int, connection) -> None:
             connection.send(Ack(worker))
             return
         try:
+            if isinstance(message, Evaluate):
+                evaluations += 1
+                if fault is not None and fault[1] == evaluations:
+                    if fault[0] == "kill":
+                        os.kill(os.getpid(), signal.SIGKILL)
+                    raise RevError(f"fault injected by {FAULT_ENV} at evaluation {evaluations}")
             reply = handle(store, message)
         except Exception as error:  # the FEM side raises it, with the worker's traceback
-            reply = Failure(worker, f"{type(error).__name__}: {error}", traceback.format_exc())
+            text = f"{type(error).__name__}: {error}"
+            reply = Failure(worker, text, traceback.format_exc(), material=isinstance(error, RevError))
         connection.send(reply)
 
 
@@ -165,47 +195,65 @@ class ProcessPool(_Exchanging):
         if n_workers < 1:
             raise CouplingSettingsError(f"n_workers must be >= 1, got {n_workers}")
         self.n_workers = n_workers
-        root = str(Path(__file__).resolve().parents[1])
-        env = {
+        self._root = str(Path(__file__).resolve().parents[1])
+        self._env = {
             **os.environ,
             "OMP_NUM_THREADS": str(threads),
             "YADE_REV_THREADS": str(threads),
-            "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])),
+            "PYTHONPATH": os.pathsep.join(filter(None, [self._root, os.environ.get("PYTHONPATH")])),
             PARENT_ENV: str(os.getpid()),  # the worker dies with its coordinator (coupling.worker)
         }
-        self._connections: list[Connection] = []
-        self._processes: list[subprocess.Popen] = []
-        for worker in range(n_workers):
-            to_worker_r, to_worker_w = os.pipe()
-            from_worker_r, from_worker_w = os.pipe()
-            process = subprocess.Popen(
-                [sys.executable, "-m", "coupling.worker", str(worker), str(to_worker_r), str(from_worker_w)],
-                pass_fds=(to_worker_r, from_worker_w),
-                env=env,
-                stdout=subprocess.DEVNULL,
-                cwd=root,
-            )
-            os.close(to_worker_r)
-            os.close(from_worker_w)
-            self._connections.append(
-                _Duplex(Connection(to_worker_w, readable=False), Connection(from_worker_r, writable=False))
-            )
-            self._processes.append(process)
+        started = [self._start(worker, self._env) for worker in range(n_workers)]
+        self._connections: list = [connection for connection, _ in started]
+        self._processes: list[subprocess.Popen] = [process for _, process in started]
+
+    def _start(self, worker: int, env: dict) -> tuple[_Duplex, subprocess.Popen]:
+        to_worker_r, to_worker_w = os.pipe()
+        from_worker_r, from_worker_w = os.pipe()
+        process = subprocess.Popen(
+            [sys.executable, "-m", "coupling.worker", str(worker), str(to_worker_r), str(from_worker_w)],
+            pass_fds=(to_worker_r, from_worker_w),
+            env=env,
+            stdout=subprocess.DEVNULL,
+            cwd=self._root,
+        )
+        os.close(to_worker_r)
+        os.close(from_worker_w)
+        return _Duplex(Connection(to_worker_w, readable=False), Connection(from_worker_r, writable=False)), process
+
+    def replace(self, worker: int) -> None:
+        """Start a fresh process for ``worker`` (a dead one; a live one is killed): it holds no state until
+        the caller sends it a Setup. It never inherits an injected fault (FAULT_ENV)."""
+        process = self._processes[worker]
+        if process.poll() is None:
+            process.kill()
+        process.wait()
+        self._connections[worker].close()
+        env = {name: value for name, value in self._env.items() if name != FAULT_ENV}
+        self._connections[worker], self._processes[worker] = self._start(worker, env)
 
     def _exchange(self, messages: list) -> list:
-        for connection, message in zip(self._connections, messages, strict=True):
+        dead: dict[int, str] = {}
+        for worker, (connection, message) in enumerate(zip(self._connections, messages, strict=True)):
             if message is not None:
-                connection.send(message)
+                try:
+                    connection.send(message)
+                except (BrokenPipeError, OSError):
+                    dead[worker] = f"died (exit code {self._processes[worker].poll()})"
         replies = []
         for worker, (connection, message) in enumerate(zip(self._connections, messages, strict=True)):
-            if message is None:
+            if message is None or worker in dead:
                 replies.append(None)
                 continue
             try:
-                reply = connection.recv()
+                replies.append(connection.recv())
             except EOFError:
-                raise WorkerError(worker, f"died (exit code {self._processes[worker].poll()})") from None
-            replies.append(reply)
+                dead[worker] = f"died (exit code {self._processes[worker].wait()})"
+                replies.append(None)
+        if dead:
+            # Every live worker's reply was read: the pool is consistent, the dead ones can be replaced.
+            worker = min(dead)
+            raise WorkerDied(worker, dead[worker], replies)
         raise_failures(replies)
         return replies
 

@@ -149,9 +149,12 @@ class Shutdown:
 
 @dataclass(frozen=True)
 class Failure:
-    """A worker could not carry out a request: the exception's type, text and traceback."""
+    """A worker could not carry out a request: the exception's type, text and traceback; ``material``:
+    the REV itself failed (a yade_rev.RevError: an increment it cannot follow), which fem treats as a
+    failed evaluation (a step cut), not as a broken worker."""
 
     worker: int
     error: str
     traceback: str
+    material: bool = False
     version: int = PROTOCOL_VERSION
