@@ -19,6 +19,12 @@ import numpy as np
 
 from coupling.store import state_key
 
+#: Increments of one state closer than this (largest entry) are one increment (StateIdentity.snap): about
+#: 1e-9, five orders below the smallest increments Newton asks for and far below the REV's noise, but
+#: above the FEM's round-off in the F of points that should be equal, which an ill-conditioned tangent
+#: amplifies: measured 5e-12 (several 2^-40 grid steps) at step 7 of the paper-size oedometer.
+SNAP_TOLERANCE = 2.0**-30
+
 
 class StateIdentity:
     """The state key of every Gauss point, kept as the workers keep theirs (dedupe on).
@@ -42,9 +48,10 @@ class StateIdentity:
         point (a point without an earlier twin is its own).
 
         Why a tolerance: the FEM computes the F of points that should be equal through different shape
-        functions, so they differ by round-off (1e-15 to 1e-14), and rounding to the material's 2^-40 grid
-        puts a pair that straddles a grid line one grid step apart. Measured at paper size (oedometer, 16
-        points): from step 7 on, every step ran 97-112 REV runs instead of 14 for that reason alone.
+        functions, so they differ by round-off (1e-15 to 1e-14, up to 5e-12 through an ill-conditioned
+        tangent), and rounding to the material's 2^-40 grid puts them one or more grid steps apart.
+        Measured at paper size (oedometer, 16 points): from step 7 on, every step ran 64-112 REV runs
+        instead of 14 for that reason alone (SNAP_TOLERANCE).
         """
         increments = np.array(increments, dtype=float)
         same = np.arange(len(increments))

@@ -17,7 +17,7 @@ import numpy as np
 
 from coupling import tangent as tangents
 from coupling.errors import CallOrderError, CouplingSettingsError, WorkerError
-from coupling.identity import StateIdentity
+from coupling.identity import SNAP_TOLERANCE, StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, Setup
 from coupling.recovery import Recovery
@@ -198,7 +198,7 @@ class DemMaterial:
         increments = self._increments(F)
         same = None
         if self._identity is not None:
-            increments, same = self._identity.snap(increments, self.increment_quantum or 0.0)
+            increments, same = self._identity.snap(increments, SNAP_TOLERANCE)
         reusing = self.strategy in ("modified", "lagged") and self._step_tangent is not None
         # A lagged tangent measured on a loading branch predicts better than the affine one at rest.
         at_rest = (
