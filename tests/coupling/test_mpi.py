@@ -166,7 +166,8 @@ def test_run_log_has_busy_and_idle_time_of_every_rank(complete):
 
 
 def test_killed_rank_stops_the_run_naming_it_and_checkpoints_resume_across_pools(complete, tmp_path, cache_dir):
-    """MPI, a rank killed -> resumed under the process pool, a worker killed -> resumed under MPI to the end."""
+    """MPI, a rank killed -> resumed under the process pool, its driver killed -> resumed under MPI to the end
+    (a process-pool worker killed is replaced without stopping the run: tests/coupling/test_recovery.py)."""
     out = tmp_path / "killed"
     stage = out.with_name("killed.partial")
     process = _launch("mpi", out, cache_dir)
@@ -182,9 +183,8 @@ def test_killed_rank_stops_the_run_naming_it_and_checkpoints_resume_across_pools
 
     process = _launch("process", out, cache_dir, "--resume")
     _wait_for_checkpoint(process, stage, after=first)
-    os.kill(_worker_pid(process.pid), signal.SIGKILL)
-    code, stderr = _finish(process, timeout=STOP_WITHIN)
-    assert code == 1 and "died" in stderr, stderr[-3000:]
+    process.kill()  # the driver (SIGKILL): its workers die with it, the run file keeps its checkpoint
+    process.wait(timeout=STOP_WITHIN)
 
     _run("mpi", out, cache_dir, "--resume")
     resumed, reference = _read(out / "run.h5"), _read(complete["process"] / "run.h5")
