@@ -1,0 +1,264 @@
+"""Instrumentation of fem.solver from outside: what each Newton iterate asked of each Gauss point.
+
+``Recorder.install()`` wraps (monkeypatches, reversibly) fem.solver's ``_newton`` (attempt
+boundaries and outcome), ``_Discretisation.evaluate`` (u, F, P, A of every material call),
+``_Discretisation.solve_linear`` (the operator K actually factorised), ``_Discretisation.external``
+(optionally dropping the follower load stiffness) and ``_line_search`` (trial step lengths).
+Nothing in fem/ is edited; the coordinator adapts the patched names after the solver split.
+
+Per iterate k -> k+1 of an attempt the recorder splits the new residual exactly as
+
+    r_{k+1} = r_k + [K du]_free + sum_g e_g + e_load,
+
+with du = u_{k+1} - u_k (fixed DOFs included: the predictor's jump), K the operator used,
+e_g = [B_g^T w_g (P_g^{k+1} - P_g^k - A_g : dF_g)]_free the linearisation error of Gauss point g
+through the assembly, and e_load = -[f_ext(u_{k+1}) - f_ext(u_k) - K_load du]_free that of the
+follower pressure. All norms are divided by the solver's scale max(|f_int|, |f_ext|) of iterate k+1.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fem import solver as fs
+
+log = logging.getLogger("diagnosis")
+
+
+class TimeLimit(Exception):
+    """The wall-clock budget of a diagnosis run is spent (raised from inside an evaluation)."""
+
+
+@dataclass
+class Iterate:
+    """One Newton iterate of an attempt (the state u_k at which the material was evaluated)."""
+
+    u: np.ndarray
+    F: np.ndarray
+    P: np.ndarray
+    A: np.ndarray | None = None
+    K: object | None = None
+    residual: float = np.nan
+    step_length: float = np.nan
+    trials: list = field(default_factory=list)  # line search: (s, g/g0, relative residual)
+
+
+@dataclass
+class Attempt:
+    """One call of fem.solver._newton: a step (or a cut step) from a committed state to lam."""
+
+    lam: float
+    increment: float
+    committed_F: np.ndarray
+    iterates: list[Iterate] = field(default_factory=list)
+    outcome: str = ""
+    wall_time: float = 0.0
+    failed_F: np.ndarray | None = None  # F of an evaluation the material refused (|dF| > max_increment)
+
+
+def per_gauss_point_forces(assembler, P: np.ndarray) -> np.ndarray:
+    """Internal nodal forces of each Gauss point alone: (n_gp, n_dofs) from P (n_gp, 2, 2)."""
+    n_gp = P.shape[0]
+    Pe = P.reshape(*assembler.weights.shape, 2, 2)
+    fe = np.einsum("eqiJ,eqaJ,eq->eqai", Pe, assembler.G, assembler.weights).reshape(n_gp, -1)
+    dofs = np.repeat(assembler.element_dofs, assembler.weights.shape[1], axis=0)  # (n_gp, 2 n_en)
+    out = np.zeros((n_gp, assembler.n_dofs))
+    np.add.at(out, (np.arange(n_gp)[:, None], dofs), fe)
+    return out
+
+
+def free_residual(disc, u: np.ndarray, P: np.ndarray, lam: float) -> tuple[np.ndarray, float]:
+    """r_free = (f_int - f_ext)[free] (n_free,) and the solver's scale max(|f_int|, |f_ext|)."""
+    f_int = disc.assembler.internal_force(P)
+    f_ext, _ = disc.external(u, lam, tangent=False)
+    scale = max(np.linalg.norm(f_int), np.linalg.norm(f_ext))
+    return (f_int - f_ext)[disc.bc.free], scale
+
+
+def linearisation_error(A: np.ndarray, P0: np.ndarray, P1: np.ndarray, dF: np.ndarray) -> np.ndarray:
+    """P1 - P0 - A : dF per Gauss point, (n_gp, 2, 2)."""
+    return P1 - P0 - np.einsum("giJkL,gkL->giJ", A, dF)
+
+
+class Recorder:
+    """Collects Attempts while installed; ``drop_load_stiffness`` zeroes K_load in the operator."""
+
+    def __init__(self, *, drop_load_stiffness: bool = False, deadline: float | None = None):
+        self.attempts: list[Attempt] = []
+        self.drop_load_stiffness = drop_load_stiffness
+        self.deadline = deadline
+        self.disc = None
+        self._saved: dict[tuple[object, str], object] = {}
+        self._in_line_search = False
+
+    # -- patching ------------------------------------------------------------------------------
+    def install(self) -> Recorder:
+        disc_cls = fs._Discretisation
+        self._patch(fs, "_newton", self._newton)
+        self._patch(fs, "_line_search", self._line_search)
+        self._patch(disc_cls, "evaluate", self._evaluate)
+        self._patch(disc_cls, "solve_linear", self._solve_linear)
+        self._patch(disc_cls, "external", self._external)
+        return self
+
+    def uninstall(self) -> None:
+        for (owner, name), original in self._saved.items():
+            setattr(owner, name, original)
+        self._saved.clear()
+
+    def _patch(self, owner, name: str, wrapper) -> None:
+        original = getattr(owner, name)
+        self._saved[(owner, name)] = original
+        setattr(owner, name, wrapper(original))
+
+    def __enter__(self):
+        return self.install()
+
+    def __exit__(self, *exc):
+        self.uninstall()
+
+    # -- wrappers ------------------------------------------------------------------------------
+    def _newton(self, original):
+        def wrapped(disc, settings, state, lam, increment):
+            self.disc = disc
+            committed = getattr(disc.problem.material, "committed_F", None)
+            attempt = Attempt(float(lam), float(increment), None if committed is None else committed.copy())
+            self.attempts.append(attempt)
+            started = time.perf_counter()
+            try:
+                result = original(disc, settings, state, lam, increment)
+            except fs._StepFailed as failure:
+                attempt.outcome = f"failed: {failure}"
+                raise
+            finally:
+                attempt.wall_time = time.perf_counter() - started
+            attempt.outcome = (
+                f"accepted at the floor (iterate {result.iterations})"
+                if result.noise_floor
+                else f"converged in {result.iterations}"
+            )
+            return result
+
+        return wrapped
+
+    def _evaluate(self, original):
+        recorder = self
+
+        def wrapped(disc, u, tangent):
+            if recorder.deadline is not None and time.time() > recorder.deadline:
+                raise TimeLimit("diagnosis time budget spent")
+            attempt = recorder.attempts[-1] if recorder.attempts else None
+            try:
+                ev = original(disc, u, tangent)
+            except fs._StepFailed:
+                if attempt is not None and not recorder._in_line_search:
+                    attempt.failed_F = disc.assembler.deformation_gradient(u.reshape(-1, 2))
+                raise
+            if attempt is None or recorder._in_line_search:
+                return ev
+            last = attempt.iterates[-1] if attempt.iterates else None
+            if last is not None and np.array_equal(last.u, u):
+                if ev.A is not None:
+                    last.A = ev.A
+            else:
+                residual = recorder.residual(disc, u, ev.P, attempt.lam)
+                attempt.iterates.append(Iterate(u.copy(), ev.F, ev.P, ev.A, residual=residual))
+            return ev
+
+        return wrapped
+
+    def _solve_linear(self, original):
+        recorder = self
+
+        def wrapped(disc, K, residual_free, violation):
+            if recorder.attempts and recorder.attempts[-1].iterates:
+                recorder.attempts[-1].iterates[-1].K = K
+            return original(disc, K, residual_free, violation)
+
+        return wrapped
+
+    def _external(self, original):
+        recorder = self
+
+        def wrapped(disc, u, lam, tangent):
+            f_ext, K_load = original(disc, u, lam, tangent)
+            if recorder.drop_load_stiffness:
+                K_load = None
+            return f_ext, K_load
+
+        return wrapped
+
+    def _line_search(self, original):
+        recorder = self
+
+        def wrapped(disc, settings, u, mu, du, mu_new, lam, g0):
+            inner = fs._Discretisation.evaluate
+            trials = []
+
+            def logging_evaluate(d, trial, tangent):
+                s = float(np.dot(trial[d.bc.free] - u[d.bc.free], du) / np.dot(du, du))
+                try:
+                    ev = inner(d, trial, tangent)
+                except fs._StepFailed:
+                    trials.append((s, np.nan, np.nan))  # refused (|dF| > max_increment): halved
+                    raise
+                f_ext, _ = d.external(trial, lam, tangent=False)
+                g = float(du @ (d.assembler.internal_force(ev.P) - f_ext)[d.bc.free])
+                trials.append((s, g / g0 if g0 else np.nan, recorder.residual(d, trial, ev.P, lam)))
+                return ev
+
+            fs._Discretisation.evaluate = logging_evaluate
+            recorder._in_line_search = True
+            try:
+                s = original(disc, settings, u, mu, du, mu_new, lam, g0)
+            finally:
+                fs._Discretisation.evaluate = inner
+                recorder._in_line_search = False
+            it = recorder.attempts[-1].iterates[-1]
+            it.step_length, it.trials = float(s), trials
+            log.debug("line search: s = %.3g after trials %s", s, [(round(a, 3), round(b, 3)) for a, b, _ in trials])
+            return s
+
+        return wrapped
+
+    # -- residual and its split ----------------------------------------------------------------
+    def residual(self, disc, u: np.ndarray, P: np.ndarray, lam: float) -> float:
+        """The solver's relative residual (the rough case has no constraint rows: r = R_free)."""
+        r, scale = free_residual(disc, u, P, lam)
+        return float(np.linalg.norm(r) / scale)
+
+    def split(self, attempt: Attempt, k: int) -> dict:
+        """Exact split of r_{k+1} (see the module docstring) and the Gauss points' shares of it."""
+        disc = self.disc
+        a, b = attempt.iterates[k], attempt.iterates[k + 1]
+        free = disc.bc.free
+        # On the next iterate's scale, as the solver measures its residual.
+        r0, _ = free_residual(disc, a.u, a.P, attempt.lam)
+        r1, scale = free_residual(disc, b.u, b.P, attempt.lam)
+        du = b.u - a.u
+        dF = b.F - a.F
+        K = a.K
+        Kdu = (K @ du)[free] if K is not None else np.zeros_like(r0)
+        e_gp = per_gauss_point_forces(disc.assembler, linearisation_error(a.A, a.P, b.P, dF))[:, free]
+        external = self._saved.get((fs._Discretisation, "external"), fs._Discretisation.external)
+        f0, K_load = external(disc, a.u, attempt.lam, True)
+        f1, _ = external(disc, b.u, attempt.lam, False)
+        K_used_load = None if self.drop_load_stiffness else K_load
+        load_lin = (K_used_load @ du)[free] if K_used_load is not None else 0.0
+        e_load = -((f1 - f0)[free] - load_lin)
+        check = r0 + Kdu + e_gp.sum(axis=0) + e_load - r1
+        return {
+            "r0": np.linalg.norm(r0) / scale,
+            "r1": np.linalg.norm(r1) / scale,
+            "linear_model": np.linalg.norm(r0 + Kdu) / scale,
+            "gauss_points": np.linalg.norm(e_gp.sum(axis=0)) / scale,
+            "per_gp": np.linalg.norm(e_gp, axis=1) / scale,
+            "load": np.linalg.norm(e_load) / scale,
+            "closure": np.linalg.norm(check) / scale,
+            "r1_vector": r1 / scale,
+            "dF_correction": np.abs(dF).reshape(len(dF), -1).max(axis=1),
+        }
