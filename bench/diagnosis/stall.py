@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import coupling
-from bench.diagnosis.instrument import Recorder, TimeLimit
+from bench.diagnosis.instrument import Recorder, TimeLimit, free_residual
 from bench.diagnosis.report import describe
 from cases import build
 from cases.config import build_rev_spec, load_case
@@ -36,8 +36,12 @@ from fem import solver as fs
 from fem.mesh import gauss_points
 
 CASE = "biaxial-drained-rough"
+# Material attributes to set, or "drop_load_stiffness", "newton" (NewtonSettings fields), "trust_region".
 VARIANTS = {
     "baseline": {},
+    "max-increment-0.01": {"max_increment": 0.01},
+    "trust-region": {"trust_region": True},
+    "ls-tolerance-0.9": {"newton": {"line_search_tolerance": 0.9}},
     "no-load-stiffness": {"drop_load_stiffness": True},
     "rest-strategy": {"rest_tangent": "strategy"},
     "modified": {"strategy": "modified"},
@@ -137,13 +141,13 @@ def variants(args) -> None:
     checkpoint = pickle.loads((Path(args.out) / f"step-{args.step}.pkl").read_bytes())
     state = fs.SolverState.from_arrays(checkpoint["solver"])
     target = state.load_factor + state.increment
-    newton = build.newton(case)
-    names = args.only or list(VARIANTS)
-    for name in names:
+    for name in args.only or list(VARIANTS):
         material = make_material(case, mesh.n_gauss_points, checkpoint)
         options = dict(VARIANTS[name])
+        newton = replace(build.newton(case), **options.pop("newton", {}))
         recorder = Recorder(drop_load_stiffness=options.pop("drop_load_stiffness", False),
                             deadline=time.time() + 60 * args.minutes)  # fmt: skip
+        trust = options.pop("trust_region", False)
         for attribute, value in options.items():
             setattr(material, attribute, value)
         stepping = fs.Stepping(n_steps=1, load_factors=(target,), min_increment=state.increment)
@@ -153,6 +157,8 @@ def variants(args) -> None:
         print(f"#### variant {name}: step from lam={state.load_factor:.4g} to {target:.4g}", flush=True)
         try:
             with recorder:
+                if trust:  # inside the recorder's wrapper, which logs the trials; uninstall restores fem's
+                    fs._line_search = recorder._line_search(trust_region_search)
                 fs.solve(problem, stepping, newton, start=start, keep_fields=False)
         except (TimeLimit, fs.ConvergenceError) as stop:
             print(f"   stopped: {str(stop)[:200]}")
@@ -161,6 +167,37 @@ def variants(args) -> None:
         print(f"#### {name}: {time.perf_counter() - started:.0f} s, {stats.runs - runs} REV runs, "
               f"{stats.dem_steps} DEM steps", flush=True)  # fmt: skip
         material.close()
+
+
+def trust_region_search(disc, settings, u, mu, du, mu_new, lam, g0) -> float:
+    """A remedy prototype replacing fem.solver._line_search: start at the largest s <= 1 whose iterate
+    asks no Gauss point for more than 0.9 max_increment, accept the first s whose residual norm is
+    below the current one, else halve (at most line_search_max trials)."""
+    material = disc.problem.material
+    free = disc.bc.free
+    step = np.zeros_like(u)
+    step[free] = du
+    base = disc.assembler.deformation_gradient(u.reshape(-1, 2)) - material.committed_F
+    slope = disc.assembler.deformation_gradient(step.reshape(-1, 2)) - np.eye(2)
+    cap = 0.9 * material.max_increment
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limits = np.where(np.abs(base + slope) > cap, (np.sign(slope) * cap - base) / slope, np.inf)
+    s = float(min(1.0, np.min(limits[limits > 0], initial=1.0)))
+    ev0 = disc.evaluate(u, tangent=False)
+    r0, _ = free_residual(disc, u, ev0.P, lam)
+    for _ in range(settings.line_search_max):
+        trial = u.copy()
+        trial[free] += s * du
+        try:
+            ev = disc.evaluate(trial, tangent=False)
+        except fs._StepFailed:
+            s *= 0.5
+            continue
+        r, _ = free_residual(disc, trial, ev.P, lam)
+        if np.linalg.norm(r) < np.linalg.norm(r0):
+            return s
+        s *= 0.5
+    return s
 
 
 def main(argv: list[str]) -> int:
