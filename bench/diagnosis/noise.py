@@ -86,9 +86,9 @@ def run(rev: Rev, state: RevState, dF: np.ndarray, how: Relaxation) -> tuple[np.
 
 
 def stalled_iterate(attempts: list, lam_after: float):
-    """The first attempt after lam_after that failed or was accepted at the floor, and its best iterate."""
+    """The first attempt after lam_after that did not converge (failed, floor, stopped) and its best iterate."""
     for attempt in attempts:
-        if attempt.lam > lam_after + 1e-12 and ("failed" in attempt.outcome or "floor" in attempt.outcome):
+        if attempt.lam > lam_after + 1e-12 and not attempt.outcome.startswith("converged"):
             k = int(np.argmin([it.residual for it in attempt.iterates[1:]])) + 1
             return attempt, attempt.iterates[k], k
     raise SystemExit(f"no stalled attempt after lam={lam_after}")
@@ -100,13 +100,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--step", type=int, default=1)
     parser.add_argument("--eps", type=float, nargs="+", default=[1e-8, 1e-7, 1e-6])
     parser.add_argument("--draws", type=int, default=2)
+    parser.add_argument("--attempts", default="attempts.pkl", help="file in --out with the recorded attempts")
     parser.add_argument("--only", type=int, nargs="*", help="indices of the relaxation variants to run")
     args = parser.parse_args(argv)
     case = load([])
     mesh = build.make_mesh(case)
     out = Path(args.out)
     checkpoint = pickle.loads((out / f"step-{args.step}.pkl").read_bytes())
-    _, attempts = read_attempts(out / "attempts.pkl")
+    _, attempts = read_attempts(out / args.attempts)
     attempt, it, k = stalled_iterate(attempts, checkpoint["load_factor"])
     spec = build_rev_spec(case.rev)
     rev = Rev(spec)

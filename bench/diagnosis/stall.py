@@ -49,12 +49,15 @@ VARIANTS = {
 }
 
 
-def load(overrides: list[str]):
-    return load_case(CASE, preset="quick", overrides=['pool.kind="inprocess"', *overrides])
+def load(overrides: list[str], preset: str | None = "quick"):
+    """The rough case (``preset`` None: the paper size) on the in-process pool, with CLI-style overrides."""
+    return load_case(CASE, preset=preset, overrides=['pool.kind="inprocess"', *overrides])
 
 
 def make_material(case, n_gp: int, checkpoint: dict | None = None):
-    kwargs = {} if checkpoint is None else {"states": checkpoint["states"], "committed_F": checkpoint["committed_F"]}
+    kwargs = {}
+    if checkpoint is not None:
+        kwargs = {"states": (checkpoint["keys"], checkpoint["states"]), "committed_F": checkpoint["committed_F"]}
     if case.tangent.max_increment is not None:
         kwargs["max_increment"] = case.tangent.max_increment
     return coupling.DemMaterial(
@@ -70,7 +73,7 @@ def print_attempts(recorder: Recorder, X: np.ndarray, start: int = 0) -> int:
 
 
 def trace(args) -> None:
-    case = load(args.set)
+    case = load(args.set, None if args.preset == "none" else args.preset)
     mesh = build.make_mesh(case)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -98,8 +101,8 @@ def trace(args) -> None:
     except (TimeLimit, fs.ConvergenceError) as stop:
         print(f"== stopped: {stop}")
     finally:
-        print_attempts(recorder, X, printed[0])
         (out / "attempts.pkl").write_bytes(pickle.dumps((recorder.drop_load_stiffness, recorder.attempts)))
+        print_attempts(recorder, X, printed[0])
         print(f"== {time.perf_counter() - started:.0f} s, REV runs {material.stats.total.runs}")
         material.close()
 
@@ -112,7 +115,7 @@ def read_attempts(path: Path) -> tuple[bool, list]:
 
 def report(args) -> None:
     """Print the attempts of DIR/attempts.pkl again (after a change of the report)."""
-    case = load(args.set)
+    case = load(args.set, None if args.preset == "none" else args.preset)
     mesh = build.make_mesh(case)
     drop, attempts = read_attempts(Path(args.out) / "attempts.pkl")
     recorder = Recorder(drop_load_stiffness=drop)
@@ -135,7 +138,7 @@ class _Inert:
 
 
 def variants(args) -> None:
-    case = load(args.set)
+    case = load(args.set, None if args.preset == "none" else args.preset)
     mesh = build.make_mesh(case)
     X = gauss_points(mesh)
     checkpoint = pickle.loads((Path(args.out) / f"step-{args.step}.pkl").read_bytes())
@@ -162,6 +165,9 @@ def variants(args) -> None:
                 fs.solve(problem, stepping, newton, start=start, keep_fields=False)
         except (TimeLimit, fs.ConvergenceError) as stop:
             print(f"   stopped: {str(stop)[:200]}")
+        (Path(args.out) / f"attempts-{name}.pkl").write_bytes(
+            pickle.dumps((recorder.drop_load_stiffness, recorder.attempts))
+        )
         print_attempts(recorder, X)
         stats = material.stats.total
         print(f"#### {name}: {time.perf_counter() - started:.0f} s, {stats.runs - runs} REV runs, "
@@ -208,6 +214,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--step", type=int, default=1, help="variants: start from this converged step")
     parser.add_argument("--only", nargs="*", choices=tuple(VARIANTS), help="variants: run only these")
     parser.add_argument("--set", action="append", default=[], help="case override KEY=VALUE (as the CLI)")
+    parser.add_argument("--preset", default="quick", help='case preset; "none" for the paper size (400 discs)')
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S",
                         stream=sys.stdout)  # fmt: skip
