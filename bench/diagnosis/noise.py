@@ -1,6 +1,7 @@
 """The REV's noise floor at the Gauss points of a stalled step, mapped to a residual floor.
 
     PYTHONPATH=. /usr/bin/python3 bench/diagnosis/noise.py --out DIR [--step 1] [--eps 1e-8 1e-7 1e-6]
+        [--attempts attempts.pkl] [--only 0 1 ...] [--preset none --set KEY=VALUE ...]
 
 From DIR/step-K.pkl (committed REV states after step K) and DIR/attempts.pkl (written by
 ``stall.py trace``), takes the first failed or floor-accepted attempt after step K and its best
@@ -102,8 +103,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--draws", type=int, default=2)
     parser.add_argument("--attempts", default="attempts.pkl", help="file in --out with the recorded attempts")
     parser.add_argument("--only", type=int, nargs="*", help="indices of the relaxation variants to run")
+    parser.add_argument("--preset", default="quick", help='case preset; "none" for the paper size (400 discs)')
+    parser.add_argument("--set", action="append", default=[], help="case override KEY=VALUE (as the CLI)")
     args = parser.parse_args(argv)
-    case = load([])
+    case = load(args.set, None if args.preset == "none" else args.preset)
     mesh = build.make_mesh(case)
     out = Path(args.out)
     checkpoint = pickle.loads((out / f"step-{args.step}.pkl").read_bytes())
