@@ -313,7 +313,9 @@ def _iterate(
             raise AttemptFailed(f"iterate {k}: the correction would leave the trust region at once", Outcome.STALLED)
         if step_length < 1.0:
             logger.debug("  %s iterate %d: correction shortened to %.3g by the trust region", label, k, step_length)
-        if settings.line_search:
+        if settings.line_search and settings.line_search_rule == "residual":
+            step_length = residual_line_search(system, settings, x, mu, dx, mu_new, residual, step_length)
+        elif settings.line_search:
             step_length = line_search(system, settings, x, mu, dx, mu_new, float(dx @ iterate.r), step_length)
         x = x + step_length * dx
         mu = mu + step_length * (mu_new - mu)
@@ -321,6 +323,37 @@ def _iterate(
         f"no convergence in {settings.max_iterations} iterations (residual {residuals[-1]:.3e}, "
         f"energy {energies[-1]:.3e})"
     )
+
+
+#: Armijo's sufficient decrease of the residual line search: |r(s)| <= (1 - ARMIJO s) |r(0)|.
+ARMIJO = 1e-4
+
+
+def residual_line_search(
+    system: NewtonSystem,
+    settings: NewtonSettings,
+    x: ndarray,
+    mu: ndarray,
+    dx: ndarray,
+    mu_new: ndarray,
+    residual: float,
+    s: float = 1.0,
+) -> float:
+    """Step length along dx by the relative residual itself (NewtonSettings.line_search_rule "residual"):
+    the first s from ``s`` on, halving, with |r(s)| <= (1 - ARMIJO s) ``residual``; else the tested s of
+    lowest residual (an unusable trial counts as infinite)."""
+    best_s, best = s, np.inf
+    for _ in range(settings.line_search_max):
+        try:
+            trial = system.residual(x + s * dx, mu + s * (mu_new - mu), False).residual
+        except AttemptFailed:
+            trial = np.inf
+        if trial <= (1.0 - ARMIJO * s) * residual:
+            return s
+        if trial < best:
+            best_s, best = s, trial
+        s *= 0.5
+    return best_s
 
 
 def line_search(

@@ -11,6 +11,7 @@ from .errors import require
 
 CRITERIA = ("both", "residual", "energy", "either")
 PREDICTORS = ("dirichlet", "extrapolate", "tangent")
+LINE_SEARCH_RULES = ("energy", "residual")
 
 
 @dataclass(frozen=True)
@@ -35,8 +36,13 @@ class NewtonSettings:
     tangent_on_demand: evaluate the stress alone first and ask for the tangent only when the iterate
     is not converged (for materials whose tangent costs extra work, such as the DEM perturbation
     tangent; a material that caches the stress of a repeated F pays nothing for the second call).
-    line_search: backtracking on du . r(u + s du) with evaluate(tangent=False), accepted when
-    |g(s)| <= line_search_tolerance |g(0)|, at most line_search_max trials.
+    line_search: backtracking with evaluate(tangent=False), at most line_search_max trials, by
+    line_search_rule: "energy" (default) accepts s when |g(s)| <= line_search_tolerance |g(0)| for
+    g(s) = du . r(u + s du); "residual" accepts the first s whose relative residual is below
+    (1 - 1e-4 s) times the iterate's (Armijo on |r|), halving s otherwise, and falls back on the tested s of
+    lowest residual (never an untested one). Measured on the rough-platen case (bench/diagnosis): with a
+    non-symmetric DEM tangent du is often no descent direction of du . r, so the energy rule refused steps
+    that cut the residual by 15-44 % and returned an untested s = 1/64 (the 1 %-per-iterate crawl).
     acceptable_residual: for materials whose stress is noisy on the scale of Newton's last corrections
     (a DEM REV): when an attempt fails (max_iterations, divergence, a failed evaluation) or its residual
     has made no real progress (below STALL_PROGRESS = 0.9 times the last progress) for stall_iterations
@@ -58,6 +64,7 @@ class NewtonSettings:
     line_search: bool = False
     line_search_tolerance: float = 0.5
     line_search_max: int = 6
+    line_search_rule: str = "energy"
     divergence_factor: float = 1e4
     criterion: str = "both"
     predictor: str = "tangent"
@@ -75,6 +82,10 @@ class NewtonSettings:
             f"max_iterations must be an integer >= 1, got {self.max_iterations!r}",
         )
         require(self.line_search_max >= 1, f"line_search_max must be >= 1, got {self.line_search_max!r}")
+        require(
+            self.line_search_rule in LINE_SEARCH_RULES,
+            f"line_search_rule must be one of {LINE_SEARCH_RULES}, got {self.line_search_rule!r}",
+        )
         if self.acceptable_residual is not None:
             require(
                 np.isfinite(self.acceptable_residual) and self.acceptable_residual >= self.residual_tolerance,

@@ -130,3 +130,21 @@ def test_a_trust_region_turns_an_overshooting_newton_step_into_a_converging_one(
         newton(_arctan_system(1.5, 2.0, None), settings, *start)
     result = newton(_arctan_system(1.5, 2.0, 1.6), settings, *start)
     assert result.outcome is Outcome.CONVERGED and abs(result.iterate.x[0]) < 1e-12
+
+
+def test_the_residual_line_search_halves_to_a_decrease_and_never_returns_an_untested_length():
+    from fem.newton import residual_line_search
+
+    settings = NewtonSettings(line_search=True, line_search_rule="residual", line_search_max=4)
+    system = _arctan_system(1.5, 10.0, None)
+    x, mu = np.array([1.5]), np.zeros(0)
+    r0 = float(np.arctan(1.5))
+    dx = np.array([-r0 * (1 + 1.5**2)])  # Newton's full step overshoots to -1.69, |atan| 1.04 > 0.98
+    assert residual_line_search(system, settings, x, mu, dx, mu, r0) == 0.5  # lands at -0.097
+    # No tested length decreases the residual (a direction away from the root): the best tested one.
+    assert residual_line_search(system, settings, x, mu, -dx, mu, r0) == 0.125
+
+
+def test_line_search_rule_is_validated():
+    with pytest.raises(ValueError, match="line_search_rule must be one of"):
+        NewtonSettings(line_search_rule="armijo")
