@@ -36,11 +36,19 @@ def _resolved(case) -> dict:
     return view(case, case.rev_spec, case.newton, case.stepping, material)
 
 
+def _known(got, before):
+    """``got`` restricted to the settings that existed before (later issues add settings, such as
+    NewtonSettings.trust_radius or RevSpec.engine, whose defaults change nothing)."""
+    if isinstance(got, dict) and isinstance(before, dict):
+        return {key: _known(got[key], before[key]) for key in before if key in got}
+    return got
+
+
 @pytest.mark.parametrize("key", sorted(BEFORE))
 def test_shipped_cases_resolve_to_the_settings_of_before(key):
     """Every typed setting (and its type: 1000 is not 1000.0 in the REV's cache key) as before."""
     name, preset = key.split("/")
-    got = _resolved(load_case(name, preset=None if preset == "none" else preset))
+    got = _known(_resolved(load_case(name, preset=None if preset == "none" else preset)), BEFORE[key])
     assert json.dumps(got, sort_keys=True) == json.dumps(BEFORE[key], sort_keys=True)
 
 
