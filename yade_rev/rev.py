@@ -18,7 +18,6 @@ n times, so the cell's F equals the target to round-off.
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import os
 import time
@@ -30,7 +29,7 @@ from scipy.linalg import fractional_matrix_power
 from yade_rev import inspection, prepare, scene
 from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.spec import QuasiStatic, RevSpec
-from yade_rev.state import DeformResult, PreparationReport, RevState, atomic_write
+from yade_rev.state import DeformResult, PreparationReport, RevState, load_cache_entry, save_cache_entry
 
 log = logging.getLogger(__name__)
 
@@ -128,19 +127,11 @@ class Rev:
         return self._report
 
     def _prepare_or_load(self) -> None:
-        state_path, report_path = self.cache_path, self.cache_path.with_suffix(".json")
-        if state_path.is_file() and report_path.is_file():
-            try:
-                state = RevState.load(state_path)
-                meta = json.loads(report_path.read_text())
-                if state.spec_key != self.spec.key() or meta.get("key") != self.spec.key():
-                    raise StateError(f"{state_path}: cached state of another spec")
-                report = dict(meta["report"], from_cache=True)
-                self._reference, self._report = state, PreparationReport.from_dict(report)
-                log.info("loaded the prepared REV %s from %s", self.spec.key(), state_path)
-                return
-            except (StateError, ValueError, KeyError, TypeError) as exc:
-                log.warning("ignoring the unusable cache entry %s (%s): rebuilding", state_path, exc)
+        cached = load_cache_entry(self.cache_path, self.spec.key())
+        if cached is not None:
+            self._reference, self._report = cached
+            log.info("loaded the prepared REV %s from %s", self.spec.key(), self.cache_path)
+            return
         info = prepare.prepare(self.spec)
         state = self.save()
         sigma = state.cauchy
@@ -158,10 +149,7 @@ class Rev:
             wall_time=float(info["wall_time"]),
             timestep=self.spec.timestep,
         )
-        # The state first, then the report that validates the entry: a crash leaves no usable half.
-        state.save(state_path)
-        payload = {"key": self.spec.key(), "spec": self.spec.to_dict(), "report": report.to_dict()}
-        atomic_write(report_path, json.dumps(payload, indent=1).encode())
+        save_cache_entry(self.cache_path, self.spec, state, report)
         self._reference, self._report = state, report
 
     # -- state switching -----------------------------------------------------------------------------

@@ -15,7 +15,6 @@ is cached in ``cache_dir`` under the native spec's key, so later runs need no YA
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import math
 import time
@@ -29,7 +28,7 @@ from yade_rev.errors import DeformationError, StateError
 from yade_rev.native.engine import ContactModel, NativeDem
 from yade_rev.native.sample import Sample
 from yade_rev.spec import QuasiStatic, RevSpec
-from yade_rev.state import DeformResult, PreparationReport, RevState, atomic_write
+from yade_rev.state import DeformResult, PreparationReport, RevState, load_cache_entry, save_cache_entry
 
 log = logging.getLogger(__name__)
 
@@ -114,20 +113,12 @@ class NativeRev:
         return self._report
 
     def _load_or_import(self) -> None:
-        state_path, report_path = self.cache_path, self.cache_path.with_suffix(".json")
-        if state_path.is_file() and report_path.is_file():
-            try:
-                state = RevState.load(state_path)
-                meta = json.loads(report_path.read_text())
-                if state.spec_key != self.spec.key() or meta.get("key") != self.spec.key():
-                    raise StateError(f"{state_path}: cached state of another spec")
-                self._reference = state
-                self._report = PreparationReport.from_dict(dict(meta["report"], from_cache=True))
-                return
-            except (StateError, ValueError, KeyError, TypeError) as exc:
-                log.warning("ignoring the unusable cache entry %s (%s): importing again", state_path, exc)
+        cached = load_cache_entry(self.cache_path, self.spec.key())
+        if cached is not None:
+            self._reference, self._report = cached
+            return
         if self._source is None:
-            raise StateError(f"no cached native reference at {state_path} and no reference_source to import one")
+            raise StateError(f"no cached native reference at {self.cache_path} and no reference_source to import one")
         t0 = time.perf_counter()
         sample = self._source(self.spec)
         self._set_live(sample)
@@ -147,9 +138,7 @@ class NativeRev:
             wall_time=time.perf_counter() - t0,
             timestep=self.spec.timestep,
         )
-        state.save(state_path)
-        payload = {"key": self.spec.key(), "spec": self.spec.to_dict(), "report": report.to_dict()}
-        atomic_write(report_path, json.dumps(payload, indent=1).encode())
+        save_cache_entry(self.cache_path, self.spec, state, report)
         self._reference, self._report = state, report
 
     # -- states ----------------------------------------------------------------------------------------
