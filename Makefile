@@ -10,7 +10,7 @@ PYTEST := $(PYTHON) -m pytest
 export OMP_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: help deps test test-slow run figures bench batch lint clean
+.PHONY: help deps test test-slow run figures bench bench-peer batch lint clean
 
 help:
 	@echo "make run        run the default case and print where its figures are"
@@ -18,6 +18,7 @@ help:
 	@echo "make test-slow  the fast suite plus the long checks"
 	@echo "make figures    reproduce the paper's figures at the paper's sizes, with a report"
 	@echo "make bench      run the benchmarks in bench/ (they print measured ratios)"
+	@echo "make bench-peer ours side by side with YADE's own FEMxDEM (escript); PEER_ARGS=\"--discs 100 --strain 0.003\" is quick"
 	@echo "make batch      run cases/paper.table with yade-batch (ports kept on loopback)"
 	@echo "make lint       ruff, from a project-local tools venv"
 	@echo "make deps       install the Debian packages that are missing (apt-get only if needed)"
@@ -51,6 +52,14 @@ figures: deps
 
 bench: deps
 	@for b in bench/bench_*.py; do echo "== $$b"; PYTHONPATH=$(CURDIR) $(PYTHON) $$b || exit 1; done
+
+# Not part of `make test`: installs python3-escript (the peer's FEM) when missing, then runs both codes.
+bench-peer: deps
+	@dpkg-query -W -f='$${Status}' python3-escript 2>/dev/null | grep -q "install ok installed" || { \
+	  echo "make bench-peer: installing python3-escript"; \
+	  $(SUDO) apt-get update -q && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends python3-escript; }
+	PYTHONPATH=$(CURDIR) $(PYTHON) -m bench.peer $(PEER_ARGS)
 
 batch: deps
 	$(PYTHON) -m cases batch cases/paper.table --out runs/batch --jobs 1 --job-threads 1

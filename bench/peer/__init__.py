@@ -1,0 +1,1 @@
+"""Side by side with YADE's own FEMxDEM (escript): adapter, runner, report (bench/peer/README.md)."""

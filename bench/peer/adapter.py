@@ -97,7 +97,8 @@ def _install_yadeimport() -> None:
 
     yade = yade_rev.yade()
     module = ModuleType("yadeimport", "yade's namespace for the peer's `from yadeimport import *` (bench.peer)")
-    names = getattr(yade, "__all__", None) or [n for n in dir(yade) if not n.startswith("_")]
+    # yade's __all__ lists dunders too (__file__, __name__): they would overwrite simDEM's own.
+    names = [n for n in (getattr(yade, "__all__", None) or dir(yade)) if not n.startswith("__")]
     for name in names:
         setattr(module, name, getattr(yade, name))
     module.utils = yade.utils

@@ -64,7 +64,7 @@ def mean_stress(esc, problem) -> tuple[list, float]:
 
 
 def run(job: dict) -> dict:
-    """Run the job (see run.py: kind, n_steps, strain_per_step, workers, width, height, sigma, lz)."""
+    """Run the job (see run.py: kind, n_steps, strain_per_step, workers, width, height, sigma, lz, elements)."""
     import esys.escript as esc
     import numpy as np
     from esys.finley import Rectangle
@@ -73,7 +73,8 @@ def run(job: dict) -> dict:
 
     t_start = time.perf_counter()
     width, height, lz = float(job["width"]), float(job["height"]), float(job["lz"])
-    domain = Rectangle(l0=width, l1=height, n0=2, n1=2, order=2, integrationOrder=2)
+    n = int(job.get("elements", 2))  # per side; 2 x 2 is the benchmark, 1 x 1 the smoke test
+    domain = Rectangle(l0=width, l1=height, n0=n, n1=n, order=2, integrationOrder=2)
     n_gauss = esc.Function(domain).getX().getNumberOfDataPoints()
     problem, pool = adapter.make_multiscale(domain, n_gauss, int(job["workers"]))
     setup = time.perf_counter() - t_start

@@ -1,0 +1,271 @@
+"""The benchmark's table: per case, the peer, each variant of ours, and the ratios ours / peer.
+
+Every side is reduced to one :class:`Side` (per converged load step: axial strain, wall time, Newton
+iterations, REV runs, DEM steps, the volume-averaged Cauchy stress) and compared with the slow direct DEM
+through the stress ratio q/p': the max relative deviation |eta - eta_DEM| / eta_DEM over the records up
+to the direct DEM's peak (eta_DEM interpolated at the side's axial strains), and the peak's value and
+position. Time "to 1 %" is the summed wall time of the load steps up to the first record at that strain.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+STRAIN_PER_STEP = 1e-3
+
+
+@dataclass
+class Side:
+    """One side's run, per converged step (arrays of n; eps and cauchy have the reference row 0 too)."""
+
+    label: str
+    status: str
+    eps: np.ndarray
+    wall: np.ndarray
+    iterations: np.ndarray
+    rev_runs: np.ndarray
+    dem_steps: np.ndarray
+    cauchy: np.ndarray
+    peak_mb: float
+    process_wall: float
+    split: dict = field(default_factory=dict)
+    message: str = ""
+
+
+def ratio(cauchy: np.ndarray) -> np.ndarray:
+    """q / p' of (n, 2, 2) Cauchy stresses (tension positive)."""
+    from cases.results import principal
+
+    s1, s2 = principal(cauchy)
+    return np.abs(s1 - s2) / (-(s1 + s2) / 2)
+
+
+def load_ours(label: str, entry: dict) -> Side:
+    from cases.config import load_case
+    from cases.results import fem_curve, read_run
+
+    folder = Path(entry["folder"])
+    child = entry["child"]
+    if not (folder / "run.h5").is_file():
+        return _empty(label, f"no run.h5 (exit {child['returncode']}, see {child['log']})", child)
+    run = read_run(folder / "run.h5")
+    case = load_case(folder / "config.toml")
+    curve = fem_curve(case, run, label)
+    h = run.history
+    n = len(curve.eps_a)
+    status = str(run.attrs.get("status", "?"))
+    return Side(
+        label,
+        status,
+        np.asarray(curve.eps_a),
+        np.asarray(h["wall_time"][1:n], dtype=float),
+        np.asarray(h["iterations"][1:n]),
+        np.asarray(h["rev_runs"][1:n]),
+        np.asarray(h["dem_steps"][1:n]),
+        np.asarray(curve.cauchy),
+        child["peak_pss_mb"],
+        child["wall_time"],
+        {
+            "YADE in workers": float(np.sum(h["yade_time"][1:n])),
+            "state switching in workers": float(np.sum(h["switch_time"][1:n])),
+        },
+        str(run.attrs.get("message", "")),
+    )
+
+
+def load_peer(label: str, entry: dict) -> Side:
+    child = entry["child"]
+    path = Path(entry["folder"]) / "result.json"
+    if not path.is_file():
+        return _empty(label, f"no result.json (exit {child['returncode']}, see {child['log']})", child)
+    data = json.loads(path.read_text())
+    steps = data["steps"]
+    rows = steps[1:]
+    split: dict[str, float] = {}
+    for row in rows:
+        for name, seconds in row["worker_time"].items():
+            split[f"{name} in workers"] = split.get(f"{name} in workers", 0.0) + seconds
+        split["main process (escript, pickling)"] = split.get("main process (escript, pickling)", 0.0) + (
+            row["wall_time"] - sum(row["map_time"].values())
+        )
+    unconverged = sum(1 for row in rows if not row["converged"])
+    message = data["message"] + (f"; {unconverged} step(s) ended at iter_max unconverged" if unconverged else "")
+    return Side(
+        label,
+        data["status"],
+        np.array([r["eps_a"] for r in steps]),
+        np.array([r["wall_time"] for r in rows]),
+        np.array([r["iterations"] for r in rows]),
+        np.array([r["rev_runs"] for r in rows]),
+        np.array([r["dem_steps"] for r in rows]),
+        np.array([r["cauchy"] for r in steps]),
+        child["peak_pss_mb"],
+        child["wall_time"],
+        split,
+        message,
+    )
+
+
+def _empty(label: str, message: str, child: dict) -> Side:
+    z = np.zeros(0)
+    return Side(label, "failed", np.zeros(1), z, z, z, z, np.full((1, 2, 2), np.nan),
+                child["peak_pss_mb"], child["wall_time"], {}, message)
+
+
+def load_direct(entry: dict, sigma0: float):
+    from cases.results import direct_curve
+
+    return direct_curve(Path(entry["folder"]) / "direct.h5", sigma0)
+
+
+def time_to(side: Side, strain: float) -> float:
+    """Summed wall time of the steps up to the first record at ``strain`` (nan if never reached)."""
+    hit = np.flatnonzero(side.eps[1:] >= strain - 1e-9)
+    return float(np.sum(side.wall[: hit[0] + 1])) if hit.size else math.nan
+
+
+def accuracy(side: Side, direct) -> dict:
+    """Max relative deviation of q/p' from the direct DEM up to its peak; the side's peak and position."""
+    eta_ref = direct.ratio
+    i_peak = int(np.nanargmax(eta_ref[1:])) + 1
+    eps_peak = float(direct.eps_a[i_peak])
+    eta = ratio(side.cauchy)
+    ok = (np.arange(len(side.eps)) > 0) & (side.eps <= eps_peak + 1e-9) & np.isfinite(eta)
+    ref = np.interp(side.eps, direct.eps_a, eta_ref)
+    dev = float(np.max(np.abs(eta[ok] - ref[ok]) / ref[ok])) if ok.any() else math.nan
+    if len(eta) > 1 and np.isfinite(eta[1:]).any():
+        j = int(np.nanargmax(eta[1:])) + 1
+        peak, at = float(eta[j]), float(side.eps[j])
+    else:
+        peak, at = math.nan, math.nan
+    return {"deviation": dev, "peak": peak, "peak_eps": at, "ref_peak": float(eta_ref[i_peak]), "ref_eps": eps_peak}
+
+
+def metrics(side: Side, direct) -> dict:
+    reached = float(side.eps[-1]) if len(side.eps) else 0.0
+    load_steps = reached / STRAIN_PER_STEP
+    per = (lambda a: float(np.sum(a)) / load_steps) if load_steps > 0 else (lambda a: math.nan)
+    return {
+        "status": side.status,
+        "reached": reached,
+        "time_per_step": per(side.wall),
+        "time_1": time_to(side, 0.01),
+        "time_2": time_to(side, 0.02),
+        "newton_per_step": per(side.iterations),
+        "newton_max": int(np.max(side.iterations)) if side.iterations.size else 0,
+        "rev_runs_per_step": per(side.rev_runs),
+        "dem_steps_per_step": per(side.dem_steps),
+        "peak_mb": side.peak_mb,
+        "process_wall": side.process_wall,
+        **accuracy(side, direct),
+    }
+
+
+ROWS = (
+    ("time_per_step", "wall time per load step (s)", "{:.2f}"),
+    ("time_1", "wall time to 1 % axial strain (s)", "{:.1f}"),
+    ("time_2", "wall time to 2 % axial strain (s)", "{:.1f}"),
+    ("newton_per_step", "Newton iterations per step", "{:.1f}"),
+    ("newton_max", "Newton iterations, most in one step", "{:d}"),
+    ("rev_runs_per_step", "REV runs per step", "{:.0f}"),
+    ("dem_steps_per_step", "DEM steps per step (all REVs)", "{:.0f}"),
+    ("peak_mb", "peak memory, PSS of the process tree (MB)", "{:.0f}"),
+    ("deviation", "max rel. deviation of q/p' from the slow DEM, to its peak", "{:.1%}"),
+    ("peak", "peak q/p'", "{:.3f}"),
+    ("peak_eps", "axial strain at the peak", "{:.3f}"),
+    ("process_wall", "whole process incl. start-up (s)", "{:.0f}"),
+)
+#: Issue 15's acceptance: peer time / our time to 2 % axial strain, at equal or better accuracy.
+TARGETS = {"lubricated": 10.0, "rough": 3.0}
+
+
+def _cell(fmt: str, value) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    return fmt.format(int(value) if fmt == "{:d}" else value)
+
+
+def _ratio(ours, peer) -> str:
+    if not all(isinstance(v, int | float) and math.isfinite(v) for v in (ours, peer)) or peer == 0:
+        return "n/a"
+    return f"{ours / peer:.2f}"
+
+
+def case_table(case: str, peer: dict, ours: dict[str, dict], direct) -> list[str]:
+    head = ["metric", "peer"] + [c for v in ours for c in (f"ours {v}", "ours/peer")]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key, name, fmt in ROWS:
+        cells = [name, _cell(fmt, peer[key])]
+        for m in ours.values():
+            cells += [_cell(fmt, m[key]), _ratio(m[key], peer[key])]
+        lines.append("| " + " | ".join(cells) + " |")
+    ended = ["run ended (status at axial strain)", f"{peer['status']} at {peer['reached']:.3f}"]
+    for m in ours.values():
+        ended += [f"{m['status']} at {m['reached']:.3f}", ""]
+    lines.append("| " + " | ".join(ended) + " |")
+    lines.append("")
+    lines.append(
+        f"Slow direct DEM: peak q/p' {peer['ref_peak']:.3f} at axial strain {peer['ref_eps']:.3f}."
+    )
+    return lines
+
+
+def _verdict(case: str, peer: dict, ours: dict[str, dict]) -> list[str]:
+    target = TARGETS[case]
+    out = []
+    for variant, m in ours.items():
+        speed = peer["time_2"] / m["time_2"] if math.isfinite(m["time_2"]) and math.isfinite(peer["time_2"]) else math.nan
+        accurate = m["deviation"] <= peer["deviation"] if math.isfinite(m["deviation"]) else False
+        if not math.isfinite(speed):
+            text = f"not measured (ours reached {m['reached']:.3f}, the peer {peer['reached']:.3f})"
+        else:
+            met = speed >= target
+            text = f"{speed:.2f}x faster to 2 % (target {target:g}x: {'met' if met else f'missed by {target / speed:.1f}x'})"
+        acc = "equal or better accuracy" if accurate else "worse accuracy"
+        out.append(f"- {case}, ours {variant}: {text}; {acc} ({m['deviation']:.1%} vs {peer['deviation']:.1%}).")
+    return out
+
+
+def _splits(sides: dict[str, Side]) -> list[str]:
+    out = []
+    for label, side in sides.items():
+        total = float(np.sum(side.wall))
+        parts = ", ".join(f"{k} {v:.0f} s" for k, v in side.split.items())
+        note = f"; {side.message}" if side.message else ""
+        out.append(f"- {label}: {total:.0f} s in the load steps ({parts}){note}")
+    return out
+
+
+def write(out: Path, runs: dict) -> str:
+    """Write OUT/bench-peer.md and OUT/bench-peer.json; returns the markdown."""
+    s = runs["settings"]
+    direct = load_direct(runs["direct"], runs["packing"]["sigma0"])
+    lines = [
+        f"# FEM x DEM side by side with YADE's FEMxDEM: {s['discs']} discs, 16 Gauss points, "
+        f"steps of 1e-3 to {s['strain']:g}, {s['workers']} workers",
+        "",
+    ]
+    numbers, verdicts, splits = {}, [], []
+    for case in s["cases"]:
+        peer_side = load_peer("peer", runs[f"peer-{case}"])
+        sides = {f"peer {case}": peer_side}
+        peer = metrics(peer_side, direct)
+        ours = {}
+        for variant in s["variants"]:
+            side = load_ours(f"ours {variant}", runs[f"ours-{case}-{variant}"])
+            sides[f"ours {case} {variant}"] = side
+            ours[variant] = metrics(side, direct)
+        numbers[case] = {"peer": peer, **{f"ours {v}": m for v, m in ours.items()}}
+        lines += [f"## {case} platens", ""] + case_table(case, peer, ours, direct) + [""]
+        verdicts += _verdict(case, peer, ours)
+        splits += _splits(sides)
+    lines += ["## Acceptance (issue 15)", ""] + verdicts + ["", "## Where the time goes", ""] + splits + [""]
+    text = "\n".join(lines)
+    (Path(out) / "bench-peer.md").write_text(text)
+    (Path(out) / "bench-peer.json").write_text(json.dumps(numbers, indent=1, default=float))
+    return text

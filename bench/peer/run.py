@@ -1,0 +1,179 @@
+"""``python3 -m bench.peer``: our FEM x DEM and YADE's own FEMxDEM on one drained biaxial problem, one run.
+
+Same problem for both: 2 x 2 elements of order 2 (ours Q8, the peer's finley Rectangle: 16 Gauss points),
+the same REV packing (our prepared reference, exported to the peer's ``0.yade.gz``), 1e-3 axial strain per
+load step, lateral pressure sigma0, the same number of worker processes, lubricated and rough platens.
+Our side three ways: its defaults, the peer's loading rate (1e5 DEM steps per unit strain, no relaxation)
+and the peer's tangent (YADE's contact stiffness: our tangent kind "elastic"). The reference is a slow
+direct DEM of the same sample (10x slower than our default rate). Each side runs in its own child process
+(bench/peer/measure.py: wall time, peak memory of its process tree); the table (bench/peer/report.py) is
+printed and written to OUT/bench-peer.md with the raw numbers in OUT/bench-peer.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from bench.peer import adapter, report
+from bench.peer.measure import run_child
+
+ROOT = Path(__file__).resolve().parents[2]
+PYTHON = "/usr/bin/python3"
+CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-rough"}
+# Our side's settings; "peer-rate": the peer's shear2D applies an increment in max(1e5 max|dE|, 2) steps
+# and never relaxes; "elastic": the peer's tangent is utils.getStressAndTangent, the contact stiffness.
+VARIANTS = {
+    "default": [],
+    "peer-rate": [
+        "rev.quasi_static.steps_per_strain=1e5",
+        "rev.quasi_static.min_steps=2",
+        "rev.quasi_static.min_relax_steps=0",
+        "rev.quasi_static.relax_tolerance=1e30",
+    ],
+    "elastic": ['tangent.kind="elastic"'],
+}
+STRAIN_PER_STEP = 1e-3
+
+
+@dataclass(frozen=True)
+class Settings:
+    discs: int = 400
+    strain: float = 0.02
+    workers: int = 2
+    cases: tuple[str, ...] = ("lubricated", "rough")
+    variants: tuple[str, ...] = ("default", "peer-rate", "elastic")
+    slow_rate: float = 1e7
+    timeout: float = 3600.0
+    out: Path = ROOT / "runs" / "bench-peer"
+
+    @property
+    def n_steps(self) -> int:
+        return max(1, round(self.strain / STRAIN_PER_STEP))
+
+
+def common_overrides(s: Settings) -> list[str]:
+    return [
+        f"rev.n_discs={s.discs}",
+        f"loading.axial_strain={s.n_steps * STRAIN_PER_STEP!r}",
+        f"loading.n_steps={s.n_steps}",
+        "mesh.nx=2",
+        "mesh.ny=2",
+        f"output.field_steps=[{s.n_steps}]",
+    ]
+
+
+def _sets(items: list[str]) -> list[str]:
+    return [arg for item in items for arg in ("--set", item)]
+
+
+def _env() -> dict:
+    import os
+
+    env = dict(os.environ, OMP_NUM_THREADS="1", MPLBACKEND="Agg")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])])
+    return env
+
+
+def _finished(folder: Path) -> Path:
+    """The run folder, or its .partial when the run did not finish."""
+    partial = folder.with_name(folder.name + ".partial")
+    return folder if (folder / "config.toml").is_file() or not partial.exists() else partial
+
+
+def run_direct(s: Settings) -> dict:
+    """The slow-limit direct DEM (drained path, sigma_xy held at 0) of the same sample."""
+    out = s.out / "direct"
+    argv = [PYTHON, "-m", "cases", "run", CASES["lubricated"], "--direct-dem", "--out", str(out)]
+    argv += _sets(
+        common_overrides(s) + [f"direct.n_records={s.n_steps}", f"rev.quasi_static.steps_per_strain={s.slow_rate!r}"]
+    )
+    child = run_child(argv, log=s.out / "direct.log", env=_env(), cwd=ROOT, timeout=s.timeout)
+    return {"child": asdict(child), "folder": str(_finished(out))}
+
+
+def run_ours(s: Settings, case: str, variant: str) -> dict:
+    out = s.out / f"ours-{case}-{variant}"
+    argv = [PYTHON, "-m", "cases", "run", CASES[case], "--no-direct", "--workers", str(s.workers), "--out", str(out)]
+    argv += _sets(common_overrides(s) + VARIANTS[variant])
+    child = run_child(argv, log=s.out / f"ours-{case}-{variant}.log", env=_env(), cwd=ROOT, timeout=s.timeout)
+    return {"child": asdict(child), "folder": str(_finished(out))}
+
+
+def export(s: Settings) -> dict:
+    """Our prepared sample of the case's REV spec, written to OUT/packing/0.yade.gz."""
+    from cases.config import build_rev_spec, load_case
+
+    case = load_case(CASES["lubricated"], overrides=common_overrides(s))
+    from bench.peer.packing import export_packing
+
+    info = export_packing(build_rev_spec(case.rev), s.out / "packing")
+    info["sigma0"] = case.sigma0
+    return info
+
+
+def run_peer(s: Settings, case: str, packing: dict) -> dict:
+    folder = s.out / f"peer-{case}"
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(packing["path"], folder / adapter.PACKING_FILE)
+    job = {
+        "kind": case,
+        "n_steps": s.n_steps,
+        "strain_per_step": STRAIN_PER_STEP,
+        "workers": s.workers,
+        "width": 1.0,
+        "height": 1.0,
+        "sigma": packing["sigma0"],
+        "lz": packing["lz"],
+        "result": str(folder / "result.json"),
+    }
+    (folder / "job.json").write_text(json.dumps(job, indent=1))
+    env = adapter.escript_env(_env())
+    argv = [PYTHON, "-m", "bench.peer.peer_side", str(folder / "job.json")]
+    child = run_child(argv, log=s.out / f"peer-{case}.log", env=env, cwd=folder, timeout=s.timeout)
+    return {"child": asdict(child), "folder": str(folder)}
+
+
+def parse(argv: list[str] | None) -> Settings:
+    p = argparse.ArgumentParser(prog="python3 -m bench.peer", description=__doc__.splitlines()[0].strip("`: "))
+    p.add_argument("--discs", type=int, default=400, help="discs per REV (default 400, the paper's)")
+    p.add_argument("--strain", type=float, default=0.02, help="final axial strain, in steps of 1e-3 (default 0.02)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--cases", default="lubricated,rough", help="comma-separated: lubricated, rough")
+    p.add_argument("--variants", default="default,peer-rate,elastic", help=f"our side: {', '.join(VARIANTS)}")
+    p.add_argument("--slow-rate", type=float, default=1e7, help="DEM steps per unit strain of the direct DEM")
+    p.add_argument("--timeout", type=float, default=3600.0, help="seconds per child run before it is killed")
+    p.add_argument("--out", type=Path, default=ROOT / "runs" / "bench-peer")
+    a = p.parse_args(argv)
+    cases, variants = tuple(a.cases.split(",")), tuple(a.variants.split(","))
+    bad = [c for c in cases if c not in CASES] + [v for v in variants if v not in VARIANTS]
+    if bad:
+        p.error(f"unknown case or variant {bad}: expected cases from {list(CASES)}, variants from {list(VARIANTS)}")
+    return Settings(a.discs, a.strain, a.workers, cases, variants, a.slow_rate, a.timeout, a.out.resolve())
+
+
+def main(argv: list[str] | None = None) -> int:
+    s = parse(argv)
+    reason = adapter.escript_missing()
+    if reason:
+        print(f"bench-peer: {reason}", file=sys.stderr)
+        return 2
+    s.out.mkdir(parents=True, exist_ok=True)
+    runs: dict = {"settings": {**asdict(s), "out": str(s.out)}, "packing": export(s)}
+    print(f"bench-peer: {s.discs} discs, {s.n_steps} steps of {STRAIN_PER_STEP}, {s.workers} workers -> {s.out}")
+    runs["direct"] = run_direct(s)
+    print(f"  direct DEM: {runs['direct']['child']['wall_time']:.0f} s", flush=True)
+    for case in s.cases:
+        runs[f"peer-{case}"] = run_peer(s, case, runs["packing"])
+        print(f"  peer {case}: {runs[f'peer-{case}']['child']['wall_time']:.0f} s", flush=True)
+        for variant in s.variants:
+            runs[f"ours-{case}-{variant}"] = run_ours(s, case, variant)
+            print(f"  ours {case} {variant}: {runs[f'ours-{case}-{variant}']['child']['wall_time']:.0f} s", flush=True)
+    (s.out / "runs.json").write_text(json.dumps(runs, indent=1, default=str))
+    text = report.write(s.out, runs)
+    print(text)
+    return 0

@@ -1,0 +1,84 @@
+"""Smoke test of bench/peer's adapter: it still imports YADE's own FEMxDEM from its installed files, the
+obstacles it works around are still there, and one real load step of the peer runs on our packing."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench.peer import adapter
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.skipif(
+    adapter.escript_missing() is not None, reason=f"the peer needs escript: {adapter.escript_missing()}"
+)
+
+
+def _python(code: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    base = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, env=adapter.escript_env(base), capture_output=True, text=True,
+        timeout=timeout,
+    )
+
+
+def test_adapter_imports_the_installed_peer(tmp_path):
+    probe = _python(
+        "import json, sys\n"
+        "from bench.peer import adapter\n"
+        "ms = adapter.load_peer()\n"
+        "import simDEM, yadeimport\n"
+        "print(json.dumps({'ms': ms.__file__, 'sim': simDEM.__file__, 'prompt': ms.input is adapter._no_prompt,\n"
+        "  'pert_missing': not hasattr(simDEM, 'getStressTensor'), 'omega': simDEM.Omega is yadeimport.Omega,\n"
+        "  'multiscale': hasattr(ms, 'MultiScale'), 'no_sys_path': str(adapter.peer_dir()) not in sys.path}))",
+        tmp_path,
+    )
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    found = json.loads(probe.stdout.strip().splitlines()[-1])
+    folder = adapter.peer_dir()
+    assert Path(found["ms"]) == folder / "msFEM2D.py" and Path(found["sim"]) == folder / "simDEM.py"
+    assert found["prompt"] and found["omega"] and found["multiscale"] and found["no_sys_path"]
+    # The usePert obstacle: when simDEM gets its perturbation functions back, make_multiscale may allow it.
+    assert found["pert_missing"], "simDEM has getStressTensor again: revisit adapter.make_multiscale(use_pert)"
+
+
+def test_adapter_refuses_what_the_peer_cannot_do(tmp_path):
+    probe = _python(
+        "from bench.peer import adapter\n"
+        "for kwargs in ({'use_pert': True}, {}):\n"
+        "    try:\n"
+        "        adapter.make_multiscale(None, 4, 2, **kwargs)\n"
+        "    except adapter.PeerError as error:\n"
+        "        print('refused:', error)\n",
+        tmp_path,
+    )
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    lines = probe.stdout.strip().splitlines()
+    assert len(lines) == 2 and "usePert" in lines[0] and "0.yade.gz" in lines[1], probe.stdout
+
+
+def test_one_peer_step_on_our_packing(tmp_path, cache_dir):
+    from bench.peer.packing import export_packing
+    from yade_rev import RevSpec
+
+    info = export_packing(RevSpec(n_discs=50), tmp_path, cache_dir=cache_dir)
+    job = {"kind": "rough", "n_steps": 1, "strain_per_step": 1e-3, "workers": 2, "width": 1.0, "height": 1.0,
+           "sigma": 1e5, "lz": info["lz"], "elements": 1, "result": str(tmp_path / "result.json")}
+    (tmp_path / "job.json").write_text(json.dumps(job))
+    probe = _python("import sys; from bench.peer.peer_side import main; main(['job.json'])", tmp_path)
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    result = json.loads((tmp_path / "result.json").read_text())
+    step = result["steps"][1]
+    assert result["status"] == "complete" and result["n_gauss"] == 4 and result["unknown_inputs"] == 0
+    # Each iterate runs every Gauss point's REV once, the first trial included; each run is >= 2 DEM steps.
+    assert step["rev_runs"] == 4 * step["shear_calls"] and step["shear_calls"] >= 1 + (step["iterations"] > 0)
+    assert step["dem_steps"] >= 2 * step["rev_runs"]
+    # The reference is our consolidated sample (-sigma0 I); one step of axial compression loads it axially.
+    s0, s1 = result["steps"][0]["cauchy"], step["cauchy"]
+    assert abs(s0[0][0] / -1e5 - 1) < 1e-2 and abs(s0[1][1] / -1e5 - 1) < 1e-2
+    assert s1[1][1] < 1.05 * s0[1][1]
