@@ -120,8 +120,10 @@ def load_peer() -> ModuleType:
     if reason:
         raise PeerError(reason)
     if importlib.util.find_spec("esys") is None:
-        raise PeerError(f"esys.escript is not importable: start this process with bench.peer.adapter.escript_env() "
-                        f"(PYTHONPATH={ESCRIPT_ROOT}, LD_LIBRARY_PATH={ESCRIPT_ROOT / 'lib'})")
+        raise PeerError(
+            f"esys.escript is not importable: start this process with bench.peer.adapter.escript_env() "
+            f"(PYTHONPATH={ESCRIPT_ROOT}, LD_LIBRARY_PATH={ESCRIPT_ROOT / 'lib'})"
+        )
     folder = peer_dir()
     _install_yadeimport()
     _load_module("simDEM", folder / "simDEM.py")
@@ -232,8 +234,10 @@ POOLS: list[CountingPool] = []
 
 def _counting_get_pool(mpi=False, threads=1):
     if mpi or threads < 2:
-        raise PeerError(f"the benchmark runs the peer with a multiprocessing Pool of >= 2 workers, got "
-                        f"mpi={mpi!r}, threads={threads!r}")
+        raise PeerError(
+            f"the benchmark runs the peer with a multiprocessing Pool of >= 2 workers, got "
+            f"mpi={mpi!r}, threads={threads!r}"
+        )
     from multiprocessing import get_context
 
     # fork: the workers inherit the modules registered above (yadeimport, simDEM) and YADE's one thread.
@@ -248,8 +252,10 @@ def make_multiscale(domain, n_gauss: int, workers: int, *, rtol: float = 1e-2, u
     Returns (problem, pool).
     """
     if use_pert:
-        raise PeerError("usePert=True cannot run: simDEM's getStressTensor and getTangentOperator are commented "
-                        "out (NameError in the workers); the peer's working tangent is usePert=False")
+        raise PeerError(
+            "usePert=True cannot run: simDEM's getStressTensor and getTangentOperator are commented "
+            "out (NameError in the workers); the peer's working tangent is usePert=False"
+        )
     if not Path(PACKING_FILE).is_file():
         raise PeerError(f"{Path(PACKING_FILE).resolve()}: missing; the peer would sleep 5 s and run an empty scene")
     ms = load_peer()

@@ -8,6 +8,7 @@ forked workers share with their parent count once, split between them.
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import subprocess
 import threading
@@ -18,13 +19,19 @@ from pathlib import Path
 
 @dataclass(frozen=True)
 class ChildRun:
-    """The outcome of :func:`run_child`: exit status, wall time (s), peak PSS of the tree (MB)."""
+    """The outcome of :func:`run_child`: exit status, wall time (s), peak PSS of the tree (MB), CPU time.
+
+    ``cpu_time``: user + system seconds of the child and every descendant it waited for (its workers),
+    less sensitive than wall time to other jobs on a shared machine. ``timed_out``: killed at the timeout.
+    """
 
     returncode: int
     wall_time: float
     peak_pss_mb: float
     peak_processes: int
     log: Path
+    cpu_time: float = 0.0
+    timed_out: bool = False
 
 
 def _children() -> dict[int, list[int]]:
@@ -65,18 +72,25 @@ def tree_pss_kb(root: int) -> tuple[int, int]:
     return total, count
 
 
-def run_child(argv: list[str], *, log: Path, env: dict | None = None, cwd: Path | None = None,
-              timeout: float | None = None, interval: float = 0.5) -> ChildRun:
+def run_child(
+    argv: list[str],
+    *,
+    log: Path,
+    env: dict | None = None,
+    cwd: Path | None = None,
+    timeout: float | None = None,
+    interval: float = 0.5,
+) -> ChildRun:
     """Run ``argv`` (stdout and stderr to ``log``), sampling its tree's memory until it ends."""
     log = Path(log)
     log.parent.mkdir(parents=True, exist_ok=True)
     peak = [0, 0]
+    timed_out = False
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     with open(log, "w") as out:
         t0 = time.perf_counter()
         # Its own session: on a timeout the whole group (the child and its workers) is killed, nothing else.
-        child = subprocess.Popen(
-            argv, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd, start_new_session=True
-        )
+        child = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd, start_new_session=True)
         done = threading.Event()
 
         def sample() -> None:
@@ -90,10 +104,13 @@ def run_child(argv: list[str], *, log: Path, env: dict | None = None, cwd: Path 
         try:
             returncode = child.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
+            timed_out = True
             os.killpg(child.pid, signal.SIGKILL)
             returncode = child.wait()
         finally:
             done.set()
             sampler.join()
         wall = time.perf_counter() - t0
-    return ChildRun(returncode, wall, peak[0] / 1024.0, peak[1], log)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return ChildRun(returncode, wall, peak[0] / 1024.0, peak[1], log, cpu, timed_out)

@@ -118,6 +118,17 @@ def run(job: dict) -> dict:
                 "spread": lz * spread,
             }
         )
+        _write(
+            job,
+            {
+                "status": "running",
+                "message": f"killed after step {step}",
+                "setup_time": setup,
+                "n_gauss": n_gauss,
+                "unknown_inputs": pool.unknown_inputs,
+                "steps": steps,
+            },
+        )
         print(
             f"peer {job['kind']} step {step}: {wall:.1f} s, Newton {steps[-1]['iterations']}, "
             f"REV runs {steps[-1]['rev_runs']}, DEM steps {steps[-1]['dem_steps']}",
@@ -135,11 +146,17 @@ def run(job: dict) -> dict:
     }
 
 
+def _write(job: dict, result: dict) -> None:
+    """The result file, rewritten after every step (a run killed at its timeout keeps its steps)."""
+    path = Path(job["result"])
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result, indent=1))
+    tmp.replace(path)
+
+
 def main(argv: list[str]) -> int:
-    job_path = Path(argv[0])
-    job = json.loads(job_path.read_text())
-    result = run(job)
-    Path(job["result"]).write_text(json.dumps(result, indent=1))
+    job = json.loads(Path(argv[0]).read_text())
+    _write(job, run(job))
     return 0
 
 

@@ -33,6 +33,7 @@ class Side:
     cauchy: np.ndarray
     peak_mb: float
     process_wall: float
+    cpu_time: float
     split: dict = field(default_factory=dict)
     message: str = ""
 
@@ -58,7 +59,7 @@ def load_ours(label: str, entry: dict) -> Side:
     curve = fem_curve(case, run, label)
     h = run.history
     n = len(curve.eps_a)
-    status = str(run.attrs.get("status", "?"))
+    status = "timeout" if child.get("timed_out") else str(run.attrs.get("status", "?"))
     return Side(
         label,
         status,
@@ -70,6 +71,7 @@ def load_ours(label: str, entry: dict) -> Side:
         np.asarray(curve.cauchy),
         child["peak_pss_mb"],
         child["wall_time"],
+        child.get("cpu_time", math.nan),
         {
             "YADE in workers": float(np.sum(h["yade_time"][1:n])),
             "state switching in workers": float(np.sum(h["switch_time"][1:n])),
@@ -97,7 +99,7 @@ def load_peer(label: str, entry: dict) -> Side:
     message = data["message"] + (f"; {unconverged} step(s) ended at iter_max unconverged" if unconverged else "")
     return Side(
         label,
-        data["status"],
+        "timeout" if child.get("timed_out") else data["status"],
         np.array([r["eps_a"] for r in steps]),
         np.array([r["wall_time"] for r in rows]),
         np.array([r["iterations"] for r in rows]),
@@ -106,6 +108,7 @@ def load_peer(label: str, entry: dict) -> Side:
         np.array([r["cauchy"] for r in steps]),
         child["peak_pss_mb"],
         child["wall_time"],
+        child.get("cpu_time", math.nan),
         split,
         message,
     )
@@ -113,8 +116,21 @@ def load_peer(label: str, entry: dict) -> Side:
 
 def _empty(label: str, message: str, child: dict) -> Side:
     z = np.zeros(0)
-    return Side(label, "failed", np.zeros(1), z, z, z, z, np.full((1, 2, 2), np.nan),
-                child["peak_pss_mb"], child["wall_time"], {}, message)
+    return Side(
+        label,
+        "failed",
+        np.zeros(1),
+        z,
+        z,
+        z,
+        z,
+        np.full((1, 2, 2), np.nan),
+        child["peak_pss_mb"],
+        child["wall_time"],
+        child.get("cpu_time", math.nan),
+        {},
+        message,
+    )
 
 
 def load_direct(entry: dict, sigma0: float):
@@ -162,6 +178,7 @@ def metrics(side: Side, direct) -> dict:
         "dem_steps_per_step": per(side.dem_steps),
         "peak_mb": side.peak_mb,
         "process_wall": side.process_wall,
+        "cpu_time": side.cpu_time,
         **accuracy(side, direct),
     }
 
@@ -179,6 +196,7 @@ ROWS = (
     ("peak", "peak q/p'", "{:.3f}"),
     ("peak_eps", "axial strain at the peak", "{:.3f}"),
     ("process_wall", "whole process incl. start-up (s)", "{:.0f}"),
+    ("cpu_time", "CPU time of the process tree (s)", "{:.0f}"),
 )
 #: Issue 15's acceptance: peer time / our time to 2 % axial strain, at equal or better accuracy.
 TARGETS = {"lubricated": 10.0, "rough": 3.0}
@@ -209,9 +227,7 @@ def case_table(case: str, peer: dict, ours: dict[str, dict], direct) -> list[str
         ended += [f"{m['status']} at {m['reached']:.3f}", ""]
     lines.append("| " + " | ".join(ended) + " |")
     lines.append("")
-    lines.append(
-        f"Slow direct DEM: peak q/p' {peer['ref_peak']:.3f} at axial strain {peer['ref_eps']:.3f}."
-    )
+    lines.append(f"Slow direct DEM: peak q/p' {peer['ref_peak']:.3f} at axial strain {peer['ref_eps']:.3f}.")
     return lines
 
 
@@ -219,13 +235,14 @@ def _verdict(case: str, peer: dict, ours: dict[str, dict]) -> list[str]:
     target = TARGETS[case]
     out = []
     for variant, m in ours.items():
-        speed = peer["time_2"] / m["time_2"] if math.isfinite(m["time_2"]) and math.isfinite(peer["time_2"]) else math.nan
+        both = math.isfinite(m["time_2"]) and math.isfinite(peer["time_2"])
+        speed = peer["time_2"] / m["time_2"] if both else math.nan
         accurate = m["deviation"] <= peer["deviation"] if math.isfinite(m["deviation"]) else False
         if not math.isfinite(speed):
             text = f"not measured (ours reached {m['reached']:.3f}, the peer {peer['reached']:.3f})"
         else:
-            met = speed >= target
-            text = f"{speed:.2f}x faster to 2 % (target {target:g}x: {'met' if met else f'missed by {target / speed:.1f}x'})"
+            verdict = "met" if speed >= target else f"missed by a factor {target / speed:.1f}"
+            text = f"{speed:.2f}x faster to 2 % (target {target:g}x: {verdict})"
         acc = "equal or better accuracy" if accurate else "worse accuracy"
         out.append(f"- {case}, ours {variant}: {text}; {acc} ({m['deviation']:.1%} vs {peer['deviation']:.1%}).")
     return out
@@ -252,19 +269,22 @@ def write(out: Path, runs: dict) -> str:
     ]
     numbers, verdicts, splits = {}, [], []
     for case in s["cases"]:
+        if f"peer-{case}" not in runs:
+            lines += [f"## {case} platens", "", "not run", ""]
+            continue
         peer_side = load_peer("peer", runs[f"peer-{case}"])
         sides = {f"peer {case}": peer_side}
         peer = metrics(peer_side, direct)
         ours = {}
-        for variant in s["variants"]:
+        for variant in [v for v in s["variants"] if f"ours-{case}-{v}" in runs]:
             side = load_ours(f"ours {variant}", runs[f"ours-{case}-{variant}"])
             sides[f"ours {case} {variant}"] = side
             ours[variant] = metrics(side, direct)
         numbers[case] = {"peer": peer, **{f"ours {v}": m for v, m in ours.items()}}
-        lines += [f"## {case} platens", ""] + case_table(case, peer, ours, direct) + [""]
+        lines += [f"## {case} platens", "", *case_table(case, peer, ours, direct), ""]
         verdicts += _verdict(case, peer, ours)
         splits += _splits(sides)
-    lines += ["## Acceptance (issue 15)", ""] + verdicts + ["", "## Where the time goes", ""] + splits + [""]
+    lines += ["## Acceptance (issue 15)", "", *verdicts, "", "## Where the time goes", "", *splits, ""]
     text = "\n".join(lines)
     (Path(out) / "bench-peer.md").write_text(text)
     (Path(out) / "bench-peer.json").write_text(json.dumps(numbers, indent=1, default=float))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 from dataclasses import asdict, dataclass
@@ -48,7 +49,8 @@ class Settings:
     cases: tuple[str, ...] = ("lubricated", "rough")
     variants: tuple[str, ...] = ("default", "peer-rate", "elastic")
     slow_rate: float = 1e7
-    timeout: float = 3600.0
+    timeout: float = 1800.0
+    elastic_timeout: float = 900.0
     out: Path = ROOT / "runs" / "bench-peer"
 
     @property
@@ -72,8 +74,6 @@ def _sets(items: list[str]) -> list[str]:
 
 
 def _env() -> dict:
-    import os
-
     env = dict(os.environ, OMP_NUM_THREADS="1", MPLBACKEND="Agg")
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])])
     return env
@@ -90,7 +90,7 @@ def run_direct(s: Settings) -> dict:
     out = s.out / "direct"
     argv = [PYTHON, "-m", "cases", "run", CASES["lubricated"], "--direct-dem", "--out", str(out)]
     argv += _sets(
-        common_overrides(s) + [f"direct.n_records={s.n_steps}", f"rev.quasi_static.steps_per_strain={s.slow_rate!r}"]
+        [*common_overrides(s), f"direct.n_records={s.n_steps}", f"rev.quasi_static.steps_per_strain={s.slow_rate!r}"]
     )
     child = run_child(argv, log=s.out / "direct.log", env=_env(), cwd=ROOT, timeout=s.timeout)
     return {"child": asdict(child), "folder": str(_finished(out))}
@@ -100,7 +100,8 @@ def run_ours(s: Settings, case: str, variant: str) -> dict:
     out = s.out / f"ours-{case}-{variant}"
     argv = [PYTHON, "-m", "cases", "run", CASES[case], "--no-direct", "--workers", str(s.workers), "--out", str(out)]
     argv += _sets(common_overrides(s) + VARIANTS[variant])
-    child = run_child(argv, log=s.out / f"ours-{case}-{variant}.log", env=_env(), cwd=ROOT, timeout=s.timeout)
+    timeout = s.elastic_timeout if variant == "elastic" else s.timeout
+    child = run_child(argv, log=s.out / f"ours-{case}-{variant}.log", env=_env(), cwd=ROOT, timeout=timeout)
     return {"child": asdict(child), "folder": str(_finished(out))}
 
 
@@ -138,7 +139,7 @@ def run_peer(s: Settings, case: str, packing: dict) -> dict:
     return {"child": asdict(child), "folder": str(folder)}
 
 
-def parse(argv: list[str] | None) -> Settings:
+def parse(argv: list[str] | None) -> tuple[Settings, bool]:
     p = argparse.ArgumentParser(prog="python3 -m bench.peer", description=__doc__.splitlines()[0].strip("`: "))
     p.add_argument("--discs", type=int, default=400, help="discs per REV (default 400, the paper's)")
     p.add_argument("--strain", type=float, default=0.02, help="final axial strain, in steps of 1e-3 (default 0.02)")
@@ -146,34 +147,59 @@ def parse(argv: list[str] | None) -> Settings:
     p.add_argument("--cases", default="lubricated,rough", help="comma-separated: lubricated, rough")
     p.add_argument("--variants", default="default,peer-rate,elastic", help=f"our side: {', '.join(VARIANTS)}")
     p.add_argument("--slow-rate", type=float, default=1e7, help="DEM steps per unit strain of the direct DEM")
-    p.add_argument("--timeout", type=float, default=3600.0, help="seconds per child run before it is killed")
+    p.add_argument("--timeout", type=float, default=1800.0, help="seconds per child run before it is killed")
+    p.add_argument("--elastic-timeout", type=float, default=900.0, help="the same for our 'elastic' variants")
+    p.add_argument("--report-only", action="store_true", help="rebuild the table from OUT/runs.json")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "bench-peer")
     a = p.parse_args(argv)
     cases, variants = tuple(a.cases.split(",")), tuple(a.variants.split(","))
     bad = [c for c in cases if c not in CASES] + [v for v in variants if v not in VARIANTS]
     if bad:
         p.error(f"unknown case or variant {bad}: expected cases from {list(CASES)}, variants from {list(VARIANTS)}")
-    return Settings(a.discs, a.strain, a.workers, cases, variants, a.slow_rate, a.timeout, a.out.resolve())
+    settings = Settings(
+        a.discs, a.strain, a.workers, cases, variants, a.slow_rate, a.timeout, a.elastic_timeout, a.out.resolve()
+    )
+    return settings, a.report_only
+
+
+def jobs(s: Settings) -> list[tuple[str, object]]:
+    """The child runs in order: the reference, then per case the peer and our variants, our "elastic"
+    variants last (the slowest: they may end at their timeout)."""
+    order = [("direct", lambda packing: run_direct(s))]
+    for case in s.cases:
+        order.append((f"peer-{case}", lambda packing, c=case: run_peer(s, c, packing)))
+        order += [
+            (f"ours-{case}-{v}", lambda packing, c=case, v=v: run_ours(s, c, v)) for v in s.variants if v != "elastic"
+        ]
+    order += [
+        (f"ours-{c}-elastic", lambda packing, c=c: run_ours(s, c, "elastic"))
+        for c in s.cases
+        if "elastic" in s.variants
+    ]
+    return order
 
 
 def main(argv: list[str] | None = None) -> int:
-    s = parse(argv)
+    s, report_only = parse(argv)
     reason = adapter.escript_missing()
     if reason:
         print(f"bench-peer: {reason}", file=sys.stderr)
         return 2
     s.out.mkdir(parents=True, exist_ok=True)
+    record = s.out / "runs.json"
+    if report_only:
+        print(report.write(s.out, json.loads(record.read_text())))
+        return 0
     runs: dict = {"settings": {**asdict(s), "out": str(s.out)}, "packing": export(s)}
     print(f"bench-peer: {s.discs} discs, {s.n_steps} steps of {STRAIN_PER_STEP}, {s.workers} workers -> {s.out}")
-    runs["direct"] = run_direct(s)
-    print(f"  direct DEM: {runs['direct']['child']['wall_time']:.0f} s", flush=True)
-    for case in s.cases:
-        runs[f"peer-{case}"] = run_peer(s, case, runs["packing"])
-        print(f"  peer {case}: {runs[f'peer-{case}']['child']['wall_time']:.0f} s", flush=True)
-        for variant in s.variants:
-            runs[f"ours-{case}-{variant}"] = run_ours(s, case, variant)
-            print(f"  ours {case} {variant}: {runs[f'ours-{case}-{variant}']['child']['wall_time']:.0f} s", flush=True)
-    (s.out / "runs.json").write_text(json.dumps(runs, indent=1, default=str))
+    for name, job in jobs(s):
+        load = os.getloadavg()[0]
+        runs[name] = job(runs["packing"])
+        runs[name]["load_average"] = [load, os.getloadavg()[0]]
+        child = runs[name]["child"]
+        end = " (killed at the timeout)" if child["timed_out"] else ""
+        print(f"  {name}: {child['wall_time']:.0f} s, load average {load:.1f}{end}", flush=True)
+        record.write_text(json.dumps(runs, indent=1, default=str))  # a killed benchmark keeps what ran
     text = report.write(s.out, runs)
     print(text)
     return 0

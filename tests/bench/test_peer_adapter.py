@@ -22,7 +22,11 @@ pytestmark = pytest.mark.skipif(
 def _python(code: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     base = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.run(
-        [sys.executable, "-c", code], cwd=cwd, env=adapter.escript_env(base), capture_output=True, text=True,
+        [sys.executable, "-c", code],
+        cwd=cwd,
+        env=adapter.escript_env(base),
+        capture_output=True,
+        text=True,
         timeout=timeout,
     )
 
@@ -67,8 +71,18 @@ def test_one_peer_step_on_our_packing(tmp_path, cache_dir):
     from yade_rev import RevSpec
 
     info = export_packing(RevSpec(n_discs=50), tmp_path, cache_dir=cache_dir)
-    job = {"kind": "rough", "n_steps": 1, "strain_per_step": 1e-3, "workers": 2, "width": 1.0, "height": 1.0,
-           "sigma": 1e5, "lz": info["lz"], "elements": 1, "result": str(tmp_path / "result.json")}
+    job = {
+        "kind": "rough",
+        "n_steps": 1,
+        "strain_per_step": 1e-3,
+        "workers": 2,
+        "width": 1.0,
+        "height": 1.0,
+        "sigma": 1e5,
+        "lz": info["lz"],
+        "elements": 1,
+        "result": str(tmp_path / "result.json"),
+    }
     (tmp_path / "job.json").write_text(json.dumps(job))
     probe = _python("import sys; from bench.peer.peer_side import main; main(['job.json'])", tmp_path)
     assert probe.returncode == 0, probe.stderr[-2000:]
