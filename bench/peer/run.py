@@ -139,7 +139,7 @@ def run_peer(s: Settings, case: str, packing: dict) -> dict:
     return {"child": asdict(child), "folder": str(folder)}
 
 
-def parse(argv: list[str] | None) -> tuple[Settings, bool]:
+def parse(argv: list[str] | None) -> tuple[Settings, bool, tuple[str, ...]]:
     p = argparse.ArgumentParser(prog="python3 -m bench.peer", description=__doc__.splitlines()[0].strip("`: "))
     p.add_argument("--discs", type=int, default=400, help="discs per REV (default 400, the paper's)")
     p.add_argument("--strain", type=float, default=0.02, help="final axial strain, in steps of 1e-3 (default 0.02)")
@@ -150,6 +150,11 @@ def parse(argv: list[str] | None) -> tuple[Settings, bool]:
     p.add_argument("--timeout", type=float, default=1800.0, help="seconds per child run before it is killed")
     p.add_argument("--elastic-timeout", type=float, default=900.0, help="the same for our 'elastic' variants")
     p.add_argument("--report-only", action="store_true", help="rebuild the table from OUT/runs.json")
+    p.add_argument(
+        "--only",
+        default="",
+        help="comma-separated run names (e.g. ours-rough-elastic): run just these and add them to OUT/runs.json",
+    )
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "bench-peer")
     a = p.parse_args(argv)
     cases, variants = tuple(a.cases.split(",")), tuple(a.variants.split(","))
@@ -159,7 +164,7 @@ def parse(argv: list[str] | None) -> tuple[Settings, bool]:
     settings = Settings(
         a.discs, a.strain, a.workers, cases, variants, a.slow_rate, a.timeout, a.elastic_timeout, a.out.resolve()
     )
-    return settings, a.report_only
+    return settings, a.report_only, tuple(n for n in a.only.split(",") if n)
 
 
 def jobs(s: Settings) -> list[tuple[str, object]]:
@@ -180,7 +185,7 @@ def jobs(s: Settings) -> list[tuple[str, object]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    s, report_only = parse(argv)
+    s, report_only, only = parse(argv)
     reason = adapter.escript_missing()
     if reason:
         print(f"bench-peer: {reason}", file=sys.stderr)
@@ -191,8 +196,13 @@ def main(argv: list[str] | None = None) -> int:
         print(report.write(s.out, json.loads(record.read_text())))
         return 0
     runs: dict = {"settings": {**asdict(s), "out": str(s.out)}, "packing": export(s)}
+    todo = jobs(s)
+    if only:  # add these runs to an earlier invocation's (same settings but for the variants)
+        runs = {**json.loads(record.read_text()), "packing": runs["packing"]}
+        runs["settings"]["variants"] = sorted({*runs["settings"]["variants"], *s.variants}, key=list(VARIANTS).index)
+        todo = [(name, job) for name, job in todo if name in only]
     print(f"bench-peer: {s.discs} discs, {s.n_steps} steps of {STRAIN_PER_STEP}, {s.workers} workers -> {s.out}")
-    for name, job in jobs(s):
+    for name, job in todo:
         load = os.getloadavg()[0]
         runs[name] = job(runs["packing"])
         runs[name]["load_average"] = [load, os.getloadavg()[0]]
