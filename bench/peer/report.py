@@ -46,6 +46,11 @@ def ratio(cauchy: np.ndarray) -> np.ndarray:
     return np.abs(s1 - s2) / (-(s1 + s2) / 2)
 
 
+def _cpu(child: dict) -> float:
+    """The tree's CPU time; unknown for a run killed at its timeout (its workers were never waited for)."""
+    return math.nan if child.get("timed_out") else child.get("cpu_time", math.nan)
+
+
 def load_ours(label: str, entry: dict) -> Side:
     from cases.config import load_case
     from cases.results import fem_curve, read_run
@@ -71,7 +76,7 @@ def load_ours(label: str, entry: dict) -> Side:
         np.asarray(curve.cauchy),
         child["peak_pss_mb"],
         child["wall_time"],
-        child.get("cpu_time", math.nan),
+        _cpu(child),
         {
             "YADE in workers": float(np.sum(h["yade_time"][1:n])),
             "state switching in workers": float(np.sum(h["switch_time"][1:n])),
@@ -108,7 +113,7 @@ def load_peer(label: str, entry: dict) -> Side:
         np.array([r["cauchy"] for r in steps]),
         child["peak_pss_mb"],
         child["wall_time"],
-        child.get("cpu_time", math.nan),
+        _cpu(child),
         split,
         message,
     )
@@ -127,7 +132,7 @@ def _empty(label: str, message: str, child: dict) -> Side:
         np.full((1, 2, 2), np.nan),
         child["peak_pss_mb"],
         child["wall_time"],
-        child.get("cpu_time", math.nan),
+        _cpu(child),
         {},
         message,
     )
@@ -172,6 +177,7 @@ def metrics(side: Side, direct) -> dict:
         "time_per_step": per(side.wall),
         "time_1": time_to(side, 0.01),
         "time_2": time_to(side, 0.02),
+        "wall_total": float(np.sum(side.wall)),
         "newton_per_step": per(side.iterations),
         "newton_max": int(np.max(side.iterations)) if side.iterations.size else 0,
         "rev_runs_per_step": per(side.rev_runs),
@@ -214,13 +220,37 @@ def _ratio(ours, peer) -> str:
     return f"{ours / peer:.2f}"
 
 
+def _lower_bound(m: dict, key: str) -> float:
+    """The time to the strain of ``key``, or the wall time of all steps when the run ended before it."""
+    return m[key] if math.isfinite(m[key]) else m["wall_total"]
+
+
+def _time_cell(m: dict, key: str) -> str:
+    return f"{m[key]:.1f}" if math.isfinite(m[key]) else f"> {m['wall_total']:.0f} (ended at {m['reached']:.3f})"
+
+
+def _time_ratio(m: dict, peer: dict, key: str) -> str:
+    if math.isfinite(m[key]) and math.isfinite(peer[key]):
+        return _ratio(m[key], peer[key])
+    if math.isfinite(m[key]):  # the peer ended before: ours / peer is below this
+        return f"< {m[key] / peer['wall_total']:.2f}"
+    if math.isfinite(peer[key]):
+        return f"> {m['wall_total'] / peer[key]:.2f}"
+    return "n/a"
+
+
 def case_table(case: str, peer: dict, ours: dict[str, dict], direct) -> list[str]:
     head = ["metric", "peer"] + [c for v in ours for c in (f"ours {v}", "ours/peer")]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, name, fmt in ROWS:
-        cells = [name, _cell(fmt, peer[key])]
-        for m in ours.values():
-            cells += [_cell(fmt, m[key]), _ratio(m[key], peer[key])]
+        if key in ("time_1", "time_2"):  # a run that ended before the strain: its time is a lower bound
+            cells = [name, _time_cell(peer, key)]
+            for m in ours.values():
+                cells += [_time_cell(m, key), _time_ratio(m, peer, key)]
+        else:
+            cells = [name, _cell(fmt, peer[key])]
+            for m in ours.values():
+                cells += [_cell(fmt, m[key]), _ratio(m[key], peer[key])]
         lines.append("| " + " | ".join(cells) + " |")
     ended = ["run ended (status at axial strain)", f"{peer['status']} at {peer['reached']:.3f}"]
     for m in ours.values():
@@ -228,6 +258,10 @@ def case_table(case: str, peer: dict, ours: dict[str, dict], direct) -> list[str
     lines.append("| " + " | ".join(ended) + " |")
     lines.append("")
     lines.append(f"Slow direct DEM: peak q/p' {peer['ref_peak']:.3f} at axial strain {peer['ref_eps']:.3f}.")
+    if case == "rough":
+        lines.append(
+            "The rough-platen test is not homogeneous: the direct DEM is its element-test reference, not its twin."
+        )
     return lines
 
 
@@ -235,14 +269,26 @@ def _verdict(case: str, peer: dict, ours: dict[str, dict]) -> list[str]:
     target = TARGETS[case]
     out = []
     for variant, m in ours.items():
-        both = math.isfinite(m["time_2"]) and math.isfinite(peer["time_2"])
-        speed = peer["time_2"] / m["time_2"] if both else math.nan
         accurate = m["deviation"] <= peer["deviation"] if math.isfinite(m["deviation"]) else False
-        if not math.isfinite(speed):
-            text = f"not measured (ours reached {m['reached']:.3f}, the peer {peer['reached']:.3f})"
-        else:
+        if math.isfinite(m["time_2"]) and math.isfinite(peer["time_2"]):
+            speed = peer["time_2"] / m["time_2"]
             verdict = "met" if speed >= target else f"missed by a factor {target / speed:.1f}"
             text = f"{speed:.2f}x faster to 2 % (target {target:g}x: {verdict})"
+        elif math.isfinite(m["time_2"]):
+            speed = peer["wall_total"] / m["time_2"]
+            verdict = "met" if speed >= target else "not decided"
+            text = (
+                f"at least {speed:.2f}x faster to 2 % (the peer ended at {peer['reached']:.3f} after "
+                f"{peer['wall_total']:.0f} s; target {target:g}x: {verdict})"
+            )
+        elif math.isfinite(peer["time_2"]):
+            speed = peer["time_2"] / m["wall_total"]
+            text = (
+                f"did not reach 2 % (ended at {m['reached']:.3f} after {m['wall_total']:.0f} s, the peer "
+                f"reached it in {peer['time_2']:.0f} s); at most {speed:.2f}x faster (target {target:g}x: missed)"
+            )
+        else:
+            text = f"neither reached 2 % (ours ended at {m['reached']:.3f}, the peer at {peer['reached']:.3f})"
         acc = "equal or better accuracy" if accurate else "worse accuracy"
         out.append(f"- {case}, ours {variant}: {text}; {acc} ({m['deviation']:.1%} vs {peer['deviation']:.1%}).")
     return out
