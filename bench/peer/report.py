@@ -175,6 +175,7 @@ def metrics(side: Side, direct) -> dict:
         "status": side.status,
         "reached": reached,
         "time_per_step": per(side.wall),
+        "time_05": time_to(side, 0.005),
         "time_1": time_to(side, 0.01),
         "time_2": time_to(side, 0.02),
         "wall_total": float(np.sum(side.wall)),
@@ -191,6 +192,7 @@ def metrics(side: Side, direct) -> dict:
 
 ROWS = (
     ("time_per_step", "wall time per load step (s)", "{:.2f}"),
+    ("time_05", "wall time to 0.5 % axial strain (s)", "{:.1f}"),
     ("time_1", "wall time to 1 % axial strain (s)", "{:.1f}"),
     ("time_2", "wall time to 2 % axial strain (s)", "{:.1f}"),
     ("newton_per_step", "Newton iterations per step", "{:.1f}"),
@@ -243,7 +245,7 @@ def case_table(case: str, peer: dict, ours: dict[str, dict], direct) -> list[str
     head = ["metric", "peer"] + [c for v in ours for c in (f"ours {v}", "ours/peer")]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, name, fmt in ROWS:
-        if key in ("time_1", "time_2"):  # a run that ended before the strain: its time is a lower bound
+        if key in ("time_05", "time_1", "time_2"):  # a run that ended before the strain: its time is a lower bound
             cells = [name, _time_cell(peer, key)]
             for m in ours.values():
                 cells += [_time_cell(m, key), _time_ratio(m, peer, key)]
