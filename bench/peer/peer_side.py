@@ -63,6 +63,33 @@ def mean_stress(esc, problem) -> tuple[list, float]:
     return mean.tolist(), spread
 
 
+def step_record(
+    esc, problem, step: int, eps_a: float, wall: float, text: str, before: dict, after: dict, lz: float
+) -> dict:
+    """One converged step of the peer: its iterations (parsed from its verbose prints), the pool's counts
+    over the step, and the volume-averaged stress in our units (times lz)."""
+    import numpy as np
+
+    done = CONVERGED.findall(text)
+    errors = [float(e) for _, e in NOT_YET.findall(text)] + [float(e) for _, e in done]
+    mean, spread = mean_stress(esc, problem)
+    return {
+        "step": step,
+        "eps_a": eps_a,
+        "wall_time": wall,
+        "iterations": int(done[-1][0]) if done else -1,
+        "errors": errors[1:],  # the first is the peer's placeholder 1.0 before any iterate
+        "converged": bool(done) and float(done[-1][1]) < problem.getRelTolerance(),
+        "rev_runs": after["rev_runs"] - before["rev_runs"],
+        "dem_steps": after["dem_steps"] - before["dem_steps"],
+        "shear_calls": after["shear_calls"] - before["shear_calls"],
+        "worker_time": {k: v - before["worker_time"].get(k, 0.0) for k, v in after["worker_time"].items()},
+        "map_time": {k: v - before["map_time"].get(k, 0.0) for k, v in after["map_time"].items()},
+        "cauchy": (lz * np.asarray(mean)).tolist(),
+        "spread": lz * spread,
+    }
+
+
 def run(job: dict) -> dict:
     """Run the job (see run.py: kind, n_steps, strain_per_step, workers, width, height, sigma, lz, elements)."""
     import esys.escript as esc
@@ -96,39 +123,20 @@ def run(job: dict) -> dict:
             status, message = "stopped", f"step {step}: {type(error).__name__}: {error}"
             break
         wall = time.perf_counter() - t0
-        after = pool.snapshot()
-        text = out.getvalue()
-        done = CONVERGED.findall(text)
-        errors = [float(e) for _, e in NOT_YET.findall(text)] + [float(e) for _, e in done]
-        mean, spread = mean_stress(esc, problem)
         steps.append(
-            {
-                "step": step,
-                "eps_a": step * float(job["strain_per_step"]),
-                "wall_time": wall,
-                "iterations": int(done[-1][0]) if done else -1,
-                "errors": errors[1:],  # the first is the peer's placeholder 1.0 before any iterate
-                "converged": bool(done) and float(done[-1][1]) < problem.getRelTolerance(),
-                "rev_runs": after["rev_runs"] - before["rev_runs"],
-                "dem_steps": after["dem_steps"] - before["dem_steps"],
-                "shear_calls": after["shear_calls"] - before["shear_calls"],
-                "worker_time": {k: v - before["worker_time"].get(k, 0.0) for k, v in after["worker_time"].items()},
-                "map_time": {k: v - before["map_time"].get(k, 0.0) for k, v in after["map_time"].items()},
-                "cauchy": (lz * np.asarray(mean)).tolist(),
-                "spread": lz * spread,
-            }
+            step_record(
+                esc,
+                problem,
+                step,
+                step * float(job["strain_per_step"]),
+                wall,
+                out.getvalue(),
+                before,
+                pool.snapshot(),
+                lz,
+            )
         )
-        _write(
-            job,
-            {
-                "status": "running",
-                "message": f"killed after step {step}",
-                "setup_time": setup,
-                "n_gauss": n_gauss,
-                "unknown_inputs": pool.unknown_inputs,
-                "steps": steps,
-            },
-        )
+        _write(job, _result("running", f"killed after step {step}", setup, n_gauss, pool, steps))
         print(
             f"peer {job['kind']} step {step}: {wall:.1f} s, Newton {steps[-1]['iterations']}, "
             f"REV runs {steps[-1]['rev_runs']}, DEM steps {steps[-1]['dem_steps']}",
@@ -136,6 +144,10 @@ def run(job: dict) -> dict:
             flush=True,
         )
     problem.exitSimulation()
+    return _result(status, message, setup, n_gauss, pool, steps)
+
+
+def _result(status: str, message: str, setup: float, n_gauss: int, pool, steps: list) -> dict:
     return {
         "status": status,
         "message": message,
