@@ -308,21 +308,31 @@ def _iterate(
                 f"diverged: residual {residual:.3e} > {settings.divergence_factor:g} x {history.first_residual:.3e}",
                 Outcome.DIVERGED,
             )
-        step_length = 1.0 if system.step_limit is None else system.step_limit(x, dx)
-        if step_length <= 0.0:
-            raise AttemptFailed(f"iterate {k}: the correction would leave the trust region at once", Outcome.STALLED)
-        if step_length < 1.0:
-            logger.debug("  %s iterate %d: correction shortened to %.3g by the trust region", label, k, step_length)
-        if settings.line_search and settings.line_search_rule == "residual":
-            step_length = residual_line_search(system, settings, x, mu, dx, mu_new, residual, step_length)
-        elif settings.line_search:
-            step_length = line_search(system, settings, x, mu, dx, mu_new, float(dx @ iterate.r), step_length)
+        step_length = _step_length(system, settings, iterate, dx, mu_new, f"{label} iterate {k}")
         x = x + step_length * dx
         mu = mu + step_length * (mu_new - mu)
     raise AttemptFailed(
         f"no convergence in {settings.max_iterations} iterations (residual {residuals[-1]:.3e}, "
         f"energy {energies[-1]:.3e})"
     )
+
+
+def _step_length(
+    system: NewtonSystem, settings: NewtonSettings, iterate: Iterate, dx: ndarray, mu_new: ndarray, where: str
+) -> float:
+    """The length of the correction dx from ``iterate``: the trust region's limit (AttemptFailed when it
+    allows no step), then the line search of ``settings`` from there."""
+    x, mu = iterate.x, iterate.multipliers
+    step_length = 1.0 if system.step_limit is None else system.step_limit(x, dx)
+    if step_length <= 0.0:
+        raise AttemptFailed(f"{where}: the correction would leave the trust region at once", Outcome.STALLED)
+    if step_length < 1.0:
+        logger.debug("  %s: correction shortened to %.3g by the trust region", where, step_length)
+    if settings.line_search and settings.line_search_rule == "residual":
+        return residual_line_search(system, settings, x, mu, dx, mu_new, iterate.residual, step_length)
+    if settings.line_search:
+        return line_search(system, settings, x, mu, dx, mu_new, float(dx @ iterate.r), step_length)
+    return step_length
 
 
 #: Armijo's sufficient decrease of the residual line search: |r(s)| <= (1 - ARMIJO s) |r(0)|.

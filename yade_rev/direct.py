@@ -76,6 +76,20 @@ class PathResult:
         return np.sqrt((s[:, 0, 0] - s[:, 1, 1]) ** 2 + 4 * s[:, 0, 1] ** 2)
 
 
+def _servoed(L_strain, kind, servoed, target, integral, k_n, dt) -> np.ndarray:
+    """The velocity gradient of one step: the strain path's with the PI servo of sigma_xx (drained) and
+    sigma_xy (shear = "stress") on velGrad[0, 0] and [0, 1]; ``integral`` (2,) is updated in place."""
+    L = L_strain.copy()
+    s = scene.cauchy_stress()
+    err = np.where(servoed, target - np.array([s[0, 0], s[0, 1]]), 0.0)
+    integral += err
+    strain = np.clip((SERVO_KP * err + SERVO_KI * integral) / k_n, -SERVO_MAX_STRAIN, SERVO_MAX_STRAIN)
+    if kind == "drained":
+        L[0, 0] = strain[0] / dt
+    L[0, 1] = strain[1] / dt
+    return L
+
+
 def _checked_path(rev: Rev, kind, axial_strain, n_records, lateral_stress, shear) -> float | None:
     """run_path's arguments checked (SpecError naming the bad one); returns the lateral stress it uses."""
     if kind not in KINDS:
@@ -132,15 +146,7 @@ def run_path(
         l_xx = (1.0 / stretch_yy - 1.0) / dt if kind == "undrained" else 0.0
         L_strain = np.array([[l_xx, 0.0], [0.0, l_yy]])
         for _ in range(n):
-            L = L_strain.copy()
-            if any_servo:
-                s = scene.cauchy_stress()
-                err = np.where(servoed, target - np.array([s[0, 0], s[0, 1]]), 0.0)
-                integral += err
-                strain = np.clip((SERVO_KP * err + SERVO_KI * integral) / k_n, -SERVO_MAX_STRAIN, SERVO_MAX_STRAIN)
-                if kind == "drained":
-                    L[0, 0] = strain[0] / dt
-                L[0, 1] = strain[1] / dt
+            L = _servoed(L_strain, kind, servoed, target, integral, k_n, dt) if any_servo else L_strain.copy()
             scene.set_velgrad(L)
             O.step()
             L_prev = L
