@@ -9,6 +9,7 @@ with status 1 (decided by the error's class: :data:`ERRORS`).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 from pathlib import Path
@@ -134,6 +135,42 @@ def main(argv: list[str] | None = None) -> int:
         raise
 
 
+def _run(args) -> int:
+    """``run``: one case into its folder; SIGINT or SIGTERM stops it after the current step (status 130)."""
+    from cases import config
+    from cases.runner import run_case, staging_dir, with_pool, with_workers
+    from coupling.errors import RunInterrupted
+    from coupling.run import stop_on_signals
+
+    case = config.load_case(args.case, preset=args.preset, overrides=args.overrides)
+    case = with_pool(with_workers(case, args.workers), args.pool)
+    if case.pool.kind == "mpi":
+        from coupling import mpi
+
+        if not mpi.start():
+            return 0  # an MPI worker rank: it served its Gauss points until rank 0 closed the pool
+    out = args.out or Path("runs") / case.name
+    # Under MPI, rank 0's SIGTERM is coupling.mpi's (a rank that died): no graceful stop there.
+    graceful = contextlib.nullcontext() if case.pool.kind == "mpi" else stop_on_signals()
+    try:
+        with graceful:
+            done = run_case(
+                case,
+                out,
+                resume=args.resume,
+                direct_only=args.direct_dem,
+                with_direct=not args.no_direct,
+                trust_states=args.trust_states,
+            )
+    except RunInterrupted as stopped:
+        print(f"cases: {stopped} ({staging_dir(out)})", file=sys.stderr)
+        return 130
+    print(f"run folder: {done}")
+    for png in sorted(done.glob("*.png")):
+        print(f"figure: {png}")
+    return 0
+
+
 def _dispatch(args) -> int:
     from cases import config
 
@@ -143,29 +180,7 @@ def _dispatch(args) -> int:
             print(f"{case.name:30s} {case.description}")
         return 0
     if args.command == "run":
-        from cases.runner import run_case, with_pool, with_workers
-
-        case = config.load_case(args.case, preset=args.preset, overrides=args.overrides)
-        case = with_pool(with_workers(case, args.workers), args.pool)
-        if case.pool.kind == "mpi":
-            from coupling import mpi
-
-            if not mpi.start():
-                return 0  # an MPI worker rank: it served its Gauss points until rank 0 closed the pool
-        out = args.out or Path("runs") / case.name
-        done = run_case(
-            case,
-            out,
-            resume=args.resume,
-            direct_only=args.direct_dem,
-            with_direct=not args.no_direct,
-            trust_states=args.trust_states,
-        )
-        pngs = sorted(done.glob("*.png"))
-        print(f"run folder: {done}")
-        for png in pngs:
-            print(f"figure: {png}")
-        return 0
+        return _run(args)
     if args.command == "plot":
         from cases.figures import plot_run
 

@@ -43,6 +43,15 @@ class WorkerDied(WorkerError):
         self.replies = replies
 
 
+class RunInterrupted(CouplingError):
+    """The run was asked to stop (SIGINT, SIGTERM: coupling.run.stop_on_signals) and stopped after a
+    converged step, saved with a checkpoint: ``--resume`` continues it."""
+
+    def __init__(self, step: int):
+        super().__init__(f"interrupted after step {step} (saved with its checkpoint: continue with --resume)")
+        self.step = step
+
+
 class RunFileError(CouplingError):
     """A run file (run.h5) that is missing, unreadable, or of a format this code cannot read."""
 

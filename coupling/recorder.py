@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -16,11 +17,15 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from coupling.errors import RunInterrupted
 from coupling.protocol import CallStats
 from coupling.runfile import Checkpoint, RunData, write_run
 
 # Progress lines are the run's log: one logger for the whole run (coupling.run), wherever they are made.
 log = logging.getLogger("coupling.run")
+
+#: Set (by coupling.run.stop_on_signals) to stop a run after its current step, saved with a checkpoint.
+STOP = threading.Event()
 
 
 @runtime_checkable
@@ -138,9 +143,18 @@ class RunRecorder:
             },
         )
         self._log_progress(record, delta, worker_runs, wall, now)
-        if record.step % self.checkpoint_every == 0 or record.load_factor >= 1.0 - 1e-12:
+        stopping = STOP.is_set()
+        # Step 1 too: a run interrupted early has something to resume from.
+        if (
+            record.step % self.checkpoint_every == 0
+            or record.step == 1
+            or record.load_factor >= 1.0 - 1e-12
+            or stopping
+        ):
             self.checkpoint(record.step, fields.state)
         write_run(self.path, self.data)
+        if stopping:
+            raise RunInterrupted(record.step)
 
     def _cost_since_last(self) -> tuple[CallStats, list[int]]:
         stats = self.material.stats

@@ -10,15 +10,17 @@ The file's schema, writer and reader are in coupling.runfile.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from coupling.errors import CheckpointError, CouplingSettingsError
-from coupling.recorder import Checkpointable, RunRecorder, history_row, reference_record
+from coupling.errors import CheckpointError, CouplingSettingsError, RunInterrupted
+from coupling.recorder import STOP, Checkpointable, RunRecorder, history_row, reference_record
 from coupling.runfile import RunData, read_run
 
 log = logging.getLogger(__name__)
@@ -100,6 +102,26 @@ def _resumable(path: Path, config: dict) -> RunData:
     return data
 
 
+@contextlib.contextmanager
+def stop_on_signals():
+    """While inside: SIGINT and SIGTERM ask the run to stop after its current step (saved with a
+    checkpoint; RunInterrupted is raised then); a second SIGINT interrupts at once. Main thread only."""
+
+    def request(signum, frame):
+        if STOP.is_set() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        log.warning("%s: stopping after the current step (again to stop at once)", signal.Signals(signum).name)
+        STOP.set()
+
+    previous = {sig: signal.signal(sig, request) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        STOP.clear()
+
+
 def solve_run(recorder: RunRecorder, problem, stepping, newton, start=None):
     """fem's solve from ``start``, recorded by ``recorder``; returns fem's SolveResult.
 
@@ -111,6 +133,9 @@ def solve_run(recorder: RunRecorder, problem, stepping, newton, start=None):
 
     try:
         return fem_solver.solve(problem, stepping, newton, start=start, on_step=recorder.on_step)
+    except RunInterrupted as error:
+        recorder.close("interrupted", str(error))
+        raise
     except ConvergenceError as error:
         recorder.close("stopped", str(error))
         raise

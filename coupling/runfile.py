@@ -38,7 +38,7 @@ from coupling.errors import RunFileError
 
 FORMAT = 2
 READABLE_FORMATS = (1, 2)
-STATUSES = ("running", "complete", "stopped", "failed")
+STATUSES = ("running", "complete", "stopped", "interrupted", "failed")
 HISTORY_SCALARS = (
     "step",
     "load_factor",

@@ -37,6 +37,8 @@ def main(argv: list[str]) -> None:
         raise SystemExit("usage: python3 -m coupling.worker WORKER READ_FD WRITE_FD")
     worker, read_fd, write_fd = (int(value) for value in argv)
     _die_with_parent()
+    # Ctrl-C reaches the whole process group: the coordinator decides (it stops after the current step).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.basicConfig(level=logging.WARNING, format=f"worker {worker} %(levelname)s %(name)s: %(message)s")
     serve(worker, _Duplex(Connection(write_fd, readable=False), Connection(read_fd, writable=False)))
 

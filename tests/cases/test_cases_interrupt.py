@@ -1,0 +1,61 @@
+"""Ctrl-C (SIGINT) or SIGTERM stops a run after its current step, saved with a checkpoint and one line;
+``--resume`` then finishes it as an uninterrupted run would (issue 12). Real runs of the quick lubricated
+case (one Q8 element, 100 discs, 6 steps) without their direct DEM."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from coupling.runfile import read_run
+from tests.cases.helpers import ROOT
+from tests.coupling.reproduce import assert_reproduced
+
+ARGS = ("run", "biaxial-drained-lubricated", "--preset", "quick", "--no-direct", "--workers", "2")
+
+
+def _env(cache_dir):
+    # One FEMXDEM_CACHE for every run: it holds the key that signs the checkpoint's states.
+    return {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg", "FEMXDEM_CACHE": str(cache_dir)}
+
+
+def _cli(cache_dir, *args):
+    return subprocess.run(
+        [sys.executable, "-m", "cases", *args], cwd=ROOT, env=_env(cache_dir), capture_output=True, text=True
+    )
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_after_the_step_and_resume_finishes_it(tmp_path, cache_dir, signum):
+    out = tmp_path / "run"
+    stage = out.with_name("run.partial")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "cases", *ARGS, "--out", str(out)],
+        cwd=ROOT,
+        env=_env(cache_dir),
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+    )
+    deadline = time.monotonic() + 300
+    while not (stage / "run.h5").is_file():
+        assert process.poll() is None and time.monotonic() < deadline, "the run ended before it started"
+        time.sleep(0.2)
+    process.send_signal(signum)
+    _, stderr = process.communicate(timeout=300)
+    lines = [line for line in stderr.splitlines() if line.startswith("cases: ")]
+    assert process.returncode == 130 and len(lines) == 1 and "interrupted after step" in lines[0], stderr[-2000:]
+    stopped = read_run(stage / "run.h5")
+    assert stopped.status == "interrupted" and stopped.checkpoint.step == stopped.n_records - 1 >= 1
+    resumed = _cli(cache_dir, *ARGS, "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    reference = _cli(cache_dir, *ARGS, "--out", str(tmp_path / "reference"))
+    assert reference.returncode == 0, reference.stderr[-2000:]
+    final, expected = read_run(out / "run.h5"), read_run(tmp_path / "reference" / "run.h5")
+    assert final.status == "complete" and final.n_records == expected.n_records
+    assert_reproduced("u after an interrupted and resumed run", final.u, expected.u)
