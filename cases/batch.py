@@ -144,7 +144,12 @@ def job_statuses(out: Path) -> dict[str, str]:
 
 def table_text(table: Path) -> str:
     """The table's text as yade-batch is given it: newlines as ``\\n`` and one after the last line."""
-    text = Path(table).read_text()
+    try:
+        text = Path(table).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise CaseError(f"batch table {table}: not UTF-8 text (byte {exc.start})") from exc
+    except OSError as exc:
+        raise CaseError(f"batch table {table}: cannot be read ({exc.strerror})") from exc
     return text if not text or text.endswith("\n") else text + "\n"
 
 

@@ -38,6 +38,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -84,6 +85,8 @@ __all__ = [
 ]
 
 CASES_DIR = Path(__file__).resolve().parent
+#: What a case name may be (it names the default run folder runs/NAME).
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Files in cases/ that are bases of the case files, not cases.
 BASE_FILES = ("base.toml",)
 SECTIONS = (
@@ -130,6 +133,13 @@ class CaseConfig:
     direct: DirectConfig
     source: str = field(default="", compare=False)
     preset: str | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        # The name becomes the default run folder (runs/NAME) and file names: no path in it.
+        if not SAFE_NAME.fullmatch(self.name):
+            raise CaseError(
+                f"name = {self.name!r}: expected letters, digits, '.', '_' or '-' (no path), e.g. 'my-test'"
+            )
 
     @property
     def sigma0(self) -> float:
@@ -252,9 +262,13 @@ def read_table(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     """One case file's table laid over its base file's: ``base`` next to the case file, else in cases/
     (a base may have a base; no presets in a base)."""
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{path}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise CaseError(f"{path}: not UTF-8 text (byte {exc.start}): expected a TOML case file") from exc
+    except OSError as exc:
+        raise CaseError(f"{path}: cannot be read ({exc.strerror})") from exc
     base = data.pop("base", None)
     if base is None:
         return data

@@ -68,6 +68,19 @@ def with_workers(case: CaseConfig, workers: int | None) -> CaseConfig:
     return replace(case, pool=replace(case.pool, workers=workers))
 
 
+def _check_workers(case: CaseConfig, n_gauss_points: int) -> None:
+    """A local pool's workers: at most one per Gauss point and per core (more only wait, or fight for cores)."""
+    workers = case.pool.workers
+    if workers is None or case.pool.kind == "mpi":
+        return
+    cores = os.cpu_count() or 1
+    if workers > min(n_gauss_points, cores):
+        raise CaseError(
+            f"--workers {workers} (pool.workers): expected at most {min(n_gauss_points, cores)} "
+            f"(this case has {n_gauss_points} Gauss points, this machine {cores} cores)"
+        )
+
+
 def with_pool(case: CaseConfig, kind: str | None) -> CaseConfig:
     """``case`` with ``pool.kind`` replaced (``--pool``); the kind is checked by PoolConfig."""
     if kind is None:
@@ -169,8 +182,11 @@ def run_case(
 ) -> Path:
     """Run ``case`` into ``out``; returns ``out``. Raises CaseError before anything is written.
     trust_states: resume from checkpoint states not signed by this user (see yade_rev.state)."""
+    if not str(out).strip() or Path(out).name in ("", ".", ".."):
+        raise RunFolderError(f"--out {str(out)!r}: expected the path of a folder, e.g. runs/my-test")
     out = Path(out)
     mesh = build.prepare(case)  # every check first: nothing exists on disk yet
+    _check_workers(case, mesh.n_gauss_points)
     if direct_only and case.direct.path == "none":
         raise CaseError(f"--direct-dem: case {case.name!r} has no direct-DEM path (direct.path = 'none')")
     stage = _check_out(out, resume, case)

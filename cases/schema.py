@@ -103,6 +103,14 @@ def build(cls: type, data: Any, where: str, **fixed: Any) -> Any:
     names = [f.name for f in dataclasses.fields(cls) if f.init and f.name not in fixed]
     check_keys(data, names, where)
     kwargs = {name: coerce(data[name], hints[name], f"{where}.{name}") for name in names if name in data}
+    required = [
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.init and f.name not in fixed and f.name not in data
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    if required:
+        raise CaseError(f"[{where}] lacks {', '.join(required)}: expected a value for each")
     try:
         return cls(**kwargs, **fixed)
     except CaseError:

@@ -331,8 +331,8 @@ def read(path: str | Path, element: str | None = None, gauss_order: int | None =
 
     try:
         raw = meshio.read(path)
-    except meshio.ReadError as error:
-        raise MeshError(f"meshio cannot read {path}: {error}") from error
+    except (meshio.ReadError, UnicodeDecodeError, ValueError) as error:
+        raise MeshError(f"meshio cannot read {path}: {type(error).__name__}: {error}") from error
     if raw.points.shape[1] == 3 and np.any(raw.points[:, 2] != 0.0):
         raise MeshError(f"{path}: the mesh is not plane (non-zero z coordinates); expected a 2D mesh")
     points = raw.points[:, :2]

@@ -128,7 +128,8 @@ def test_a_failed_solve_keeps_its_rows_and_says_why(tmp_path):
         _run(tmp_path, Stepping(n_steps=4), material=ElasticPoints(4, fail_after=1))
     data = read_run(tmp_path / "run.h5")
     assert data.status == "failed" and data.message == "RuntimeError: planted failure"
-    assert data.n_records == 2 and data.checkpoint is None, "no checkpoint before step 2"
+    # Step 1 is checkpointed whatever checkpoint_every says: an early failure leaves a resumable point.
+    assert data.n_records == 2 and data.checkpoint.step == 1
 
 
 def test_a_step_that_cannot_converge_is_stopped(tmp_path):
