@@ -130,7 +130,9 @@ def main(argv: list[str] | None = None) -> int:
         for cls, status, what in ERRORS:
             if isinstance(exc, cls):
                 name = "" if cls is CaseError else f"{type(exc).__name__}: "
-                print(f"cases: {what}: {name}{' '.join(str(exc).split())}", file=sys.stderr)
+                # A worker's traceback stays in run.h5's message and the run log: the line gives its error.
+                text = str(exc).split("--- worker traceback ---")[0]
+                print(f"cases: {what}: {name}{' '.join(text.split())}", file=sys.stderr)
                 return status
         raise
 

@@ -224,6 +224,8 @@ def _publish(stage: Path, out: Path) -> None:
     """Rename the finished staging folder to ``out`` (replacing a previous finished run); its lock file goes
     first (the lock itself is held until run_case returns)."""
     (stage / LOCK).unlink(missing_ok=True)
+    for leftover in stage.glob(".*.tmp"):  # a killed writer's temporary (coupling.runfile writes atomically)
+        leftover.unlink(missing_ok=True)
     old = None
     if out.exists():
         old = out.with_name(f".{out.name}.old-{time.time_ns()}")

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
+import signal
 import threading
 import time
 from pathlib import Path
@@ -26,6 +28,20 @@ log = logging.getLogger("coupling.run")
 
 #: Set (by coupling.run.stop_on_signals) to stop a run after its current step, saved with a checkpoint.
 STOP = threading.Event()
+
+
+def _driver_fault() -> int | None:
+    """The step after which the driver kills itself, from coupling.pools.FAULT_ENV ("driver:kill@N")."""
+    for item in os.environ.get("COUPLING_FAULT", "").split(","):
+        target, _, rest = item.strip().partition(":")
+        action, _, count = rest.partition("@")
+        if target == "driver" and action == "kill" and count.isdigit():
+            return int(count)
+    return None
+
+
+#: Read once, when the driver starts (tests).
+DRIVER_FAULT = _driver_fault()
 
 
 @runtime_checkable
@@ -153,6 +169,8 @@ class RunRecorder:
         ):
             self.checkpoint(record.step, fields.state)
         write_run(self.path, self.data)
+        if DRIVER_FAULT is not None and record.step == DRIVER_FAULT:
+            os.kill(os.getpid(), signal.SIGKILL)  # tests: the driver killed right after a step is saved
         if stopping:
             raise RunInterrupted(record.step)
 

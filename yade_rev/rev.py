@@ -129,9 +129,15 @@ class Rev:
     def _prepare_or_load(self) -> None:
         cached = load_cache_entry(self.cache_path, self.spec.key())
         if cached is not None:
-            self._reference, self._report = cached
-            log.info("loaded the prepared REV %s from %s", self.spec.key(), self.cache_path)
-            return
+            try:
+                # Once per process: a signed entry whose payload YADE cannot restore would fail every run.
+                self.restore(cached[0])
+            except StateError as error:
+                log.warning("the cached REV %s does not restore (%s): preparing it again", self.cache_path, error)
+            else:
+                self._reference, self._report = cached
+                log.info("loaded the prepared REV %s from %s", self.spec.key(), self.cache_path)
+                return
         info = prepare.prepare(self.spec)
         state = self.save()
         sigma = state.cauchy

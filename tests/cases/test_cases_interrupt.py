@@ -24,14 +24,22 @@ def _env(cache_dir):
     return {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg", "FEMXDEM_CACHE": str(cache_dir)}
 
 
-def _cli(cache_dir, *args):
-    return subprocess.run(
-        [sys.executable, "-m", "cases", *args], cwd=ROOT, env=_env(cache_dir), capture_output=True, text=True
-    )
+def _cli(cache_dir, *args, fault=None):
+    env = _env(cache_dir) | ({"COUPLING_FAULT": fault} if fault else {})
+    return subprocess.run([sys.executable, "-m", "cases", *args], cwd=ROOT, env=env, capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def reference(cache_dir, tmp_path_factory):
+    """The uninterrupted run's run.h5."""
+    out = tmp_path_factory.mktemp("reference") / "run"
+    done = _cli(cache_dir, *ARGS, "--out", str(out))
+    assert done.returncode == 0, done.stderr[-2000:]
+    return read_run(out / "run.h5")
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_after_the_step_and_resume_finishes_it(tmp_path, cache_dir, signum):
+def test_a_signal_stops_after_the_step_and_resume_finishes_it(tmp_path, cache_dir, signum, reference):
     out = tmp_path / "run"
     stage = out.with_name("run.partial")
     process = subprocess.Popen(
@@ -54,8 +62,23 @@ def test_a_signal_stops_after_the_step_and_resume_finishes_it(tmp_path, cache_di
     assert stopped.status == "interrupted" and stopped.checkpoint.step == stopped.n_records - 1 >= 1
     resumed = _cli(cache_dir, *ARGS, "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
-    reference = _cli(cache_dir, *ARGS, "--out", str(tmp_path / "reference"))
-    assert reference.returncode == 0, reference.stderr[-2000:]
-    final, expected = read_run(out / "run.h5"), read_run(tmp_path / "reference" / "run.h5")
-    assert final.status == "complete" and final.n_records == expected.n_records
-    assert_reproduced("u after an interrupted and resumed run", final.u, expected.u)
+    final = read_run(out / "run.h5")
+    assert final.status == "complete" and final.n_records == reference.n_records
+    assert_reproduced("u after an interrupted and resumed run", final.u, reference.u)
+
+
+@pytest.mark.parametrize("step", [2, 4])
+def test_a_killed_driver_resumes_to_the_uninterrupted_result(tmp_path, cache_dir, reference, step):
+    """The driver SIGKILLed right after step N was saved (COUPLING_FAULT="driver:kill@N"): the folder
+    stays OUT.partial, --resume continues from its last checkpoint, and the result is the clean run's."""
+    out = tmp_path / "run"
+    killed = _cli(cache_dir, *ARGS, "--out", str(out), fault=f"driver:kill@{step}")
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-2000:]
+    assert read_run(out.with_name("run.partial") / "run.h5").n_records == step + 1
+    resumed = _cli(cache_dir, *ARGS, "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    final = read_run(out / "run.h5")
+    assert final.status == "complete" and final.n_records == reference.n_records
+    assert not list(out.glob(".*.tmp")), "a killed writer's temporary was published"
+    for name in ("u", "F", "P"):
+        assert_reproduced(f"{name} after a killed driver and a resume", final.field(name), reference.field(name))
