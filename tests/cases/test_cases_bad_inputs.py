@@ -79,6 +79,7 @@ def _bad(inputs: Path, out: Path) -> list[tuple[list[str], str]]:
         ([*run, "--workers", "0"], "--workers 0"),
         ([*run, "--workers", "1000"], "--workers 1000"),
         (["run", "oedometer", "--out", ""], "--out '.'"),
+        (["run", "oedometer", "--out", "/proc/no-such/run"], "cannot create"),
         (["run", "biaxial-drained-rough", "--set", 'direct.path="none"', "--direct-dem", "--out", o], "no direct-DEM"),
         (["run", f"{i}/bad-utf8.toml", "--out", o], "not UTF-8"),
         (["run", f"{i}/not-toml.toml", "--out", o], "not valid TOML"),
@@ -108,7 +109,7 @@ def test_at_least_forty_bad_inputs_are_covered(tmp_path):
     assert len(_bad(tmp_path, tmp_path / "out")) >= 40
 
 
-@pytest.mark.parametrize("index", range(46))
+@pytest.mark.parametrize("index", range(47))
 def test_bad_input_is_one_line_status_2_and_changes_nothing(tmp_path, capsys, index):
     inputs = tmp_path / "inputs"
     inputs.mkdir()
