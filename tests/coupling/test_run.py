@@ -134,8 +134,9 @@ def test_run_file_is_rewritten_after_every_step(small_spec, rev_cache, tmp_path)
     with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
         watching = _WatchingMaterial(material, tmp_path / "run.h5")
         run_two_scale(_drained(watching, small_spec.sigma0), Stepping(n_steps=3), NEWTON, tmp_path, checkpoint_every=5)
-    # commits of steps 2 and 3 find the records up to the step before, with no checkpoint yet (K = 5)
-    assert watching.seen == [(2, False), (3, False)], watching.seen
+    # commits of steps 2 and 3 find the records up to the step before, and the checkpoint of step 1 (taken
+    # whatever K says, here 5: an early failure leaves a resumable point)
+    assert watching.seen == [(2, True), (3, True)], watching.seen
 
 
 def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, uninterrupted, tmp_path):
