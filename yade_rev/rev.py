@@ -29,7 +29,14 @@ from scipy.linalg import fractional_matrix_power
 from yade_rev import inspection, prepare, scene
 from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.spec import QuasiStatic, RevSpec
-from yade_rev.state import DeformResult, PreparationReport, RevState, load_cache_entry, save_cache_entry
+from yade_rev.state import (
+    DeformResult,
+    LazyReference,
+    PreparationReport,
+    RevState,
+    load_cache_entry,
+    save_cache_entry,
+)
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +99,7 @@ def _relax(qs: QuasiStatic, step) -> tuple[int, float]:
     return relax_steps, unb
 
 
-class Rev:
+class Rev(LazyReference):
     """The process-wide handle on YADE's Omega for one REV spec: many states, one live scene.
 
     ``reference`` (the consolidated sample, F = I, P ~ -sigma0 I) is built on first access, or loaded
@@ -114,19 +121,8 @@ class Rev:
     def cache_path(self) -> Path:
         return self.cache_dir / f"rev-{self.spec.key()}.state"
 
-    @property
-    def reference(self) -> RevState:
-        if self._reference is None:
-            self._prepare_or_load()
-        return self._reference
-
-    @property
-    def report(self) -> PreparationReport:
-        if self._report is None:
-            self._prepare_or_load()
-        return self._report
-
-    def _prepare_or_load(self) -> None:
+    def _make_reference(self) -> None:
+        """Load the prepared reference from the cache, or prepare (and cache) it."""
         cached = load_cache_entry(self.cache_path, self.spec.key())
         if cached is not None:
             try:

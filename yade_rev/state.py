@@ -319,3 +319,28 @@ def save_cache_entry(state_path: Path, spec, state: RevState, report: Preparatio
     state.save(state_path)
     payload = {"key": spec.key(), "spec": spec.to_dict(), "report": report.to_dict()}
     atomic_write(Path(state_path).with_suffix(".json"), json.dumps(payload, indent=1).encode())
+
+
+class LazyReference:
+    """A REV's prepared reference sample and its report, made (or loaded from the cache) on first access by
+    the subclass's ``_make_reference``, which sets ``_reference`` and ``_report``."""
+
+    _reference: RevState | None = None
+    _report: PreparationReport | None = None
+
+    def _make_reference(self) -> None:
+        raise NotImplementedError
+
+    @property
+    def reference(self) -> RevState:
+        """The consolidated sample (F = I, P ~ -sigma0 I)."""
+        if self._reference is None:
+            self._make_reference()
+        return self._reference
+
+    @property
+    def report(self) -> PreparationReport:
+        """How the reference sample was prepared (or that it came from the cache)."""
+        if self._report is None:
+            self._make_reference()
+        return self._report

@@ -28,7 +28,14 @@ from yade_rev.errors import DeformationError, StateError
 from yade_rev.native.engine import ContactModel, NativeDem
 from yade_rev.native.sample import Sample
 from yade_rev.spec import QuasiStatic, RevSpec
-from yade_rev.state import DeformResult, PreparationReport, RevState, load_cache_entry, save_cache_entry
+from yade_rev.state import (
+    DeformResult,
+    LazyReference,
+    PreparationReport,
+    RevState,
+    load_cache_entry,
+    save_cache_entry,
+)
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +81,7 @@ def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
     return (root - np.eye(2)) / dt
 
 
-class NativeRev:
+class NativeRev(LazyReference):
     """One REV spec on the native DEM: many states, one live :class:`NativeDem`."""
 
     def __init__(
@@ -100,19 +107,8 @@ class NativeRev:
     def cache_path(self) -> Path:
         return self.cache_dir / f"native-{self.spec.key()}.state"
 
-    @property
-    def reference(self) -> RevState:
-        if self._reference is None:
-            self._load_or_import()
-        return self._reference
-
-    @property
-    def report(self) -> PreparationReport:
-        if self._report is None:
-            self._load_or_import()
-        return self._report
-
-    def _load_or_import(self) -> None:
+    def _make_reference(self) -> None:
+        """Load the native reference from the cache, or import YADE's sample of the spec (and cache it)."""
         cached = load_cache_entry(self.cache_path, self.spec.key())
         if cached is not None:
             self._reference, self._report = cached
