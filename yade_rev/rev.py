@@ -31,8 +31,8 @@ from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.spec import QuasiStatic, RevSpec
 from yade_rev.state import (
     DeformResult,
-    LazyReference,
     PreparationReport,
+    RevBase,
     RevState,
     load_cache_entry,
     save_cache_entry,
@@ -99,7 +99,7 @@ def _relax(qs: QuasiStatic, step) -> tuple[int, float]:
     return relax_steps, unb
 
 
-class Rev(LazyReference):
+class Rev(RevBase):
     """The process-wide handle on YADE's Omega for one REV spec: many states, one live scene.
 
     ``reference`` (the consolidated sample, F = I, P ~ -sigma0 I) is built on first access, or loaded
@@ -234,33 +234,6 @@ class Rev(LazyReference):
             wall_time=time.perf_counter() - t0,
             step_time=step_time,
         )
-
-    def advance(
-        self,
-        state: RevState,
-        dF: np.ndarray,
-        *,
-        keep_state: bool = True,
-        n_steps: int | None = None,
-        quasi_static: QuasiStatic | None = None,
-    ) -> tuple[DeformResult, RevState | None]:
-        """Restore ``state``, apply ``F_new = state.F + dF``, relax; the result and the new state (or None).
-
-        Always restoring first gives bitwise reproducible results. ``n_steps`` overrides the quasi-static
-        step count (tangent perturbations reuse the main run's n).
-        """
-        t0 = time.perf_counter()
-        restore_time = self.restore(state)
-        result = self.deform(dF, n_steps=n_steps, quasi_static=quasi_static)
-        new_state, save_time = None, 0.0
-        if keep_state:
-            t_save = time.perf_counter()
-            new_state = self.save()
-            save_time = time.perf_counter() - t_save
-        result = dataclasses.replace(
-            result, wall_time=time.perf_counter() - t0, restore_time=restore_time, save_time=save_time
-        )
-        return result, new_state
 
     # -- the live scene --------------------------------------------------------------------------------
     def deformation_gradient(self) -> np.ndarray:

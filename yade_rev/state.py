@@ -18,6 +18,7 @@ import logging
 import os
 import struct
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -321,9 +322,10 @@ def save_cache_entry(state_path: Path, spec, state: RevState, report: Preparatio
     atomic_write(Path(state_path).with_suffix(".json"), json.dumps(payload, indent=1).encode())
 
 
-class LazyReference:
-    """A REV's prepared reference sample and its report, made (or loaded from the cache) on first access by
-    the subclass's ``_make_reference``, which sets ``_reference`` and ``_report``."""
+class RevBase:
+    """What every REV engine shares (yade_rev.Rev, yade_rev.native.NativeRev): its prepared reference sample
+    and report, made (or loaded from the cache) on first access by the engine's ``_make_reference``, which
+    sets ``_reference`` and ``_report``; and ``advance`` as the engine's restore, deform and save."""
 
     _reference: RevState | None = None
     _report: PreparationReport | None = None
@@ -344,3 +346,30 @@ class LazyReference:
         if self._report is None:
             self._make_reference()
         return self._report
+
+    def advance(
+        self,
+        state: RevState,
+        dF: np.ndarray,
+        *,
+        keep_state: bool = True,
+        n_steps: int | None = None,
+        quasi_static=None,
+    ) -> tuple[DeformResult, RevState | None]:
+        """Restore ``state``, apply ``F_new = state.F + dF``, relax; the result and the new state (or None).
+
+        Always restoring first gives bitwise reproducible results. ``n_steps`` overrides the quasi-static
+        step count (tangent perturbations reuse the main run's n).
+        """
+        t0 = time.perf_counter()
+        restore_time = self.restore(state)
+        result = self.deform(dF, n_steps=n_steps, quasi_static=quasi_static)
+        new_state, save_time = None, 0.0
+        if keep_state:
+            t_save = time.perf_counter()
+            new_state = self.save()
+            save_time = time.perf_counter() - t_save
+        result = dataclasses.replace(
+            result, wall_time=time.perf_counter() - t0, restore_time=restore_time, save_time=save_time
+        )
+        return result, new_state

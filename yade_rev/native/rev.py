@@ -14,7 +14,6 @@ is cached in ``cache_dir`` under the native spec's key, so later runs need no YA
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import time
@@ -30,8 +29,8 @@ from yade_rev.native.sample import Sample
 from yade_rev.spec import QuasiStatic, RevSpec
 from yade_rev.state import (
     DeformResult,
-    LazyReference,
     PreparationReport,
+    RevBase,
     RevState,
     load_cache_entry,
     save_cache_entry,
@@ -81,7 +80,7 @@ def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
     return (root - np.eye(2)) / dt
 
 
-class NativeRev(LazyReference):
+class NativeRev(RevBase):
     """One REV spec on the native DEM: many states, one live :class:`NativeDem`."""
 
     def __init__(
@@ -228,29 +227,6 @@ class NativeRev(LazyReference):
             wall_time=wall,
             step_time=wall,
         )
-
-    def advance(
-        self,
-        state: RevState,
-        dF: np.ndarray,
-        *,
-        keep_state: bool = True,
-        n_steps: int | None = None,
-        quasi_static: QuasiStatic | None = None,
-    ) -> tuple[DeformResult, RevState | None]:
-        """Restore ``state``, apply ``F_new = state.F + dF``, relax; the result and the new state (or None)."""
-        t0 = time.perf_counter()
-        restore_time = self.restore(state)
-        result = self.deform(dF, n_steps=n_steps, quasi_static=quasi_static)
-        new_state, save_time = None, 0.0
-        if keep_state:
-            t_save = time.perf_counter()
-            new_state = self.save()
-            save_time = time.perf_counter() - t_save
-        result = dataclasses.replace(
-            result, wall_time=time.perf_counter() - t0, restore_time=restore_time, save_time=save_time
-        )
-        return result, new_state
 
     # -- the live sample -----------------------------------------------------------------------------
     def deformation_gradient(self) -> np.ndarray:
