@@ -22,6 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from coupling.errors import CouplingSettingsError, ProtocolError, WorkerDied, WorkerError
+from coupling.faults import FAULT_ENV, injected_fault
 from coupling.protocol import (
     Ack,
     Commit,
@@ -132,20 +133,9 @@ class InProcessPool(_Exchanging):
         self._stores = []
 
 
-#: Fault injection for the tests (read by a worker when it starts): "W:kill@N" makes worker W kill
-#: itself (SIGKILL) on its N-th Evaluate, "W:raise@N" makes that Evaluate fail as a REV failure would.
-FAULT_ENV = "COUPLING_FAULT"
-
-
 def _fault(worker: int) -> tuple[str, int] | None:
-    """This worker's injected fault (action, evaluate count) from FAULT_ENV, or None."""
-    spec = os.environ.get(FAULT_ENV, "")
-    for item in filter(None, spec.split(",")):
-        target, _, rest = item.partition(":")
-        action, _, count = rest.partition("@")
-        if target.strip() == str(worker) and action in ("kill", "raise") and count.isdigit():
-            return action, int(count)
-    return None
+    """This worker's injected fault (action, evaluate count), read when it starts (coupling.faults)."""
+    return injected_fault(str(worker))
 
 
 def serve(worker: int, connection) -> None:

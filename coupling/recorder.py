@@ -20,6 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from coupling.errors import RunInterrupted
+from coupling.faults import injected_fault
 from coupling.protocol import CallStats
 from coupling.runfile import Checkpoint, RunData, write_run
 
@@ -30,18 +31,9 @@ log = logging.getLogger("coupling.run")
 STOP = threading.Event()
 
 
-def _driver_fault() -> int | None:
-    """The step after which the driver kills itself, from coupling.pools.FAULT_ENV ("driver:kill@N")."""
-    for item in os.environ.get("COUPLING_FAULT", "").split(","):
-        target, _, rest = item.strip().partition(":")
-        action, _, count = rest.partition("@")
-        if target == "driver" and action == "kill" and count.isdigit():
-            return int(count)
-    return None
-
-
-#: Read once, when the driver starts (tests).
-DRIVER_FAULT = _driver_fault()
+#: The step after which the driver kills itself ("driver:kill@N", coupling.faults), read once when it starts.
+_DRIVER = injected_fault("driver")
+DRIVER_FAULT = _DRIVER[1] if _DRIVER is not None and _DRIVER[0] == "kill" else None
 
 
 @runtime_checkable
