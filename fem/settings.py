@@ -111,8 +111,14 @@ class Stepping:
 
     The solve visits the milestones load_factors (default: i / n_steps, i = 1..n_steps) in order and
     never steps across one. A failed step is retried with increment * cut_factor down to min_increment;
-    after a step with at most easy_iterations corrections the increment grows by grow_factor up to
-    max_increment (default: the largest milestone spacing).
+    after a step converged with at most easy_iterations corrections (not one accepted at the noise floor)
+    the increment grows by grow_factor up to max_increment (default: the largest milestone spacing).
+    target_dF: the largest entry of F - F_committed a step should ask of any Gauss point; after each step
+    the next increment is at most target_dF / c, c = max_g |dF_g| / |increment| the strain concentration
+    the step just showed (never below min_increment). For materials whose cost or whose Newton
+    convergence follows the increment of the worst point (a DEM REV: measured on the rough-platen case,
+    points next to the pressure side take 3-4.6 times the axial increment, and a step that asks them for
+    more than a few 1e-3 stalls). None (default): no such limit.
     """
 
     n_steps: int = 10
@@ -122,6 +128,7 @@ class Stepping:
     cut_factor: float = 0.5
     grow_factor: float = 1.5
     easy_iterations: int = 4
+    target_dF: float | None = None
 
     def __post_init__(self):
         require(
@@ -145,6 +152,11 @@ class Stepping:
         require(0 < self.cut_factor < 1, f"cut_factor must lie in (0, 1), got {self.cut_factor!r}")
         require(self.grow_factor >= 1, f"grow_factor must be >= 1, got {self.grow_factor!r}")
         require(self.easy_iterations >= 0, f"easy_iterations must be >= 0, got {self.easy_iterations!r}")
+        if self.target_dF is not None:
+            require(
+                np.isfinite(self.target_dF) and self.target_dF > 0,
+                f"target_dF must be None or finite and > 0, got {self.target_dF!r}",
+            )
 
     @property
     def milestones(self) -> tuple[float, ...]:

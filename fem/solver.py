@@ -193,6 +193,21 @@ def _attempt(
     )  # fmt: skip
 
 
+def _sized_by_the_gauss_points(
+    disc: Discretisation, stepping: Stepping, state: SolverState, F: np.ndarray, increment: float, size: float
+) -> float:
+    """``size`` capped so that the next step asks no Gauss point for more than stepping.target_dF, at the
+    strain concentration of the step just converged (F (n_gp, 2, 2) its deformation gradients)."""
+    committed_F = disc.assembler.deformation_gradient(state.displacement)
+    largest = float(np.abs(F - committed_F).max())
+    if largest == 0.0 or increment == 0.0:
+        return size
+    sized = stepping.target_dF * abs(increment) / largest
+    if sized < size:
+        logger.debug("next increment %.3e (target_dF %.1e at %.2e per unit lam)", sized, stepping.target_dF, largest)
+    return max(min(size, sized), stepping.min_increment)
+
+
 def _converged_step(
     disc: Discretisation, stepping: Stepping, state: SolverState, result: NewtonResult, step: _Step
 ) -> tuple[SolverState, StepRecord, StepFields]:
@@ -200,8 +215,12 @@ def _converged_step(
     lin = result.iterate.data
     ev = lin.evaluation
     next_size = step.size
-    if result.iterations <= stepping.easy_iterations:
+    # A step accepted at the noise floor was not easy, however few its iterates: its imbalance is the
+    # next step's start (measured on the rough-platen case: 1.2e-2, 1.7e-2, 2.0e-2 in three grown steps).
+    if result.outcome is Outcome.CONVERGED and result.iterations <= stepping.easy_iterations:
         next_size = min(next_size * stepping.grow_factor, stepping.largest_increment)
+    if stepping.target_dF is not None:
+        next_size = _sized_by_the_gauss_points(disc, stepping, state, ev.F, step.increment, next_size)
     new_state = SolverState(
         displacement=lin.u.reshape(-1, 2).copy(),
         load_factor=float(step.lam),

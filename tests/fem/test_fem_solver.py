@@ -320,6 +320,25 @@ def test_acceptable_residual_accepts_the_best_iterate_at_the_noise_floor():
     assert not solve(smooth, Stepping(n_steps=1), settings).history[0].noise_floor
 
 
+def test_a_step_accepted_at_the_noise_floor_does_not_grow_the_increment():
+    """Growth follows easy converged steps only: two load steps of the noisy material, the first accepted
+    at the floor after few iterates, keep their increment; the smooth material's easy steps grow it."""
+    settings = NewtonSettings(
+        residual_tolerance=1e-4, criterion="residual", max_iterations=8, acceptable_residual=1e-2, stall_iterations=2
+    )
+    stepping = Stepping(load_factors=(0.25, 1.0), max_increment=1.0, easy_iterations=8, min_increment=0.01)
+    noisy = solve(_noisy_problem(), stepping, settings)
+    floors = [r for r in noisy.history if r.noise_floor]
+    assert floors and all(r.iterations <= stepping.easy_iterations for r in floors)
+    increments = [r.increment for r in noisy.history]
+    for record, following in zip(noisy.history, increments[1:], strict=False):
+        if record.noise_floor:
+            assert following <= record.increment * (1 + 1e-12), increments
+    problem = _noisy_problem()
+    smooth = solve(Problem(problem.mesh, NeoHookean(mu=1.0, lam=2.0), problem.conditions), stepping, settings)
+    assert smooth.history[1].increment > smooth.history[0].increment
+
+
 def test_acceptable_residual_is_validated():
     with pytest.raises(ValueError, match="acceptable_residual must be None or finite and >= residual_tolerance"):
         NewtonSettings(residual_tolerance=1e-3, acceptable_residual=1e-4)
@@ -439,3 +458,26 @@ def test_trust_radius_bounds_every_evaluated_increment():
 def test_trust_radius_is_validated():
     with pytest.raises(ValueError, match="trust_radius must be None or finite and > 0"):
         NewtonSettings(trust_radius=0.0)
+
+
+def test_target_dF_sizes_the_next_increment_by_the_worst_gauss_point():
+    """Stepping.target_dF: after each step the increment is capped so that, at the strain concentration
+    just seen, no Gauss point is asked for more than target_dF; the solve still reaches its milestones.
+    Without it (companion) the rough block's steps ask the corner points for several times as much."""
+    from fem.assembly import Assembler
+
+    problem = _rough_compression(nx=2, strain=0.2)
+    settings = NewtonSettings(criterion="residual", residual_tolerance=1e-10)
+    target = 0.01
+    sized = solve(problem, Stepping(n_steps=4, target_dF=target), settings)
+    plain = solve(problem, Stepping(n_steps=4), settings)
+    gradient = Assembler(problem.mesh).deformation_gradient
+
+    def largest_dF(result):
+        F = [gradient(np.zeros((problem.mesh.n_nodes, 2)))] + [f.F for f in result.fields]
+        return [float(np.abs(b - a).max()) for a, b in pairwise(F)]
+
+    assert sized.state.load_factor == plain.state.load_factor == 1.0
+    assert max(largest_dF(sized)[1:]) <= 1.3 * target  # the concentration drifts a little within a step
+    assert max(largest_dF(plain)) > 3 * target
+    assert len(sized.history) > len(plain.history)
