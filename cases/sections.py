@@ -19,7 +19,7 @@ RECT_SETS = ("left", "right", "bottom", "top", "bottom-left", "bottom-right", "t
 # The outward normal component of the rectangle's named sides: where a pressure acts.
 NORMAL_COMPONENT = {"left": "x", "right": "x", "bottom": "y", "top": "y"}
 ELEMENTS = ("Q8", "Q9", "Q4")
-TANGENTS = ("forward", "central", "modified", "lagged", "elastic")
+TANGENTS = ("forward", "central", "modified", "lagged", "secant", "elastic")
 POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
 SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE

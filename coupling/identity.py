@@ -67,8 +67,12 @@ class StateIdentity:
         return increments, same
 
     def commit(self, increments: np.ndarray) -> None:
-        """The increments (n_gp, 2, 2) of the committed trials extend every point's history."""
-        self.keys = [state_key(key, _canonical(inc), b"") for key, inc in zip(self.keys, increments, strict=True)]
+        """The increments (n_gp, 2, 2) of the committed trials extend every point's history (a zero
+        increment leaves the state as it was: the store commits the state itself, coupling.store)."""
+        self.keys = [
+            state_key(key, _canonical(inc), b"") if np.any(inc) else key
+            for key, inc in zip(self.keys, increments, strict=True)
+        ]
 
 
 def _canonical(increment: np.ndarray) -> bytes:

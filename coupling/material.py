@@ -67,11 +67,13 @@ class DemMaterial:
     spec: a ``yade_rev.RevSpec``; n_gauss_points: number of points (element-major, as fem numbers
     them); tangent: "forward" (paper eq. 6, default), "central", "modified" (forward perturbation
     at the first tangent of a step only), "lagged" (the forward tangent of a step reused, predictor
-    included, through the next tangent.LAGGED_STEPS - 1 steps; a step cut drops it), or "elastic"
-    (YADE's contact stiffness, no extra run); delta: perturbation of F for the finite-difference
-    tangents; pool: "process", "inprocess", "mpi", or a ready Pool; seeds: one REV seed per Gauss
-    point for a heterogeneous field (default: all points start from the spec's sample); dedupe:
-    identical (state, increment) pairs run once.
+    included, through the next tangent.LAGGED_STEPS - 1 steps; a step cut drops it), "secant" (a
+    forward tangent measured once, then updated by Broyden's rule from every evaluation's increment and
+    stress, across steps; a step cut drops it), or "elastic" (YADE's contact stiffness, no extra run);
+    delta: perturbation of F for the finite-difference tangents; pool: "process", "inprocess", "mpi",
+    or a ready Pool; seeds: one REV seed per Gauss point for a heterogeneous field (default: all points
+    start from the spec's sample); dedupe: identical (state, increment) pairs run once;
+    tangent_memory: a checkpoint's ``material`` arrays (``tangent_memory()``), to resume bitwise.
 
     increment_quantum: increments of F are rounded to multiples of this power of two before they
     reach the REVs (default 2^-40, about 1e-12, far below the DEM stress noise of ~1e-4), so
@@ -118,6 +120,7 @@ class DemMaterial:
         max_increment: float = 0.05,
         rest_tangent: str = "elastic",
         trust_states: bool = False,
+        tangent_memory: dict[str, np.ndarray] | None = None,
     ):
         if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
             raise CouplingSettingsError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
@@ -142,7 +145,11 @@ class DemMaterial:
         if committed_F is not None:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
         self._trial_F: np.ndarray | None = None
+        self._trial_P: np.ndarray | None = None
         self._step_tangent: np.ndarray | None = None
+        # "secant": the last evaluation's (increments, P), the start of the next Broyden update
+        self._last_sample: tuple[np.ndarray, np.ndarray] | None = None
+        self._committed_sample: tuple[np.ndarray, np.ndarray] | None = None
         self._tangent_age = 0
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
         self._trial_void_ratio: np.ndarray | None = None
@@ -155,6 +162,8 @@ class DemMaterial:
         )
         self._trial_increments: np.ndarray | None = None
         self.trust_states = bool(trust_states)
+        if tangent_memory:
+            self._restore_tangent_memory(tangent_memory)
         self._setup(cache_dir, threads, states)
 
     def _setup(self, cache_dir, threads: int, states) -> None:
@@ -199,10 +208,12 @@ class DemMaterial:
         same = None
         if self._identity is not None:
             increments, same = self._identity.snap(increments, SNAP_TOLERANCE)
-        reusing = self.strategy in ("modified", "lagged") and self._step_tangent is not None
-        # A lagged tangent measured on a loading branch predicts better than the affine one at rest.
+        reusing = self.strategy in ("modified", "lagged", "secant") and self._step_tangent is not None
+        # A lagged or secant tangent measured on a loading branch predicts better than the affine one at rest.
         at_rest = (
-            self.rest_tangent == "elastic" and not np.any(increments) and not (reusing and self.strategy == "lagged")
+            self.rest_tangent == "elastic"
+            and not np.any(increments)
+            and not (reusing and self.strategy in ("lagged", "secant"))
         )
         want_stiffness = tangent and (self.strategy == "elastic" or at_rest)
         run_offsets = tangent and not want_stiffness and not reusing
@@ -235,18 +246,31 @@ class DemMaterial:
         self.stats.evaluations += 1
         self._trial_F = F.copy()
         self._trial_void_ratio = void_ratio
+        self._trial_P = P
+        if self.strategy == "secant":
+            self._learn_secant(increments, P)
         A = None
         if tangent:
             if want_stiffness:
                 A = tangents.from_affine_stiffness(self._trial_F, stiffness)
             elif run_offsets:
                 A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
-                if self.strategy in ("modified", "lagged"):
+                if self.strategy in ("modified", "lagged", "secant"):
                     self._step_tangent, self._tangent_age = A, 0
             else:
-                # modified: the tangent of the step's first iteration; lagged: of an earlier step
+                # modified: the tangent of the step's first iteration; lagged: of an earlier step;
+                # secant: the last measured one, Broyden-updated by every evaluation since
                 A = self._step_tangent
         return P, A
+
+    def _learn_secant(self, increments: np.ndarray, P: np.ndarray) -> None:
+        """The "secant" strategy's update: every evaluation (stress-only ones too) is one more sample of the
+        map dF -> P from the committed states, and Broyden's update makes the held tangent agree with the
+        change from the previous sample (increments, P: (n_gp, 2, 2))."""
+        if self._step_tangent is not None and self._last_sample is not None:
+            last_increments, last_P = self._last_sample
+            self._step_tangent = tangents.secant_update(self._step_tangent, increments - last_increments, P - last_P)
+        self._last_sample = (increments, P)
 
     def _increments(self, F: np.ndarray) -> np.ndarray:
         """dF = F - F_committed (n_gp, 2, 2) on the increment grid; MaterialFailure beyond max_increment."""
@@ -296,6 +320,11 @@ class DemMaterial:
         self.void_ratio = self._trial_void_ratio
         self._trial_F = None
         self._tangent_age += 1
+        # The next step's samples start from the committed states: increment zero, the committed P.
+        self._committed_sample = (np.zeros_like(self._trial_increments), self._trial_P)
+        self._last_sample = self._committed_sample
+        if self.strategy == "secant":
+            return
         if self.strategy != "lagged" or self._tangent_age >= tangents.LAGGED_STEPS:
             self._step_tangent = None
 
@@ -304,8 +333,36 @@ class DemMaterial:
         self.pool.revert()
         self._trial_F = None
         self._step_tangent = None
+        self._last_sample = self._committed_sample
 
     # -- checkpoints and life cycle -------------------------------------------------------------
+    def tangent_memory(self) -> dict[str, np.ndarray]:
+        """What the tangent strategy carries from one step to the next (a checkpoint's ``material``): the
+        held tangent (n_gp, 2, 2, 2, 2) of "lagged" and "secant", its age in steps, and the committed
+        stress (n_gp, 2, 2) the next secant update starts from. A resume without it would measure a new
+        tangent and leave the uninterrupted run's path."""
+        memory = {"tangent_age": np.array(self._tangent_age)}
+        if self._step_tangent is not None:
+            memory["tangent"] = np.array(self._step_tangent)
+        if self._committed_sample is not None:
+            memory["committed_P"] = np.array(self._committed_sample[1])
+        return memory
+
+    def _restore_tangent_memory(self, memory: dict[str, np.ndarray]) -> None:
+        shapes = {"tangent": (self.n_gauss_points, 2, 2, 2, 2), "committed_P": (self.n_gauss_points, 2, 2)}
+        for name, shape in shapes.items():
+            if name in memory and np.shape(memory[name]) != shape:
+                raise CouplingSettingsError(
+                    f"tangent_memory[{name!r}] has shape {np.shape(memory[name])}, expected {shape}"
+                )
+        self._tangent_age = int(memory.get("tangent_age", 0))
+        if "tangent" in memory:
+            self._step_tangent = np.array(memory["tangent"], dtype=float)
+        if "committed_P" in memory:
+            committed_P = np.array(memory["committed_P"], dtype=float)
+            self._committed_sample = (np.zeros_like(committed_P), committed_P)
+            self._last_sample = self._committed_sample
+
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
         """Committed state key per Gauss point and each distinct state's bytes (for checkpoints): the
         copy the worker recovery took at the last commit when it has one, else asked of the workers."""

@@ -43,7 +43,8 @@ class Checkpointable(Protocol):
     n_gauss_points: number of Gauss points; committed_F: (n_gp, 2, 2) F of each committed state;
     void_ratio: (n_gp,) void ratio of each committed state; stats: cumulative cost with ``total``
     (a CallStats) and ``per_worker`` (one CallStats per worker, their number fixed for the run);
-    export_states(): each point's committed state key and every distinct committed state's bytes.
+    export_states(): each point's committed state key and every distinct committed state's bytes;
+    tangent_memory(): what else the material carries from one step to the next, as named arrays.
     """
 
     n_gauss_points: int
@@ -54,6 +55,8 @@ class Checkpointable(Protocol):
     def stats(self): ...
 
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]: ...
+
+    def tangent_memory(self) -> dict[str, np.ndarray]: ...
 
 
 def reference_record(initial_stress: np.ndarray) -> SimpleNamespace:
@@ -201,6 +204,7 @@ class RunRecorder:
             keys=keys,
             states=states,
             committed_F=np.array(self.material.committed_F, dtype=float),
+            material=self.material.tangent_memory(),
         )
         return self.data.checkpoint
 

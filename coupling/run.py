@@ -203,5 +203,6 @@ def material_arguments(path: Path, *, trust: bool = False) -> dict:
     return {
         "states": (checkpoint.keys, checkpoint.states),
         "committed_F": checkpoint.committed_F,
+        "tangent_memory": checkpoint.material,
         "trust_states": trust,
     }

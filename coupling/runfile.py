@@ -16,8 +16,9 @@ file in the same folder, then a rename) after every converged step and at the en
 - ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp);
 - ``checkpoint/`` (optional): the last checkpoint: attribute ``step``, ``solver/`` (fem's SolverState as
   arrays), ``committed_F`` (n_gp, 2, 2), ``gauss_points`` (n_gp,) and ``keys`` (n_gp,) (each point's
-  committed REV state key), ``states/<key>`` (each distinct committed state's bytes). A run resumed from
-  it continues bitwise-identically.
+  committed REV state key), ``states/<key>`` (each distinct committed state's bytes), ``material/`` (the
+  material's step-to-step memory, e.g. a held tangent; absent in older files). A run resumed from it
+  continues bitwise-identically.
 
 Format 1 (before 2026-12-16) is the same layout with NaN in row 0 of ``history/mean_cauchy``; the reader
 fills that row from ``fields/cauchy`` row 0 (the initial stress at every Gauss point), so every RunData
@@ -62,7 +63,9 @@ class Checkpoint:
     """Everything needed to continue a run: fem's solver state and the committed REV states.
 
     solver: fem.solver.SolverState.to_arrays(); keys: Gauss point -> committed state key; states: key ->
-    the state's bytes; committed_F: (n_gp, 2, 2) the F each point's committed state was reached at.
+    the state's bytes; committed_F: (n_gp, 2, 2) the F each point's committed state was reached at;
+    material: what the material carries from step to step besides its states (DemMaterial.tangent_memory:
+    a held tangent and what its next update starts from), as named arrays; empty for older files.
     """
 
     step: int
@@ -70,6 +73,7 @@ class Checkpoint:
     keys: dict[int, str]
     states: dict[str, bytes]
     committed_F: np.ndarray
+    material: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
@@ -204,6 +208,9 @@ def _write_checkpoint(group, checkpoint: Checkpoint) -> None:
     states = group.create_group("states")
     for key, blob in checkpoint.states.items():
         states[key] = np.frombuffer(blob, dtype=np.uint8)
+    material = group.create_group("material")
+    for name, value in checkpoint.material.items():
+        material[name] = np.asarray(value)
 
 
 def read_run(path: Path, *, checkpoint: bool = True) -> RunData:
@@ -253,6 +260,7 @@ def _read_checkpoint(group) -> Checkpoint:
         keys=dict(zip((int(g) for g in group["gauss_points"][()]), keys, strict=True)),
         states={key: value[()].tobytes() for key, value in group["states"].items()},
         committed_F=group["committed_F"][()],
+        material={name: value[()] for name, value in group["material"].items()} if "material" in group else {},
     )
 
 

@@ -61,6 +61,8 @@ class GaussPointStore:
         self._committed: dict[int, str] = {}
         self._trial_of: dict[int, str] = {}
         self._trials: dict[str, _Trial] = {}
+        # Void ratio of each committed state, known when a run of this store produced it.
+        self._committed_void_ratio: dict[str, float] = {}
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, message: Setup) -> None:
@@ -130,7 +132,9 @@ class GaussPointStore:
             trial_key = state_key(committed_key, increment.tobytes(), owner)
             trial = self._trials.get(trial_key)
             live = False
-            if trial is None:
+            if trial is None and not np.any(increment):
+                trial = self._at_rest(committed_key, trial_key, stats)
+            elif trial is None:
                 trial = self._main_run(committed_key, trial_key, increment, stats)
                 live = True
             else:
@@ -180,6 +184,28 @@ class GaussPointStore:
         self._trials[trial_key] = trial
         return trial
 
+    def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
+        """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.
+
+        A zero-increment run would only add relaxation steps (measured: the stress still drifts by ~1e-3
+        sigma0 after the default relaxation, bench/diagnosis), so the FEM's committed state would not be
+        in balance at its own committed displacement; it cost one run per distinct point and step (the
+        tangent predictor's first iterate). Offsets from here run as many loading steps as a zero increment.
+        """
+        committed = self._states[committed_key]
+        rev = self._rev_for(committed)
+        void_ratio = self._committed_void_ratio.get(committed_key)
+        if void_ratio is None:  # a state of the set-up, a checkpoint or a replaced worker: read it once
+            started = time.perf_counter()
+            rev.restore(committed)
+            stats.restore_time += time.perf_counter() - started
+            void_ratio = self._committed_void_ratio[committed_key] = rev.void_ratio()
+        stats.saved_runs += 1
+        n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
+        trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio)
+        self._trials[trial_key] = trial
+        return trial
+
     def _offset_run(self, committed_key: str, trial: _Trial, increment: np.ndarray, stats: CallStats) -> np.ndarray:
         committed = self._states[committed_key]
         rev = self._rev_for(committed)
@@ -201,7 +227,10 @@ class GaussPointStore:
     # -- step control ---------------------------------------------------------------------------
     def commit(self) -> None:
         """Each evaluated point's last trial becomes its committed state."""
-        self._committed.update(self._trial_of)
+        for gp, trial_key in self._trial_of.items():
+            trial = self._trials[trial_key]  # its key is the committed one for a zero increment
+            self._committed[gp] = trial.key
+            self._committed_void_ratio[trial.key] = trial.void_ratio
         self._forget_trials()
 
     def revert(self) -> None:
@@ -214,6 +243,8 @@ class GaussPointStore:
         alive = set(self._committed.values())
         for key in [key for key in self._states if key not in alive]:
             del self._states[key]
+        for key in [key for key in self._committed_void_ratio if key not in alive]:
+            del self._committed_void_ratio[key]
 
     def export_states(self) -> StatesReply:
         """The committed key of every owned point and each committed state's bytes, once."""

@@ -11,10 +11,14 @@ import numpy as np
 
 from coupling.errors import CouplingSettingsError
 
-STRATEGIES = ("forward", "central", "modified", "lagged", "elastic")
+STRATEGIES = ("forward", "central", "modified", "lagged", "secant", "elastic")
 #: Steps a "lagged" tangent serves (the forward tangent of its first step, reused through the next ones,
 #: predictor included) before it is measured again; a step cut drops it.
 LAGGED_STEPS = 4
+#: A "secant" tangent is not updated at a Gauss point whose increment moved by less than this (largest
+#: entry) since the previous evaluation: below it the difference of two relaxed stresses measures the
+#: REV's relaxation rather than its stiffness (bench/diagnosis: a remainder of 10-15 % of dP at 1e-6).
+SECANT_MIN_STEP = 1.0e-6
 # Unit two-point tensors e_kL in the order (k, L) = (0,0), (0,1), (1,0), (1,1).
 UNIT_DIRECTIONS = np.eye(4).reshape(4, 2, 2)
 # Default perturbation of F for the finite-difference tangents (coupling/README.md, "delta").
@@ -37,7 +41,7 @@ def check_strategy(name: str) -> str:
 
 def offsets(strategy: str, delta: float) -> np.ndarray:
     """Offsets (m, 2, 2) added to the increment for the tangent runs of ``strategy``."""
-    if strategy in ("forward", "modified", "lagged"):
+    if strategy in ("forward", "modified", "lagged", "secant"):
         return delta * UNIT_DIRECTIONS
     if strategy == "central":
         return np.concatenate([delta * UNIT_DIRECTIONS, -delta * UNIT_DIRECTIONS])
@@ -65,3 +69,19 @@ def from_affine_stiffness(F: np.ndarray, stiffness: np.ndarray) -> np.ndarray:
     F_inv = np.linalg.inv(F)
     J = np.linalg.det(F)
     return J[:, None, None, None, None] * np.einsum("gijkm,gLm,gJj->giJkL", stiffness, F_inv, F_inv)
+
+
+def secant_update(A: np.ndarray, step: np.ndarray, change: np.ndarray) -> np.ndarray:
+    """Broyden's update of A (n, 2, 2, 2, 2) by one pair of samples per Gauss point: the increment moved by
+    ``step`` (n, 2, 2) and P by ``change`` (n, 2, 2). Returns a new array: for each point whose step reaches
+    SECANT_MIN_STEP, the least change of A (Frobenius) with A : step = change; elsewhere A unchanged.
+    """
+    n = len(A)
+    matrix = A.reshape(n, 4, 4)  # rows iJ, columns kL
+    s = step.reshape(n, 4)
+    y = change.reshape(n, 4)
+    moved = np.abs(s).max(axis=1) >= SECANT_MIN_STEP
+    norm2 = np.where(moved, np.einsum("gk,gk->g", s, s), 1.0)
+    mismatch = y - np.einsum("gik,gk->gi", matrix, s)
+    update = np.einsum("gi,gk->gik", mismatch, s) / norm2[:, None, None]
+    return (matrix + np.where(moved[:, None, None], update, 0.0)).reshape(A.shape)

@@ -58,7 +58,7 @@ def _bad(inputs: Path, out: Path) -> list[tuple[list[str], str]]:
         ([*run, "--set", "rev.n_discs=0"], "n_discs"),
         ([*run, "--set", "rev.kappa=nan"], "kappa"),
         ([*run, "--set", "rev.quasi_static.steps_per_strain=0"], "steps_per_strain"),
-        ([*run, "--set", 'tangent.kind="secant"'], "tangent.kind"),
+        ([*run, "--set", 'tangent.kind="broyden"'], "tangent.kind"),
         ([*run, "--set", "tangent.delta=0"], "tangent.delta"),
         ([*run, "--set", "tangent.max_increment=0.01"], "renamed tangent.max_dF"),
         ([*run, "--set", "output.xdmf=true"], "output.xdmf"),

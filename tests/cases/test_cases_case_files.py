@@ -49,7 +49,7 @@ BAD = [
     (['loading.n_steps="ten"'], "loading.n_steps = 'ten'"),
     (["loading.n_steps=2.5"], "expected int"),
     (["rev.n_discs=-5"], "RevSpec.n_discs = -5"),
-    (["tangent.kind=secant"], "tangent.kind = 'secant'"),
+    (["tangent.kind=broyden"], "tangent.kind = 'broyden'"),
     (["mesh.element=T3"], "mesh.element = 'T3'"),
     (["loading.axial_strain=0.9"], "loading.axial_strain = 0.9"),
     (["noequals"], "expected KEY=VALUE"),

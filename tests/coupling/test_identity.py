@@ -80,8 +80,11 @@ def test_state_identity_mirrors_the_workers_keys():
     increments[:, 0, 0] = [-0.0, 0.0, 1e-4]  # -0.0 and 0.0 are one increment (the store adds 0.0)
     snapped, same = identity.snap(increments)
     assert same.tolist() == [0, 0, 2] and np.array_equal(snapped, increments)
+    other = identity.keys[2]
     identity.commit(increments)
-    assert identity.keys[0] == state_key(reference, (increments[1] + 0.0).tobytes(), b"")
+    # A zero increment commits the state itself (the store's at-rest trial); any other extends the history.
+    assert identity.keys[0] == identity.keys[1] == reference
+    assert identity.keys[2] == state_key(other, (increments[2] + 0.0).tobytes(), b"")
 
 
 def test_increments_one_grid_step_apart_are_one_increment():

@@ -114,8 +114,7 @@ def test_lagged_tangent_serves_the_next_steps_and_the_predictor(small_spec, rev_
         assert runs == 5
         for step in range(1, LAGGED_STEPS):
             material.commit()
-            _, at_rest = material.evaluate(material.committed_F)  # the tangent predictor's call
-            runs += 1  # its main run (zero increment), no perturbation
+            _, at_rest = material.evaluate(material.committed_F)  # the tangent predictor's call: no run
             assert at_rest is measured and material.stats.total.runs == runs, step
             F = F + compression[None]
             _, A = material.evaluate(F)
@@ -127,6 +126,28 @@ def test_lagged_tangent_serves_the_next_steps_and_the_predictor(small_spec, rev_
         material.revert()
         _, again = material.evaluate(F + compression[None])
         assert again is not fresh  # measured anew after the cut (its runs are the trial cache's)
+
+
+def test_secant_tangent_is_measured_once_then_updated_by_every_evaluation(small_spec, rev_cache, compression):
+    """'secant': a forward tangent at the first non-rest tangent (5 runs), then Broyden's update from each
+    evaluation (1 run each, stress-only ones too) so that A : (dF' - dF) = P' - P; it serves the next step's
+    predictor at rest; a revert (step cut) drops it and the next tangent is measured again."""
+    F = (np.eye(2) + compression)[None]
+    with _material(small_spec, rev_cache, tangent="secant") as material:
+        _, measured = material.evaluate(F)
+        assert material.stats.total.runs == 5
+        P2, _ = material.evaluate(F + 0.5 * compression[None], tangent=False)
+        P3, updated = material.evaluate(F + 0.75 * compression[None])
+        assert material.stats.total.runs == 7
+        secant = np.einsum("giJkL,gkL->giJ", updated, 0.25 * compression[None])
+        assert np.allclose(secant, P3 - P2, rtol=0, atol=1e-9 * np.abs(P3).max())
+        assert not np.allclose(np.einsum("giJkL,gkL->giJ", measured, 0.25 * compression[None]), P3 - P2)
+        material.commit()
+        _, at_rest = material.evaluate(material.committed_F)  # the tangent predictor's call: no run, no update
+        assert np.array_equal(at_rest, updated) and material.stats.total.runs == 7
+        material.revert()
+        material.evaluate(material.committed_F + compression[None])
+        assert material.stats.total.runs == 7 + 5
 
 
 def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compression):
@@ -168,8 +189,8 @@ def test_messages_are_small_and_versioned(small_spec, rev_cache, compression):
 
 
 def test_bad_input_is_refused(small_spec, rev_cache):
-    with pytest.raises(ValueError, match="unknown tangent strategy 'secant'"):
-        _material(small_spec, rev_cache, tangent="secant")
+    with pytest.raises(ValueError, match="unknown tangent strategy 'broyden'"):
+        _material(small_spec, rev_cache, tangent="broyden")
     with pytest.raises(ValueError, match="delta must be a positive"):
         _material(small_spec, rev_cache, delta=-1.0)
     with pytest.raises(ValueError, match="3 seeds given for 4 Gauss points"):
@@ -215,21 +236,23 @@ def test_elastic_tangent_is_the_affine_upper_bound(small_spec, rev_cache, compre
 
 def test_at_rest_tangent_is_the_affine_stiffness_and_runs_no_perturbation(small_spec, rev_cache, compression):
     # fem's tangent predictor evaluates the committed state itself (a zero increment): the forward
-    # strategy must then take the affine stiffness of that state, with one run and no perturbation.
+    # strategy must then take the affine stiffness of that state, with no run at all: the stress is
+    # the committed one, bitwise, and so is the void ratio.
     from coupling.tangent import from_affine_stiffness
     from yade_rev import Rev, RevState
 
     F = (np.eye(2) + compression)[None]
     with _material(small_spec, rev_cache, tangent="forward") as material:
-        material.evaluate(F, tangent=False)
+        P_committed, _ = material.evaluate(F, tangent=False)
         material.commit()
         keys, states = material.export_states()
         runs = material.stats.total.runs
-        _, A = material.evaluate(F)
-        assert material.stats.total.runs == runs + 1, "the at-rest tangent runs no perturbation"
+        P, A = material.evaluate(F)
+        assert material.stats.total.runs == runs, "the at-rest state runs neither a zero increment nor a perturbation"
+        assert np.array_equal(P, P_committed) and np.array_equal(material._trial_void_ratio, material.void_ratio)
     rev = Rev(small_spec, cache_dir=rev_cache)
-    rev.advance(RevState.from_bytes(states[keys[0]]), np.zeros((2, 2)), keep_state=False)
-    assert_reproduced("at-rest tangent", A, from_affine_stiffness(F, rev.affine_stiffness()[None]))
+    rev.restore(RevState.from_bytes(states[keys[0]]))
+    assert np.array_equal(A, from_affine_stiffness(F, rev.affine_stiffness()[None]))
 
 
 def test_round_off_differences_share_runs(small_spec, rev_cache, compression):

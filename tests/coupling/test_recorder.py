@@ -58,6 +58,9 @@ class ElasticPoints:
         keys = {g: f"gp{g}" for g in range(self.n_gauss_points)}
         return keys, {f"gp{g}": self.committed_F[g].tobytes() for g in range(self.n_gauss_points)}
 
+    def tangent_memory(self):
+        return {}
+
 
 def _problem(material):
     mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")

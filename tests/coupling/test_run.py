@@ -218,3 +218,32 @@ def test_format_1_files_read_with_the_reference_stress_in_row_0(uninterrupted, t
         read_run(old)
     with pytest.raises(RunFileError, match="no run file"):
         read_run(tmp_path / "missing.h5")
+
+
+def test_a_secant_run_resumes_bitwise_with_its_tangent_memory(small_spec, rev_cache, tmp_path):
+    """The "secant" tangent carries a Broyden-updated tangent from step to step: the checkpoint keeps it
+    (run.h5 checkpoint/material), so a resumed run continues on the uninterrupted path; the companion,
+    resumed without it, measures a new tangent and leaves that path (another residual, other REV runs)."""
+
+    def run(out, stepping, **arguments):
+        with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", **arguments) as m:
+            return run_two_scale(
+                _drained(m, small_spec.sigma0), stepping, NEWTON, out, checkpoint_every=2,
+                resume="states" in arguments, config={"case": "secant"},
+            )  # fmt: skip
+
+    full = run(tmp_path / "full", Stepping(n_steps=3)).data
+    run(tmp_path / "cut", Stepping(load_factors=(1 / 3, 2 / 3)))
+    arguments = material_arguments(tmp_path / "cut" / "run.h5")
+    assert set(arguments["tangent_memory"]) == {"tangent_age", "tangent", "committed_P"}
+    for folder, memory in (("resumed", arguments["tangent_memory"]), ("forgetful", {})):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "run.h5").write_bytes((tmp_path / "cut" / "run.h5").read_bytes())
+        resumed = run(tmp_path / folder, Stepping(n_steps=3), **{**arguments, "tangent_memory": memory}).data
+        last = [(run.history["residual"][3], run.history["rev_runs"][3]) for run in (resumed, full)]
+        same = last[0] == last[1]
+        if folder == "resumed":
+            assert same, last
+            assert_reproduced("F after resuming", np.stack(resumed.fields["F"]), np.stack(full.fields["F"]))
+        else:
+            assert not same

@@ -95,7 +95,9 @@ def test_from_affine_stiffness_at_the_identity_is_the_stiffness():
     assert np.array_equal(tangent.from_affine_stiffness(np.tile(np.eye(2), (N, 1, 1)), S), S)
 
 
-@pytest.mark.parametrize(("strategy", "count"), [("forward", 4), ("modified", 4), ("central", 8), ("elastic", 0)])
+@pytest.mark.parametrize(
+    ("strategy", "count"), [("forward", 4), ("modified", 4), ("secant", 4), ("central", 8), ("elastic", 0)]
+)
 def test_offsets_shapes_and_directions(strategy, count):
     offsets = tangent.offsets(strategy, 1e-4)
     assert offsets.shape == (count, 2, 2)
@@ -108,5 +110,49 @@ def test_offsets_shapes_and_directions(strategy, count):
 
 
 def test_unknown_strategy_names_the_known_ones():
-    with pytest.raises(CouplingSettingsError, match="unknown tangent strategy 'secant', expected one of forward"):
-        tangent.check_strategy("secant")
+    with pytest.raises(CouplingSettingsError, match=r"unknown tangent strategy .broyden., expected one of forward"):
+        tangent.check_strategy("broyden")
+
+
+def test_secant_update_meets_the_secant_condition_and_keeps_the_orthogonal_directions():
+    """Broyden's update: after it A : step = change at every point that moved; a direction orthogonal
+    to the step (in the 4-component sense) is mapped as before; the input is not modified."""
+    A = RNG.standard_normal((N, 2, 2, 2, 2))
+    before = A.copy()
+    step = 1e-3 * RNG.standard_normal((N, 2, 2))
+    change = _linear_P(step)
+    updated = tangent.secant_update(A, step, change)
+    assert np.array_equal(A, before)
+    assert np.allclose(np.einsum("giJkL,gkL->giJ", updated, step), change, rtol=0, atol=1e-12 * np.abs(change).max())
+    orthogonal = RNG.standard_normal((N, 2, 2))
+    orthogonal -= (
+        np.einsum("gkL,gkL->g", orthogonal, step)[:, None, None]
+        / np.einsum("gkL,gkL->g", step, step)[:, None, None]
+        * step
+    )
+    image = np.einsum("giJkL,gkL->giJ", updated, orthogonal)
+    assert np.allclose(image, np.einsum("giJkL,gkL->giJ", A, orthogonal), rtol=0, atol=1e-12)
+
+
+def test_secant_update_leaves_points_that_did_not_move():
+    """A point whose increment moved by less than SECANT_MIN_STEP keeps its tangent bitwise (the DEM
+    relaxation, not the stiffness, would make such a difference); the others are updated."""
+    A = RNG.standard_normal((N, 2, 2, 2, 2))
+    step = np.zeros((N, 2, 2))
+    step[0, 0, 1] = 0.5 * tangent.SECANT_MIN_STEP
+    step[1, 1, 1] = 2.0 * tangent.SECANT_MIN_STEP
+    change = RNG.standard_normal((N, 2, 2))
+    updated = tangent.secant_update(A, step, change)
+    assert np.array_equal(updated[0], A[0]) and np.array_equal(updated[2], A[2])
+    assert not np.array_equal(updated[1], A[1])
+    assert np.allclose(np.einsum("iJkL,kL->iJ", updated[1], step[1]), change[1])
+
+
+def test_secant_updates_along_four_independent_steps_recover_a_linear_stiffness():
+    """On a linear material, Broyden's updates along the four unit directions in turn (each step's
+    change the material's own) recover C from any start: the tangent a secant iteration converges to."""
+    A = RNG.standard_normal((N, 2, 2, 2, 2))
+    for direction in tangent.UNIT_DIRECTIONS:
+        step = np.broadcast_to(1e-3 * direction, (N, 2, 2))
+        A = tangent.secant_update(A, step, _linear_P(step))
+    assert _relative(A, C) < 1e-12
