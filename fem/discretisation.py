@@ -209,12 +209,10 @@ class Discretisation:
         u[bc.free] += step_length * du
         return u, mu + step_length * (mu_new - mu), iterate.residual
 
-    def system(
-        self, template: ndarray, lam: float, committed: ndarray | None = None, trust_radius: float | None = None
-    ) -> NewtonSystem:
+    def system(self, template: ndarray, lam: float, trust_radius: float | None = None) -> NewtonSystem:
         """Newton's callables at load factor lam; ``template`` (n_dofs,) holds the Dirichlet values. With
-        ``trust_radius`` and the ``committed`` displacement (n_dofs,), corrections are limited so that no
-        entry of F - F_committed exceeds it at any Gauss point (``step_limit``)."""
+        ``trust_radius``, corrections are limited so that none changes an entry of F at any Gauss point by
+        more than it (``step_limit``)."""
         free = self.bc.free
 
         def displacement(x: ndarray) -> ndarray:
@@ -226,17 +224,20 @@ class Discretisation:
             return self.residual(displacement(x), mu, lam, tangent)
 
         step_limit = None
-        if trust_radius is not None and committed is not None:
+        if trust_radius is not None:
 
             def step_limit(x: ndarray, dx: ndarray) -> float:
-                return self._limit(committed, displacement(x), dx, trust_radius)
+                # Around the iterate, not the committed state: a bound on F - F_committed pinned every
+                # correction at zero once the predictor had put one point on it (measured on the rough case).
+                u = displacement(x)
+                return self._limit(u, u, dx, trust_radius)
 
         return NewtonSystem(residual=residual, tangent=self.tangent, correction=self.correction, step_limit=step_limit)
 
-    def _limit(self, committed: ndarray, u: ndarray, du_free: ndarray, radius: float) -> float:
-        """largest_step of the correction du_free (n_free,) from u (n_dofs,), F measured from ``committed``."""
+    def _limit(self, origin: ndarray, u: ndarray, du_free: ndarray, radius: float) -> float:
+        """largest_step of the correction du_free (n_free,) from u (n_dofs,), F measured from ``origin``'s."""
         gradient = self.assembler.deformation_gradient
-        offset = gradient(u.reshape(-1, 2)) - gradient(committed.reshape(-1, 2))
+        offset = gradient(u.reshape(-1, 2)) - gradient(origin.reshape(-1, 2))
         du = np.zeros(self.assembler.n_dofs)
         du[self.bc.free] = du_free
         return largest_step(offset, gradient(du.reshape(-1, 2)) - np.eye(2), radius)

@@ -52,10 +52,13 @@ class NewtonSettings:
     such an iterate. A stalled attempt whose best residual is above acceptable_residual fails at once (the
     step is cut) instead of running on to max_iterations: measured on the rough-platen case, such attempts
     crawl at about 1 % per iterate for minutes and the half step converges in 4-5 iterates.
-    trust_radius: the largest entry of F - F_committed (at any Gauss point) an iterate may reach. A
-    correction that would take some Gauss point beyond it is shortened to the largest step length that
-    does not (a trust region on the material's increment; line search then starts from that length),
-    instead of the material refusing the iterate and the step being cut. None (default): no limit.
+    trust_radius: the largest change of an entry of F (at any Gauss point) that one correction, or the
+    predictor from the committed state, may make. A longer one is shortened to the largest step length
+    that stays within it (a trust region around the iterate; line search then starts from that length),
+    instead of a far iterate being refused by the material and the step cut. It bounds each correction,
+    not F - F_committed: measured on the rough-platen case, a bound on the total increment pinned every
+    correction at a length of 1e-16 once the predictor had put one Gauss point on it (bench/diagnosis,
+    replay of the quick case's step 39). None (default): no limit.
     """
 
     residual_tolerance: float = 1e-8

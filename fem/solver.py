@@ -186,7 +186,7 @@ def _attempt(
     acceptance = None
     if settings.acceptable_residual is not None:
         acceptance = FloorAcceptance(settings.acceptable_residual, settings.stall_iterations)
-    system = disc.system(u, lam, state.displacement.reshape(-1), settings.trust_radius)
+    system = disc.system(u, lam, settings.trust_radius)
     return newton(
         system, settings, u[bc.free], mu,
         acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",

@@ -426,32 +426,28 @@ def test_largest_step_keeps_every_entry_inside_the_radius():
     ) == pytest.approx(0.05)
 
 
-def test_trust_radius_bounds_every_evaluated_increment():
-    """The solver wires the trust region into Newton: under a pressure load (no prescribed jump, so every
-    iterate starts inside) no evaluated F leaves it, and a step that needs more is cut until it fits."""
+def test_trust_radius_bounds_every_correction_and_still_reaches_the_solution():
+    """The solver wires the trust region into Newton: under a pressure load (no prescribed jump) no
+    correction changes F by more than the radius, a step that needs more takes more iterates instead of
+    failing (no cut), and it reaches the unlimited solve's answer."""
     asked = []
 
     class Recording(Prestressed):
-        committed = np.eye(2)
-
         def evaluate(self, F, tangent=True):
-            asked.append(np.abs(F - self.committed).max())
-            self.trial = F
+            asked.append(np.array(F))
             return super().evaluate(F, tangent)
 
-        def commit(self):
-            self.committed = self.trial
-
     base = _prestressed(p0=0.1, dp=0.6)
-    material = Recording(NeoHookean(MU, LAM), base.initial_stress)
-    problem = dataclasses.replace(base, material=material)
+    problem = dataclasses.replace(base, material=Recording(NeoHookean(MU, LAM), base.initial_stress))
     free = solve(dataclasses.replace(base, material=Prestressed(NeoHookean(MU, LAM), base.initial_stress)),
                  Stepping(n_steps=1), TIGHT)  # fmt: skip
     needed = np.abs(free.fields[-1].F - np.eye(2)).max()
-    radius = 0.6 * needed
+    radius = 0.3 * needed
     result = solve(problem, Stepping(n_steps=1, min_increment=1e-3), dataclasses.replace(TIGHT, trust_radius=radius))
-    assert result.state.load_factor == 1.0 and sum(r.cuts for r in result.history) >= 1
-    assert max(asked) <= radius * (1 + 1e-12)
+    assert result.state.load_factor == 1.0 and sum(r.cuts for r in result.history) == 0
+    moves = [np.abs(b - a).max() for a, b in pairwise(asked)]
+    assert max(moves) <= radius * (1 + 1e-12) and np.abs(asked[-1] - np.eye(2)).max() > 3 * radius
+    assert result.history[0].iterations > free.history[0].iterations
     np.testing.assert_allclose(result.state.displacement, free.state.displacement, atol=1e-10)
 
 
