@@ -39,6 +39,10 @@ log = logging.getLogger("bench.study")
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE = "biaxial-drained-lubricated"
+#: The heterogeneous case of the mesh knob (``rough_mesh``: n x n Q8 elements, 100-disc REVs, to 1 %); its
+#: error is measured against its finest mesh, the only reference a non-homogeneous field has.
+ROUGH_CASE = "biaxial-drained-rough"
+ROUGH_BASE = ("rev.n_discs=100", "loading.axial_strain=0.01", "loading.n_steps=10", "direct.n_records=10")
 #: The slow limit: ten times slower loading than the default (YADE-NOTES, "Quasi-static increments").
 SLOW_STEPS_PER_STRAIN = 1.0e7
 
@@ -68,6 +72,7 @@ class Extent:
     grid: tuple[str, str]
     grid_values: dict
     gauss_points: tuple[int, ...]
+    rough_meshes: tuple[int, ...] = ()
 
 
 def _toml(value) -> str:
@@ -89,12 +94,15 @@ def extents() -> dict[str, Extent]:
             Knob("relax_tolerance", "rev.quasi_static.relax_tolerance", (1e-2, 1e-3, 1e-4), 1e-3),
             Knob("n_steps", "loading.n_steps", (6, 12, 24), 12),
             Knob("delta", "tangent.delta", (1e-5, 1e-4, 1e-3), 1e-4),
-            Knob("tangent", "tangent.kind", ("forward", "central", "modified", "elastic"), "forward"),
+            Knob(
+                "tangent", "tangent.kind", ("forward", "central", "modified", "lagged", "secant", "elastic"), "secant"
+            ),
             Knob("tolerance", "solver.residual_tolerance", (3e-2, 1e-2, 3e-3), 1e-2),
         ),
         grid=("n_discs", "steps_per_strain"),
         grid_values={"n_discs": (200, 800), "steps_per_strain": (3e5, 3e6)},
         gauss_points=(4, 8, 16),
+        rough_meshes=(1, 2, 3),
     )
     quick = Extent(
         name="quick",
@@ -133,14 +141,14 @@ def _cli(args: list[str], log_path: Path) -> None:
         raise RuntimeError(f"`python3 -m cases {' '.join(args)}` exited {code}; see {log_path}")
 
 
-def run_point(out: Path, overrides: tuple[str, ...], workers: int) -> Path:
+def run_point(out: Path, overrides: tuple[str, ...], workers: int, case: str = CASE) -> Path:
     """The FEM x DEM run (and its own direct DEM) of one point; reused when its folder is complete."""
-    folder = out / "runs" / _slug(overrides)
+    folder = out / "runs" / (_slug(overrides) if case == CASE else f"{case}_{_slug(overrides)}")
     if not (folder / "run.h5").is_file():
         sets = [a for o in overrides for a in ("--set", o)]
         folder.parent.mkdir(parents=True, exist_ok=True)
         _cli(
-            ["run", CASE, "--out", str(folder), "--workers", str(workers), *sets], folder.parent / f"{folder.name}.log"
+            ["run", case, "--out", str(folder), "--workers", str(workers), *sets], folder.parent / f"{folder.name}.log"
         )
     return folder
 
@@ -184,8 +192,9 @@ def ratio_error(curve, reference) -> dict:
     }
 
 
-def measure(folder: Path, slow: Path) -> dict:
-    """One CSV row's measured part: cost (wall time, REV runs, DEM steps, Newton) and errors."""
+def measure(folder: Path, slow: Path | None) -> dict:
+    """One CSV row's measured part: cost (wall time, REV runs, DEM steps, Newton) and errors (none without
+    a slow-limit reference ``slow``: the rough case's, set by ``against_finest_mesh``)."""
     from cases.figures import curves_of, read_folder_run, run_case_of
     from cases.results import direct_curve
 
@@ -193,8 +202,11 @@ def measure(folder: Path, slow: Path) -> dict:
     run = read_folder_run(folder)
     curves = curves_of(folder, case, run=run)
     fem, own = curves["fem"], curves["direct"]
-    reference = direct_curve(slow / "direct.h5", case.sigma0, "slow limit")
-    coupling, physics = ratio_error(fem, own), ratio_error(fem, reference)
+    nothing = dict.fromkeys(("max", "peak", "peak_shift", "vmin"), float("nan"))
+    coupling, physics = nothing, nothing
+    if slow is not None:
+        reference = direct_curve(slow / "direct.h5", case.sigma0, "slow limit")
+        coupling, physics = ratio_error(fem, own), ratio_error(fem, reference)
 
     def total(name: str) -> float:
         return float(np.sum(run.column(name)))
@@ -217,6 +229,19 @@ def measure(folder: Path, slow: Path) -> dict:
         "vmin_error": physics["vmin"],
         "folder": str(folder),
     }
+
+
+def against_finest_mesh(rows: list[dict]) -> None:
+    """The rough_mesh rows' ``mesh_error``: ratio_error's max against the finest mesh's curve (in place)."""
+    from cases.figures import curves_of, run_case_of
+
+    mine = [r for r in rows if r["knob"] == "rough_mesh"]
+    if len(mine) < 2:
+        return
+    curve = {r["value"]: curves_of(Path(r["folder"]), run_case_of(Path(r["folder"])))["fem"] for r in mine}
+    finest = max(curve)
+    for row in mine:
+        row["mesh_error"] = ratio_error(curve[row["value"]], curve[finest])["max"] if row["value"] != finest else 0.0
 
 
 def pareto(points: np.ndarray) -> np.ndarray:
@@ -255,9 +280,11 @@ def plan(extent: Extent, only: tuple[str, ...]) -> list[dict]:
     """Every point of the sweep: the knob it belongs to, its value, its overrides."""
     points: list[dict] = []
     names = {k.name for k in extent.knobs}
-    unknown = set(only) - names - {"grid", "gauss_points"}
+    unknown = set(only) - names - {"grid", "gauss_points", "rough_mesh"}
     if unknown:
-        raise ValueError(f"unknown knob(s) {sorted(unknown)}: expected some of {sorted(names)}, grid, gauss_points")
+        raise ValueError(
+            f"unknown knob(s) {sorted(unknown)}: expected some of {sorted(names)}, grid, gauss_points, rough_mesh"
+        )
     for knob in extent.knobs:
         if only and knob.name not in only:
             continue
@@ -283,6 +310,10 @@ def plan(extent: Extent, only: tuple[str, ...]) -> list[dict]:
             mesh = (f"mesh.nx={nx}", f"mesh.ny={ny}", "pool.heterogeneous_seeds=true")
             steps = ("loading.axial_strain=0.002", "loading.n_steps=2", "direct.n_records=2")
             points.append({"knob": "gauss_points", "value": n_gp, "overrides": merged(extent.base, steps, mesh)})
+    if not only or "rough_mesh" in only:
+        for n in extent.rough_meshes:
+            overrides = merged(ROUGH_BASE, (f"mesh.nx={n}", f"mesh.ny={n}"))
+            points.append({"knob": "rough_mesh", "value": n, "overrides": overrides, "case": ROUGH_CASE})
     return points
 
 
@@ -307,10 +338,10 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     for i, point in enumerate(points, 1):
         t0 = time.perf_counter()
-        folder = run_point(args.out, point["overrides"], args.workers)
-        slow = slow_limit(args.out, point["overrides"])
+        folder = run_point(args.out, point["overrides"], args.workers, point.get("case", CASE))
+        slow = None if "case" in point else slow_limit(args.out, point["overrides"])
         row = {"knob": point["knob"], "value": point["value"], **knob_values(extent, point), **measure(folder, slow)}
-        if point["knob"] == "gauss_points":
+        if point["knob"] in ("gauss_points", "rough_mesh"):
             # Gauss points with their own seeds have no single-sample direct DEM: a cost measurement only.
             for name in ("coupling_error", "physics_error", "peak_error", "peak_shift", "vmin_error"):
                 row[name] = float("nan")
@@ -321,6 +352,7 @@ def main(argv: list[str] | None = None) -> int:
             i, len(points), point["knob"], point["value"], row["wall_time"], row["coupling_error"],
             row["physics_error"], time.perf_counter() - t0, elapsed,
         )  # fmt: skip
+    against_finest_mesh(rows)
     csv_path = write_csv(args.out / "study.csv", rows)
     from bench.study_figures import cost_figure, front_figure, write_markdown
 

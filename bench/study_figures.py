@@ -30,6 +30,8 @@ def front_figure(path: Path, rows: list[dict], pareto) -> Path:
         mine = [i for i, r in enumerate(rows) if r["knob"] == knob]
         ax.plot(wall[mine], 100 * _array([rows[i] for i in mine], "physics_error"), "o-", label="vs slow limit")
         ax.plot(wall[mine], 100 * _array([rows[i] for i in mine], "coupling_error"), "s--", label="vs own direct DEM")
+        if knob == "rough_mesh":  # a heterogeneous field: against its finest mesh
+            ax.plot(wall[mine], 100 * _array([rows[i] for i in mine], "mesh_error"), "^-", label="vs finest mesh")
         for i in mine:
             ax.annotate(str(rows[i]["value"]), (wall[i], 100 * error[i]), fontsize=7, xytext=(3, 3),
                         textcoords="offset points")  # fmt: skip
@@ -50,11 +52,16 @@ def front_figure(path: Path, rows: list[dict], pareto) -> Path:
 
 def cost_figure(path: Path, rows: list[dict], fit_exponent) -> Path:
     """Wall time per load step vs REV size and vs number of Gauss points (log axes, fitted exponents)."""
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
-    for ax, knob, label in ((axes[0], "n_discs", "discs per REV"), (axes[1], "gauss_points", "Gauss points")):
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    panels = (
+        (axes[0], "n_discs", "discs per REV"),
+        (axes[1], "gauss_points", "Gauss points (own seeds, 2 steps)"),
+        (axes[2], "rough_mesh", "Gauss points (rough platen, n x n Q8)"),
+    )
+    for ax, knob, label in panels:
         mine = [r for r in rows if r["knob"] == knob]
         if mine:
-            x = np.array([float(r["value"]) for r in mine])
+            x = np.array([_points(r) for r in mine])
             y = _array(mine, "wall_time") / np.maximum(_array(mine, "steps"), 1)
             exponent = fit_exponent(x, y)
             ax.loglog(x, y, "o-", label=f"wall time per step ~ N^{exponent:.2f}")
@@ -65,6 +72,11 @@ def cost_figure(path: Path, rows: list[dict], fit_exponent) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _points(row: dict) -> float:
+    """The size a cost row varies: discs, Gauss points, or the rough mesh's Gauss points (4 n^2)."""
+    return 4.0 * float(row["value"]) ** 2 if row["knob"] == "rough_mesh" else float(row["value"])
 
 
 def write_markdown(path: Path, rows: list[dict], pareto, fit_exponent, extent: str) -> Path:
@@ -91,10 +103,27 @@ def write_markdown(path: Path, rows: list[dict], pareto, fit_exponent, extent: s
             f"{100 * r['coupling_error']:.2f} % | {100 * r['physics_error']:.2f} % | {100 * r['peak_error']:.2f} % | "
             f"{'yes' if i in set(front.tolist()) else ''} |"
         )
-    for knob, label in (("n_discs", "REV size"), ("gauss_points", "number of Gauss points")):
+    rough = [r for r in rows if r["knob"] == "rough_mesh"]
+    if rough:
+        lines += [
+            "",
+            "Rough platen (heterogeneous), 100-disc REVs to 1 %, n x n Q8; error against the finest mesh:",
+            "",
+        ]
+        lines += [
+            f"- {r['value']} x {r['value']} ({_points(r):.0f} Gauss points): {r['status']}, {r['wall_time']:.1f} s, "
+            f"{r['rev_runs']} REV runs, {100 * r.get('mesh_error', float('nan')):.2f} %"
+            for r in rough
+        ]
+    labels = (
+        ("n_discs", "REV size"),
+        ("gauss_points", "number of Gauss points"),
+        ("rough_mesh", "rough mesh's Gauss points"),
+    )
+    for knob, label in labels:
         mine = [r for r in rows if r["knob"] == knob]
         if len(mine) >= 2:
-            x = np.array([float(r["value"]) for r in mine])
+            x = np.array([_points(r) for r in mine])
             y = _array(mine, "wall_time") / np.maximum(_array(mine, "steps"), 1)
             lines += ["", f"Wall time per load step grows as ({label})^{fit_exponent(x, y):.2f}."]
     lines += ["", "![error vs wall time](study-front.png)", "", "![cost vs size](study-cost.png)", ""]

@@ -43,3 +43,12 @@ def test_two_point_sweep_writes_csv_and_figures(tmp_path, cache_dir, monkeypatch
     for name in ("study-front.png", "study-cost.png", "STUDY.md"):
         assert (out / name).stat().st_size > 0
     assert "| n_discs | 50 |" in (out / "STUDY.md").read_text()
+
+
+def test_the_rough_mesh_knob_runs_the_heterogeneous_case_on_three_meshes():
+    points = study.plan(study.extents()["default"], ("rough_mesh",))
+    assert [p["value"] for p in points] == [1, 2, 3]
+    assert {p["case"] for p in points} == {study.ROUGH_CASE}
+    assert all("mesh.nx=3" in p["overrides"] for p in points[2:])
+    tangents = next(k for k in study.extents()["default"].knobs if k.name == "tangent")
+    assert {"secant", "lagged"} <= set(tangents.values)
