@@ -4,6 +4,7 @@ and validation without loading YADE."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -44,12 +45,60 @@ def _known(got, before):
     return got
 
 
+#: Settings changed on purpose since the pin was written, per case/preset ("*": all): (path, new value).
+_ROUGH = [
+    (("newton", "max_iterations"), 20),
+    (("newton", "stall_iterations"), 4),
+]
+DELIBERATE = {
+    # issue 16: the secant tangent (bench/bench_homogeneous.py: 3.3x / 1.0x / 1.1x the direct DEM)
+    "*": [(("material", "tangent"), "secant")],
+    # issue 17: the homogeneous cases to large strain, 1e-3 axial strain per step
+    "biaxial-drained-lubricated/none": [
+        (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100),
+        (("stepping", "n_steps"), 100), (("stepping", "min_increment"), 5e-4), (("direct", "n_records"), 100),
+    ],
+    "biaxial-undrained/none": [
+        (("loading", "axial_strain"), 0.05), (("loading", "n_steps"), 50),
+        (("stepping", "n_steps"), 50), (("stepping", "min_increment"), 0.005), (("direct", "n_records"), 50),
+    ],
+    "oedometer/none": [
+        (("loading", "axial_strain"), 0.03), (("loading", "n_steps"), 30),
+        (("stepping", "n_steps"), 30), (("stepping", "min_increment"), 0.0167), (("direct", "n_records"), 30),
+    ],
+    # issue 17: the rough case's Newton and steps for its softening points, to large strain
+    "biaxial-drained-rough/none": [
+        *_ROUGH,
+        (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100), (("stepping", "n_steps"), 100),
+        (("stepping", "min_increment"), 2e-4), (("direct", "n_records"), 50),
+        (("output", "field_steps"), [25, 50, 100]),
+    ],
+    "biaxial-drained-rough/quick": [*_ROUGH, (("stepping", "min_increment"), 1e-3)],
+}  # fmt: skip
+
+
+def _expected(key: str) -> dict:
+    expected = json.loads(json.dumps(BEFORE[key]))
+    for path, value in DELIBERATE["*"] + DELIBERATE.get(key, []):
+        table = expected
+        for part in path[:-1]:
+            table = table[part]
+        assert path[-1] in table, (key, path)
+        table[path[-1]] = value
+    # The title is made of some of them.
+    title = re.sub(r"\d+ steps", f"{expected['loading']['n_steps']} steps", expected["title"])
+    expected["title"] = title.replace("tangent=forward", f"tangent={expected['material']['tangent']}")
+    return expected
+
+
 @pytest.mark.parametrize("key", sorted(BEFORE))
 def test_shipped_cases_resolve_to_the_settings_of_before(key):
-    """Every typed setting (and its type: 1000 is not 1000.0 in the REV's cache key) as before."""
+    """Every typed setting (and its type: 1000 is not 1000.0 in the REV's cache key) as before, but for
+    the changes made on purpose (DELIBERATE)."""
     name, preset = key.split("/")
-    got = _known(_resolved(load_case(name, preset=None if preset == "none" else preset)), BEFORE[key])
-    assert json.dumps(got, sort_keys=True) == json.dumps(BEFORE[key], sort_keys=True)
+    expected = _expected(key)
+    got = _known(_resolved(load_case(name, preset=None if preset == "none" else preset)), expected)
+    assert json.dumps(got, sort_keys=True) == json.dumps(expected, sort_keys=True)
 
 
 def test_the_pin_can_fail():
