@@ -1,0 +1,85 @@
+"""Hard cases stay stable (issue 17): a rough platen past its peak, a load step too large for the REVs.
+
+One Q8 element (4 Gauss points) of 64-disc REVs on the in-process pool, the rough-platen quarter: u_x = 0
+and the platen on top, symmetry right and bottom, the follower pressure sigma0 on the left. Each test
+asserts the run completes with no NaN reaching the FEM; the companions show the same case without the
+mechanism under test.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from coupling import DemMaterial
+from fem.boundary import Dirichlet, Pressure
+from fem.errors import ConvergenceError
+from fem.mesh import rectangle
+from fem.solver import NewtonSettings, Problem, Stepping, solve
+
+#: The rough-platen case's Newton settings (cases/base.toml and biaxial-drained-rough.toml).
+ROUGH = NewtonSettings(
+    residual_tolerance=1e-2, criterion="residual", max_iterations=20, predictor="tangent", tangent_on_demand=True,
+    line_search=True, line_search_rule="residual", acceptable_residual=2e-2, stall_iterations=4, trust_radius=4.5e-3,
+)  # fmt: skip
+#: The settings shipped before (forward tangent, du . r line search, stall after 2 iterates, no trust region).
+BEFORE = dataclasses.replace(ROUGH, max_iterations=12, line_search_rule="energy", stall_iterations=2, trust_radius=None)
+
+
+def _rough(material, sigma0: float, strain: float) -> Problem:
+    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
+    conditions = (
+        Dirichlet("right", 0, 0.0),
+        Dirichlet("bottom", 1, 0.0),
+        Dirichlet("top", 1, -strain),
+        Dirichlet("top", 0, 0.0),
+        Pressure("left", initial=sigma0),
+    )
+    return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
+
+
+def _solve(spec, cache, settings, stepping, tangent, strain=0.02):
+    with DemMaterial(spec, 4, pool="inprocess", cache_dir=cache, tangent=tangent, max_increment=5e-3) as material:
+        result = solve(_rough(material, spec.sigma0, strain), stepping, settings)
+        return result, material.stats.total.runs
+
+
+def _finite(result) -> bool:
+    return all(np.all(np.isfinite(f.P)) and np.all(np.isfinite(f.F)) for f in result.fields)
+
+
+def test_the_rough_platen_goes_past_its_peak_to_two_percent(small_spec, rev_cache):
+    stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
+    result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "secant")
+    assert result.state.load_factor == 1.0 and _finite(result)
+    ratio = [abs(f.P[:, 1, 1].mean() / f.P[:, 0, 0].mean()) for f in result.fields]
+    assert int(np.argmax(ratio)) < len(ratio) - 1, "the stress ratio peaks before the end"
+    assert runs < 500, runs  # measured 260 REV runs (2026-12-16)
+
+
+@pytest.mark.slow
+def test_companion_the_settings_of_before_pay_six_times_the_runs(small_spec, rev_cache):
+    """Without the secant tangent, trust region, residual line search and step sizing the same run completes
+    too, at about six times the REV runs (measured 1604 against 260)."""
+    stepping = Stepping(n_steps=10, min_increment=1 / 160)
+    result, runs = _solve(small_spec, rev_cache, BEFORE, stepping, "forward")
+    assert result.state.load_factor == 1.0
+    assert runs > 3 * 500, runs
+
+
+def test_a_load_step_too_large_for_the_revs_is_cut_and_recovered(small_spec, rev_cache):
+    """One step of 2 % axial strain: its first Newton iterate asks some point for more than max_dF (5e-3),
+    which the material refuses before any REV run; the solver cuts the step and goes on to the end."""
+    stepping = Stepping(n_steps=1, min_increment=1 / 64, target_dF=2.5e-3)
+    result, _ = _solve(small_spec, rev_cache, ROUGH, stepping, "secant")
+    assert result.state.load_factor == 1.0 and _finite(result)
+    assert result.history[0].cuts >= 1
+
+
+def test_companion_without_cuts_the_large_step_stops_cleanly(small_spec, rev_cache):
+    """The same step with no cut allowed: the run stops with a reason and nothing converged, no NaN."""
+    with pytest.raises(ConvergenceError, match="min_increment") as stopped:
+        _solve(small_spec, rev_cache, ROUGH, Stepping(n_steps=1, min_increment=1.0), "secant")
+    assert stopped.value.history == [] and stopped.value.last_state.load_factor == 0.0
