@@ -124,6 +124,16 @@ def test_one_yade_thread_by_default():
     assert probe.stdout.strip().splitlines()[-1] == "1"
 
 
+def test_one_yade_thread_even_after_a_library_started_openmp():
+    """matplotlib.pyplot starts the OpenMP runtime with one thread per core before YADE loads (the CLI
+    imports it for its figures); YADE must still get one thread (the CLI's direct DEM ran on 2 before)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "YADE_REV_THREADS")}
+    code = "import matplotlib.pyplot, yade_rev; print(yade_rev.yade().Omega().numThreads)"
+    probe = _run(code, env=env)
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.strip().splitlines()[-1] == "1"
+
+
 def test_yade_launcher_imports_yade_rev():
     launcher = "/usr/bin/yade"
     if not os.path.exists(launcher):

@@ -11,6 +11,7 @@ Under the ``yade`` launcher and ``yade-batch`` the module is already imported: i
 
 from __future__ import annotations
 
+import ctypes
 import glob
 import os
 import sys
@@ -86,8 +87,15 @@ def yade() -> ModuleType:
     if "yade" in sys.modules and hasattr(sys.modules["yade"], "Omega"):
         return sys.modules["yade"]
     threads = _threads_requested or int(os.environ.get(ENV_THREADS, "1"))
-    # OpenMP reads this once, at load: it is the only way to choose YADE's threads from Python.
+    # OpenMP reads this once, when its runtime starts...
     os.environ["OMP_NUM_THREADS"] = str(threads)
+    # ...which a library imported earlier may have done with one thread per core (matplotlib.pyplot does:
+    # measured, the CLI's direct DEM then ran on 2 threads, 3-10x slower on a busy 2-core machine and
+    # not bitwise reproducible): set the running runtime's default too.
+    try:
+        ctypes.CDLL("libgomp.so.1").omp_set_num_threads(threads)
+    except OSError:  # no GNU OpenMP runtime: YADE's own load reads the variable
+        pass
     if YADE_PATH is not None and str(YADE_PATH) not in sys.path:
         sys.path.insert(0, str(YADE_PATH))
     import yade as yade_module
