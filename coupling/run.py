@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coupling.errors import CheckpointError, CouplingSettingsError, RunInterrupted
+from coupling.errors import CheckpointError, CouplingError, CouplingSettingsError, RunInterrupted
 from coupling.recorder import STOP, Checkpointable, RunRecorder, history_row, reference_record
 from coupling.runfile import RunData, read_run
 
@@ -125,8 +125,9 @@ def stop_on_signals():
 def solve_run(recorder: RunRecorder, problem, stepping, newton, start=None):
     """fem's solve from ``start``, recorded by ``recorder``; returns fem's SolveResult.
 
-    A ConvergenceError leaves the file "stopped" (the converged steps are valid results), any other
-    exception "failed"; both keep the last checkpoint and are re-raised.
+    A ConvergenceError leaves the file "stopped" (the converged steps are valid results) with a checkpoint
+    at the last converged step (what bench/diagnosis/stuck.py examines), any other exception "failed" with
+    the last periodic checkpoint; both are re-raised.
     """
     from fem import solver as fem_solver
     from fem.errors import ConvergenceError
@@ -137,7 +138,13 @@ def solve_run(recorder: RunRecorder, problem, stepping, newton, start=None):
         recorder.close("interrupted", str(error))
         raise
     except ConvergenceError as error:
-        recorder.close("stopped", str(error))
+        # The material is back at its committed states (the failed attempt was reverted): those of last_state.
+        last = error.last_state if error.last_state is not None and error.last_state.step > 0 else None
+        try:
+            recorder.close("stopped", str(error), solver_state=last)
+        except CouplingError as broken:  # the workers cannot give their states: keep the periodic checkpoint
+            log.warning("no checkpoint at the last converged step (%s)", broken)
+            recorder.close("stopped", str(error))
         raise
     except BaseException as error:
         recorder.close("failed", f"{type(error).__name__}: {error}")

@@ -247,3 +247,38 @@ def test_a_secant_run_resumes_bitwise_with_its_tangent_memory(small_spec, rev_ca
             assert_reproduced("F after resuming", np.stack(resumed.fields["F"]), np.stack(full.fields["F"]))
         else:
             assert not same
+
+
+class _FailingAfter(_WatchingMaterial):
+    """A DemMaterial whose evaluations fail (fem's MaterialFailure) once it has committed ``commits`` steps."""
+
+    def __init__(self, material, commits):
+        super().__init__(material, None)
+        self._left = commits
+
+    def evaluate(self, F, tangent=True):
+        from fem.errors import MaterialFailure
+
+        if self._left == 0:
+            raise MaterialFailure("planted failure")
+        return self._material.evaluate(F, tangent)
+
+    def commit(self):
+        self._material.commit()
+        self._left -= 1
+
+
+def test_a_stopped_run_is_checkpointed_at_its_last_converged_step(small_spec, rev_cache, tmp_path):
+    """A run that stops (its third step cannot converge: a planted material failure) keeps a checkpoint at
+    its last converged step (2), not at the last periodic one (step 1 here)."""
+    from fem.errors import ConvergenceError
+
+    with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
+        failing = _FailingAfter(material, 2)
+        with pytest.raises(ConvergenceError, match="planted failure"):
+            run_two_scale(
+                _drained(failing, small_spec.sigma0), Stepping(n_steps=3), NEWTON, tmp_path, checkpoint_every=5
+            )
+    data = read_run(tmp_path / "run.h5")
+    assert data.status == "stopped" and data.n_records == 3
+    assert data.checkpoint.step == 2 and np.array_equal(data.checkpoint.committed_F, data.fields["F"][-1])
