@@ -172,14 +172,19 @@ def slow_limit(out: Path, overrides: tuple[str, ...]) -> Path:
 def ratio_error(curve, reference) -> dict:
     """Errors of ``curve``'s stress ratio against ``reference`` (both cases.results.Curve).
 
-    The reference's ratio is interpolated at the curve's axial strains; ``max`` is the largest
-    relative deviation up to the reference's peak; ``peak``: relative error of the peak ratio;
+    The curves are compared at the axial strains both have a record at (the reference's ratio
+    interpolated only where fewer than three records are common: a straight line between records
+    misses the response's curvature, 25 % at eps_a = 5e-4 between the records at 0 and 1e-3, measured);
+    ``max`` is the largest relative deviation up to the reference's peak; ``peak``: relative error of the peak ratio;
     ``peak_shift``: difference of the axial strains of the peaks; ``vmin``: relative error of the
     minimum of eps_v.
     """
     ref_ratio = np.interp(curve.eps_a, reference.eps_a, reference.ratio)
+    common = np.isclose(curve.eps_a[:, None], reference.eps_a[None, :], rtol=0, atol=1e-9).any(axis=1)
     peak_ref, eps_peak_ref = reference.peak()
     up_to = (curve.eps_a > 0) & (curve.eps_a <= eps_peak_ref + 1e-12)
+    if np.count_nonzero(common & up_to) >= 3:
+        up_to &= common
     rel = np.abs(curve.ratio - ref_ratio) / np.abs(ref_ratio)
     peak, eps_peak = curve.peak()
     vmin, _ = curve.volumetric_minimum()

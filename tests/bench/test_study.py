@@ -52,3 +52,20 @@ def test_the_rough_mesh_knob_runs_the_heterogeneous_case_on_three_meshes():
     assert all("mesh.nx=3" in p["overrides"] for p in points[2:])
     tangents = next(k for k in study.extents()["default"].knobs if k.name == "tangent")
     assert {"secant", "lagged"} <= set(tangents.values)
+
+
+def test_errors_are_measured_at_the_records_both_curves_have():
+    """A run with twice the reference's records is compared at the common strains only: a straight line
+    between the reference's records would miss the response's curvature (the 25 % error n_steps = 24 showed)."""
+    from cases.results import Curve
+
+    def curve(eps):
+        ratio = np.sqrt(eps / eps.max())  # strongly curved near 0, rising to a peak at the end
+        sigma_yy = -(1 + ratio) / (1 - ratio + 1e-300)
+        cauchy = np.zeros((len(eps), 2, 2))
+        cauchy[:, 0, 0], cauchy[:, 1, 1] = -1.0, np.where(eps > 0, sigma_yy, -1.0)
+        return Curve("c", eps, np.zeros_like(eps), cauchy, 1.0)
+
+    fine, coarse = curve(np.linspace(0, 0.012, 25)), curve(np.linspace(0, 0.012, 13))
+    fine.cauchy[-1], coarse.cauchy[-1] = fine.cauchy[-2], coarse.cauchy[-2]  # finite ratio at the end
+    assert study.ratio_error(fine, coarse)["max"] < 1e-12
