@@ -59,6 +59,8 @@ class Knob:
     def overrides(self, value) -> tuple[str, ...]:
         if self.name == "mesh":
             return (f"mesh.nx={value}", f"mesh.ny={value}")
+        if self.name == "tolerance":  # the floor acceptance must stay at or above the tolerance
+            return (f"{self.key}={_toml(value)}", f"solver.acceptable_residual={_toml(max(2e-2, 2 * value))}")
         return (f"{self.key}={_toml(value)}",)
 
 

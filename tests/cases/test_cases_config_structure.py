@@ -46,13 +46,12 @@ def _known(got, before):
 
 
 #: Settings changed on purpose since the pin was written, per case/preset ("*": all): (path, new value).
-_ROUGH = [
-    (("newton", "max_iterations"), 20),
-    (("newton", "stall_iterations"), 4),
-]
 DELIBERATE = {
-    # issue 16: the secant tangent (bench/bench_homogeneous.py: 3.3x / 1.0x / 1.1x the direct DEM)
-    "*": [(("material", "tangent"), "secant")],
+    # issue 16: the secant tangent (bench/bench_homogeneous.py); issue 17: Newton for it, past the peak
+    "*": [
+        (("material", "tangent"), "secant"), (("material", "max_increment"), 0.02),
+        (("newton", "max_iterations"), 20), (("newton", "stall_iterations"), 4),
+    ],
     # issue 17: the homogeneous cases to large strain, 1e-3 axial strain per step
     "biaxial-drained-lubricated/none": [
         (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100),
@@ -68,12 +67,11 @@ DELIBERATE = {
     ],
     # issue 17: the rough case's Newton and steps for its softening points, to large strain
     "biaxial-drained-rough/none": [
-        *_ROUGH,
         (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100), (("stepping", "n_steps"), 100),
         (("stepping", "min_increment"), 2e-4), (("direct", "n_records"), 50),
         (("output", "field_steps"), [25, 50, 100]),
     ],
-    "biaxial-drained-rough/quick": [*_ROUGH, (("stepping", "min_increment"), 1e-3)],
+    "biaxial-drained-rough/quick": [(("stepping", "min_increment"), 1e-3)],
 }  # fmt: skip
 
 
