@@ -205,7 +205,7 @@ class Discretisation:
         u[bc.fixed] += jump
         step_length = 1.0  # the predictor is a full step (same arithmetic as a Newton update)
         if trust_radius is not None:
-            step_length = self._limit(committed, u, du, trust_radius)
+            step_length = self._limit(u, du, trust_radius, origin=committed)
         u[bc.free] += step_length * du
         return u, mu + step_length * (mu_new - mu), iterate.residual
 
@@ -229,18 +229,21 @@ class Discretisation:
             def step_limit(x: ndarray, dx: ndarray) -> float:
                 # Around the iterate, not the committed state: a bound on F - F_committed pinned every
                 # correction at zero once the predictor had put one point on it (measured on the rough case).
-                u = displacement(x)
-                return self._limit(u, u, dx, trust_radius)
+                return self._limit(displacement(x), dx, trust_radius)
 
         return NewtonSystem(residual=residual, tangent=self.tangent, correction=self.correction, step_limit=step_limit)
 
-    def _limit(self, origin: ndarray, u: ndarray, du_free: ndarray, radius: float) -> float:
-        """largest_step of the correction du_free (n_free,) from u (n_dofs,), F measured from ``origin``'s."""
+    def _limit(self, u: ndarray, du_free: ndarray, radius: float, origin: ndarray | None = None) -> float:
+        """largest_step of the correction du_free (n_free,) from u (n_dofs,), F measured from ``origin``'s
+        (None: from u's own, a bound on the correction alone)."""
         gradient = self.assembler.deformation_gradient
-        offset = gradient(u.reshape(-1, 2)) - gradient(origin.reshape(-1, 2))
         du = np.zeros(self.assembler.n_dofs)
         du[self.bc.free] = du_free
-        return largest_step(offset, gradient(du.reshape(-1, 2)) - np.eye(2), radius)
+        slope = gradient(du.reshape(-1, 2)) - np.eye(2)
+        offset = (
+            np.zeros_like(slope) if origin is None else gradient(u.reshape(-1, 2)) - gradient(origin.reshape(-1, 2))
+        )
+        return largest_step(offset, slope, radius)
 
     def solve_linear(self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray) -> tuple[ndarray, ndarray]:
         """Solve [K_ff C_f^T; C_f 0] [du_f; mu] = -[R_f; c]; returns du_f and the total multipliers mu."""

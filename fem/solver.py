@@ -204,7 +204,10 @@ def _sized_by_the_gauss_points(
         return size
     sized = stepping.target_dF * abs(increment) / largest
     if sized < size:
-        logger.debug("next increment %.3e (target_dF %.1e at %.2e per unit lam)", sized, stepping.target_dF, largest)
+        logger.debug(
+            "next increment %.3e (target_dF %.1e at max |dF| %.2e per unit lam)",
+            sized, stepping.target_dF, largest / abs(increment),
+        )  # fmt: skip
     return max(min(size, sized), stepping.min_increment)
 
 
