@@ -83,3 +83,30 @@ def test_companion_without_cuts_the_large_step_stops_cleanly(small_spec, rev_cac
     with pytest.raises(ConvergenceError, match="min_increment") as stopped:
         _solve(small_spec, rev_cache, ROUGH, Stepping(n_steps=1, min_increment=1.0), "secant")
     assert stopped.value.history == [] and stopped.value.last_state.load_factor == 0.0
+
+
+def test_a_tangent_measured_at_a_noise_sized_delta_is_repaired_by_the_secant_updates(small_spec, rev_cache):
+    """delta = 1e-9: the first (forward) tangent is relaxation noise (bench/diagnosis: the non-smooth part of
+    dP is 10-15 % at 1e-6 and grows below); Broyden's updates from the iterates replace it, and the rough
+    platen still reaches 2 % past its peak (measured 224 REV runs, against 260 at delta = 1e-4)."""
+    stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
+    with DemMaterial(
+        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", max_increment=2e-2, delta=1e-9
+    ) as material:
+        result = solve(_rough(material, small_spec.sigma0, 0.02), stepping, ROUGH)
+        runs = material.stats.total.runs
+    assert result.state.load_factor == 1.0 and _finite(result)
+    assert runs < 500, runs
+
+
+@pytest.mark.slow
+def test_companion_the_forward_tangent_at_a_noise_sized_delta_pays_seven_times_the_runs(small_spec, rev_cache):
+    """The forward tangent measured at every iterate with delta = 1e-9 gets there too, at 1556 REV runs."""
+    stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
+    with DemMaterial(
+        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="forward", max_increment=2e-2, delta=1e-9
+    ) as material:
+        result = solve(_rough(material, small_spec.sigma0, 0.02), stepping, ROUGH)
+        runs = material.stats.total.runs
+    assert result.state.load_factor == 1.0
+    assert runs > 1000, runs
