@@ -40,8 +40,10 @@ def _rough(material, sigma0: float, strain: float) -> Problem:
     return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
 
 
-def _solve(spec, cache, settings, stepping, tangent, strain=0.02):
-    with DemMaterial(spec, 4, pool="inprocess", cache_dir=cache, tangent=tangent, max_increment=5e-3) as material:
+def _solve(spec, cache, settings, stepping, tangent, strain=0.02, max_increment=5e-3, delta=None):
+    with DemMaterial(
+        spec, 4, pool="inprocess", cache_dir=cache, tangent=tangent, max_increment=max_increment, delta=delta
+    ) as material:
         result = solve(_rough(material, spec.sigma0, strain), stepping, settings)
         return result, material.stats.total.runs
 
@@ -90,11 +92,7 @@ def test_a_tangent_measured_at_a_noise_sized_delta_is_repaired_by_the_secant_upd
     dP is 10-15 % at 1e-6 and grows below); Broyden's updates from the iterates replace it, and the rough
     platen still reaches 2 % past its peak (measured 224 REV runs, against 260 at delta = 1e-4)."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
-    with DemMaterial(
-        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", max_increment=2e-2, delta=1e-9
-    ) as material:
-        result = solve(_rough(material, small_spec.sigma0, 0.02), stepping, ROUGH)
-        runs = material.stats.total.runs
+    result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "secant", max_increment=2e-2, delta=1e-9)
     assert result.state.load_factor == 1.0 and _finite(result)
     assert runs < 500, runs
 
@@ -103,10 +101,6 @@ def test_a_tangent_measured_at_a_noise_sized_delta_is_repaired_by_the_secant_upd
 def test_companion_the_forward_tangent_at_a_noise_sized_delta_pays_seven_times_the_runs(small_spec, rev_cache):
     """The forward tangent measured at every iterate with delta = 1e-9 gets there too, at 1556 REV runs."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
-    with DemMaterial(
-        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="forward", max_increment=2e-2, delta=1e-9
-    ) as material:
-        result = solve(_rough(material, small_spec.sigma0, 0.02), stepping, ROUGH)
-        runs = material.stats.total.runs
+    result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "forward", max_increment=2e-2, delta=1e-9)
     assert result.state.load_factor == 1.0
     assert runs > 1000, runs
