@@ -61,6 +61,16 @@ def _check_settings(delta: float, increment_quantum: float | None, max_increment
         raise CouplingSettingsError(f"rest_tangent must be 'elastic' or 'strategy', got {rest_tangent!r}")
 
 
+def _checked_seeds(seeds, n_gauss_points: int) -> list[int] | None:
+    """One int seed per Gauss point, or None (all points start from the spec's sample)."""
+    if seeds is None:
+        return None
+    seeds = [int(s) for s in np.asarray(seeds).ravel()]
+    if len(seeds) != n_gauss_points:
+        raise CouplingSettingsError(f"{len(seeds)} seeds given for {n_gauss_points} Gauss points")
+    return seeds
+
+
 class DemMaterial:
     """The DEM constitutive module (a ``fem`` Material): one REV state per Gauss point.
 
@@ -133,11 +143,7 @@ class DemMaterial:
         self.spec = spec
         self.n_gauss_points = int(n_gauss_points)
         self.dedupe = bool(dedupe)
-        if seeds is not None:
-            seeds = [int(s) for s in np.asarray(seeds).ravel()]
-            if len(seeds) != self.n_gauss_points:
-                raise CouplingSettingsError(f"{len(seeds)} seeds given for {self.n_gauss_points} Gauss points")
-        self.seeds = seeds
+        self.seeds = seeds = _checked_seeds(seeds, self.n_gauss_points)
         self.pool: Pool = make_pool(pool, workers, threads) if isinstance(pool, str) else pool
         self._owner = owner_of(np.arange(self.n_gauss_points), self.pool.n_workers)
         self._points = [np.flatnonzero(self._owner == w) for w in range(self.pool.n_workers)]
@@ -146,11 +152,7 @@ class DemMaterial:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
         self._trial_F: np.ndarray | None = None
         self._trial_P: np.ndarray | None = None
-        self._step_tangent: np.ndarray | None = None
-        # "secant": the last evaluation's (increments, P), the start of the next Broyden update
-        self._last_sample: tuple[np.ndarray, np.ndarray] | None = None
-        self._committed_sample: tuple[np.ndarray, np.ndarray] | None = None
-        self._tangent_age = 0
+        self._init_tangent_memory(tangent_memory or {})
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
         self._trial_void_ratio: np.ndarray | None = None
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
@@ -162,8 +164,6 @@ class DemMaterial:
         )
         self._trial_increments: np.ndarray | None = None
         self.trust_states = bool(trust_states)
-        if tangent_memory:
-            self._restore_tangent_memory(tangent_memory)
         self._setup(cache_dir, threads, states)
 
     def _setup(self, cache_dir, threads: int, states) -> None:
@@ -218,20 +218,8 @@ class DemMaterial:
         want_stiffness = tangent and (self.strategy == "elastic" or at_rest)
         run_offsets = tangent and not want_stiffness and not reusing
         offsets = tangents.offsets(self.strategy, self.delta) if run_offsets else np.zeros((0, 2, 2))
-        messages = [
-            Evaluate(
-                gauss_points=tuple(int(g) for g in points),
-                increments=increments[points],
-                offsets=offsets,
-                stiffness=want_stiffness,
-                dedupe=self.dedupe,
-            )
-            if len(points)
-            else None
-            for points in self._points
-        ]
         try:
-            replies = self._recovery.evaluate(messages)
+            replies = self._recovery.evaluate(self._messages(increments, offsets, want_stiffness))
         except WorkerError as error:
             if not error.material:
                 raise
@@ -249,19 +237,33 @@ class DemMaterial:
         self._trial_P = P
         if self.strategy == "secant":
             self._learn_secant(increments, P)
-        A = None
-        if tangent:
-            if want_stiffness:
-                A = tangents.from_affine_stiffness(self._trial_F, stiffness)
-            elif run_offsets:
-                A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
-                if self.strategy in ("modified", "lagged", "secant"):
-                    self._step_tangent, self._tangent_age = A, 0
-            else:
-                # modified: the tangent of the step's first iteration; lagged: of an earlier step;
-                # secant: the last measured one, Broyden-updated by every evaluation since
-                A = self._step_tangent
-        return P, A
+        if not tangent:
+            return P, None
+        if want_stiffness:
+            return P, tangents.from_affine_stiffness(self._trial_F, stiffness)
+        if run_offsets:
+            A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
+            if self.strategy in ("modified", "lagged", "secant"):
+                self._step_tangent, self._tangent_age = A, 0
+            return P, A
+        # modified: the tangent of the step's first iteration; lagged: of an earlier step;
+        # secant: the last measured one, Broyden-updated by every evaluation since
+        return P, self._step_tangent
+
+    def _messages(self, increments: np.ndarray, offsets: np.ndarray, stiffness: bool) -> list[Evaluate | None]:
+        """One Evaluate per worker (None for a worker without points) for increments (n_gp, 2, 2)."""
+        return [
+            Evaluate(
+                gauss_points=tuple(int(g) for g in points),
+                increments=increments[points],
+                offsets=offsets,
+                stiffness=stiffness,
+                dedupe=self.dedupe,
+            )
+            if len(points)
+            else None
+            for points in self._points
+        ]
 
     def _learn_secant(self, increments: np.ndarray, P: np.ndarray) -> None:
         """The "secant" strategy's update: every evaluation (stress-only ones too) is one more sample of the
@@ -321,8 +323,8 @@ class DemMaterial:
         self._trial_F = None
         self._tangent_age += 1
         # The next step's samples start from the committed states: increment zero, the committed P.
-        self._committed_sample = (np.zeros_like(self._trial_increments), self._trial_P)
-        self._last_sample = self._committed_sample
+        self._committed_P = self._trial_P
+        self._last_sample = self._committed_start()
         if self.strategy == "secant":
             return
         if self.strategy != "lagged" or self._tangent_age >= tangents.LAGGED_STEPS:
@@ -333,7 +335,7 @@ class DemMaterial:
         self.pool.revert()
         self._trial_F = None
         self._step_tangent = None
-        self._last_sample = self._committed_sample
+        self._last_sample = self._committed_start()
 
     # -- checkpoints and life cycle -------------------------------------------------------------
     def tangent_memory(self) -> dict[str, np.ndarray]:
@@ -344,11 +346,12 @@ class DemMaterial:
         memory = {"tangent_age": np.array(self._tangent_age)}
         if self._step_tangent is not None:
             memory["tangent"] = np.array(self._step_tangent)
-        if self._committed_sample is not None:
-            memory["committed_P"] = np.array(self._committed_sample[1])
+        if self._committed_P is not None:
+            memory["committed_P"] = np.array(self._committed_P)
         return memory
 
-    def _restore_tangent_memory(self, memory: dict[str, np.ndarray]) -> None:
+    def _init_tangent_memory(self, memory: dict[str, np.ndarray]) -> None:
+        """The tangent strategy's step-to-step state: empty, or a checkpoint's (``tangent_memory()``)."""
         shapes = {"tangent": (self.n_gauss_points, 2, 2, 2, 2), "committed_P": (self.n_gauss_points, 2, 2)}
         for name, shape in shapes.items():
             if name in memory and np.shape(memory[name]) != shape:
@@ -356,12 +359,16 @@ class DemMaterial:
                     f"tangent_memory[{name!r}] has shape {np.shape(memory[name])}, expected {shape}"
                 )
         self._tangent_age = int(memory.get("tangent_age", 0))
-        if "tangent" in memory:
-            self._step_tangent = np.array(memory["tangent"], dtype=float)
-        if "committed_P" in memory:
-            committed_P = np.array(memory["committed_P"], dtype=float)
-            self._committed_sample = (np.zeros_like(committed_P), committed_P)
-            self._last_sample = self._committed_sample
+        self._step_tangent = np.array(memory["tangent"], dtype=float) if "tangent" in memory else None
+        self._committed_P = np.array(memory["committed_P"], dtype=float) if "committed_P" in memory else None
+        # "secant": the last evaluation's (increments, P), where the next Broyden update starts
+        self._last_sample = self._committed_start()
+
+    def _committed_start(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The sample of the committed states, (zero increments, committed P), once a P is committed."""
+        if self._committed_P is None:
+            return None
+        return np.zeros_like(self._committed_P), self._committed_P
 
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
         """Committed state key per Gauss point and each distinct state's bytes (for checkpoints): the
