@@ -113,14 +113,8 @@ class Rev(RevBase):
             spec = dataclasses.replace(spec, engine="yade")
         self.spec = spec
         self.cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-        self._reference: RevState | None = None
-        self._report: PreparationReport | None = None
 
     # -- preparation and cache ---------------------------------------------------------------------
-    @property
-    def cache_path(self) -> Path:
-        return self.cache_dir / f"rev-{self.spec.key()}.state"
-
     def _make_reference(self) -> None:
         """Load the prepared reference from the cache, or prepare (and cache) it."""
         cached = load_cache_entry(self.cache_path, self.spec.key())

@@ -329,6 +329,13 @@ class RevBase:
 
     _reference: RevState | None = None
     _report: PreparationReport | None = None
+    #: The engine's cache file name prefix (``cache_dir / f"{prefix}-{spec key}.state"``).
+    CACHE_PREFIX = "rev"
+
+    @property
+    def cache_path(self) -> Path:
+        """The cache entry of this REV's prepared reference."""
+        return self.cache_dir / f"{self.CACHE_PREFIX}-{self.spec.key()}.state"
 
     def _make_reference(self) -> None:
         raise NotImplementedError

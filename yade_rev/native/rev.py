@@ -83,6 +83,8 @@ def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
 class NativeRev(RevBase):
     """One REV spec on the native DEM: many states, one live :class:`NativeDem`."""
 
+    CACHE_PREFIX = "native"
+
     def __init__(
         self,
         spec: RevSpec,
@@ -97,15 +99,9 @@ class NativeRev(RevBase):
         self.cache_dir = Path(cache_dir)
         self.model = contact_model(spec, coulomb=coulomb)
         self._source = reference_source
-        self._reference: RevState | None = None
-        self._report: PreparationReport | None = None
         self.dem: NativeDem | None = None
 
     # -- the reference ------------------------------------------------------------------------------
-    @property
-    def cache_path(self) -> Path:
-        return self.cache_dir / f"native-{self.spec.key()}.state"
-
     def _make_reference(self) -> None:
         """Load the native reference from the cache, or import YADE's sample of the spec (and cache it)."""
         cached = load_cache_entry(self.cache_path, self.spec.key())
