@@ -11,6 +11,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from cases import plots
 from cases.config import CaseConfig, load_case
 from cases.errors import CaseError
@@ -100,5 +102,8 @@ def field_maps(
 
     run = run if run is not None else read_folder_run(folder)
     steps = list(case.output.field_steps) or [len(run.u) // 2, len(run.u) - 1]
+    if case.output.field_strains:
+        eps_a = np.asarray(curve.eps_a)
+        steps = sorted({int(np.argmin(np.abs(eps_a - strain))) for strain in case.output.field_strains})
     path = path or Path(folder) / "fields.png"
     return plots.field_maps(make_mesh(case), run.u, run.F, run.void_ratio, steps, curve.eps_a, case.title(), path)

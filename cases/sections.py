@@ -141,15 +141,22 @@ class PoolConfig:
 
 @dataclass(frozen=True)
 class OutputConfig:
-    """Checkpoint interval and the steps whose Gauss-point fields are mapped."""
+    """Checkpoint interval and the steps whose Gauss-point fields are mapped: ``field_steps`` by step
+    number, or ``field_strains`` by axial strain (the converged step nearest each; a run whose steps are
+    sized by the Gauss points has no fixed step per strain). Neither: the middle and last steps."""
 
     checkpoint_every: int = 5
     field_steps: tuple[int, ...] = ()
+    field_strains: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         positive(self.checkpoint_every, "output.checkpoint_every")
         for i, s in enumerate(self.field_steps):
             positive(s, f"output.field_steps[{i}]", strict=False)
+        for i, s in enumerate(self.field_strains):
+            positive(s, f"output.field_strains[{i}]")
+        if self.field_steps and self.field_strains:
+            raise CaseError("output: give field_steps or field_strains, not both")
 
 
 @dataclass(frozen=True)
