@@ -28,6 +28,8 @@ from scipy.linalg import fractional_matrix_power
 
 from yade_rev import inspection, prepare, scene
 from yade_rev.errors import DeformationError, SpecError, StateError
+from yade_rev.relaxation import Relaxation
+from yade_rev.relaxation import relax as relax_sample
 from yade_rev.spec import QuasiStatic, RevSpec
 from yade_rev.state import (
     DeformResult,
@@ -41,7 +43,6 @@ from yade_rev.state import (
 log = logging.getLogger(__name__)
 
 ENV_CACHE = "FEMXDEM_CACHE"
-RELAX_CHECK_EVERY = 10
 
 
 def default_cache_dir() -> Path:
@@ -77,26 +78,17 @@ def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
     return (root - np.eye(2)) / dt
 
 
-def _relax(qs: QuasiStatic, step) -> tuple[int, float]:
-    """Relax the live scene (velGrad 0) by ``step()`` calls as ``qs`` says; returns the relaxation steps and
-    the final unbalanced-force ratio."""
-    for _ in range(qs.min_relax_steps):
-        step()
-    relax_steps = qs.min_relax_steps
-    unb = scene.unbalanced()
-    while unb > qs.relax_tolerance and relax_steps < qs.max_relax_steps:
-        for _ in range(RELAX_CHECK_EVERY):
+def _relax(qs: QuasiStatic, step) -> Relaxation:
+    """Relax YADE's live scene (velGrad 0) by ``step()`` calls as ``qs`` says (yade_rev.relaxation)."""
+
+    def run(n: int) -> None:
+        for _ in range(n):
             step()
-        relax_steps += RELAX_CHECK_EVERY
-        unb = scene.unbalanced()
-    if unb > qs.relax_tolerance:
-        log.warning(
-            "relaxation stopped at max_relax_steps = %d with unbalanced %.2e > %.2e",
-            qs.max_relax_steps,
-            unb,
-            qs.relax_tolerance,
-        )
-    return relax_steps, unb
+
+    def piola() -> np.ndarray:
+        return first_piola(scene.deformation_gradient(), scene.cauchy_stress())
+
+    return relax_sample(qs, run, scene.unbalanced, piola)
 
 
 class Rev(RevBase):
@@ -214,7 +206,7 @@ class Rev(RevBase):
             step()
         scene.set_velgrad(np.zeros((2, 2)))
         step()
-        relax_steps, unb = _relax(qs, step) if relax else (0, float("nan"))
+        relaxed = _relax(qs, step) if relax else None
         step_time = time.perf_counter() - t_step
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
@@ -223,8 +215,9 @@ class Rev(RevBase):
             cauchy=sigma,
             P=first_piola(F, sigma),
             dem_steps=n + 1,
-            relax_steps=relax_steps,
-            unbalanced=unb,
+            relax_steps=relaxed.steps if relaxed else 0,
+            unbalanced=relaxed.unbalanced if relaxed else float("nan"),
+            stress_noise=relaxed.noise if relaxed else np.zeros((2, 2)),
             wall_time=time.perf_counter() - t0,
             step_time=step_time,
         )

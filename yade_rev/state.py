@@ -240,7 +240,8 @@ class DeformResult:
     """The outcome of one increment. Stresses 2D, tension positive, force per length.
 
     ``dem_steps``: steps of the loading phase (including the one step that completes the deferred
-    velGrad); ``relax_steps``: steps of the relaxation; ``unbalanced``: the final unbalanced-force ratio.
+    velGrad); ``relax_steps``: steps of the relaxation; ``unbalanced``: the final unbalanced-force ratio;
+    ``stress_noise`` (2, 2): the half-range of P over the relaxation's last readings (yade_rev.relaxation).
     Times in seconds: ``wall_time`` whole call; ``step_time`` inside the O.step() loops only;
     ``restore_time`` / ``save_time`` the state switching around it.
     """
@@ -255,9 +256,10 @@ class DeformResult:
     step_time: float
     restore_time: float = 0.0
     save_time: float = 0.0
+    stress_noise: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
 
     def __post_init__(self) -> None:
-        for name in ("F", "cauchy", "P"):
+        for name in ("F", "cauchy", "P", "stress_noise"):
             object.__setattr__(self, name, _frozen_array(getattr(self, name)))
 
     @property

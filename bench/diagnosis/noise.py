@@ -31,7 +31,8 @@ from cases import build
 from cases.config import build_rev_spec
 from fem import solver as fs
 from yade_rev import QuasiStatic, Rev, RevState, scene
-from yade_rev.rev import RELAX_CHECK_EVERY, first_piola
+from yade_rev.relaxation import RELAX_CHECK_EVERY
+from yade_rev.rev import first_piola
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,8 @@ from scipy.linalg import fractional_matrix_power
 from yade_rev.errors import DeformationError, StateError
 from yade_rev.native.engine import ContactModel, NativeDem
 from yade_rev.native.sample import Sample
+from yade_rev.relaxation import Relaxation
+from yade_rev.relaxation import relax as relax_sample
 from yade_rev.spec import QuasiStatic, RevSpec
 from yade_rev.state import (
     DeformResult,
@@ -38,7 +40,6 @@ from yade_rev.state import (
 
 log = logging.getLogger(__name__)
 
-RELAX_CHECK_EVERY = 10
 #: Neighbour-list skin as a fraction of the largest radius (quasi-static runs rebuild rarely with it).
 SKIN = 0.2
 #: Native steps per REV step. Gear's predictor-corrector takes the viscous force from its predicted
@@ -198,19 +199,7 @@ class NativeRev(RevBase):
             dem.step(L)
         for _ in range(SUBSTEPS):
             dem.step(zero)
-        relax_steps, unb = 0, float("nan")
-        if relax:
-            for _ in range(qs.min_relax_steps * SUBSTEPS):
-                dem.step(zero)
-            relax_steps = qs.min_relax_steps
-            unb = dem.unbalanced()
-            while unb > qs.relax_tolerance and relax_steps < qs.max_relax_steps:
-                for _ in range(RELAX_CHECK_EVERY * SUBSTEPS):
-                    dem.step(zero)
-                relax_steps += RELAX_CHECK_EVERY
-                unb = dem.unbalanced()
-            if unb > qs.relax_tolerance:
-                log.warning("native relaxation stopped at %d steps with unbalanced %.2e", relax_steps, unb)
+        relaxed = self._relax(dem, qs) if relax else None
         sigma = dem.stress()
         wall = time.perf_counter() - t0
         return DeformResult(
@@ -218,11 +207,26 @@ class NativeRev(RevBase):
             cauchy=sigma,
             P=first_piola(dem.F, sigma),
             dem_steps=int(n) + 1,
-            relax_steps=relax_steps,
-            unbalanced=unb,
+            relax_steps=relaxed.steps if relaxed else 0,
+            unbalanced=relaxed.unbalanced if relaxed else float("nan"),
+            stress_noise=relaxed.noise if relaxed else np.zeros((2, 2)),
             wall_time=wall,
             step_time=wall,
         )
+
+    @staticmethod
+    def _relax(dem, qs: QuasiStatic) -> Relaxation:
+        """Relax the live sample as ``qs`` says (yade_rev.relaxation), SUBSTEPS native steps per REV step."""
+        zero = np.zeros((2, 2))
+
+        def run(n: int) -> None:
+            for _ in range(n * SUBSTEPS):
+                dem.step(zero)
+
+        def piola() -> np.ndarray:
+            return first_piola(dem.F, dem.stress())
+
+        return relax_sample(qs, run, dem.unbalanced, piola, engine="native ")
 
     # -- the live sample -----------------------------------------------------------------------------
     def deformation_gradient(self) -> np.ndarray:
