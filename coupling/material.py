@@ -155,6 +155,7 @@ class DemMaterial:
         self._init_tangent_memory(tangent_memory or {})
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
         self._trial_void_ratio: np.ndarray | None = None
+        self._trial_noise: np.ndarray | None = None
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
         # Identical points get identical answers across workers (coupling.identity); with dedupe only.
         self._identity = (
@@ -224,9 +225,9 @@ class DemMaterial:
             if not error.material:
                 raise
             raise MaterialFailure(f"a REV could not follow its increment ({error})") from error
-        P, perturbed, stiffness, void_ratio = self._gather(replies, len(offsets), want_stiffness)
+        P, perturbed, stiffness, void_ratio, noise = self._gather(replies, len(offsets), want_stiffness)
         if same is not None:
-            P, perturbed, void_ratio = P[same], perturbed[same], void_ratio[same]
+            P, perturbed, void_ratio, noise = P[same], perturbed[same], void_ratio[same], noise[same]
             stiffness = None if stiffness is None else stiffness[same]
         self._trial_increments = increments
         self.stats.last.wall_time = time.perf_counter() - started
@@ -234,6 +235,7 @@ class DemMaterial:
         self.stats.evaluations += 1
         self._trial_F = F.copy()
         self._trial_void_ratio = void_ratio
+        self._trial_noise = noise
         self._trial_P = P
         if self.strategy == "secant":
             self._learn_secant(increments, P)
@@ -292,11 +294,13 @@ class DemMaterial:
 
     def _gather(self, replies, n_offsets: int, want_stiffness: bool):
         """The workers' replies as P (n_gp, 2, 2), perturbed P (n_gp, m, 2, 2), stiffness (n_gp, 2, 2, 2, 2)
-        or None, void ratios (n_gp,); their cost goes to stats.last (wall time excluded) and per_worker."""
+        or None, void ratios (n_gp,), stress noise (n_gp, 2, 2); their cost goes to stats.last (wall time
+        excluded) and per_worker."""
         P = np.empty((self.n_gauss_points, 2, 2))
         perturbed = np.empty((self.n_gauss_points, n_offsets, 2, 2))
         stiffness = np.empty((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
         void_ratio = np.empty(self.n_gauss_points)
+        noise = np.zeros((self.n_gauss_points, 2, 2))
         call = CallStats()
         for worker, (points, reply) in enumerate(zip(self._points, replies, strict=True)):
             if reply is None:
@@ -304,12 +308,19 @@ class DemMaterial:
             P[points] = reply.stress
             perturbed[points] = reply.perturbed
             void_ratio[points] = reply.void_ratio
+            if reply.stress_noise is not None:
+                noise[points] = reply.stress_noise
             if want_stiffness:
                 stiffness[points] = reply.stiffness
             call.add(dataclasses.replace(reply.stats, wall_time=0.0))
             self.stats.per_worker[worker].add(reply.stats)
         self.stats.last = call
-        return P, perturbed, stiffness, void_ratio
+        return P, perturbed, stiffness, void_ratio, noise
+
+    def stress_noise(self) -> np.ndarray | None:
+        """(n_gp, 2, 2) how much each REV's relaxed P still moved at the end of the last evaluation's
+        relaxation (yade_rev.relaxation; 0 where unknown), the scale fem maps to a residual floor."""
+        return self._trial_noise
 
     def commit(self) -> None:
         """The last evaluated trial of every Gauss point becomes its committed state."""

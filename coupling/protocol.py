@@ -89,7 +89,8 @@ class EvaluateReply:
     """Results for the points of an `Evaluate`, in its order.
 
     stress: (n, 2, 2) first Piola-Kirchhoff P after the main run; perturbed: (n, m, 2, 2) P after
-    each offset run; stiffness: (n, 2, 2, 2, 2) affine contact stiffness S after the main run, or None.
+    each offset run; stiffness: (n, 2, 2, 2, 2) affine contact stiffness S after the main run, or None;
+    stress_noise: (n, 2, 2) the main run's stress noise (yade_rev.relaxation), or None (not measured).
     """
 
     worker: int
@@ -98,6 +99,7 @@ class EvaluateReply:
     stiffness: np.ndarray | None
     void_ratio: np.ndarray
     stats: CallStats = field(default_factory=CallStats)
+    stress_noise: np.ndarray | None = None
     version: int = PROTOCOL_VERSION
 
 

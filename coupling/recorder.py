@@ -70,6 +70,8 @@ def reference_record(initial_stress: np.ndarray) -> SimpleNamespace:
         energies=[],
         cuts=0,
         noise_floor=False,
+        floor=np.nan,
+        floor_converged=False,
         mean_cauchy=np.asarray(initial_stress, dtype=float),
     )
 
@@ -92,6 +94,8 @@ def history_row(record, wall: float, delta: CallStats | None, worker_runs: list[
         "switch_time": 0.0 if delta is None else float(delta.restore_time + delta.save_time),
         "cuts": int(getattr(record, "cuts", 0)),
         "noise_floor": bool(getattr(record, "noise_floor", False)),
+        "residual_floor": float(getattr(record, "floor", np.nan)),
+        "floor_converged": bool(getattr(record, "floor_converged", False)),
         "mean_cauchy": np.asarray(record.mean_cauchy, dtype=float),
         "worker_runs": np.asarray(worker_runs, dtype=np.int64),
     }
@@ -182,12 +186,18 @@ class RunRecorder:
     def _log_progress(self, record, delta: CallStats, worker_runs: list[int], wall: float, now: float) -> None:
         remaining = (1.0 - record.load_factor) / max(record.load_factor - self.first_load_factor, 1e-300)
         eta = (now - self.started) * remaining if record.load_factor < 1.0 else 0.0
+        floor = getattr(record, "floor", 0.0)
+        accepted = " at the measured floor" if getattr(record, "floor_converged", False) else ""
+        accepted = " best iterate kept" if getattr(record, "noise_floor", False) else accepted
         log.info(
-            "step %d  load %.4f  Newton %d (residuals %s)  REV runs %d (+%d shared)  split %s  %.1f s  ETA %s",
+            "step %d  load %.4f  Newton %d (residuals %s; floor %.1e%s)  REV runs %d (+%d shared)  split %s  "
+            "%.1f s  ETA %s",
             record.step,
             record.load_factor,
             record.iterations,
             " ".join(f"{r:.1e}" for r in record.residuals),
+            floor,
+            accepted,
             delta.runs,
             delta.saved_runs,
             "/".join(str(r) for r in worker_runs),

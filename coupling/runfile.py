@@ -11,6 +11,8 @@ file in the same folder, then a rename) after every converged step and at the en
   k-th converged step: ``step``, ``load_factor``, ``iterations``, ``residual``, ``energy`` (NaN in row 0),
   ``wall_time``, ``rev_runs``, ``saved_runs``, ``dem_steps``, ``yade_time``, ``switch_time``, ``cuts``,
   ``noise_floor`` (accepted at its best iterate, see fem.NewtonSettings.acceptable_residual),
+  ``residual_floor`` (the floor the REVs' measured stress noise makes, fem.acceptance; NaN in files before
+  it), ``floor_converged`` (converged at that floor, fem.NewtonSettings.floor_multiple),
   ``mean_cauchy`` (n, 2, 2) (row 0: the initial stress), ``worker_runs`` (n, n_workers), and
   ``boundary_forces/<set>`` (n, 2) (from row 1: the reference state has no solve);
 - ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp);
@@ -54,6 +56,8 @@ HISTORY_SCALARS = (
     "switch_time",
     "cuts",
     "noise_floor",
+    "residual_floor",
+    "floor_converged",
 )
 FIELDS = ("u", "F", "P", "cauchy", "void_ratio")
 
@@ -103,9 +107,16 @@ class RunData:
 
     def append(self, row: dict, forces: dict[str, np.ndarray], fields: dict[str, np.ndarray]) -> None:
         """Add one record: history ``row`` (name -> scalar or array), boundary ``forces`` (set -> (2,)),
-        Gauss-point and nodal ``fields`` (name -> array, see the module docstring)."""
+        Gauss-point and nodal ``fields`` (name -> array, see the module docstring). A column the run's
+        earlier records lack (a run resumed from an older file) gets NaN (False) in them."""
+        before = self.n_records
         for name, value in row.items():
-            self.history.setdefault(name, []).append(np.asarray(value))
+            value = np.asarray(value)
+            if name not in self.history and before:
+                self.history[name] = [
+                    np.zeros_like(value) if value.dtype == bool else np.full_like(value, np.nan, float)
+                ] * before
+            self.history.setdefault(name, []).append(value)
         for name, value in forces.items():
             self.boundary_forces.setdefault(name, []).append(np.asarray(value, dtype=float))
         for name, value in fields.items():

@@ -47,6 +47,7 @@ class _Trial:
     stress: np.ndarray
     n_steps: int
     void_ratio: float
+    noise: np.ndarray  # (2, 2) the stress noise of the main run (yade_rev.relaxation)
     perturbed: dict[bytes, np.ndarray] = field(default_factory=dict)
     stiffness: np.ndarray | None = None
 
@@ -62,7 +63,8 @@ class GaussPointStore:
         self._trial_of: dict[int, str] = {}
         self._trials: dict[str, _Trial] = {}
         # Void ratio of each committed state, known when a run of this store produced it.
-        self._committed_void_ratio: dict[str, float] = {}
+        # A committed state's void ratio and stress noise (2, 2), for the trials of a zero increment.
+        self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, message: Setup) -> None:
@@ -125,6 +127,7 @@ class GaussPointStore:
         perturbed = np.empty((n_points, n_offsets, 2, 2))
         stiffness = np.empty((n_points, 2, 2, 2, 2)) if message.stiffness else None
         void_ratio = np.empty(n_points)
+        noise = np.empty((n_points, 2, 2))
         for row, (gp, increment) in enumerate(zip(message.gauss_points, message.increments, strict=True)):
             committed_key = self._committed_key(gp)
             increment = np.ascontiguousarray(increment, dtype=float) + 0.0  # canonical zero
@@ -153,9 +156,10 @@ class GaussPointStore:
                 stiffness[row] = trial.stiffness
             stress[row] = trial.stress
             void_ratio[row] = trial.void_ratio
+            noise[row] = trial.noise
             self._trial_of[gp] = trial_key
         stats.wall_time = time.perf_counter() - started
-        return EvaluateReply(self.worker, stress, perturbed, stiffness, void_ratio, stats)
+        return EvaluateReply(self.worker, stress, perturbed, stiffness, void_ratio, stats, noise)
 
     def _committed_key(self, gp: int) -> str:
         try:
@@ -180,7 +184,7 @@ class GaussPointStore:
         self._account(result, stats)
         self._states[trial_key] = state
         # dem_steps counts the n loading steps plus the one that completes the deferred velGrad.
-        trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.void_ratio())
+        trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.void_ratio(), result.stress_noise)
         self._trials[trial_key] = trial
         return trial
 
@@ -194,15 +198,17 @@ class GaussPointStore:
         """
         committed = self._states[committed_key]
         rev = self._rev_for(committed)
-        void_ratio = self._committed_void_ratio.get(committed_key)
-        if void_ratio is None:  # a state of the set-up, a checkpoint or a replaced worker: read it once
+        reading = self._committed_reading.get(committed_key)
+        if reading is None:  # a state of the set-up, a checkpoint or a replaced worker: read it once
             started = time.perf_counter()
             rev.restore(committed)
             stats.restore_time += time.perf_counter() - started
-            void_ratio = self._committed_void_ratio[committed_key] = rev.void_ratio()
+            # Its relaxation's noise is not in the state: unknown, 0 (no floor is claimed for it).
+            reading = self._committed_reading[committed_key] = (rev.void_ratio(), np.zeros((2, 2)))
+        void_ratio, noise = reading
         stats.saved_runs += 1
         n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
-        trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio)
+        trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio, noise)
         self._trials[trial_key] = trial
         return trial
 
@@ -230,7 +236,7 @@ class GaussPointStore:
         for gp, trial_key in self._trial_of.items():
             trial = self._trials[trial_key]  # its key is the committed one for a zero increment
             self._committed[gp] = trial.key
-            self._committed_void_ratio[trial.key] = trial.void_ratio
+            self._committed_reading[trial.key] = (trial.void_ratio, trial.noise)
         self._forget_trials()
 
     def revert(self) -> None:
@@ -243,8 +249,8 @@ class GaussPointStore:
         alive = set(self._committed.values())
         for key in [key for key in self._states if key not in alive]:
             del self._states[key]
-        for key in [key for key in self._committed_void_ratio if key not in alive]:
-            del self._committed_void_ratio[key]
+        for key in [key for key in self._committed_reading if key not in alive]:
+            del self._committed_reading[key]
 
     def export_states(self) -> StatesReply:
         """The committed key of every owned point and each committed state's bytes, once."""

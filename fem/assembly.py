@@ -94,6 +94,13 @@ class Assembler:
         fe = np.einsum("eqiJ,eqaJ,eq->eai", Pe, self.G, self.weights)
         return np.bincount(self.element_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs)
 
+    def force_noise(self, noise: ndarray) -> ndarray:
+        """The spread (n_dofs,) of f_int when every component of P at every Gauss point carries an
+        independent error of size noise (n_gp, 2, 2): sqrt(sum_q sum_J (dN_a/dX_J w noise_iJ)^2)."""
+        ne = noise.reshape(*self.weights.shape, 2, 2)
+        fe = np.einsum("eqiJ,eqaJ,eq->eai", ne**2, self.G**2, self.weights**2)
+        return np.sqrt(np.bincount(self.element_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs))
+
     def stiffness(self, A: ndarray) -> sp.csr_matrix:
         """K[a i, b k] = sum_q dN_a/dX_J A_iJkL dN_b/dX_L w, sparse (n_dofs, n_dofs); A (n_gp, 2, 2, 2, 2)."""
         Ae = A.reshape(*self.weights.shape, 2, 2, 2, 2)

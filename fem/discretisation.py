@@ -46,11 +46,13 @@ def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
 
 @dataclass
 class Evaluation:
-    """The material's response at one iterate: F, P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) or None."""
+    """The material's response at one iterate: F, P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) or None, and the
+    noise of P (n_gp, 2, 2) when the material measures it (Material.stress_noise), else None."""
 
     F: ndarray
     P: ndarray
     A: ndarray | None
+    noise: ndarray | None = None
 
 
 @dataclass
@@ -110,7 +112,20 @@ class Discretisation:
                 raise MaterialError(f"material returned A of shape {A.shape}, expected {(n_gp, 2, 2, 2, 2)}")
         if not np.all(np.isfinite(P)) or (tangent and not np.all(np.isfinite(A))):
             raise AttemptFailed("material returned NaN or inf")
-        return Evaluation(F, P, A if tangent else None)
+        return Evaluation(F, P, A if tangent else None, self._stress_noise(n_gp))
+
+    def _stress_noise(self, n_gp: int) -> ndarray | None:
+        """The material's noise of its last P (n_gp, 2, 2), if it measures one (an optional method)."""
+        measure = getattr(self.problem.material, "stress_noise", None)
+        noise = measure() if callable(measure) else None
+        if noise is None:
+            return None
+        noise = np.asarray(noise, dtype=float)
+        if noise.shape != (n_gp, 2, 2) or not np.all(np.isfinite(noise)):
+            raise MaterialError(
+                f"material returned a stress noise of shape {noise.shape}, expected finite {(n_gp, 2, 2)}"
+            )
+        return np.abs(noise)
 
     def external_force(self, u: ndarray, lam: float) -> ndarray:
         """External nodal forces (n_dofs,) at displacement u (n_dofs,) and load factor lam."""
@@ -160,6 +175,11 @@ class Discretisation:
         R = f_int - f_ext
         r = R[bc.free] + (self.C_free.T @ mu if len(mu) else 0.0)
         violation = bc.C @ u - bc.constraint_rhs(lam)
+        floor = 0.0
+        if evaluation.noise is not None:
+            # The residual the material's noise alone makes, through the same assembly and scale.
+            spread = self.assembler.force_noise(evaluation.noise)[bc.free]
+            floor = relative_residual(spread, f_int, f_ext)
         return Iterate(
             x=u[bc.free],
             multipliers=mu,
@@ -168,6 +188,7 @@ class Discretisation:
             constraints_ok=self.constraints_hold(u, violation, lam),
             has_tangent=evaluation.A is not None,
             data=Linearisation(u, lam, evaluation, f_int, R[bc.free], violation),
+            floor=floor,
         )
 
     def tangent(self, iterate: Iterate) -> sp.csr_matrix:

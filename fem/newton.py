@@ -1,9 +1,11 @@
-"""Newton-Raphson over plain callables, its pure convergence test, and the noise-floor acceptance policy.
+"""Newton-Raphson over plain callables, its pure convergence test, and convergence at a measured floor.
 
 Newton knows nothing of meshes: a ``NewtonSystem`` gives the residual of an iterate (unknowns x and
 multipliers mu), the operator (tangent) at an iterate and the correction it gives. The caller may pass
 another ``tangent`` callable, asked at every iterate (a tangent reused over a step, a secant update, a
-positive-definite fallback), and an acceptance policy for noisy materials (``FloorAcceptance``).
+positive-definite fallback), and an acceptance policy for noisy materials (fem.acceptance). An iterate
+whose residual is at the floor its material's measured noise makes (``Iterate.floor``) is converged
+there when NewtonSettings.floor_multiple asks for it (``at_measured_floor``).
 """
 
 from __future__ import annotations
@@ -11,8 +13,8 @@ from __future__ import annotations
 import enum
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy import ndarray
@@ -20,14 +22,15 @@ from numpy import ndarray
 from .errors import AttemptFailed
 from .settings import NewtonSettings
 
+if TYPE_CHECKING:
+    from .acceptance import AcceptancePolicy
+
 logger = logging.getLogger(__name__)
 
 #: No assembled relative residual falls below ROUND_OFF_FACTOR * eps * sqrt(n_unknowns) (measured: Newton
 #: on a Neo-Hookean rough compression to 30 % bottoms out at 3.7-4.2 eps sqrt(n) for 42 to 1666 DOFs; at
 #: small loads the floor is higher, the stress itself cancelling to round-off, F - F^-T).
 ROUND_OFF_FACTOR = 4.0
-#: A residual is progress when below this fraction of the last progress (FloorAcceptance's stall test).
-STALL_PROGRESS = 0.9
 
 
 class Outcome(enum.Enum):
@@ -38,6 +41,7 @@ class Outcome(enum.Enum):
     DIVERGED = "diverged"
     STALLED = "stalled"
     ACCEPTED_AT_FLOOR = "accepted at the noise floor"
+    MEASURED_FLOOR = "converged at the measured floor"
 
 
 @dataclass
@@ -53,6 +57,7 @@ class Iterate:
     constraints_ok: bool
     has_tangent: bool
     data: Any = None
+    floor: float = 0.0  # the relative residual the material's measured noise alone makes (0: none measured)
 
 
 @dataclass(frozen=True)
@@ -75,7 +80,7 @@ class NewtonSystem:
 
 @dataclass
 class NewtonResult:
-    """A successful attempt: outcome CONVERGED or ACCEPTED_AT_FLOOR, the iterate taken, its index
+    """A successful attempt: outcome CONVERGED, MEASURED_FLOOR or ACCEPTED_AT_FLOOR, the iterate taken, its index
     (corrections before it), and the relative residual and energy of every iterate up to it."""
 
     outcome: Outcome
@@ -88,6 +93,22 @@ class NewtonResult:
 def round_off_floor(n_unknowns: int) -> float:
     """A lower bound of the relative residual that double precision reaches with n_unknowns unknowns."""
     return ROUND_OFF_FACTOR * float(np.finfo(float).eps) * float(np.sqrt(max(n_unknowns, 1)))
+
+
+def floor_limit(floor_multiple: float | None, cap: float | None, floor: float) -> float:
+    """The residual an iterate of measured floor ``floor`` may be accepted at: floor_multiple x floor,
+    capped by ``cap`` (acceptable_residual) when set; 0 without floor_multiple."""
+    if floor_multiple is None:
+        return 0.0
+    limit = floor_multiple * floor
+    return limit if cap is None else min(limit, cap)
+
+
+def at_measured_floor(settings: NewtonSettings, iterate: Iterate, correction: float, change: float) -> bool:
+    """Whether ``iterate`` (reached by a correction of norm ``correction``, the attempt having changed the
+    unknowns by ``change`` in all) is converged at its measured floor (NewtonSettings.floor_multiple)."""
+    limit = floor_limit(settings.floor_multiple, settings.acceptable_residual, iterate.floor)
+    return iterate.constraints_ok and iterate.residual <= limit and correction <= settings.floor_correction * change
 
 
 def convergence_test(
@@ -127,81 +148,6 @@ def convergence_test(
     if residual > settings.residual_tolerance and residual > settings.divergence_factor * first_residual:
         return Outcome.DIVERGED
     return Outcome.CONTINUE
-
-
-@dataclass
-class Candidate:
-    """An iterate kept by an acceptance policy, with the norms of the attempt up to it."""
-
-    residual: float
-    iterate: int
-    x: ndarray
-    multipliers: ndarray
-    residuals: list[float]
-    energies: list[float]
-
-
-class AcceptancePolicy(Protocol):
-    """What Newton asks of an acceptance policy (``FloorAcceptance``; a measured-floor one may follow)."""
-
-    acceptable_residual: float
-
-    def reset(self) -> None: ...
-
-    def observe(self, k: int, iterate: Iterate, residuals: list[float], energies: list[float]) -> Outcome: ...
-
-    def stall_message(self, k: int, residual: float) -> str: ...
-
-    def fallback(self) -> Candidate | None: ...
-
-
-@dataclass
-class FloorAcceptance:
-    """Noise-floor acceptance (NewtonSettings.acceptable_residual): an attempt that fails, or whose
-    residual makes no STALL_PROGRESS progress for ``stall_iterations`` iterates, keeps its best iterate
-    (lowest residual, constraints holding) when that one's residual is <= ``acceptable_residual``.
-
-    Newton calls ``reset`` at the start of each attempt, ``observe`` at every iterate after the
-    predictor, and ``fallback`` when the attempt failed.
-    """
-
-    acceptable_residual: float
-    stall_iterations: int
-    best: Candidate | None = field(default=None, init=False)
-    progress_residual: float = field(default=np.inf, init=False)
-    progress_iterate: int = field(default=0, init=False)
-
-    def reset(self) -> None:
-        self.best, self.progress_residual, self.progress_iterate = None, np.inf, 0
-
-    def observe(self, k: int, iterate: Iterate, residuals: list[float], energies: list[float]) -> Outcome:
-        """Note iterate k (whose norms are not yet in residuals, energies); STALLED or CONTINUE."""
-        if not iterate.constraints_ok:
-            return Outcome.CONTINUE
-        residual = iterate.residual
-        if self.best is None or residual < self.best.residual:
-            self.best = Candidate(
-                residual, k, iterate.x.copy(), iterate.multipliers.copy(), [*residuals, residual], [*energies, np.nan]
-            )
-        if residual < STALL_PROGRESS * self.progress_residual:
-            self.progress_residual, self.progress_iterate = residual, k
-        if k - self.progress_iterate >= self.stall_iterations:
-            # Accepted by fallback() when the best is acceptable; otherwise the step is cut at once.
-            return Outcome.STALLED
-        return Outcome.CONTINUE
-
-    def stall_message(self, k: int, residual: float) -> str:
-        return (
-            f"residual {residual:.3e}: no {1 - STALL_PROGRESS:.0%} progress on "
-            f"{self.progress_residual:.3e} (iterate {self.progress_iterate}) for "
-            f"{k - self.progress_iterate} iterates"
-        )
-
-    def fallback(self) -> Candidate | None:
-        """The iterate to accept after a failed or stalled attempt, or None."""
-        if self.best is None or self.best.residual > self.acceptable_residual:
-            return None
-        return self.best
 
 
 @dataclass
@@ -273,9 +219,22 @@ def _iterate(
     """The iterations of one attempt (see ``newton``)."""
     residuals, energies, first = history.residuals, history.energies, history.first
     floor = round_off_floor(len(x))
+    start, correction = x, np.inf
     for k in range(first, settings.max_iterations + first + 1):
         iterate = system.residual(x, mu, not settings.tangent_on_demand)
         residual = iterate.residual
+        if (
+            k > first
+            and residual > settings.residual_tolerance
+            and at_measured_floor(settings, iterate, correction, float(np.linalg.norm(x - start)))
+        ):
+            residuals.append(residual)
+            energies.append(float("nan"))
+            logger.info(
+                "step to %s: converged at the measured floor: residual %.2e <= %g x floor %.2e, last correction "
+                "%.2e", label, residual, settings.floor_multiple, iterate.floor, correction,
+            )  # fmt: skip
+            return NewtonResult(Outcome.MEASURED_FLOOR, iterate, k, residuals, energies)
         if acceptance is not None and acceptance.observe(k, iterate, residuals, energies) is Outcome.STALLED:
             raise AttemptFailed(acceptance.stall_message(k, residual), Outcome.STALLED)
         if not iterate.has_tangent and _converged_without_tangent(settings, k, first, iterate):
@@ -309,6 +268,7 @@ def _iterate(
                 Outcome.DIVERGED,
             )
         step_length = _step_length(system, settings, iterate, dx, mu_new, f"{label} iterate {k}")
+        correction = step_length * float(np.linalg.norm(dx))
         x = x + step_length * dx
         mu = mu + step_length * (mu_new - mu)
     raise AttemptFailed(

@@ -136,6 +136,8 @@ class StepRecord:
     mean_cauchy: (2, 2) volume average of the Cauchy stress over the current configuration.
     evaluations: material evaluations of this step (all attempts); cuts: failed attempts before success.
     noise_floor: the step was accepted at its best iterate (NewtonSettings.acceptable_residual).
+    floor: the measured residual floor of the accepted iterate (fem.acceptance; 0 when the material
+        measures no noise); floor_converged: it was converged at that floor (NewtonSettings.floor_multiple).
     """
 
     step: int
@@ -150,6 +152,8 @@ class StepRecord:
     evaluations: int
     increment: float
     noise_floor: bool = False
+    floor: float = 0.0
+    floor_converged: bool = False
 
 
 @dataclass

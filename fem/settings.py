@@ -59,6 +59,13 @@ class NewtonSettings:
     not F - F_committed: measured on the rough-platen case, a bound on the total increment pinned every
     correction at a length of 1e-16 once the predictor had put one Gauss point on it (bench/diagnosis,
     replay of the quick case's step 39). None (default): no limit.
+    floor_multiple: convergence that knows the material's noise (a material with ``stress_noise``, such as
+    the DEM REV: how much each relaxed P still moved at the end of its relaxation). The noise is assembled
+    like the residual into a floor (Iterate.floor); an iterate after at least one correction is converged
+    "at the measured floor" when its residual is <= floor_multiple x that floor, and <= acceptable_residual
+    when set (the cap), and its last correction changed the unknowns by at most floor_correction x their
+    change over the attempt. With it, a stalled attempt's best iterate is accepted only if it is below
+    floor_multiple x its own floor too. None (default): the floor is recorded, never used.
     """
 
     residual_tolerance: float = 1e-8
@@ -75,6 +82,8 @@ class NewtonSettings:
     acceptable_residual: float | None = None
     stall_iterations: int = 3
     trust_radius: float | None = None
+    floor_multiple: float | None = None
+    floor_correction: float = 0.1
 
     def __post_init__(self):
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
@@ -104,6 +113,15 @@ class NewtonSettings:
                 np.isfinite(self.trust_radius) and self.trust_radius > 0,
                 f"trust_radius must be None or finite and > 0, got {self.trust_radius!r}",
             )
+        if self.floor_multiple is not None:
+            require(
+                np.isfinite(self.floor_multiple) and self.floor_multiple > 0,
+                f"floor_multiple must be None or finite and > 0, got {self.floor_multiple!r}",
+            )
+        require(
+            np.isfinite(self.floor_correction) and self.floor_correction > 0,
+            f"floor_correction must be finite and > 0, got {self.floor_correction!r}",
+        )
         require(self.criterion in CRITERIA, f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         require(self.predictor in PREDICTORS, f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
 

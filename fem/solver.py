@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .acceptance import FloorAcceptance
 from .assembly import cauchy_from
 from .discretisation import Discretisation
 from .errors import AttemptFailed, ConvergenceError, EquilibriumError, SettingsError
-from .newton import FloorAcceptance, NewtonResult, Outcome, newton
+from .newton import NewtonResult, Outcome, newton
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
 from .settings import NewtonSettings, Stepping
 
@@ -185,7 +186,7 @@ def _attempt(
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None
     if settings.acceptable_residual is not None:
-        acceptance = FloorAcceptance(settings.acceptable_residual, settings.stall_iterations)
+        acceptance = FloorAcceptance(settings.acceptable_residual, settings.stall_iterations, settings.floor_multiple)
     system = disc.system(u, lam, settings.trust_radius)
     return newton(
         system, settings, u[bc.free], mu,
@@ -247,6 +248,8 @@ def _converged_step(
         evaluations=0,
         increment=float(step.increment),
         noise_floor=result.outcome is Outcome.ACCEPTED_AT_FLOOR,
+        floor=result.iterate.floor,
+        floor_converged=result.outcome is Outcome.MEASURED_FLOOR,
     )
     fields = StepFields(
         new_state.step, new_state.load_factor, ev.F, ev.P, cauchy_from(ev.F, ev.P), new_state.displacement,

@@ -1,4 +1,5 @@
-"""Hard cases stay stable (issue 17): a rough platen past its peak, a load step too large for the REVs.
+"""Hard cases stay stable (issue 17): a rough platen past its peak, a load step too large for the REVs,
+a dense sample sheared undrained (strong dilatancy), an absurd increment asked of a REV.
 
 One Q8 element (4 Gauss points) of 64-disc REVs on the in-process pool, the rough-platen quarter: u_x = 0
 and the platen on top, symmetry right and bottom, the follower pressure sigma0 on the left. Each test
@@ -14,8 +15,8 @@ import numpy as np
 import pytest
 
 from coupling import DemMaterial
-from fem.boundary import Dirichlet, Pressure
-from fem.errors import ConvergenceError
+from fem.boundary import Dirichlet, IsochoricSide, Periodic, Pressure
+from fem.errors import ConvergenceError, MaterialFailure
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, Stepping, solve
 
@@ -40,11 +41,23 @@ def _rough(material, sigma0: float, strain: float) -> Problem:
     return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
 
 
-def _solve(spec, cache, settings, stepping, tangent, strain=0.02, max_increment=5e-3, delta=None):
+def _undrained(material, sigma0: float, strain: float) -> Problem:
+    """The undrained case's element: lubricated platens, the sides a periodic pair moved apart at constant area."""
+    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
+    conditions = (
+        Dirichlet("bottom", 1, 0.0),
+        Dirichlet("top", 1, -strain),
+        Periodic("left", "right", (IsochoricSide(strain, 1.0, 1.0, 1.0), 0.0)),
+        Dirichlet("bottom-left", 0, 0.0),
+    )
+    return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
+
+
+def _solve(spec, cache, settings, stepping, tangent, strain=0.02, max_increment=5e-3, delta=None, case=_rough):
     with DemMaterial(
         spec, 4, pool="inprocess", cache_dir=cache, tangent=tangent, max_increment=max_increment, delta=delta
     ) as material:
-        result = solve(_rough(material, spec.sigma0, strain), stepping, settings)
+        result = solve(case(material, spec.sigma0, strain), stepping, settings)
         return result, material.stats.total.runs
 
 
@@ -59,6 +72,9 @@ def test_the_rough_platen_goes_past_its_peak_to_two_percent(small_spec, rev_cach
     ratio = [abs(f.P[:, 1, 1].mean() / f.P[:, 0, 0].mean()) for f in result.fields]
     assert int(np.argmax(ratio)) < len(ratio) - 1, "the stress ratio peaks before the end"
     assert runs < 500, runs  # measured 260 REV runs (2026-12-16)
+    # Every step records the floor its REVs' measured noise makes: far below the tolerance (issue 17, item 1).
+    floors = np.array([record.floor for record in result.history])
+    assert np.all(floors > 0) and floors.max() < ROUGH.residual_tolerance, floors
 
 
 @pytest.mark.slow
@@ -104,3 +120,29 @@ def test_companion_the_forward_tangent_at_a_noise_sized_delta_pays_seven_times_t
     result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "forward", max_increment=2e-2, delta=1e-9)
     assert result.state.load_factor == 1.0
     assert runs > 1000, runs
+
+
+def test_a_dense_sample_sheared_undrained_dilates_strongly_and_completes(small_spec, rev_cache):
+    """At constant area the dense sample's dilatancy raises the mean stress far above sigma0 (the undrained
+    case's (p', q) path climbing its line): the stiffening REVs must not stall Newton."""
+    stepping = Stepping(n_steps=10, min_increment=1 / 80, target_dF=2.5e-3)
+    result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "secant", strain=0.03, case=_undrained)
+    assert result.state.load_factor == 1.0 and _finite(result)
+    mean = [-np.trace(f.cauchy.mean(axis=0)) / 2 / small_spec.sigma0 for f in result.fields]
+    assert mean[-1] > 1.5, mean  # p' / sigma0 at 3 %: strong dilatancy
+    areas = [np.linalg.det(f.F).mean() for f in result.fields]
+    assert max(abs(a - 1.0) for a in areas) < 1e-6, areas
+    assert runs < 400, runs
+
+
+def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache):
+    """An iterate asking a Gauss point for |dF| = 0.3 (a diverging Newton direction): the material raises
+    MaterialFailure (the solver then shortens or cuts) and no REV runs it, no NaN comes back."""
+    with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant") as material:
+        F = np.repeat(np.eye(2)[None], 4, axis=0)
+        F[2] += np.array([[0.0, 0.3], [0.0, -0.3]])
+        with pytest.raises(MaterialFailure, match="max_increment"):
+            material.evaluate(F, tangent=False)
+        assert material.stats.total.runs == 0
+        P, _ = material.evaluate(np.repeat(np.eye(2)[None], 4, axis=0), tangent=False)  # still usable
+        assert np.all(np.isfinite(P))

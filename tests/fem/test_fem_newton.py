@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fem.acceptance import FloorAcceptance
 from fem.errors import AttemptFailed
-from fem.newton import FloorAcceptance, Iterate, NewtonSystem, Outcome, convergence_test, newton, round_off_floor
+from fem.newton import Iterate, NewtonSystem, Outcome, convergence_test, newton, round_off_floor
 from fem.settings import NewtonSettings
 
 
