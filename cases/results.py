@@ -31,6 +31,8 @@ class Curve:
         eps_a: (n,) axial strain, compression positive.
         eps_v: (n,) volumetric strain (A - A0) / A0, dilation positive.
         cauchy: (n, 2, 2) macroscopic Cauchy stress, tension positive.
+        kept: (n,) bool, the records of steps accepted at their best iterate after a stall (the figures
+            mark them); empty for a curve without solver (the direct DEM).
     """
 
     label: str
@@ -39,6 +41,7 @@ class Curve:
     cauchy: ndarray
     sigma0: float
     extra: dict = field(default_factory=dict)
+    kept: ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def p(self) -> ndarray:
@@ -125,7 +128,9 @@ def fem_curve(case, run: RunData, label: str) -> Curve:
     if cauchy is None:
         raise ValueError("run.h5 holds neither history/mean_cauchy nor fields/cauchy")
     n = min(len(eps_a), len(cauchy))
-    return Curve(label, eps_a[:n], eps_v[:n], cauchy[:n], case.sigma0)
+    kept = run.column("noise_floor")
+    kept = np.zeros(n, dtype=bool) if kept is None else np.asarray(kept[:n], dtype=bool)
+    return Curve(label, eps_a[:n], eps_v[:n], cauchy[:n], case.sigma0, kept=kept)
 
 
 def deviation(fem: Curve, ref: Curve) -> dict:

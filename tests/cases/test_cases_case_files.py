@@ -9,8 +9,24 @@ from cases.config import CaseError, case_table, config_text, list_cases, load_ca
 PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 
 
+#: Shipped beyond the paper: the heterogeneous specimen that localises (issue 17, item 5).
+BEYOND = ("biaxial-drained-localising",)
+
+
 def test_the_four_paper_cases_are_shipped():
-    assert sorted(p.stem for p in list_cases()) == sorted(PAPER)
+    assert sorted(p.stem for p in list_cases()) == sorted(PAPER + BEYOND)
+
+
+def test_the_localising_case_gives_every_gauss_point_its_own_sample():
+    from cases.runner import material_options
+
+    case = load_case("biaxial-drained-localising")
+    assert (case.mesh.nx, case.mesh.ny, case.mesh.height) == (4, 8, 2.0) and case.rev_spec.n_discs == 100
+    seeds = material_options(case, 128)["seeds"]
+    assert len(set(seeds)) == 128
+    coarse = load_case("biaxial-drained-localising", preset="coarse")
+    assert (coarse.mesh.nx, coarse.mesh.ny) == (2, 4) and coarse.rev_spec == case.rev_spec
+    assert not case.homogeneous
 
 
 @pytest.mark.parametrize("name", PAPER)
