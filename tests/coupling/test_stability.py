@@ -132,7 +132,7 @@ def test_a_dense_sample_sheared_undrained_dilates_strongly_and_completes(small_s
     assert mean[-1] > 1.5, mean  # p' / sigma0 at 3 %: strong dilatancy
     areas = [np.linalg.det(f.F).mean() for f in result.fields]
     assert max(abs(a - 1.0) for a in areas) < 1e-6, areas
-    assert runs < 400, runs
+    assert runs < 105, runs  # measured 69 REV runs (the four points share their runs)
 
 
 def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache):
@@ -146,3 +146,24 @@ def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache
         assert material.stats.total.runs == 0
         P, _ = material.evaluate(np.repeat(np.eye(2)[None], 4, axis=0), tangent=False)  # still usable
         assert np.all(np.isfinite(P))
+
+
+def test_companion_the_settings_of_before_pay_twice_the_runs_undrained(small_spec, rev_cache):
+    """The same undrained element with the forward tangent, the du . r line search, stall after 2 iterates and
+    no trust region: it completes too, at about twice the REV runs (measured 140 against 69)."""
+    stepping = Stepping(n_steps=10, min_increment=1 / 80)
+    result, runs = _solve(small_spec, rev_cache, BEFORE, stepping, "forward", strain=0.03, case=_undrained)
+    assert result.state.load_factor == 1.0
+    assert runs > 105, runs
+
+
+@pytest.mark.slow
+def test_companion_without_max_increment_a_rev_runs_the_absurd_increment(small_spec, rev_cache):
+    """With the guard lifted the REV is asked to follow |dF| = 0.3: 3e5 loading steps for one iterate."""
+    with DemMaterial(
+        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", max_increment=1.0
+    ) as material:
+        F = np.repeat(np.eye(2)[None], 4, axis=0)
+        F[2] += np.array([[0.0, 0.3], [0.0, -0.3]])
+        material.evaluate(F, tangent=False)
+        assert material.stats.total.dem_steps > 2e5
