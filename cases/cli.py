@@ -1,4 +1,4 @@
-"""``python3 -m cases``: list, run, plot, figures, batch and crosscheck.
+"""``python3 -m cases``: list, run, plot, compare, figures, batch and crosscheck.
 
 Bad input (unknown case or key, wrong type, inconsistent boundary conditions, a mesh file without
 the named sets, an unusable output folder) prints one line ``cases: error: ...`` and exits with
@@ -102,6 +102,17 @@ def _parser() -> argparse.ArgumentParser:
         description="Draw the figures of a finished run folder into it.",
     )
     pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    cp = sub.add_parser(
+        "compare",
+        help="draw two or more run folders side by side",
+        description=(
+            "Curves of two or more run folders on one figure (with the first one's direct DEM) and their "
+            "Gauss-point fields at one axial strain, on one colour scale (e.g. the same specimen on two meshes)."
+        ),
+    )
+    cp.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR")
+    cp.add_argument("--out", type=Path, required=True, help="folder for the figures")
+    cp.add_argument("--strain", type=float, help="axial strain of the field maps (default: the largest all reached)")
     _add_figures(sub)
     _add_batch(sub)
     crosscheck.add_parser(sub)
@@ -187,6 +198,14 @@ def _dispatch(args) -> int:
         from cases.figures import plot_run
 
         for png in plot_run(args.run_dir):
+            print(f"figure: {png}")
+        return 0
+    if args.command == "compare":
+        from cases.figures import compare_runs
+
+        if len(args.run_dirs) < 2:
+            raise CaseError(f"compare needs two or more run folders, got {len(args.run_dirs)}")
+        for png in compare_runs(args.run_dirs, args.out, args.strain):
             print(f"figure: {png}")
         return 0
     if args.command == "figures":

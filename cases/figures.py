@@ -107,3 +107,37 @@ def field_maps(
         steps = sorted({int(np.argmin(np.abs(eps_a - strain))) for strain in case.output.field_strains})
     path = path or Path(folder) / "fields.png"
     return plots.field_maps(make_mesh(case), run.u, run.F, run.void_ratio, steps, curve.eps_a, case.title(), path)
+
+
+def compare_runs(folders: list[Path], out: Path, strain: float | None = None) -> list[Path]:
+    """Two or more run folders side by side (``python3 -m cases compare``): their curves (with the first
+    folder's direct DEM) and their Gauss-point fields at the record nearest ``strain`` (default: the
+    largest axial strain every run reached), one colour scale per field; into ``out``."""
+    from cases.build import make_mesh
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for folder in folders:
+        case = run_case_of(folder)
+        run = read_folder_run(folder)
+        if run is None:
+            raise CaseError(f"{folder} holds no run.h5 to compare")
+        label = f"{Path(folder).name} ({case.mesh.nx}x{case.mesh.ny} {case.mesh.element})"
+        entries.append((case, run, curves_of(folder, case, label, run)))
+    curves = [curve["fem"] for _, _, curve in entries]
+    at = strain if strain is not None else min(float(np.max(c.eps_a)) for c in curves)
+    if "direct" in entries[0][2]:
+        curves.append(entries[0][2]["direct"])
+    draw = FIGURES[entries[0][0].direct.path]  # the figure of the first run's kind (Fig. 3 for drained)
+    written = draw(out, "compared runs", {c.label: c for c in curves})
+    panels = []
+    for case, run, curve in entries:
+        fem = curve["fem"]
+        step = int(np.argmin(np.abs(fem.eps_a - at)))
+        void = None if run.void_ratio is None else run.void_ratio[step]
+        base = None if run.void_ratio is None or len(run.void_ratio) < 2 else run.void_ratio[1]
+        title = f"{fem.label}\n$\\varepsilon_a$ = {fem.eps_a[step]:.4f}"
+        panels.append(plots.FieldPanel(title, make_mesh(case), run.u[step], run.F[step], void, base))
+    written.append(plots.field_grid(panels, f"Gauss-point fields at eps_a = {at:.4f}", out / "compare-fields.png"))
+    return written

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -191,27 +192,53 @@ def field_maps(
     path: Path,
 ) -> Path:
     """Shear strain (and void ratio when recorded) at the chosen steps, one column per step."""
-    rows = [("shear strain $\\gamma$ (-)", shear_strain(F), "viridis")]
-    if void_ratio is not None:
-        rows.append(("void ratio $e$ (-)", void_ratio, "cividis"))
     steps = [s for s in steps if 0 <= s < len(u)] or [len(u) - 1]
+    base = void_ratio[1] if void_ratio is not None and len(void_ratio) > 1 else None
+    panels = []
+    for s in steps:
+        void = None if void_ratio is None else void_ratio[s]
+        panels.append(FieldPanel(f"step {s}, $\\varepsilon_a$ = {eps_a[s]:.4f}", mesh, u[s], F[s], void, base))
+    return field_grid(panels, "Gauss-point fields: " + title, path)
+
+
+@dataclass(frozen=True)
+class FieldPanel:
+    """One column of a field grid: a mesh at displacement u (n_nodes, 2) with its Gauss points' F
+    (n_gp, 2, 2), void ratio (n_gp,) or None, and the void ratio after the first step (n_gp,) or None (the
+    change since then shows a band where each point's own sample scatters the void ratio itself)."""
+
+    title: str
+    mesh: object
+    u: np.ndarray
+    F: np.ndarray
+    void_ratio: np.ndarray | None
+    void_base: np.ndarray | None = None
+
+
+def field_grid(panels: list[FieldPanel], title: str, path: Path) -> Path:
+    """Shear strain (and void ratio when every panel has one) per panel, one column each; one colour scale
+    per row across the panels (so that two meshes or two steps compare at a glance)."""
+    rows = [("shear strain $\\gamma$ (-)", [shear_strain(p.F) for p in panels], "viridis")]
+    if all(p.void_ratio is not None for p in panels):
+        rows.append(("void ratio $e$ (-)", [p.void_ratio for p in panels], "cividis"))
+        if all(p.void_base is not None for p in panels):
+            rows.append(("change of $e$ since step 1 (-)", [p.void_ratio - p.void_base for p in panels], "coolwarm"))
     fig, axes = plt.subplots(
-        len(rows),
-        len(steps),
-        figsize=(3.2 * len(steps) + 1.0, 3.0 * len(rows) + 0.6),
-        layout="constrained",
-        squeeze=False,
-    )
+        len(rows), len(panels), figsize=(3.2 * len(panels) + 1.0, 3.0 * len(rows) + 0.6),
+        layout="constrained", squeeze=False,
+    )  # fmt: skip
     for r, (label, values, cmap) in enumerate(rows):
-        lo, hi = np.nanmin(values[steps]), np.nanmax(values[steps])
-        for k, s in enumerate(steps):
+        lo = min(float(np.nanmin(v)) for v in values)
+        hi = max(float(np.nanmax(v)) for v in values)
+        for k, panel in enumerate(panels):
             ax = axes[r, k]
-            coll = PolyCollection(gauss_cells(mesh, u[s]), array=values[s], cmap=cmap, edgecolors="0.3", linewidths=0.3)
+            cells = gauss_cells(panel.mesh, panel.u)
+            coll = PolyCollection(cells, array=values[k], cmap=cmap, edgecolors="0.3", linewidths=0.3)
             coll.set_clim(lo, hi if hi > lo else lo + 1e-12)
             ax.add_collection(coll)
             ax.autoscale_view()
             ax.set_aspect("equal")
-            ax.set(title=f"step {s}, $\\varepsilon_a$ = {eps_a[s]:.4f}", xlabel="x (m)", ylabel="y (m)")
+            ax.set(title=panel.title, xlabel="x (m)", ylabel="y (m)")
         fig.colorbar(coll, ax=axes[r, :].tolist(), label=label, shrink=0.9)
-    _title(fig, "Gauss-point fields: " + title)
+    _title(fig, title)
     return _save(fig, path)

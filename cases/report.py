@@ -44,6 +44,12 @@ def run_numbers(folder: Path, run: RunData | None = None) -> dict:
                 numbers[name] = float(np.nansum(value))
         numbers["steps"] = run.n_records - 1
         numbers["status"] = run.status
+        iterations = run.column("iterations")
+        if iterations is not None and len(iterations) > 1:
+            numbers["newton_median"] = float(np.median(iterations[1:]))
+            numbers["newton_max"] = float(np.max(iterations[1:]))
+        kept = run.column("noise_floor")
+        numbers["kept"] = int(np.sum(kept[1:])) if kept is not None else 0
     if (folder / "direct.h5").is_file():
         import h5py
 
@@ -68,12 +74,14 @@ class Entry:
     def fem(self) -> Curve:
         return self.curves["fem"]
 
-    def cost(self) -> tuple[str, str]:
-        """The wall time and REV-run cells of the table."""
+    def cost(self) -> str:
+        """The cost cells of the table: wall time, REV runs, Newton iterates per step (median, max) and
+        the steps that kept their best iterate after a stall."""
         n = self.numbers
         return (
-            f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct)",
-            f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))})",
+            f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct) | "
+            f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))}) | "
+            f"{_fmt(n.get('newton_median'), 3)}, {_fmt(n.get('newton_max'), 3)} | {int(n.get('kept', 0))}"
         )
 
 
@@ -82,6 +90,10 @@ def _entry(name: str, folder: Path, run: RunData | None) -> Entry:
     label, curve_label = PAPER_CASES[name]
     case = run_case_of(folder)
     return Entry(name, label, folder, case, curves_of(folder, case, curve_label, run), run_numbers(folder, run), run)
+
+
+#: The empty cells after the deviation on a case's second row.
+BLANK = "| | | | |"
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -101,11 +113,11 @@ def oedometer_rows(e: Entry, ref: Curve | None) -> list[str]:
     k0d = float(np.nanmean(ref.k0[1:])) if ref is not None else float("nan")
     dev = deviation(fem, ref) if ref is not None else {}
     final = _fmt(ref.syy[-1] / ref.sigma0, 4) if ref is not None else "n/a"
-    w, r = e.cost()
+    cost = e.cost()
     return [
         f"| {e.label} | mean K0 | {_fmt(float(np.nanmean(fem.k0[1:])), 3)} | {_fmt(k0d, 3)} | "
-        f"{_pct(dev, 'max_before_peak')} | {w} | {r} |",
-        f"| {e.label} | final sigma_yy/sigma0 | {_fmt(fem.syy[-1] / fem.sigma0, 4)} | {final} | | | |",
+        f"{_pct(dev, 'max_before_peak')} | {cost} |",
+        f"| {e.label} | final sigma_yy/sigma0 | {_fmt(fem.syy[-1] / fem.sigma0, 4)} | {final} | {BLANK}",
     ]
 
 
@@ -121,12 +133,12 @@ def drained_rows(e: Entry, ref: Curve | None) -> list[str]:
     after = (
         f"after peak: max {_pct(dev, 'max_after_peak')}, median {_pct(dev, 'median_after_peak')}" if homogeneous else ""
     )
-    w, r = e.cost()
+    cost = e.cost()
     return [
         f"| {e.label} | peak q/p' (at eps_a) | {_fmt(pf, 4)} ({_fmt(ef, 3)}) | "
-        f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) | {before} | {w} | {r} |",
+        f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) | {before} | {cost} |",
         f"| {e.label} | eps_a at min eps_v (min) | {_fmt(evf, 3)} ({_fmt(vf, 3)}) | "
-        f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | {after} | | |",
+        f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | {after} | | | | |",
     ]
 
 
@@ -135,11 +147,11 @@ def undrained_rows(e: Entry, ref: Curve | None) -> list[str]:
     und = e.fem
     dev = deviation(und, ref) if ref is not None else {}
     direct = f"{_fmt(ref.p[-1] / und.sigma0, 4)}, {_fmt(ref.q[-1] / und.sigma0, 4)}" if ref is not None else "n/a"
-    w, r = e.cost()
+    cost = e.cost()
     return [
         f"| {e.label} | final p'/sigma0, q/sigma0 | {_fmt(und.p[-1] / und.sigma0, 4)}, "
-        f"{_fmt(und.q[-1] / und.sigma0, 4)} | {direct} | {_pct(dev, 'max_before_peak')} | {w} | {r} |",
-        f"| {e.label} | max abs (A-A0)/A0 | {_fmt(float(np.max(np.abs(und.eps_v))), 2)} | | | | |",
+        f"{_fmt(und.q[-1] / und.sigma0, 4)} | {direct} | {_pct(dev, 'max_before_peak')} | {cost} |",
+        f"| {e.label} | max abs (A-A0)/A0 | {_fmt(float(np.max(np.abs(und.eps_v))), 2)} | | {BLANK}",
     ]
 
 
@@ -159,8 +171,9 @@ def table_rows(entries: dict[str, Entry]) -> list[str]:
         if e.case.homogeneous and "direct" in e.curves:
             references.setdefault(e.case.direct.path, e.curves["direct"])
     rows = [
-        "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) | REV runs (+shared) |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) | REV runs (+shared) "
+        "| Newton per step (median, max) | best iterate kept |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for e in entries.values():
         rows += ROWS[e.case.direct.path](e, e.curves.get("direct", references.get(e.case.direct.path)))

@@ -180,3 +180,12 @@ def test_mesh_file_without_the_named_sets(tmp_path):
     case = load_case("biaxial-drained-lubricated", overrides=[f'mesh.file="{mesh_path}"', 'mesh.element="Q4"'])
     with pytest.raises(CaseError, match="is not in the mesh: expected one of base"):
         prepare(case)
+
+
+def test_field_strains_or_field_steps_not_both():
+    case = load_case("biaxial-drained-localising")
+    assert case.output.field_strains == (0.01, 0.025, 0.05) and case.output.field_steps == ()
+    with pytest.raises(CaseError, match="not both"):
+        load_case("biaxial-drained-localising", overrides=["output.field_steps=[1]"])
+    with pytest.raises(CaseError, match="field_strains"):
+        load_case("biaxial-drained-localising", overrides=["output.field_strains=[-0.01]"])

@@ -123,3 +123,15 @@ def test_finished_run_cannot_be_resumed(runs):
     out, _ = runs["oedometer"]
     done = cli("run", "oedometer", "--out", str(out), "--resume", *TINY)
     assert done.returncode == 2 and "is a finished run" in done.stderr
+
+
+def test_compare_draws_two_runs_side_by_side(runs, tmp_path):
+    """`cases compare`: the curves of two drained runs on one figure and their fields on one colour scale;
+    one folder alone is refused."""
+    (rough, _), (lubricated, _) = runs["biaxial-drained-rough"], runs["biaxial-drained-lubricated"]
+    proc = cli("compare", str(rough), str(lubricated), "--out", str(tmp_path / "cmp"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ("fig3-drained.png", "compare-fields.png"):
+        assert (tmp_path / "cmp" / name).is_file() and f"figure: {tmp_path / 'cmp' / name}" in proc.stdout
+    alone = cli("compare", str(rough), "--out", str(tmp_path / "one"))
+    assert alone.returncode == 2 and "two or more run folders" in alone.stderr

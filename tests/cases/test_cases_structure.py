@@ -53,7 +53,7 @@ def test_every_direct_path_has_its_figures_and_report_rows():
 
 
 def test_report_rows_of_each_kind(tmp_path):
-    """The row functions on synthetic curves: two rows of seven cells each, the numbers in them."""
+    """The row functions on synthetic curves: two rows of nine cells each, the numbers in them."""
     from cases.config import load_case
     from cases.report import ROWS, Entry
     from cases.results import Curve
@@ -66,11 +66,12 @@ def test_report_rows_of_each_kind(tmp_path):
     fem = Curve("fem", eps, -0.1 * eps, cauchy, 1e5)
     ref = Curve("direct DEM", eps, -0.1 * eps, cauchy * 1.01, 1e5)
     numbers = {"wall_time": 12.0, "rev_runs": 40, "saved_runs": 8, "direct_wall_time": 3.0}
+    numbers |= {"newton_median": 3.0, "newton_max": 21.0, "kept": 5}
     for name in ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained"):
         case = load_case(name)
         entry = Entry(name, name, tmp_path, case, {"fem": fem, "direct": ref}, numbers)
         rows = ROWS[case.direct.path](entry, ref)
-        assert len(rows) == 2 and all(r.count("|") == 8 for r in rows), rows
-        assert "12 (+3 direct)" in rows[0] and "40 (+8)" in rows[0]
+        assert len(rows) == 2 and all(r.count("|") == 10 for r in rows), rows
+        assert "12 (+3 direct)" in rows[0] and "40 (+8)" in rows[0] and rows[0].endswith("| 3, 21 | 5 |")
         deviation = "not homogeneous" if not case.homogeneous else "0.99 %"  # 1 - 1/1.01
         assert deviation in rows[0], rows
