@@ -123,7 +123,7 @@ def _check_resumable(stage: Path, case: CaseConfig) -> None:
         saved = read_run(stage / "run.h5", checkpoint=False).config
     except RunFileError as error:
         raise RunFolderError(f"--resume: {error}") from None
-    differing = sorted(_differences(saved, coupling_config(case)))
+    differing = sorted(_differences(saved, coupling_config(case), defaults=_default_tables(case)))
     if differing:
         shown = ", ".join(differing[:6]) + (f" and {len(differing) - 6} more" if len(differing) > 6 else "")
         raise RunFolderError(
@@ -131,11 +131,30 @@ def _check_resumable(stage: Path, case: CaseConfig) -> None:
         )
 
 
-def _differences(a, b, prefix: str = "") -> set[str]:
-    """Dotted keys whose values differ between two nested tables."""
+def _differences(a, b, prefix: str = "", defaults=None) -> set[str]:
+    """Dotted keys whose values differ between two nested tables (a: the saved one). A key the saved table
+    lacks is no difference when b holds its default (``defaults``, same nesting): a setting added since the
+    run started, at the value that keeps the behaviour the run had."""
     if not (isinstance(a, dict) and isinstance(b, dict)):
         return set() if a == b else {prefix.rstrip(".") or "(the whole configuration)"}
-    return {d for key in set(a) | set(b) for d in _differences(a.get(key), b.get(key), f"{prefix}{key}.")}
+    defaults = defaults if isinstance(defaults, dict) else {}
+    out = set()
+    for key in set(a) | set(b):
+        if key not in a and key in defaults and b.get(key) == defaults[key]:
+            continue
+        out |= _differences(a.get(key), b.get(key), f"{prefix}{key}.", defaults.get(key))
+    return out
+
+
+def _default_tables(case: CaseConfig) -> dict:
+    """The default values of the settings sections that have them, nested as in coupling_config."""
+    from cases.schema import table_of
+
+    return {
+        "solver": {**table_of(type(case.newton)()), "stepping": table_of(type(case.stepping)(), skip=("n_steps",))},
+        "tangent": table_of(type(case.tangent)()),
+        "direct": table_of(type(case.direct)()),
+    }
 
 
 #: The lock file of a run in its staging folder (removed just before the folder is published).

@@ -4,6 +4,7 @@ checkpointed run (issue 12). YADE-free: the run files are written with coupling.
 from __future__ import annotations
 
 import hashlib
+import json
 import subprocess
 import sys
 import time
@@ -111,3 +112,18 @@ def test_a_foreign_checkpoint_is_refused_before_any_worker_starts(tmp_path, monk
     with pytest.raises(UntrustedStateError, match="--trust-states"):
         material_arguments(stage / "run.h5")
     assert material_arguments(stage / "run.h5", trust=True)["trust_states"] is True
+
+
+def test_a_setting_added_since_the_run_started_does_not_block_its_resume():
+    """A run saved before a setting existed resumes when the setting holds its default (the behaviour the
+    run had), and not when it holds another value."""
+    from cases.config import load_case
+    from cases.runner import _default_tables, _differences, coupling_config
+
+    case = load_case("biaxial-drained-rough")
+    current = coupling_config(case)
+    saved = json.loads(json.dumps(current))
+    del saved["solver"]["floor_correction"]  # written by a version without it
+    assert _differences(saved, current, defaults=_default_tables(case)) == set()
+    current["solver"]["floor_correction"] = 0.5
+    assert _differences(saved, current, defaults=_default_tables(case)) == {"solver.floor_correction"}
