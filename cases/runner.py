@@ -131,6 +131,13 @@ def _check_resumable(stage: Path, case: CaseConfig) -> None:
         )
 
 
+def _saved_config(stage: Path) -> dict:
+    """The configuration a run file was started with."""
+    from coupling.runfile import read_run
+
+    return read_run(stage / "run.h5", checkpoint=False).config
+
+
 def _differences(a, b, prefix: str = "", defaults=None) -> set[str]:
     """Dotted keys whose values differ between two nested tables (a: the saved one). A key the saved table
     lacks is no difference when b holds its default (``defaults``, same nesting): a setting added since the
@@ -301,7 +308,8 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, 
         recorder, start = open_run(
             problem,
             stage,
-            config=coupling_config(case),
+            # Resuming: _check_resumable found the saved configuration equivalent; the file keeps it.
+            config=_saved_config(stage) if resume else coupling_config(case),
             resume=resume,
             checkpoint_every=case.output.checkpoint_every,
         )
