@@ -20,12 +20,14 @@ Prints one row per Gauss point (its coordinates) and the sorted worst ones.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from cases.figures import run_case_of
+from cases.runner import material_options
 from coupling.runfile import read_run
 from coupling.tangent import DEFAULT_DELTA, UNIT_DIRECTIONS
 from yade_rev import RevState, make_rev
@@ -58,6 +60,20 @@ def tangent_eigen(rev, state: RevState, P0: np.ndarray, delta: float) -> float:
     return float(eigen[0] / np.abs(eigen).max())
 
 
+def _revs_of(case, n_gauss_points: int):
+    """spec key -> the Rev of that sample (one per seed with pool.heterogeneous_seeds), made when first asked."""
+    seeds = material_options(case, n_gauss_points).get("seeds") or [case.rev_spec.seed]
+    specs = {spec.key(): spec for spec in (dataclasses.replace(case.rev_spec, seed=seed) for seed in set(seeds))}
+    made: dict = {}
+
+    def rev(key: str):
+        if key not in made:
+            made[key] = make_rev(specs[key])
+        return made[key]
+
+    return rev
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder", type=Path)
@@ -73,13 +89,14 @@ def main(argv: list[str]) -> int:
     last_increment = F[-1] - F[-2]
     if not np.allclose(F[-1], checkpoint.committed_F, rtol=0, atol=1e-12):
         raise SystemExit(f"{args.folder}: the checkpoint is not the last field record")
-    rev = make_rev(case.rev_spec)
+    revs = _revs_of(case, len(checkpoint.keys))
     ts = np.linspace(-args.span, args.span, args.points)
     rows = []
     print(f"{args.folder}: step {len(F) - 1}, {len(ts)} runs per point over +-{args.span:g}")
     print(f"{'gp':>3s} {'max|dF_last|':>12s} {'non-smooth':>10s} {'slope on/off':>12s} {'min eig/max':>11s}")
     for g, key in sorted(checkpoint.keys.items()):
         state = RevState.from_bytes(checkpoint.states[key])
+        rev = revs(state.spec_key)
         scale = np.abs(last_increment[g]).max()
         direction = last_increment[g] / scale
         P = sweep(rev, state, direction, ts)
