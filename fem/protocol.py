@@ -13,7 +13,9 @@ class Material(Protocol):
 
     Path dependence lives behind this protocol: ``evaluate`` computes a trial response measured from
     the last committed state, ``commit`` makes the last evaluated F the committed state, ``revert``
-    forgets every trial since the last commit (step cutting).
+    forgets every trial since the last commit (step cutting). A material may also offer
+    ``stress_noise() -> (n_gp, 2, 2) | None``, how uncertain its last P is (a DEM REV's relaxed stress
+    still moves): the discretisation assembles it into the iterate's measured floor (fem.acceptance).
     """
 
     def evaluate(self, F: ndarray, tangent: bool = True) -> tuple[ndarray, ndarray | None]:
