@@ -22,6 +22,7 @@ from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, Setup
 from coupling.recovery import Recovery
 from fem.errors import MaterialFailure
+from yade_rev import limit_blas_threads
 
 log = logging.getLogger(__name__)
 
@@ -137,6 +138,8 @@ class DemMaterial:
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
         _check_settings(self.delta, increment_quantum, max_increment, rest_tangent)
+        # The FEM's small batched linear algebra and the workers' (which inherit it): one BLAS thread.
+        limit_blas_threads()
         self.increment_quantum = increment_quantum
         self.max_increment = float(max_increment)
         self.rest_tangent = rest_tangent

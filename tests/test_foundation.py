@@ -134,6 +134,22 @@ def test_one_yade_thread_even_after_a_library_started_openmp():
     assert probe.stdout.strip().splitlines()[-1] == "1"
 
 
+def test_one_blas_thread_once_yade_is_loaded():
+    """numpy's OpenBLAS starts one thread per core unless told (measured: a 2 x 2 inverse took 3.8 ms on a
+    busy 2-core machine against 2.4 us on one thread); loading YADE sets it to one, the companion without
+    YADE shows the default it replaces."""
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "YADE_REV_THREADS")
+    }
+    count = "import ctypes; print(ctypes.CDLL('libblas.so.3').openblas_get_num_threads())"
+    probe = _run(f"import numpy, yade_rev; yade_rev.yade(); {count}", env=env)
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.strip().splitlines()[-1] == "1"
+    companion = _run(f"import numpy; {count}", env=env)
+    assert companion.returncode == 0, companion.stderr
+    assert companion.stdout.strip().splitlines()[-1] == str(os.cpu_count())
+
+
 def test_yade_launcher_imports_yade_rev():
     launcher = "/usr/bin/yade"
     if not os.path.exists(launcher):

@@ -16,7 +16,7 @@ the spec's (bitwise the same trajectory); no DEM step of a REV may run Python. C
 18-24 ms restore of 400 discs (``bench/bench_state_check.py``).
 """
 
-from yade_rev._finder import YADE_PATH, YadeNotFoundError, set_threads, yade, yade_threads
+from yade_rev._finder import YADE_PATH, YadeNotFoundError, limit_blas_threads, set_threads, yade, yade_threads
 from yade_rev.errors import (
     DeformationError,
     PackingError,
@@ -56,6 +56,7 @@ __all__ = [
     "YadeNotFoundError",
     "default_cache_dir",
     "first_piola",
+    "limit_blas_threads",
     "make_rev",
     "set_threads",
     "yade",

@@ -82,6 +82,30 @@ def set_threads(threads: int) -> None:
     _threads_requested = threads
 
 
+#: The BLAS libraries whose OpenBLAS thread count ``limit_blas_threads`` sets (numpy's, through Debian's alternatives).
+_BLAS_LIBRARIES = ("libblas.so.3", "libopenblas.so.0")
+
+
+def limit_blas_threads(threads: int = 1) -> bool:
+    """Run this process's OpenBLAS (numpy and scipy's linear algebra) on ``threads`` threads, and its children too.
+
+    Measured here (Debian's openblas-pthread, 2 cores busy with REV workers): ``np.linalg.inv`` of one 2 x 2
+    matrix took 3.8 ms with OpenBLAS's default of one thread per core, 2.4 us with one, so every REV run
+    (a few such calls) paid tens of ms unless OMP_NUM_THREADS=1 was in the environment (the Makefile sets
+    it, a plain ``python3 -m cases run`` did not). Returns whether an OpenBLAS was found.
+    """
+    os.environ["OPENBLAS_NUM_THREADS"] = str(threads)  # read by the children's OpenBLAS when it loads
+    for name in _BLAS_LIBRARIES:
+        try:
+            setter = getattr(ctypes.CDLL(name), "openblas_set_num_threads", None)
+        except OSError:
+            continue
+        if setter is not None:
+            setter(threads)
+            return True
+    return False
+
+
 def yade() -> ModuleType:
     """Import YADE (once per process) and return the ``yade`` module."""
     if "yade" in sys.modules and hasattr(sys.modules["yade"], "Omega"):
@@ -96,6 +120,7 @@ def yade() -> ModuleType:
         ctypes.CDLL("libgomp.so.1").omp_set_num_threads(threads)
     except OSError:  # no GNU OpenMP runtime: YADE's own load reads the variable
         pass
+    limit_blas_threads(threads)
     if YADE_PATH is not None and str(YADE_PATH) not in sys.path:
         sys.path.insert(0, str(YADE_PATH))
     import yade as yade_module
