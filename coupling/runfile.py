@@ -13,7 +13,8 @@ file in the same folder, then a rename) after every converged step and at the en
   ``noise_floor`` (accepted at its best iterate, see fem.NewtonSettings.acceptable_residual),
   ``residual_floor`` (the floor the REVs' measured stress noise makes, fem.acceptance; NaN in files before
   it), ``floor_converged`` (converged at that floor, fem.NewtonSettings.floor_multiple),
-  ``mean_cauchy`` (n, 2, 2) (row 0: the initial stress), ``worker_runs`` (n, n_workers), and
+  ``mean_cauchy`` (n, 2, 2) (row 0: the initial stress), ``worker_runs`` (n, n_workers; a run resumed with
+  more workers has zeros in the columns its earlier rows lacked), and
   ``boundary_forces/<set>`` (n, 2) (from row 1: the reference state has no solve);
 - ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp);
 - ``checkpoint/`` (optional): the last checkpoint: attribute ``step``, ``solver/`` (fem's SolverState as
@@ -172,6 +173,16 @@ def _stacked(values: list | None) -> np.ndarray | None:
     return None if values is None else np.stack(values) if values else None
 
 
+def _stack_rows(values: list) -> np.ndarray:
+    """The rows of a history column stacked; 1-D rows of different lengths (``worker_runs`` of a run resumed
+    with another number of workers) padded with zeros to the longest."""
+    shapes = {np.shape(v) for v in values}
+    if len(shapes) > 1 and all(len(shape) == 1 for shape in shapes):
+        width = max(shape[0] for shape in shapes)
+        values = [np.pad(np.asarray(v), (0, width - len(v))) for v in values]
+    return np.stack(values)
+
+
 def write_run(path: Path, data: RunData) -> None:
     """Write ``data`` (with its status, message and checkpoint) to ``path`` atomically."""
     if data.status not in STATUSES:
@@ -189,7 +200,7 @@ def write_run(path: Path, data: RunData) -> None:
             mesh.attrs["element_type"] = data.element_type
             history = h5.create_group("history")
             for name, values in data.history.items():
-                history[name] = np.stack(values)
+                history[name] = _stack_rows(values)
             forces = history.create_group("boundary_forces")
             for name, values in data.boundary_forces.items():
                 forces[name] = np.stack(values)

@@ -146,3 +146,18 @@ def test_a_step_that_cannot_converge_is_stopped(tmp_path):
 
 def test_durations_read_well():
     assert [format_duration(s) for s in (9.4, 245, 7620, float("inf"))] == ["9s", "4m05s", "2h07m", "?"]
+
+
+def test_rows_of_another_width_and_a_new_column_are_written(tmp_path):
+    """A run resumed with more workers (worker_runs one entry wider) and by a version recording a new
+    column (older rows: NaN) still writes and reads back."""
+    from coupling.runfile import RunData, write_run
+
+    data = RunData(config={}, nodes=np.zeros((1, 2)), elements=np.zeros((1, 1), dtype=int), element_type="Q4")
+    data.append({"step": 0, "worker_runs": np.array([3])}, {}, {})
+    data.append({"step": 1, "worker_runs": np.array([2, 5]), "residual_floor": 1e-3}, {}, {})
+    write_run(tmp_path / "run.h5", data)
+    back = read_run(tmp_path / "run.h5")
+    assert back.column("worker_runs").tolist() == [[3, 0], [2, 5]]
+    floors = back.column("residual_floor")
+    assert np.isnan(floors[0]) and floors[1] == 1e-3
