@@ -62,8 +62,8 @@ class GaussPointStore:
         self._committed: dict[int, str] = {}
         self._trial_of: dict[int, str] = {}
         self._trials: dict[str, _Trial] = {}
-        # Void ratio of each committed state, known when a run of this store produced it.
-        # A committed state's void ratio and stress noise (2, 2), for the trials of a zero increment.
+        # A committed state's void ratio and stress noise (2, 2), known when a run of this store produced it
+        # (for the trials of a zero increment, which run nothing).
         self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
 
     # -- set-up ---------------------------------------------------------------------------------
