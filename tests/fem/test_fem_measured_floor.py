@@ -89,3 +89,49 @@ def test_floor_settings_are_validated():
         NewtonSettings(floor_multiple=0.0)
     with pytest.raises(Exception, match="floor_correction"):
         NewtonSettings(floor_correction=float("nan"))
+
+
+class _NoisyNeoHookean:
+    """A NeoHookean whose stress the material says is uncertain by ``noise`` (every component)."""
+
+    def __init__(self, noise, n_gp):
+        from fem.materials import NeoHookean
+
+        self.inner, self.noise, self.n_gp = NeoHookean(1.0, 2.0), noise, n_gp
+
+    def evaluate(self, F, tangent=True):
+        return self.inner.evaluate(F, tangent)
+
+    def commit(self):
+        self.inner.commit()
+
+    def revert(self):
+        self.inner.revert()
+
+    def stress_noise(self):
+        return np.full((self.n_gp, 2, 2), self.noise) if np.ndim(self.noise) == 0 else self.noise
+
+
+def _compression(material):
+    from fem.boundary import Dirichlet
+    from fem.discretisation import Discretisation
+    from fem.solver import Problem
+
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    conditions = (Dirichlet("bottom", 1, 0.0), Dirichlet("left", 0, 0.0), Dirichlet("top", 1, -0.05))
+    return Discretisation(Problem(mesh, material, conditions)), mesh
+
+
+def test_the_discretisation_turns_a_materials_noise_into_the_iterates_floor():
+    from fem.errors import MaterialError
+
+    disc, mesh = _compression(_NoisyNeoHookean(1e-3, 16))
+    u = np.zeros(2 * mesh.n_nodes)
+    u[1::2] = -0.01 * mesh.nodes[:, 1]
+    noisy = disc.residual(u, np.zeros(len(disc.bc.C.toarray())), 1.0, False)
+    doubled = _compression(_NoisyNeoHookean(2e-3, 16))[0].residual(u, np.zeros(len(disc.bc.C.toarray())), 1.0, False)
+    assert noisy.floor > 0 and doubled.floor == pytest.approx(2 * noisy.floor, rel=1e-12)  # linear in the noise
+    assert noisy.residual == doubled.residual  # the noise changes nothing else
+    broken = _compression(_NoisyNeoHookean(np.zeros((3, 2, 2)), 16))[0]
+    with pytest.raises(MaterialError, match="stress noise"):
+        broken.residual(u, np.zeros(len(disc.bc.C.toarray())), 1.0, False)
