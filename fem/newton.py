@@ -223,17 +223,9 @@ def _iterate(
     for k in range(first, settings.max_iterations + first + 1):
         iterate = system.residual(x, mu, not settings.tangent_on_demand)
         residual = iterate.residual
-        if (
-            k > first
-            and residual > settings.residual_tolerance
-            and at_measured_floor(settings, iterate, correction, float(np.linalg.norm(x - start)))
-        ):
+        if k > first and _converged_at_floor(settings, iterate, correction, start, label):
             residuals.append(residual)
             energies.append(float("nan"))
-            logger.info(
-                "step to %s: converged at the measured floor: residual %.2e <= %g x floor %.2e, last correction "
-                "%.2e", label, residual, settings.floor_multiple, iterate.floor, correction,
-            )  # fmt: skip
             return NewtonResult(Outcome.MEASURED_FLOOR, iterate, k, residuals, energies)
         if acceptance is not None and acceptance.observe(k, iterate, residuals, energies) is Outcome.STALLED:
             raise AttemptFailed(acceptance.stall_message(k, residual), Outcome.STALLED)
@@ -254,11 +246,7 @@ def _iterate(
         )
         if outcome is Outcome.CONVERGED:
             if residual > settings.residual_tolerance and settings.criterion in ("both", "residual"):
-                logger.warning(
-                    "step to %s: residual_tolerance %.1e is below the round-off floor (%.1e): converged by the "
-                    "energy test (energy %.3e <= %.1e) at residual %.3e",
-                    label, settings.residual_tolerance, floor, energy, settings.energy_tolerance, residual,
-                )  # fmt: skip
+                _warn_converged_by_energy(settings, label, floor, energy, residual)
             return NewtonResult(Outcome.CONVERGED, iterate, k, residuals, energies)
         if k == settings.max_iterations + first:
             break
@@ -275,6 +263,32 @@ def _iterate(
         f"no convergence in {settings.max_iterations} iterations (residual {residuals[-1]:.3e}, "
         f"energy {energies[-1]:.3e})"
     )
+
+
+def _converged_at_floor(
+    settings: NewtonSettings, iterate: Iterate, correction: float, start: ndarray, label: str
+) -> bool:
+    """Whether an iterate above the tolerance, reached by a correction of norm ``correction`` in an attempt
+    that started at ``start``, is converged at its measured floor (logged when it is)."""
+    if settings.floor_multiple is None or iterate.residual <= settings.residual_tolerance:
+        return False
+    if not at_measured_floor(settings, iterate, correction, float(np.linalg.norm(iterate.x - start))):
+        return False
+    logger.info(
+        "step to %s: converged at the measured floor: residual %.2e <= %g x floor %.2e, last correction %.2e",
+        label, iterate.residual, settings.floor_multiple, iterate.floor, correction,
+    )  # fmt: skip
+    return True
+
+
+def _warn_converged_by_energy(
+    settings: NewtonSettings, label: str, floor: float, energy: float, residual: float
+) -> None:
+    logger.warning(
+        "step to %s: residual_tolerance %.1e is below the round-off floor (%.1e): converged by the energy test "
+        "(energy %.3e <= %.1e) at residual %.3e",
+        label, settings.residual_tolerance, floor, energy, settings.energy_tolerance, residual,
+    )  # fmt: skip
 
 
 def _step_length(
