@@ -1,7 +1,8 @@
 """coupling: one YADE REV per Gauss point as a ``fem`` Material (paper section 2.2, eqs. 5-6)."""
 
-from coupling.material import DemMaterial, MaterialStats
+from coupling.material import DemMaterial
 from coupling.pools import InProcessPool, ProcessPool, make_pool
+from coupling.protocol import MaterialStats
 from coupling.tangent import DEFAULT_DELTA, STRATEGIES
 
 __all__ = [

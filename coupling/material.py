@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,31 +18,12 @@ from coupling import tangent as tangents
 from coupling.errors import CallOrderError, CouplingSettingsError, WorkerError
 from coupling.identity import SNAP_TOLERANCE, StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
-from coupling.protocol import CallStats, Evaluate, Setup
+from coupling.protocol import CallStats, Evaluate, MaterialStats, Setup
 from coupling.recovery import Recovery
 from fem.errors import MaterialFailure
 from yade_rev import limit_blas_threads
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class MaterialStats:
-    """Cumulative cost of a DemMaterial, in total and per worker, plus the last call's."""
-
-    total: CallStats = field(default_factory=CallStats)
-    last: CallStats = field(default_factory=CallStats)
-    per_worker: list[CallStats] = field(default_factory=list)
-    evaluations: int = 0
-    wall_time: float = 0.0
-
-    def as_dict(self) -> dict:
-        return {
-            "total": self.total.as_dict(),
-            "per_worker": [w.as_dict() for w in self.per_worker],
-            "evaluations": self.evaluations,
-            "wall_time": self.wall_time,
-        }
 
 
 def _check_settings(delta: float, increment_quantum: float | None, max_increment: float, rest_tangent: str) -> None:

@@ -2,7 +2,8 @@
 
 Every message is a small frozen dataclass that pickles to a few kilobytes: Gauss-point ids and
 small arrays travel, REV states do not (except in `Setup` when resuming and in `StatesReply`
-for checkpoints). Each message carries the protocol version; a worker refuses any other.
+for checkpoints). Each message carries the protocol version; a worker refuses any other. The cost
+records the replies carry (``CallStats``) and the material sums (``MaterialStats``) live here too.
 """
 
 from __future__ import annotations
@@ -82,6 +83,25 @@ class CallStats:
 
     def as_dict(self) -> dict:
         return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+
+@dataclass
+class MaterialStats:
+    """Cumulative cost of a DemMaterial, in total and per worker, plus the last call's."""
+
+    total: CallStats = field(default_factory=CallStats)
+    last: CallStats = field(default_factory=CallStats)
+    per_worker: list[CallStats] = field(default_factory=list)
+    evaluations: int = 0
+    wall_time: float = 0.0
+
+    def as_dict(self) -> dict:
+        return {
+            "total": self.total.as_dict(),
+            "per_worker": [w.as_dict() for w in self.per_worker],
+            "evaluations": self.evaluations,
+            "wall_time": self.wall_time,
+        }
 
 
 @dataclass(frozen=True)

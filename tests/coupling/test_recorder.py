@@ -9,8 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coupling.material import MaterialStats
-from coupling.protocol import CallStats
+from coupling.protocol import CallStats, MaterialStats
 from coupling.recorder import Checkpointable, format_duration
 from coupling.run import run_two_scale
 from coupling.runfile import read_run
