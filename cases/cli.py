@@ -134,9 +134,6 @@ ERRORS: tuple[tuple[type[BaseException], int, str], ...] = (
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from yade_rev import limit_blas_threads
-
-    limit_blas_threads()  # the FEM's, the direct DEM's and the workers' 2 x 2 linear algebra (yade_rev._finder)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
         return _dispatch(args)
