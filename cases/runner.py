@@ -116,13 +116,7 @@ def _checkpoint_step(stage: Path) -> int | None:
 
 def _check_resumable(stage: Path, case: CaseConfig) -> None:
     """Refuse a resume of another configuration, naming the differing settings, before anything is loaded."""
-    from coupling.errors import RunFileError
-    from coupling.runfile import read_run
-
-    try:
-        saved = read_run(stage / "run.h5", checkpoint=False).config
-    except RunFileError as error:
-        raise RunFolderError(f"--resume: {error}") from None
+    saved = _saved_config(stage)
     differing = sorted(_differences(saved, coupling_config(case), defaults=_default_tables(case)))
     if differing:
         shown = ", ".join(differing[:6]) + (f" and {len(differing) - 6} more" if len(differing) > 6 else "")
@@ -132,10 +126,14 @@ def _check_resumable(stage: Path, case: CaseConfig) -> None:
 
 
 def _saved_config(stage: Path) -> dict:
-    """The configuration a run file was started with."""
+    """The configuration the run file in ``stage`` was started with."""
+    from coupling.errors import RunFileError
     from coupling.runfile import read_run
 
-    return read_run(stage / "run.h5", checkpoint=False).config
+    try:
+        return read_run(stage / "run.h5", checkpoint=False).config
+    except RunFileError as error:
+        raise RunFolderError(f"--resume: {error}") from None
 
 
 def _differences(a, b, prefix: str = "", defaults=None) -> set[str]:
