@@ -92,7 +92,7 @@ def _entry(name: str, folder: Path, run: RunData | None) -> Entry:
     return Entry(name, label, folder, case, curves_of(folder, case, curve_label, run), run_numbers(folder, run), run)
 
 
-#: The empty cells after the deviation on a case's second row.
+#: The empty cost cells (wall time, REV runs, Newton, best iterate kept) that end a case's second row.
 BLANK = "| | | | |"
 
 
@@ -138,7 +138,7 @@ def drained_rows(e: Entry, ref: Curve | None) -> list[str]:
         f"| {e.label} | peak q/p' (at eps_a) | {_fmt(pf, 4)} ({_fmt(ef, 3)}) | "
         f"{_fmt(pd, 4)} ({_fmt(ed, 3)}) | {before} | {cost} |",
         f"| {e.label} | eps_a at min eps_v (min) | {_fmt(evf, 3)} ({_fmt(vf, 3)}) | "
-        f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | {after} | | | | |",
+        f"{_fmt(evd, 3)} ({_fmt(vd, 3)}) | {after} {BLANK}",
     ]
 
 

@@ -43,23 +43,6 @@ from coupling.errors import RunFileError
 FORMAT = 2
 READABLE_FORMATS = (1, 2)
 STATUSES = ("running", "complete", "stopped", "interrupted", "failed")
-HISTORY_SCALARS = (
-    "step",
-    "load_factor",
-    "iterations",
-    "residual",
-    "energy",
-    "wall_time",
-    "rev_runs",
-    "saved_runs",
-    "dem_steps",
-    "yade_time",
-    "switch_time",
-    "cuts",
-    "noise_floor",
-    "residual_floor",
-    "floor_converged",
-)
 FIELDS = ("u", "F", "P", "cauchy", "void_ratio")
 
 
