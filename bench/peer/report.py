@@ -40,7 +40,7 @@ class Side:
 
 def ratio(cauchy: np.ndarray) -> np.ndarray:
     """q / p' of (n, 2, 2) Cauchy stresses (tension positive)."""
-    from cases.results import principal
+    from cases.mechanics import principal
 
     s1, s2 = principal(cauchy)
     return np.abs(s1 - s2) / (-(s1 + s2) / 2)
@@ -53,7 +53,8 @@ def _cpu(child: dict) -> float:
 
 def load_ours(label: str, entry: dict) -> Side:
     from cases.config import load_case
-    from cases.results import fem_curve, read_run
+    from cases.results import fem_curve
+    from coupling.runfile import read_run
 
     folder = Path(entry["folder"])
     child = entry["child"]
@@ -62,26 +63,29 @@ def load_ours(label: str, entry: dict) -> Side:
     run = read_run(folder / "run.h5")
     case = load_case(folder / "config.toml")
     curve = fem_curve(case, run, label)
-    h = run.history
     n = len(curve.eps_a)
-    status = "timeout" if child.get("timed_out") else str(run.attrs.get("status", "?"))
+
+    def column(name: str) -> np.ndarray:
+        return np.asarray(run.column(name)[1:n], dtype=float)
+
+    status = "timeout" if child.get("timed_out") else run.status
     return Side(
         label,
         status,
         np.asarray(curve.eps_a),
-        np.asarray(h["wall_time"][1:n], dtype=float),
-        np.asarray(h["iterations"][1:n]),
-        np.asarray(h["rev_runs"][1:n]),
-        np.asarray(h["dem_steps"][1:n]),
+        column("wall_time"),
+        column("iterations"),
+        column("rev_runs"),
+        column("dem_steps"),
         np.asarray(curve.cauchy),
         child["peak_pss_mb"],
         child["wall_time"],
         _cpu(child),
         {
-            "YADE in workers": float(np.sum(h["yade_time"][1:n])),
-            "state switching in workers": float(np.sum(h["switch_time"][1:n])),
+            "YADE in workers": float(np.sum(column("yade_time"))),
+            "state switching in workers": float(np.sum(column("switch_time"))),
         },
-        str(run.attrs.get("message", "")),
+        run.message,
     )
 
 

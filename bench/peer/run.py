@@ -109,12 +109,12 @@ def run_ours(s: Settings, case: str, variant: str) -> dict:
 
 def export(s: Settings) -> dict:
     """Our prepared sample of the case's REV spec, written to OUT/packing/0.yade.gz."""
-    from cases.config import build_rev_spec, load_case
+    from cases.config import load_case
 
     case = load_case(CASES["lubricated"], overrides=common_overrides(s))
     from bench.peer.packing import export_packing
 
-    info = export_packing(build_rev_spec(case.rev), s.out / "packing")
+    info = export_packing(case.rev_spec, s.out / "packing")
     info["sigma0"] = case.sigma0
     return info
 
