@@ -96,3 +96,27 @@ def test_one_peer_step_on_our_packing(tmp_path, cache_dir):
     s0, s1 = result["steps"][0]["cauchy"], step["cauchy"]
     assert abs(s0[0][0] / -1e5 - 1) < 1e-2 and abs(s0[1][1] / -1e5 - 1) < 1e-2
     assert s1[1][1] < 1.05 * s0[1][1]
+
+
+def test_the_benchmark_end_to_end(tmp_path, cache_dir):
+    """`python3 -m bench.peer` on one small step: the slow direct DEM, the peer and our default, the table.
+    (The benchmark crashed at its first line for a whole session after a refactor; this keeps it honest.)"""
+    out = tmp_path / "bench"
+    argv = ["--discs", "50", "--strain", "0.001", "--cases", "lubricated", "--variants", "default"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), FEMXDEM_CACHE=str(cache_dir), OMP_NUM_THREADS="1")
+    done = subprocess.run(
+        [sys.executable, "-m", "bench.peer", *argv, "--timeout", "300", "--out", str(out)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    numbers = json.loads((out / "bench-peer.json").read_text())["lubricated"]
+    for side in ("peer", "ours default"):
+        m = numbers[side]
+        assert m["status"] == "complete" and m["reached"] == pytest.approx(1e-3), (side, m)
+        assert 0 <= m["deviation"] < 0.5 and m["rev_runs_per_step"] > 0 and m["dem_steps_per_step"] > 0, (side, m)
+    table = (out / "bench-peer.md").read_text()
+    assert "| REV runs per step |" in table and "## Acceptance (issue 15)" in table
