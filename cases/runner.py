@@ -53,10 +53,12 @@ def log_to(path: Path):
 
 
 def coupling_config(case: CaseConfig) -> dict:
-    """What identifies a run's results (for resuming): the resolved case without pool and output
-    (results are bitwise equal whatever the number of workers, and output settings change no number)."""
+    """What identifies a run's results (for resuming): the resolved case without output and, of the pool,
+    only its seeding (results are bitwise equal whatever the pool and its number of workers, output settings
+    change no number; one sample per Gauss point or the same sample everywhere are two different runs)."""
     table = case_table(case)
-    del table["pool"], table["output"]
+    table["pool"] = {"heterogeneous_seeds": table["pool"]["heterogeneous_seeds"]}
+    del table["output"]
     return json.loads(json.dumps(table))
 
 
@@ -147,7 +149,8 @@ def _differences(a, b, prefix: str = "", defaults=None) -> set[str]:
     for key in set(a) | set(b):
         if key not in a and key in defaults and b.get(key) == defaults[key]:
             continue
-        out |= _differences(a.get(key), b.get(key), f"{prefix}{key}.", defaults.get(key))
+        missing = {} if key not in a and isinstance(b.get(key), dict) else None  # a whole section added
+        out |= _differences(a.get(key, missing), b.get(key), f"{prefix}{key}.", defaults.get(key))
     return out
 
 
@@ -159,6 +162,7 @@ def _default_tables(case: CaseConfig) -> dict:
         "solver": {**table_of(type(case.newton)()), "stepping": table_of(type(case.stepping)(), skip=("n_steps",))},
         "tangent": table_of(type(case.tangent)()),
         "direct": table_of(type(case.direct)()),
+        "pool": {"heterogeneous_seeds": type(case.pool)().heterogeneous_seeds},
     }
 
 

@@ -127,3 +127,22 @@ def test_a_setting_added_since_the_run_started_does_not_block_its_resume():
     assert _differences(saved, current, defaults=_default_tables(case)) == set()
     current["solver"]["floor_correction"] = 0.5
     assert _differences(saved, current, defaults=_default_tables(case)) == {"solver.floor_correction"}
+
+
+def test_the_seeding_of_the_gauss_points_is_part_of_a_runs_identity():
+    """One sample per Gauss point or the same one everywhere are two runs: a resume of the other is refused
+    (a run saved before the seeding was recorded resumes only with the default, the same sample)."""
+    from dataclasses import replace
+
+    from cases.config import load_case
+    from cases.runner import _default_tables, _differences, coupling_config
+
+    case = load_case("biaxial-drained-localising", preset="quick")
+    seeded = coupling_config(case)
+    assert seeded["pool"] == {"heterogeneous_seeds": True}
+    shared = replace(case, pool=replace(case.pool, heterogeneous_seeds=False, workers=2, kind="inprocess"))
+    assert _differences(seeded, coupling_config(shared)) == {"pool.heterogeneous_seeds"}
+    old = json.loads(json.dumps(seeded))
+    del old["pool"]
+    assert _differences(old, coupling_config(shared), defaults=_default_tables(case)) == set()
+    assert _differences(old, seeded, defaults=_default_tables(case)) == {"pool.heterogeneous_seeds"}
