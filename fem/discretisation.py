@@ -20,16 +20,37 @@ from .errors import AttemptFailed, MaterialError, MaterialFailure, SettingsError
 from .mesh import gauss_points
 from .newton import Iterate, NewtonSystem
 from .problem import Problem
+from .settings import RESIDUAL_NORMS
 
 # Constraint equations are linear: after one Newton correction they hold to round-off.
 CONSTRAINT_TOLERANCE = 1e-10
 LU_PIVOT_THRESHOLD = 0.1
 
 
-def relative_residual(r: ndarray, f_int: ndarray, f_ext: ndarray) -> float:
-    """|r| / max(|f_int|, |f_ext|): the relative residual of every test (0 for an unloaded, unstressed body)."""
+#: With NewtonSettings.residual_norm "per_direction", a direction's force scale is at least this fraction
+#: of the total one: the test of a direction carrying little force (free lateral sides: forces at
+#: round-off) stays a test of equilibrium, not of round-off, and is at most 1 / DIRECTION_SCALE_FLOOR
+#: times stricter than the total's (drained biaxial tests: the lateral forces are 1/3-1/2 of the axial).
+DIRECTION_SCALE_FLOOR = 0.1
+
+
+def relative_residual(r: ndarray, f_int: ndarray, f_ext: ndarray, free_dofs: ndarray | None = None) -> float:
+    """|r| / max(|f_int|, |f_ext|): the relative residual of every test (0 for an unloaded, unstressed body).
+
+    r (n_free,) over the free DOFs, f_int and f_ext (n_dofs,) over all (dof = 2 node + component). With
+    ``free_dofs`` (n_free,), the DOF of each entry of r, the largest of that ratio over the two directions,
+    each direction's scale at least DIRECTION_SCALE_FLOOR of the total's (NewtonSettings.residual_norm)."""
     scale = max(np.linalg.norm(f_int), np.linalg.norm(f_ext))
-    return float(np.linalg.norm(r) / scale) if scale > 0 else 0.0
+    if not scale > 0:
+        return 0.0
+    if free_dofs is None:
+        return float(np.linalg.norm(r) / scale)
+    worst = 0.0
+    for component in (0, 1):
+        part = max(np.linalg.norm(f_int[component::2]), np.linalg.norm(f_ext[component::2]))
+        own = np.linalg.norm(r[free_dofs % 2 == component])
+        worst = max(worst, own / max(part, DIRECTION_SCALE_FLOOR * scale))
+    return float(worst)
 
 
 def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
@@ -79,7 +100,9 @@ class Discretisation:
     on a broken protocol (wrong shapes).
     """
 
-    def __init__(self, problem: Problem):
+    def __init__(self, problem: Problem, residual_norm: str = "total"):
+        if residual_norm not in RESIDUAL_NORMS:
+            raise SettingsError(f"residual_norm = {residual_norm!r}: expected one of {RESIDUAL_NORMS}")
         self.problem = problem
         self.mesh = problem.mesh
         self.assembler = Assembler(problem.mesh)
@@ -88,6 +111,12 @@ class Discretisation:
         self.C_fixed = self.bc.C[:, self.bc.fixed].tocsr()
         self.X_gauss = gauss_points(problem.mesh) if problem.body_force is not None else None
         self.evaluations = 0
+        # The DOF of each free entry, for the per-direction residual norm (None: the total norm).
+        self._directions = self.bc.free if residual_norm == "per_direction" else None
+
+    def relative_residual(self, r: ndarray, f_int: ndarray, f_ext: ndarray) -> float:
+        """The relative residual of free-DOF forces r in this discretisation's norm (NewtonSettings.residual_norm)."""
+        return relative_residual(r, f_int, f_ext, self._directions)
 
     def evaluate(self, u: ndarray, tangent: bool) -> Evaluation:
         """Material response at displacement u (n_dofs,)."""
@@ -179,12 +208,12 @@ class Discretisation:
         if evaluation.noise is not None:
             # The residual the material's noise alone makes, through the same assembly and scale.
             spread = self.assembler.force_noise(evaluation.noise)[bc.free]
-            floor = relative_residual(spread, f_int, f_ext)
+            floor = self.relative_residual(spread, f_int, f_ext)
         return Iterate(
             x=u[bc.free],
             multipliers=mu,
             r=r,
-            residual=relative_residual(r, f_int, f_ext),
+            residual=self.relative_residual(r, f_int, f_ext),
             constraints_ok=self.constraints_hold(u, violation, lam),
             has_tangent=evaluation.A is not None,
             data=Linearisation(u, lam, evaluation, f_int, R[bc.free], violation),
@@ -313,4 +342,4 @@ class Discretisation:
             normal = (self.C_free @ self.C_free.T).tocsc()
             mu = np.atleast_1d(spla.spsolve(normal, -(self.C_free @ r)))
             r = r + self.C_free.T @ mu
-        return relative_residual(r, f_int, f_ext)
+        return self.relative_residual(r, f_int, f_ext)

@@ -12,6 +12,7 @@ from .errors import require
 CRITERIA = ("both", "residual", "energy", "either")
 PREDICTORS = ("dirichlet", "extrapolate", "tangent")
 LINE_SEARCH_RULES = ("energy", "residual")
+RESIDUAL_NORMS = ("total", "per_direction")
 
 
 @dataclass(frozen=True)
@@ -20,7 +21,12 @@ class NewtonSettings:
 
     Convergence (``criterion``): "both" needs relative residual <= residual_tolerance and relative energy
     <= energy_tolerance; "residual", "energy", or "either" of them. The relative residual is
-    |r_free| / max(|f_int|, |f_ext|); the relative energy is |du . r| / |du_0 . r_0| (first iterate of the
+    |r_free| / max(|f_int|, |f_ext|) (``residual_norm`` "total", default), or with "per_direction" the
+    largest over x and y of that ratio restricted to the direction's DOFs, each direction's force scale at
+    least fem.discretisation.DIRECTION_SCALE_FLOOR of the total's (for tests whose lateral forces are a
+    fraction of the axial ones: measured on the drained lubricated biaxial at 400 discs, a step converged
+    at a total residual of 9.1e-3 left the lateral stress 2.6 % off sigma0, all of its residual lateral,
+    cases/paper-results/README.md); the relative energy is |du . r| / |du_0 . r_0| (first iterate of the
     step), so it is not tested at the first iterate: a predictor that already balances is converged.
     A residual_tolerance below the round-off floor of a relative residual (fem.newton.round_off_floor,
     4 eps sqrt(n_free)) cannot be met: the energy test alone then decides, with a warning per step.
@@ -84,6 +90,7 @@ class NewtonSettings:
     trust_radius: float | None = None
     floor_multiple: float | None = None
     floor_correction: float = 0.1
+    residual_norm: str = "total"
 
     def __post_init__(self):
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
@@ -124,6 +131,10 @@ class NewtonSettings:
         )
         require(self.criterion in CRITERIA, f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         require(self.predictor in PREDICTORS, f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
+        require(
+            self.residual_norm in RESIDUAL_NORMS,
+            f"residual_norm must be one of {RESIDUAL_NORMS}, got {self.residual_norm!r}",
+        )
 
 
 @dataclass(frozen=True)

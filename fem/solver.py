@@ -61,7 +61,7 @@ def solve(
     """
     stepping = Stepping() if stepping is None else stepping
     newton = NewtonSettings() if newton is None else newton
-    disc = Discretisation(problem)
+    disc = Discretisation(problem, newton.residual_norm)
     state, imbalance = _initial_state(disc, stepping, start)
     history: list[StepRecord] = []
     fields: list[StepFields] = []

@@ -13,7 +13,7 @@ from scipy.optimize import fsolve
 
 from fem.assembly import Assembler
 from fem.boundary import Dirichlet, Pressure
-from fem.errors import ConvergenceError, EquilibriumError
+from fem.errors import ConvergenceError, EquilibriumError, SettingsError
 from fem.materials import NeoHookean, Prestressed, SaintVenantKirchhoff
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, SolverState, Stepping, solve
@@ -477,3 +477,55 @@ def test_target_dF_sizes_the_next_increment_by_the_worst_gauss_point():
     assert max(largest_dF(sized)[1:]) <= 1.3 * target  # the concentration drifts a little within a step
     assert max(largest_dF(plain)) > 3 * target
     assert len(sized.history) > len(plain.history)
+
+
+def test_the_per_direction_residual_measures_each_direction_against_its_own_forces():
+    from fem.discretisation import DIRECTION_SCALE_FLOOR, relative_residual
+
+    f_int = np.array([1.0, 3.0, -1.0, -3.0])  # dof = 2 node + component: x forces 1/3 of the y ones
+    free = np.array([0, 1, 3])
+    r = np.array([0.01, 0.0, 0.0])  # all of the imbalance in x
+    total = relative_residual(r, f_int, np.zeros(4))
+    assert total == pytest.approx(0.01 / np.sqrt(20))
+    assert relative_residual(r, f_int, np.zeros(4), free) == pytest.approx(0.01 / np.sqrt(2))
+    # A direction carrying (almost) no force is measured against a fraction of the total, not its round-off.
+    unloaded = np.array([1e-17, 3.0, -1e-17, -3.0])
+    expected = 0.01 / (DIRECTION_SCALE_FLOOR * np.sqrt(18))
+    assert relative_residual(r, unloaded, np.zeros(4), free) == pytest.approx(expected)
+    with pytest.raises(SettingsError, match="residual_norm"):
+        NewtonSettings(residual_norm="max")
+
+
+class _TwiceTooStiff:
+    """A NeoHookean whose tangent is twice its own: Newton converges linearly (about 1/2 per iterate)."""
+
+    def __init__(self):
+        self.inner = NeoHookean(1.0, 2.0)
+
+    def evaluate(self, F, tangent=True):
+        P, A = self.inner.evaluate(F, tangent)
+        return P, None if A is None else 2.0 * A
+
+    def commit(self):
+        self.inner.commit()
+
+    def revert(self):
+        self.inner.revert()
+
+
+def test_a_per_direction_tolerance_holds_the_lightly_loaded_direction_too():
+    """Axial compression under a small lateral pressure: the total norm is met while the lateral
+    imbalance, relative to the lateral forces, is still ten times the tolerance; the per-direction norm
+    iterates on until it is met (the drained biaxial tests' lateral stress, fem/settings.py)."""
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    conditions = [Dirichlet("bottom", 1), Dirichlet("left", 0), Dirichlet("top", 1, -0.03), Pressure("right", 0.01)]
+    runs = {}
+    for norm in ("total", "per_direction"):
+        settings = NewtonSettings(residual_tolerance=1e-3, criterion="residual", residual_norm=norm, max_iterations=40)
+        runs[norm] = solve(Problem(mesh, _TwiceTooStiff(), conditions), Stepping(n_steps=1), settings).history[-1]
+    total, per_direction = runs["total"], runs["per_direction"]
+    assert total.residuals[-1] <= 1e-3 and per_direction.residuals[-1] <= 1e-3
+    # The same iterates, measured ten times stricter (the lateral forces are below the scale floor) ...
+    np.testing.assert_allclose(per_direction.residuals[1:7], 10 * np.array(total.residuals[1:7]), rtol=1e-9)
+    # ... so three more halvings of the imbalance (2^3 ~ 10).
+    assert per_direction.iterations == total.iterations + 4
