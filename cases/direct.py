@@ -4,7 +4,8 @@ The path kinds (``[direct] path``) are those of ``yade_rev.direct.run_path``: ``
 (F = diag(1, 1 - eps)), ``drained`` (axial strain imposed, lateral stress held at
 ``lateral_stress * sigma0`` by a stress servo), ``undrained`` (isochoric, det F = 1); with
 ``[direct] shear = "stress"`` (default) sigma_xy is held at 0 as on the specimen's shear-free
-boundaries, with ``"strain"`` F_xy = 0 instead.
+boundaries, with ``"strain"`` F_xy = 0 instead; ``[direct] relax = true`` relaxes the sample before
+every record, as each FEM x DEM step relaxes its REVs (the twin at the same settings).
 The result goes to ``direct.h5`` in the run folder: per record the axial strain, F (n, 2, 2) and
 the Cauchy stress (n, 2, 2), record 0 being the consolidated reference.
 """
@@ -41,7 +42,13 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
         spec.n_discs,
     )
     result = yade_direct.run_path(
-        rev, case.direct.path, case.loading.axial_strain, case.direct.n_records, shear=case.direct.shear, **kwargs
+        rev,
+        case.direct.path,
+        case.loading.axial_strain,
+        case.direct.n_records,
+        shear=case.direct.shear,
+        relax=case.direct.relax,
+        **kwargs,
     )
     wall = time.perf_counter() - t0
     out = {

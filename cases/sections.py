@@ -168,6 +168,9 @@ class DirectConfig:
     lateral_stress: float = 1.0  # in units of rev.sigma0 (drained path)
     # "stress": sigma_xy held at 0, as on the specimen's shear-free boundaries; "strain": F_xy = 0.
     shear: str = "stress"
+    # True: relaxed before each record as every FEM x DEM step relaxes its REVs (the twin at the same
+    # settings, yade_rev.direct); False: loaded continuously, as the paper's direct DEM.
+    relax: bool = False
 
     def __post_init__(self) -> None:
         _one_of(self.path, DIRECT_PATHS, "direct.path")

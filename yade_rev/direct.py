@@ -16,6 +16,11 @@ their mean sigma_xy is zero, while a REV sheared by F_xy = 0 builds up sigma_xy 
 fabric anisotropy (400 discs, undrained): a reference at F_xy = 0 is another loading path.
 ``shear="strain"`` keeps F_xy = 0 instead.
 
+``relax=True`` makes the reference the twin of a homogeneous FEM x DEM run at the same settings: after each
+record's loading the sample relaxes at velGrad = 0 as the quasi-static settings say (the servos paused), as
+every REV does after every load step, and the record is read after it. The default loads continuously,
+as the paper's direct DEM does; the two differ by what the relaxation pauses do to the sample.
+
 Every velGrad accounts for YADE's one-step deferral (a step applies the velGrad assigned before the
 previous step), so each record's F_yy equals its target to round-off.
 """
@@ -29,7 +34,7 @@ import numpy as np
 
 from yade_rev import scene
 from yade_rev.errors import SpecError
-from yade_rev.rev import Rev
+from yade_rev.rev import Rev, relax_live
 from yade_rev.spec import QuasiStatic
 
 KINDS = ("oedometer", "undrained", "drained")
@@ -117,8 +122,10 @@ def run_path(
     lateral_stress: float | None = None,
     quasi_static: QuasiStatic | None = None,
     shear: str = "stress",
+    relax: bool = False,
 ) -> PathResult:
-    """Load ``rev``'s reference sample along ``kind`` to ``axial_strain`` and record ``n_records`` times."""
+    """Load ``rev``'s reference sample along ``kind`` to ``axial_strain`` and record ``n_records`` times
+    (``relax``: relaxed before each record, the module docstring says why)."""
     lateral_stress = _checked_path(rev, kind, axial_strain, n_records, lateral_stress, shear)
     qs = quasi_static or rev.spec.quasi_static
     t0 = time.perf_counter()
@@ -138,9 +145,10 @@ def run_path(
     k_n = rev.spec.k_n
     for k in range(1, n_records + 1):
         eps = k * d_eps
-        # The first step still applies L_prev; then n - 1 steps of the new l_yy reach the target F_yy.
+        # The first step still applies L_prev; then n - 1 steps of the new l_yy reach the target F_yy (n
+        # when relaxing: its first step at velGrad 0 applies the last loading step's l_yy, and L_prev is 0).
         fyy = scene.deformation_gradient()[1, 1] * (1.0 + L_prev[1, 1] * dt)
-        stretch_yy = ((1.0 - eps) / fyy) ** (1.0 / (n - 1))
+        stretch_yy = ((1.0 - eps) / fyy) ** (1.0 / (n if relax else n - 1))
         l_yy = (stretch_yy - 1.0) / dt
         # Isochoric: each step's (1 + l_xx dt)(1 + l_yy dt) = 1 (both parts of one velGrad, deferred together).
         l_xx = (1.0 / stretch_yy - 1.0) / dt if kind == "undrained" else 0.0
@@ -151,6 +159,11 @@ def run_path(
             O.step()
             L_prev = L
         total += n
+        if relax:
+            L_prev = np.zeros((2, 2))
+            scene.set_velgrad(L_prev)
+            O.step()  # applies the last loading velGrad (YADE's one-step deferral)
+            total += 1 + relax_live(qs, O.step).steps
         Fs.append(scene.deformation_gradient())
         sigmas.append(scene.cauchy_stress())
         steps.append(total)

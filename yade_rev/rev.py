@@ -78,7 +78,7 @@ def velocity_gradient(dF_rel: np.ndarray, n: int, dt: float) -> np.ndarray:
     return (root - np.eye(2)) / dt
 
 
-def _relax(qs: QuasiStatic, step) -> Relaxation:
+def relax_live(qs: QuasiStatic, step) -> Relaxation:
     """Relax YADE's live scene (velGrad 0) by ``step()`` calls as ``qs`` says (yade_rev.relaxation)."""
 
     def run(n: int) -> None:
@@ -206,7 +206,7 @@ class Rev(RevBase):
             step()
         scene.set_velgrad(np.zeros((2, 2)))
         step()
-        relaxed = _relax(qs, step) if relax else None
+        relaxed = relax_live(qs, step) if relax else None
         step_time = time.perf_counter() - t_step
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()

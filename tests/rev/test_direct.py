@@ -54,3 +54,18 @@ def test_bad_path_arguments(rev100):
         run_path(rev100, "oedometer", 1e-3, 1, shear="free")
     with pytest.raises(SpecError, match=r"lateral_stress = 5\.0: expected None"):
         run_path(rev100, "oedometer", 1e-3, 1, lateral_stress=5.0)
+
+
+def test_a_relaxed_path_relaxes_before_every_record(rev100):
+    """relax=True: the same F at the records, each read after the REV's relaxation (the twin of a
+    homogeneous FEM x DEM run at the same settings), which costs at least min_relax_steps per record."""
+    from yade_rev import scene
+
+    qs = QuasiStatic(steps_per_strain=5e5, min_relax_steps=100, relax_tolerance=1e-3)
+    loaded = run_path(rev100, "undrained", 4e-3, 4, quasi_static=qs, shear="strain")
+    relaxed = run_path(rev100, "undrained", 4e-3, 4, quasi_static=qs, shear="strain", relax=True)
+    assert scene.unbalanced() <= 1e-3  # the live scene is the last record's, relaxed
+    np.testing.assert_allclose(relaxed.F, loaded.F, atol=1e-13)
+    assert np.all(np.diff(relaxed.dem_steps) >= np.diff(loaded.dem_steps) + 1 + 100)
+    # Relaxing at fixed F unloads the sample a little: less axial stress at every record.
+    assert np.all(relaxed.cauchy[1:, 1, 1] > loaded.cauchy[1:, 1, 1])
