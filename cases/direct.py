@@ -6,8 +6,9 @@ The path kinds (``[direct] path``) are those of ``yade_rev.direct.run_path``: ``
 ``[direct] shear = "stress"`` (default) sigma_xy is held at 0 as on the specimen's shear-free
 boundaries, with ``"strain"`` F_xy = 0 instead; ``[direct] relax = true`` relaxes the sample before
 every record, as each FEM x DEM step relaxes its REVs (the twin at the same settings).
-The result goes to ``direct.h5`` in the run folder: per record the axial strain, F (n, 2, 2) and
-the Cauchy stress (n, 2, 2), record 0 being the consolidated reference.
+The result goes to ``direct.h5`` in the run folder (the report adds ``direct-relaxed.h5``, the relaxed
+twin): per record the axial strain, F (n, 2, 2) and the Cauchy stress (n, 2, 2), record 0 being the
+consolidated reference.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from cases.config import CaseConfig
 
 logger = logging.getLogger(__name__)
 FILE = "direct.h5"
+#: The relaxed twin of a homogeneous run (``direct.relax = true``), written beside its direct.h5 by the report.
+TWIN_FILE = "direct-relaxed.h5"
 
 
 def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
@@ -64,11 +67,11 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
     return out
 
 
-def save(data: dict, folder: Path) -> Path:
-    """Write direct.h5 (atomically: a temporary name, then rename)."""
+def save(data: dict, folder: Path, file: str = FILE) -> Path:
+    """Write ``folder/file`` (direct.h5 by default) atomically: a temporary name, then rename."""
     import h5py
 
-    path = Path(folder) / FILE
+    path = Path(folder) / file
     tmp = path.with_suffix(".h5.tmp")
     with h5py.File(tmp, "w") as h5:
         for key, value in data.items():

@@ -15,6 +15,7 @@ import numpy as np
 
 from cases import plots
 from cases.config import CaseConfig, load_case
+from cases.direct import TWIN_FILE
 from cases.errors import CaseError
 from cases.results import Curve, direct_curve, fem_curve
 
@@ -52,6 +53,8 @@ def curves_of(
         out["fem"] = fem_curve(case, run, label or f"FEM x DEM ({case.name})")
     if (folder / "direct.h5").is_file():
         out["direct"] = direct_curve(folder / "direct.h5", case.sigma0, "direct DEM")
+    if (folder / TWIN_FILE).is_file():
+        out["twin"] = direct_curve(folder / TWIN_FILE, case.sigma0, "direct DEM, relaxed at every step")
     return out
 
 

@@ -29,7 +29,8 @@ DPI = 150
 # Paper-like sizes: a two-panel figure one text width across, a one-panel figure a column wide.
 SIZE_TWO = (10.0, 4.2)
 SIZE_ONE = (5.6, 4.6)
-STYLES = {
+STYLES = {  # by label prefix, the first that matches
+    "direct DEM, relaxed": {"color": "0.45", "ls": ":", "marker": "s", "ms": 2.5, "mfc": "none"},
     "direct DEM": {"color": "black", "ls": "--", "marker": "o", "ms": 3, "mfc": "none"},
 }
 

@@ -10,12 +10,12 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from cases import plots
+from cases import direct, plots
 from cases.config import CaseConfig, load_case
 from cases.figures import curves_of, field_maps, read_folder_run, run_case_of
 from cases.results import Curve, deviation
@@ -104,6 +104,14 @@ def _pct(dev: dict, key: str) -> str:
     return f"{_fmt(100 * dev.get(key, np.nan), 2)} %"
 
 
+def _up_to_peak(e: Entry, fem: Curve, ref: Curve | None) -> str:
+    """The deviation cell: from the direct DEM and, when the run has it, from its relaxed twin."""
+    cell = _pct(deviation(fem, ref), "max_before_peak") if ref is not None else "n/a"
+    if "twin" in e.curves:
+        cell += f" (relaxed twin: {_pct(deviation(fem, e.curves['twin']), 'max_before_peak')})"
+    return cell
+
+
 # ----------------------------------------------------------------------------------------------
 # The report's rows, one function per kind of case (its direct-DEM path)
 # ----------------------------------------------------------------------------------------------
@@ -111,12 +119,11 @@ def oedometer_rows(e: Entry, ref: Curve | None) -> list[str]:
     """Mean K0 and the final vertical stress."""
     fem = e.fem
     k0d = float(np.nanmean(ref.k0[1:])) if ref is not None else float("nan")
-    dev = deviation(fem, ref) if ref is not None else {}
     final = _fmt(ref.syy[-1] / ref.sigma0, 4) if ref is not None else "n/a"
     cost = e.cost()
     return [
         f"| {e.label} | mean K0 | {_fmt(float(np.nanmean(fem.k0[1:])), 3)} | {_fmt(k0d, 3)} | "
-        f"{_pct(dev, 'max_before_peak')} | {cost} |",
+        f"{_up_to_peak(e, fem, ref)} | {cost} |",
         f"| {e.label} | final sigma_yy/sigma0 | {_fmt(fem.syy[-1] / fem.sigma0, 4)} | {final} | {BLANK}",
     ]
 
@@ -129,7 +136,7 @@ def drained_rows(e: Entry, ref: Curve | None) -> list[str]:
     vd, evd = ref.volumetric_minimum() if ref is not None else (np.nan, np.nan)
     homogeneous = e.case.homogeneous and ref is not None  # the rough platen's field is not: no twin
     dev = deviation(e.fem, ref) if homogeneous else {}
-    before = _pct(dev, "max_before_peak") if homogeneous else "not homogeneous"
+    before = _up_to_peak(e, e.fem, ref) if homogeneous else "not homogeneous"
     after = (
         f"after peak: max {_pct(dev, 'max_after_peak')}, median {_pct(dev, 'median_after_peak')}" if homogeneous else ""
     )
@@ -145,12 +152,11 @@ def drained_rows(e: Entry, ref: Curve | None) -> list[str]:
 def undrained_rows(e: Entry, ref: Curve | None) -> list[str]:
     """The final stress state and the largest area change."""
     und = e.fem
-    dev = deviation(und, ref) if ref is not None else {}
     direct = f"{_fmt(ref.p[-1] / und.sigma0, 4)}, {_fmt(ref.q[-1] / und.sigma0, 4)}" if ref is not None else "n/a"
     cost = e.cost()
     return [
         f"| {e.label} | final p'/sigma0, q/sigma0 | {_fmt(und.p[-1] / und.sigma0, 4)}, "
-        f"{_fmt(und.q[-1] / und.sigma0, 4)} | {direct} | {_pct(dev, 'max_before_peak')} | {cost} |",
+        f"{_fmt(und.q[-1] / und.sigma0, 4)} | {direct} | {_up_to_peak(e, und, ref)} | {cost} |",
         f"| {e.label} | max abs (A-A0)/A0 | {_fmt(float(np.max(np.abs(und.eps_v))), 2)} | | {BLANK}",
     ]
 
@@ -189,12 +195,25 @@ def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None
     run = read_folder_run(folder)
     if run is not None and run.status in ("complete", "stopped"):
         logger.info("reusing the finished run %s", folder)
-        return _entry(name, folder, run)
-    resume = (out / f"{name}.partial" / "run.h5").is_file()
-    t0 = time.perf_counter()
-    run_case(case, folder, resume=resume, cache_dir=cache_dir)
-    logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
-    return _entry(name, folder, read_folder_run(folder))
+    else:
+        resume = (out / f"{name}.partial" / "run.h5").is_file()
+        t0 = time.perf_counter()
+        run_case(case, folder, resume=resume, cache_dir=cache_dir)
+        logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
+        run = read_folder_run(folder)
+    _add_twin(folder, cache_dir)
+    return _entry(name, folder, run)
+
+
+def _add_twin(folder: Path, cache_dir: Path | None) -> None:
+    """A homogeneous run's relaxed twin (cases.direct.TWIN_FILE): its direct DEM at the run's own settings,
+    relaxed before every record as every FEM x DEM step relaxes its REVs, with a record per load step."""
+    ran = run_case_of(folder)
+    if not ran.homogeneous or ran.direct.path == "none" or (folder / direct.TWIN_FILE).is_file():
+        return
+    twin = replace(ran, direct=replace(ran.direct, relax=True, n_records=ran.loading.n_steps))
+    logger.info("%s: the relaxed twin of its direct DEM", folder.name)
+    direct.save(direct.run(twin, cache_dir=cache_dir), folder, direct.TWIN_FILE)
 
 
 def figures(
@@ -222,7 +241,11 @@ def paper_figures(out: Path, entries: dict[str, Entry], cache_dir: Path | None =
     both = lub.case.title().replace(lub.name, "lubricated and rough platens")
     return {
         "fig2": plots.fig2_oedometer(list(oed.curves.values()), oed.case.title(), out / "fig2-oedometer.png"),
-        "fig3": plots.fig3_drained([lub.fem, rough.fem, lub.curves["direct"]], both, out / "fig3-drained.png"),
+        "fig3": plots.fig3_drained(
+            [lub.fem, rough.fem, lub.curves["direct"], *([lub.curves["twin"]] if "twin" in lub.curves else [])],
+            both,
+            out / "fig3-drained.png",
+        ),
         "fig4": plots.fig4_undrained(list(und.curves.values()), und.case.title(), out / "fig4-undrained.png"),
         "maps": field_maps(rough.folder, rough.case, rough.fem, out / "fields-rough.png", run=rough.run),
         "fig1": fig1_rev(lub.case, out / "fig1-rev.png", cache_dir=cache_dir),
@@ -267,7 +290,9 @@ def write_report(out: Path, entries: dict[str, Entry], fig: dict[str, Path]) -> 
         *table_rows(entries),
         "",
         "Deviation: max over records of ||sigma_FEMxDEM - sigma_direct|| / ||sigma_direct||, up to the",
-        "direct DEM's peak of q/p' (all records when it keeps rising).",
+        "direct DEM's peak of q/p' (all records when it keeps rising). The direct DEM loads continuously, as",
+        "the paper's; its relaxed twin relaxes before every record, as each FEM x DEM step relaxes its REVs, so",
+        "the deviation from the twin is the coupling's own and the difference of the two is the relaxation's.",
         "",
     ]
     for key, caption in CAPTIONS:

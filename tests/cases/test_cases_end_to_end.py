@@ -135,3 +135,21 @@ def test_compare_draws_two_runs_side_by_side(runs, tmp_path):
         assert (tmp_path / "cmp" / name).is_file() and f"figure: {tmp_path / 'cmp' / name}" in proc.stdout
     alone = cli("compare", str(rough), "--out", str(tmp_path / "one"))
     assert alone.returncode == 2 and "two or more run folders" in alone.stderr
+
+
+def test_the_report_adds_the_relaxed_twin_of_a_homogeneous_run(runs):
+    """The twin relaxes before every record as every FEM x DEM step does: the FEM x DEM follows it closer
+    than the continuously loaded direct DEM (undrained: the path is kinematic, the twin exact)."""
+    from cases import direct
+    from cases.report import _add_twin
+
+    for name in ("biaxial-undrained", "biaxial-drained-rough"):
+        _add_twin(runs[name][0], None)
+    assert not (runs["biaxial-drained-rough"][0] / direct.TWIN_FILE).exists()  # not homogeneous: no twin
+    out = runs["biaxial-undrained"][0]
+    curves = curves_of(out)
+    assert len(curves["twin"].eps_a) == 3  # the reference and one record per load step
+    to_twin = deviation(curves["fem"], curves["twin"])["per_record"][1:]
+    to_direct = deviation(curves["fem"], curves["direct"])["per_record"][1:]
+    print(f"undrained, 50 discs: to the twin {100 * to_twin} %, to the direct DEM {100 * to_direct} %")
+    assert np.all(to_twin < to_direct)

@@ -75,3 +75,22 @@ def test_report_rows_of_each_kind(tmp_path):
         assert "12 (+3 direct)" in rows[0] and "40 (+8)" in rows[0] and rows[0].endswith("| 3, 21 | 5 |")
         deviation = "not homogeneous" if not case.homogeneous else "0.99 %"  # 1 - 1/1.01
         assert deviation in rows[0], rows
+
+
+def test_report_rows_name_the_relaxed_twin_when_the_run_has_one(tmp_path):
+    """A homogeneous run's deviation cell adds its deviation from the relaxed twin (cases.direct.TWIN_FILE)."""
+    from cases.config import load_case
+    from cases.report import ROWS, Entry
+    from cases.results import Curve
+
+    eps = np.linspace(0.0, 0.01, 6)
+    cauchy = np.zeros((6, 2, 2))
+    cauchy[:, 1, 1] = -1e5 * (1 + np.array([0.0, 0.3, 0.6, 0.5, 0.45, 0.44]))
+    cauchy[:, 0, 0] = -1e5
+    fem = Curve("fem", eps, -0.1 * eps, cauchy, 1e5)
+    curves = {"fem": fem, "direct": Curve("direct DEM", eps, 0 * eps, cauchy * 1.01, 1e5)}
+    curves["twin"] = Curve("direct DEM, relaxed at every step", eps, 0 * eps, cauchy * 1.25, 1e5)
+    for name in ("oedometer", "biaxial-drained-lubricated", "biaxial-undrained"):
+        case = load_case(name)
+        rows = ROWS[case.direct.path](Entry(name, name, tmp_path, case, curves, {}), curves["direct"])
+        assert "| 0.99 % (relaxed twin: 20 %) |" in rows[0], rows  # 1 - 1/1.25
