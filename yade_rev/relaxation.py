@@ -47,7 +47,9 @@ def relax(
     engine: str = "",
 ) -> Relaxation:
     """Relax the live sample as ``qs`` says: ``run(n)`` advances n steps at velGrad = 0, ``unbalanced()``
-    and ``first_piola()`` (2, 2) read it."""
+    and ``first_piola()`` (2, 2) read it. ``max_relax_steps = 0``: no step, no noise measured."""
+    if not qs.relaxes:
+        return Relaxation(0, unbalanced(), np.zeros((2, 2)))
     readings: deque[np.ndarray] = deque(maxlen=NOISE_SAMPLES)
     done = 0
     while done < qs.min_relax_steps:

@@ -45,7 +45,8 @@ class QuasiStatic:
     The increment ``dF_rel = F_new F_old^-1`` is imposed over ``n_steps(dF_rel)`` DEM steps at a constant
     velocity gradient, then the sample relaxes (velGrad = 0) until the unbalanced-force ratio
     (``utils.unbalancedForce()``) is below ``relax_tolerance``, but for at least ``min_relax_steps`` and at
-    most ``max_relax_steps`` steps.
+    most ``max_relax_steps`` steps. ``max_relax_steps = 0`` (with ``min_relax_steps = 0``): no relaxation,
+    the increment's loading only, as the direct DEM and YADE's own FEMxDEM load.
 
     The strain measure of an increment is ``max |dF_rel - I|`` (largest absolute entry), so that
     ``steps_per_strain = 1e6`` applies an axial increment of 1e-4 in 100 steps and 1e-3 in 1000
@@ -67,11 +68,10 @@ class QuasiStatic:
         _positive("QuasiStatic.min_steps", self.min_steps, integer=True)
         _positive("QuasiStatic.max_steps", self.max_steps, integer=True)
         _positive("QuasiStatic.relax_tolerance", self.relax_tolerance)
-        if isinstance(self.min_relax_steps, bool) or not isinstance(self.min_relax_steps, int):
-            raise SpecError(f"QuasiStatic.min_relax_steps = {self.min_relax_steps!r}: expected an int >= 0")
-        if self.min_relax_steps < 0:
-            raise SpecError(f"QuasiStatic.min_relax_steps = {self.min_relax_steps!r}: expected an int >= 0")
-        _positive("QuasiStatic.max_relax_steps", self.max_relax_steps, integer=True)
+        for name in ("min_relax_steps", "max_relax_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise SpecError(f"QuasiStatic.{name} = {value!r}: expected an int >= 0")
         if self.max_steps < self.min_steps:
             raise SpecError(f"QuasiStatic.max_steps = {self.max_steps}: expected >= min_steps = {self.min_steps}")
         if self.max_relax_steps < self.min_relax_steps:
@@ -85,6 +85,11 @@ class QuasiStatic:
         """The strain measure of a relative increment: the largest absolute entry of ``dF_rel - I``."""
         d = np.asarray(dF_rel, dtype=float)
         return float(np.max(np.abs(d - np.eye(d.shape[-1]))))
+
+    @property
+    def relaxes(self) -> bool:
+        """Whether an increment is followed by a relaxation (``max_relax_steps > 0``)."""
+        return self.max_relax_steps > 0
 
     def n_steps(self, dF_rel: np.ndarray) -> int:
         """DEM steps over which ``dF_rel`` is imposed: steps_per_strain * strain, clipped to [min, max]."""

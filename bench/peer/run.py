@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[2]
 PYTHON = "/usr/bin/python3"
 CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-rough"}
 # Our side's settings; "peer-rate": the peer's shear2D applies an increment in max(1e5 max|dE|, 2) steps
-# and never relaxes; "peer-rate-relaxed": that loading rate followed by our relaxation; "elastic": the
+# and never relaxes; "peer-rate-relaxed": that loading rate followed by our relaxation; "no-relax": our
+# loading rate without the relaxation (the peer's protocol at our rate); "elastic": the
 # peer's tangent is utils.getStressAndTangent, the contact stiffness.
 VARIANTS = {
     "default": [],
@@ -38,6 +39,7 @@ VARIANTS = {
         "rev.quasi_static.relax_tolerance=1e30",
     ],
     "peer-rate-relaxed": ["rev.quasi_static.steps_per_strain=1e5", "rev.quasi_static.min_steps=2"],
+    "no-relax": ["rev.quasi_static.min_relax_steps=0", "rev.quasi_static.relax_tolerance=1e30"],
     "elastic": ['tangent.kind="elastic"'],
 }
 STRAIN_PER_STEP = 1e-3

@@ -61,3 +61,21 @@ def test_the_native_engine_reports_its_noise_too(engine, cache_dir):
     rev = make_rev(RevSpec(n_discs=50, engine=engine), cache_dir=cache_dir)
     result, _ = rev.advance(rev.reference, np.array([[2e-4, 0.0], [0.0, -5e-4]]), keep_state=False)
     assert result.stress_noise.shape == (2, 2) and 0 < result.stress_noise.max() < 0.05 * rev.spec.sigma0
+
+
+def test_no_relaxation_when_max_relax_steps_is_zero(rev100, dF_shear):
+    """max_relax_steps = 0: the increment's loading only (the same bits as deform(relax=False)), no
+    warning, no noise; and a minimum above that maximum is refused."""
+    from yade_rev import SpecError
+
+    none = QuasiStatic(min_relax_steps=0, max_relax_steps=0)
+    assert not none.relaxes and QuasiStatic().relaxes
+    unrelaxed, _ = rev100.advance(rev100.reference, dF_shear, keep_state=False, quasi_static=none)
+    rev100.restore(rev100.reference)
+    bare = rev100.deform(dF_shear, quasi_static=none, relax=False)
+    assert unrelaxed.relax_steps == 0 and np.array_equal(unrelaxed.cauchy, bare.cauchy)
+    assert np.array_equal(unrelaxed.stress_noise, np.zeros((2, 2))) and unrelaxed.unbalanced > 0
+    with pytest.raises(SpecError, match="max_relax_steps = 0: expected >= min_relax_steps = 100"):
+        QuasiStatic(max_relax_steps=0)
+    with pytest.raises(SpecError, match="max_relax_steps = -1: expected an int >= 0"):
+        QuasiStatic(min_relax_steps=0, max_relax_steps=-1)
