@@ -187,17 +187,19 @@ class RunRecorder:
         remaining = (1.0 - record.load_factor) / max(record.load_factor - self.first_load_factor, 1e-300)
         eta = (now - self.started) * remaining if record.load_factor < 1.0 else 0.0
         floor = getattr(record, "floor", 0.0)
-        accepted = " at the measured floor" if getattr(record, "floor_converged", False) else ""
-        accepted = " best iterate kept" if getattr(record, "noise_floor", False) else accepted
+        # The floor only when the REVs measured one (they do when they relax: yade_rev.relaxation).
+        notes = [f"floor {floor:.1e}"] if floor > 0 else []
+        if getattr(record, "floor_converged", False):
+            notes.append("at the measured floor")
+        if getattr(record, "noise_floor", False):
+            notes.append("best iterate kept")
         log.info(
-            "step %d  load %.4f  Newton %d (residuals %s; floor %.1e%s)  REV runs %d (+%d shared)  split %s  "
-            "%.1f s  ETA %s",
+            "step %d  load %.4f  Newton %d (residuals %s%s)  REV runs %d (+%d shared)  split %s  %.1f s  ETA %s",
             record.step,
             record.load_factor,
             record.iterations,
             " ".join(f"{r:.1e}" for r in record.residuals),
-            floor,
-            accepted,
+            "".join(f"; {note}" for note in notes),
             delta.runs,
             delta.saved_runs,
             "/".join(str(r) for r in worker_runs),
