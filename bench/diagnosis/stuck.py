@@ -1,6 +1,7 @@
 """What the Gauss points of a stopped run look like at its last checkpoint: smooth or jumping, loading or softening.
 
     PYTHONPATH=. /usr/bin/python3 bench/diagnosis/stuck.py RUN_FOLDER [--span 2e-4] [--points 9]
+        [--relax case|none|relaxed] [--only 0,5,...]
 
 For every Gauss point g of the run's checkpoint (its committed REV states, read from run.h5), takes the
 direction of its last committed increment d_g = dF_g / max|dF_g| (from the last two field records) and
@@ -14,7 +15,9 @@ reruns the REV from the committed state along t d_g for ``--points`` values of t
   (4 x 4, components (0,0), (0,1), (1,0), (1,1)), relative to the largest: negative means the point
   softens in some direction, which makes the assembled operator indefinite.
 
-Prints one row per Gauss point (its coordinates) and the sorted worst ones.
+Prints one row per Gauss point (its coordinates) and the sorted worst ones. ``--relax`` reruns with the
+run's own quasi-static settings (``case``), without relaxation (``none``, the shipped cases since session 6)
+or with yade_rev's default relaxation (``relaxed``): the same committed states, another protocol.
 """
 
 from __future__ import annotations
@@ -30,7 +33,15 @@ from cases.figures import run_case_of
 from cases.runner import material_options
 from coupling.runfile import read_run
 from coupling.tangent import DEFAULT_DELTA, UNIT_DIRECTIONS
-from yade_rev import RevState, make_rev
+from yade_rev import QuasiStatic, RevState, make_rev
+
+#: --relax: the quasi-static settings replaced ("none": loading only; "relaxed": yade_rev's default relaxation).
+RELAX_PROTOCOLS = {
+    "none": {"min_relax_steps": 0, "max_relax_steps": 0},
+    "relaxed": {
+        name: getattr(QuasiStatic(), name) for name in ("min_relax_steps", "max_relax_steps", "relax_tolerance")
+    },
+}
 
 
 def sweep(rev, state: RevState, direction: np.ndarray, ts: np.ndarray) -> np.ndarray:
@@ -79,8 +90,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("folder", type=Path)
     parser.add_argument("--span", type=float, default=2e-4)
     parser.add_argument("--points", type=int, default=9)
+    parser.add_argument("--relax", choices=("case", "none", "relaxed"), default="case")
+    parser.add_argument("--only", default="", help="comma-separated Gauss points (default: all)")
     args = parser.parse_args(argv)
     case = run_case_of(args.folder)
+    if args.relax != "case":
+        protocol = dataclasses.replace(case.rev_spec.quasi_static, **RELAX_PROTOCOLS[args.relax])
+        case = dataclasses.replace(case, rev_spec=dataclasses.replace(case.rev_spec, quasi_static=protocol))
+    only = {int(g) for g in args.only.split(",") if g}
     data = read_run(args.folder / "run.h5")
     if data.checkpoint is None:
         raise SystemExit(f"{args.folder}: run.h5 has no checkpoint")
@@ -92,9 +109,11 @@ def main(argv: list[str]) -> int:
     revs = _revs_of(case, len(checkpoint.keys))
     ts = np.linspace(-args.span, args.span, args.points)
     rows = []
-    print(f"{args.folder}: step {len(F) - 1}, {len(ts)} runs per point over +-{args.span:g}")
+    print(f"{args.folder}: step {len(F) - 1}, {len(ts)} runs per point over +-{args.span:g}, relax: {args.relax}")
     print(f"{'gp':>3s} {'max|dF_last|':>12s} {'non-smooth':>10s} {'slope on/off':>12s} {'min eig/max':>11s}")
     for g, key in sorted(checkpoint.keys.items()):
+        if only and g not in only:
+            continue
         state = RevState.from_bytes(checkpoint.states[key])
         rev = revs(state.spec_key)
         scale = np.abs(last_increment[g]).max()
