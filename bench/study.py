@@ -59,6 +59,11 @@ class Knob:
     def overrides(self, value) -> tuple[str, ...]:
         if self.name == "mesh":
             return (f"mesh.nx={value}", f"mesh.ny={value}")
+        if self.name == "relaxation":  # "none" (the shipped cases), or relaxed to this unbalanced-force ratio
+            if value == "none":
+                return ("rev.quasi_static.min_relax_steps=0", "rev.quasi_static.max_relax_steps=0")
+            relaxed = ("rev.quasi_static.min_relax_steps=100", "rev.quasi_static.max_relax_steps=20000")
+            return (*relaxed, f"{self.key}={_toml(value)}")
         if self.name == "tolerance":  # the floor acceptance must stay at or above the tolerance
             return (f"{self.key}={_toml(value)}", f"solver.acceptable_residual={_toml(max(2e-2, 2 * value))}")
         return (f"{self.key}={_toml(value)}",)
@@ -93,7 +98,7 @@ def extents() -> dict[str, Extent]:
         knobs=(
             Knob("n_discs", "rev.n_discs", (100, 200, 400, 800), 400),
             Knob("steps_per_strain", "rev.quasi_static.steps_per_strain", (1e5, 3e5, 1e6, 3e6), 1e6),
-            Knob("relax_tolerance", "rev.quasi_static.relax_tolerance", (1e-2, 1e-3, 1e-4), 1e-3),
+            Knob("relaxation", "rev.quasi_static.relax_tolerance", ("none", 1e-2, 1e-3, 1e-4), "none"),
             Knob("n_steps", "loading.n_steps", (6, 12, 24), 12),
             Knob("delta", "tangent.delta", (1e-5, 1e-4, 1e-3), 1e-4),
             Knob(
