@@ -27,19 +27,24 @@ ROOT = Path(__file__).resolve().parents[2]
 PYTHON = "/usr/bin/python3"
 CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-rough"}
 # Our side's settings; "peer-rate": the peer's shear2D applies an increment in max(1e5 max|dE|, 2) steps
-# and never relaxes; "peer-rate-relaxed": that loading rate followed by our relaxation; "no-relax": our
-# loading rate without the relaxation (the peer's protocol at our rate); "elastic": the
-# peer's tangent is utils.getStressAndTangent, the contact stiffness.
+# and never relaxes; "peer-rate-relaxed": that loading rate followed by a relaxation; "relaxed": our rate
+# followed by yade_rev's default relaxation (the shipped cases do not relax since session 6: cases/base.toml);
+# "elastic": the peer's tangent is utils.getStressAndTangent, the contact stiffness.
 VARIANTS = {
     "default": [],
     "peer-rate": [
         "rev.quasi_static.steps_per_strain=1e5",
         "rev.quasi_static.min_steps=2",
         "rev.quasi_static.min_relax_steps=0",
-        "rev.quasi_static.relax_tolerance=1e30",
+        "rev.quasi_static.max_relax_steps=0",
     ],
-    "peer-rate-relaxed": ["rev.quasi_static.steps_per_strain=1e5", "rev.quasi_static.min_steps=2"],
-    "no-relax": ["rev.quasi_static.min_relax_steps=0", "rev.quasi_static.relax_tolerance=1e30"],
+    "peer-rate-relaxed": [
+        "rev.quasi_static.steps_per_strain=1e5",
+        "rev.quasi_static.min_steps=2",
+        "rev.quasi_static.min_relax_steps=100",
+        "rev.quasi_static.max_relax_steps=20000",
+    ],
+    "relaxed": ["rev.quasi_static.min_relax_steps=100", "rev.quasi_static.max_relax_steps=20000"],
     "elastic": ['tangent.kind="elastic"'],
 }
 STRAIN_PER_STEP = 1e-3
