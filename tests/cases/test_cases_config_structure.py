@@ -51,6 +51,8 @@ DELIBERATE = {
     "*": [
         (("material", "tangent"), "secant"), (("material", "max_increment"), 0.02),
         (("newton", "max_iterations"), 20), (("newton", "stall_iterations"), 4),
+        # issue 17 (session 6): no relaxation after an increment (cases/base.toml says why)
+        (("rev_spec", "quasi_static", "min_relax_steps"), 0), (("rev_spec", "quasi_static", "max_relax_steps"), 0),
     ],
     # issue 17: the homogeneous cases to large strain, 1e-3 axial strain per step
     "biaxial-drained-lubricated/none": [
@@ -85,7 +87,9 @@ def _expected(key: str) -> dict:
         table[path[-1]] = value
     # The title is made of some of them.
     title = re.sub(r"\d+ steps", f"{expected['loading']['n_steps']} steps", expected["title"])
-    expected["title"] = title.replace("tangent=forward", f"tangent={expected['material']['tangent']}")
+    title = title.replace("tangent=forward", f"tangent={expected['material']['tangent']}")
+    # The REV settings that differ from yade_rev's defaults end the title (no relaxation, session 6).
+    expected["title"] = title + ", max_relax_steps=0,min_relax_steps=0"
     return expected
 
 
