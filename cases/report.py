@@ -206,10 +206,12 @@ def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None
 
 
 def _add_twin(folder: Path, cache_dir: Path | None) -> None:
-    """A homogeneous run's relaxed twin (cases.direct.TWIN_FILE): its direct DEM at the run's own settings,
-    relaxed before every record as every FEM x DEM step relaxes its REVs, with a record per load step."""
+    """The relaxed twin (cases.direct.TWIN_FILE) of a homogeneous run whose REVs relax after every step: its
+    direct DEM at the run's own settings, relaxed before every record, one record per load step. A run that
+    does not relax (the shipped cases since session 6) loads as its direct DEM does: that one is its twin."""
     ran = run_case_of(folder)
-    if not ran.homogeneous or ran.direct.path == "none" or (folder / direct.TWIN_FILE).is_file():
+    relaxes = ran.rev_spec.quasi_static.relaxes
+    if not (ran.homogeneous and relaxes) or ran.direct.path == "none" or (folder / direct.TWIN_FILE).is_file():
         return
     twin = replace(ran, direct=replace(ran.direct, relax=True, n_records=ran.loading.n_steps))
     logger.info("%s: the relaxed twin of its direct DEM", folder.name)
@@ -291,8 +293,9 @@ def write_report(out: Path, entries: dict[str, Entry], fig: dict[str, Path]) -> 
         "",
         "Deviation: max over records of ||sigma_FEMxDEM - sigma_direct|| / ||sigma_direct||, up to the",
         "direct DEM's peak of q/p' (all records when it keeps rising). The direct DEM loads continuously, as",
-        "the paper's; its relaxed twin relaxes before every record, as each FEM x DEM step relaxes its REVs, so",
-        "the deviation from the twin is the coupling's own and the difference of the two is the relaxation's.",
+        "the paper's and as REVs that do not relax (the shipped settings). For a run whose REVs relax after",
+        "every step the report adds its relaxed twin (relaxed before every record): the deviation from the twin",
+        "is then the coupling's own, and the difference of the two is the relaxation's.",
         "",
     ]
     for key, caption in CAPTIONS:

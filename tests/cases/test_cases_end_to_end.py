@@ -30,7 +30,7 @@ TINY = [
     "output.field_steps=[1, 2]",
 ]
 # Stress agreement with the direct DEM, ||sigma_FEMxDEM - sigma_DEM|| / ||sigma_DEM|| at every record up to
-# the peak (the issue's target). Measured here with 50 discs: 0.6-1.0 % (drained), see the report.
+# the peak (the issue's target). Measured here with 50 discs: 0.03-0.7 % (no relaxation; 0.6-1.0 % relaxed).
 TOLERANCE = 0.02
 PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 FIGURE = {
@@ -137,16 +137,21 @@ def test_compare_draws_two_runs_side_by_side(runs, tmp_path):
     assert alone.returncode == 2 and "two or more run folders" in alone.stderr
 
 
-def test_the_report_adds_the_relaxed_twin_of_a_homogeneous_run(runs):
-    """The twin relaxes before every record as every FEM x DEM step does: the FEM x DEM follows it closer
-    than the continuously loaded direct DEM (undrained: the path is kinematic, the twin exact)."""
+def test_the_report_adds_the_relaxed_twin_of_a_run_that_relaxes(runs, tmp_path):
+    """A run whose REVs relax after every step gets its relaxed twin (relaxed before every record): the
+    FEM x DEM follows it closer than the continuously loaded direct DEM (undrained: the path is kinematic,
+    the twin exact). A run that does not relax (the shipped settings), or is not homogeneous, gets none."""
     from cases import direct
     from cases.report import _add_twin
 
     for name in ("biaxial-undrained", "biaxial-drained-rough"):
         _add_twin(runs[name][0], None)
-    assert not (runs["biaxial-drained-rough"][0] / direct.TWIN_FILE).exists()  # not homogeneous: no twin
-    out = runs["biaxial-undrained"][0]
+        assert not (runs[name][0] / direct.TWIN_FILE).exists()
+    relaxed = ["--set", "rev.quasi_static.min_relax_steps=100", "--set", "rev.quasi_static.max_relax_steps=20000"]
+    out = tmp_path / "relaxed"
+    proc = cli("run", "biaxial-undrained", "--out", str(out), *TINY, *relaxed)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    _add_twin(out, None)
     curves = curves_of(out)
     assert len(curves["twin"].eps_a) == 3  # the reference and one record per load step
     to_twin = deviation(curves["fem"], curves["twin"])["per_record"][1:]
