@@ -7,7 +7,7 @@ forward-difference tangent:
 - speed-up of the local process pool from 1 to 2 workers.
 Targets (issue 5): overhead under 10 % at 400 discs; speed-up over 1.8 on 2 cores.
 
-    PYTHONPATH=. /usr/bin/python3 bench/bench_coupling.py [--discs 400] [--points 8] [--iterations 3]
+    PYTHONPATH=. /usr/bin/python3 bench/bench_coupling.py [--discs 400] [--points 8] [--iterations 3] [--no-relax]
 """
 
 from __future__ import annotations
@@ -44,9 +44,16 @@ def main() -> None:
     parser.add_argument(
         "--steps-per-strain", type=float, default=None, help="QuasiStatic.steps_per_strain (default: the spec's)"
     )
+    parser.add_argument(
+        "--no-relax", action="store_true", help="no relaxation after an increment (the shipped cases' protocol)"
+    )
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     spec = RevSpec(n_discs=args.discs)
+    if args.no_relax:
+        spec = dataclasses.replace(
+            spec, quasi_static=dataclasses.replace(spec.quasi_static, min_relax_steps=0, max_relax_steps=0)
+        )
     if args.steps_per_strain is not None:
         spec = dataclasses.replace(
             spec, quasi_static=dataclasses.replace(spec.quasi_static, steps_per_strain=args.steps_per_strain)

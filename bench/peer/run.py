@@ -29,7 +29,9 @@ CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-r
 # Our side's settings; "peer-rate": the peer's shear2D applies an increment in max(1e5 max|dE|, 2) steps
 # and never relaxes; "peer-rate-relaxed": that loading rate followed by a relaxation; "relaxed": our rate
 # followed by yade_rev's default relaxation (the shipped cases do not relax since session 6: cases/base.toml);
-# "elastic": the peer's tangent is utils.getStressAndTangent, the contact stiffness.
+# "fixed-steps": the load steps the peer takes (1e-3, cut only when they fail; the rough case otherwise
+# sizes them by its worst point, solver.stepping.target_dF); "elastic": the peer's tangent is
+# utils.getStressAndTangent, the contact stiffness.
 VARIANTS = {
     "default": [],
     "peer-rate": [
@@ -45,6 +47,7 @@ VARIANTS = {
         "rev.quasi_static.max_relax_steps=20000",
     ],
     "relaxed": ["rev.quasi_static.min_relax_steps=100", "rev.quasi_static.max_relax_steps=20000"],
+    "fixed-steps": ["solver.stepping.target_dF=1.0"],
     "elastic": ['tangent.kind="elastic"'],
 }
 STRAIN_PER_STEP = 1e-3
