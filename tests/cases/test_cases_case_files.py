@@ -148,7 +148,12 @@ def test_config_toml_round_trips_with_overrides(tmp_path):
     case = load_case(
         "biaxial-drained-rough",
         preset="quick",
-        overrides=["rev.seed=3", "rev.quasi_static.min_relax_steps=50", "solver.stepping.max_increment=0.2"],
+        overrides=[
+            "rev.seed=3",
+            "rev.quasi_static.min_relax_steps=50",
+            "rev.quasi_static.max_relax_steps=500",
+            "solver.stepping.max_increment=0.2",
+        ],
     )
     path = tmp_path / "config.toml"
     path.write_text(config_text(case))
