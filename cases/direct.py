@@ -5,7 +5,7 @@ The path kinds (``[direct] path``) are those of ``yade_rev.direct.run_path``: ``
 ``lateral_stress * sigma0`` by a stress servo), ``undrained`` (isochoric, det F = 1); with
 ``[direct] shear = "stress"`` (default) sigma_xy is held at 0 as on the specimen's shear-free
 boundaries, with ``"strain"`` F_xy = 0 instead; ``[direct] relax = true`` relaxes the sample before
-every record, as each FEM x DEM step relaxes its REVs (the twin at the same settings).
+every record (the twin of a run whose REVs relax after every step).
 The result goes to ``direct.h5`` in the run folder (the report adds ``direct-relaxed.h5``, the relaxed
 twin): per record the axial strain, F (n, 2, 2) and the Cauchy stress (n, 2, 2), record 0 being the
 consolidated reference.

@@ -168,8 +168,8 @@ class DirectConfig:
     lateral_stress: float = 1.0  # in units of rev.sigma0 (drained path)
     # "stress": sigma_xy held at 0, as on the specimen's shear-free boundaries; "strain": F_xy = 0.
     shear: str = "stress"
-    # True: relaxed before each record as every FEM x DEM step relaxes its REVs (the twin at the same
-    # settings, yade_rev.direct); False: loaded continuously, as the paper's direct DEM.
+    # True: relaxed before each record, the twin of a run whose REVs relax after every step (yade_rev.direct);
+    # False: loaded continuously, as the paper's direct DEM and REVs that do not relax (the shipped cases).
     relax: bool = False
 
     def __post_init__(self) -> None:

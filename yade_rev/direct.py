@@ -16,9 +16,9 @@ their mean sigma_xy is zero, while a REV sheared by F_xy = 0 builds up sigma_xy 
 fabric anisotropy (400 discs, undrained): a reference at F_xy = 0 is another loading path.
 ``shear="strain"`` keeps F_xy = 0 instead.
 
-``relax=True`` makes the reference the twin of a homogeneous FEM x DEM run at the same settings: after each
-record's loading the sample relaxes at velGrad = 0 as the quasi-static settings say (the servos paused), as
-every REV does after every load step, and the record is read after it. The default loads continuously,
+``relax=True`` makes the reference the twin of a homogeneous FEM x DEM run whose REVs relax after every load
+step: after each record's loading the sample relaxes at velGrad = 0 as the quasi-static settings say (the
+servos paused), and the record is read after it. The default loads continuously,
 as the paper's direct DEM does; the two differ by what the relaxation pauses do to the sample.
 
 Every velGrad accounts for YADE's one-step deferral (a step applies the velGrad assigned before the
