@@ -275,7 +275,11 @@ CAPTIONS = (
 def _ending(e: Entry) -> str:
     steps, status = int(e.numbers.get("steps", 0)), e.numbers.get("status", "?")
     ran = e.case
-    ended = f"{status} after {steps} of {ran.loading.n_steps} steps to eps_a = {ran.loading.axial_strain:g}"
+    # A run whose steps are sized by its Gauss points (or cut) takes more steps than the loading's n_steps.
+    ended = (
+        f"{status} at eps_a = {float(e.fem.eps_a[-1]):.4g} after {steps} steps "
+        f"({ran.loading.n_steps} asked, to eps_a = {ran.loading.axial_strain:g})"
+    )
     if status == "stopped":
         ended += " (a step did not converge even after its cuts; the converged steps are shown)"
     return f"- `{e.name}`: {ran.title()}; run {ended}"
