@@ -95,6 +95,20 @@ def _servoed(L_strain, kind, servoed, target, integral, k_n, dt) -> np.ndarray:
     return L
 
 
+def _record_strain_rate(kind: str, eps: float, L_prev: np.ndarray, n_new: int, dt: float) -> np.ndarray:
+    """The strain path's velocity gradient (2, 2) of one record's loading, so that F_yy = 1 - eps after it.
+
+    The record's first step still applies ``L_prev`` (YADE's one-step deferral), then ``n_new`` steps of the
+    new l_yy reach the target: n - 1 of the n loading steps, or n when the record is relaxed (L_prev is then
+    0, and the first relaxation step applies the last loading step's velGrad)."""
+    fyy = scene.deformation_gradient()[1, 1] * (1.0 + L_prev[1, 1] * dt)
+    stretch_yy = ((1.0 - eps) / fyy) ** (1.0 / n_new)
+    l_yy = (stretch_yy - 1.0) / dt
+    # Isochoric: each step's (1 + l_xx dt)(1 + l_yy dt) = 1 (both parts of one velGrad, deferred together).
+    l_xx = (1.0 / stretch_yy - 1.0) / dt if kind == "undrained" else 0.0
+    return np.array([[l_xx, 0.0], [0.0, l_yy]])
+
+
 def _checked_path(rev: Rev, kind, axial_strain, n_records, lateral_stress, shear) -> float | None:
     """run_path's arguments checked (SpecError naming the bad one); returns the lateral stress it uses."""
     if kind not in KINDS:
@@ -144,15 +158,7 @@ def run_path(
     integral = np.zeros(2)
     k_n = rev.spec.k_n
     for k in range(1, n_records + 1):
-        eps = k * d_eps
-        # The first step still applies L_prev; then n - 1 steps of the new l_yy reach the target F_yy (n
-        # when relaxing: its first step at velGrad 0 applies the last loading step's l_yy, and L_prev is 0).
-        fyy = scene.deformation_gradient()[1, 1] * (1.0 + L_prev[1, 1] * dt)
-        stretch_yy = ((1.0 - eps) / fyy) ** (1.0 / (n if relax else n - 1))
-        l_yy = (stretch_yy - 1.0) / dt
-        # Isochoric: each step's (1 + l_xx dt)(1 + l_yy dt) = 1 (both parts of one velGrad, deferred together).
-        l_xx = (1.0 / stretch_yy - 1.0) / dt if kind == "undrained" else 0.0
-        L_strain = np.array([[l_xx, 0.0], [0.0, l_yy]])
+        L_strain = _record_strain_rate(kind, k * d_eps, L_prev, n if relax else n - 1, dt)
         for _ in range(n):
             L = _servoed(L_strain, kind, servoed, target, integral, k_n, dt) if any_servo else L_strain.copy()
             scene.set_velgrad(L)
