@@ -104,9 +104,10 @@ def _pct(dev: dict, key: str) -> str:
     return f"{_fmt(100 * dev.get(key, np.nan), 2)} %"
 
 
-def _up_to_peak(e: Entry, fem: Curve, ref: Curve | None) -> str:
-    """The deviation cell: from the direct DEM and, when the run has it, from its relaxed twin."""
-    cell = _pct(deviation(fem, ref), "max_before_peak") if ref is not None else "n/a"
+def _up_to_peak(e: Entry, fem: Curve, dev: dict) -> str:
+    """The deviation cell: ``dev`` (the direct DEM's deviation, {} without one) and, when the run has it, the
+    deviation from its relaxed twin."""
+    cell = _pct(dev, "max_before_peak")
     if "twin" in e.curves:
         cell += f" (relaxed twin: {_pct(deviation(fem, e.curves['twin']), 'max_before_peak')})"
     return cell
@@ -119,11 +120,12 @@ def oedometer_rows(e: Entry, ref: Curve | None) -> list[str]:
     """Mean K0 and the final vertical stress."""
     fem = e.fem
     k0d = float(np.nanmean(ref.k0[1:])) if ref is not None else float("nan")
+    dev = deviation(fem, ref) if ref is not None else {}
     final = _fmt(ref.syy[-1] / ref.sigma0, 4) if ref is not None else "n/a"
     cost = e.cost()
     return [
         f"| {e.label} | mean K0 | {_fmt(float(np.nanmean(fem.k0[1:])), 3)} | {_fmt(k0d, 3)} | "
-        f"{_up_to_peak(e, fem, ref)} | {cost} |",
+        f"{_up_to_peak(e, fem, dev)} | {cost} |",
         f"| {e.label} | final sigma_yy/sigma0 | {_fmt(fem.syy[-1] / fem.sigma0, 4)} | {final} | {BLANK}",
     ]
 
@@ -136,7 +138,7 @@ def drained_rows(e: Entry, ref: Curve | None) -> list[str]:
     vd, evd = ref.volumetric_minimum() if ref is not None else (np.nan, np.nan)
     homogeneous = e.case.homogeneous and ref is not None  # the rough platen's field is not: no twin
     dev = deviation(e.fem, ref) if homogeneous else {}
-    before = _up_to_peak(e, e.fem, ref) if homogeneous else "not homogeneous"
+    before = _up_to_peak(e, e.fem, dev) if homogeneous else "not homogeneous"
     after = (
         f"after peak: max {_pct(dev, 'max_after_peak')}, median {_pct(dev, 'median_after_peak')}" if homogeneous else ""
     )
@@ -152,11 +154,12 @@ def drained_rows(e: Entry, ref: Curve | None) -> list[str]:
 def undrained_rows(e: Entry, ref: Curve | None) -> list[str]:
     """The final stress state and the largest area change."""
     und = e.fem
+    dev = deviation(und, ref) if ref is not None else {}
     direct = f"{_fmt(ref.p[-1] / und.sigma0, 4)}, {_fmt(ref.q[-1] / und.sigma0, 4)}" if ref is not None else "n/a"
     cost = e.cost()
     return [
         f"| {e.label} | final p'/sigma0, q/sigma0 | {_fmt(und.p[-1] / und.sigma0, 4)}, "
-        f"{_fmt(und.q[-1] / und.sigma0, 4)} | {direct} | {_up_to_peak(e, und, ref)} | {cost} |",
+        f"{_fmt(und.q[-1] / und.sigma0, 4)} | {direct} | {_up_to_peak(e, und, dev)} | {cost} |",
         f"| {e.label} | max abs (A-A0)/A0 | {_fmt(float(np.max(np.abs(und.eps_v))), 2)} | | {BLANK}",
     ]
 
