@@ -51,9 +51,7 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING)
     spec = RevSpec(n_discs=args.discs)
     if args.no_relax:
-        spec = dataclasses.replace(
-            spec, quasi_static=dataclasses.replace(spec.quasi_static, min_relax_steps=0, max_relax_steps=0)
-        )
+        spec = dataclasses.replace(spec, quasi_static=spec.quasi_static.loading_only())
     if args.steps_per_strain is not None:
         spec = dataclasses.replace(
             spec, quasi_static=dataclasses.replace(spec.quasi_static, steps_per_strain=args.steps_per_strain)

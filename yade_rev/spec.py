@@ -91,6 +91,20 @@ class QuasiStatic:
         """Whether an increment is followed by a relaxation (``max_relax_steps > 0``)."""
         return self.max_relax_steps > 0
 
+    def loading_only(self) -> QuasiStatic:
+        """These settings without the relaxation (the shipped cases' protocol)."""
+        return dataclasses.replace(self, min_relax_steps=0, max_relax_steps=0)
+
+    def relaxed(self) -> QuasiStatic:
+        """These settings with the default relaxation (``QuasiStatic()``'s relaxation fields)."""
+        default = QuasiStatic()
+        return dataclasses.replace(
+            self,
+            min_relax_steps=default.min_relax_steps,
+            max_relax_steps=default.max_relax_steps,
+            relax_tolerance=default.relax_tolerance,
+        )
+
     def n_steps(self, dF_rel: np.ndarray) -> int:
         """DEM steps over which ``dF_rel`` is imposed: steps_per_strain * strain, clipped to [min, max]."""
         n = math.ceil(self.steps_per_strain * self.strain(dF_rel) - 1e-9)  # 1 - (1 - 1e-3) is not 1e-3

@@ -24,14 +24,7 @@ import numpy as np
 
 from cases.figures import run_case_of
 from coupling.runfile import read_run
-from yade_rev import QuasiStatic, RevState, make_rev
-
-PROTOCOLS = {
-    "loading only": {"min_relax_steps": 0, "max_relax_steps": 0},
-    "relaxed": {
-        name: getattr(QuasiStatic(), name) for name in ("min_relax_steps", "max_relax_steps", "relax_tolerance")
-    },
-}
+from yade_rev import RevState, make_rev
 
 
 def main(argv: list[str]) -> int:
@@ -52,8 +45,8 @@ def main(argv: list[str]) -> int:
     state = RevState.from_bytes(data.checkpoint.states[data.checkpoint.keys[args.gp]])
     ts = args.size + np.linspace(-args.span, args.span, args.points)
     print(f"{args.folder}: GP {args.gp}, increments {args.size:g} +- {args.span:g} along its last one")
-    for name, settings in PROTOCOLS.items():
-        qs = dataclasses.replace(case.rev_spec.quasi_static, **settings)
+    own = case.rev_spec.quasi_static
+    for name, qs in (("loading only", own.loading_only()), ("relaxed", own.relaxed())):
         rev = make_rev(dataclasses.replace(case.rev_spec, quasi_static=qs))
         results = [rev.advance(state, t * direction.reshape(2, 2), keep_state=False)[0] for t in ts]
         along = np.array([r.P.reshape(4) @ direction for r in results])

@@ -33,15 +33,7 @@ from cases.figures import run_case_of
 from cases.runner import material_options
 from coupling.runfile import read_run
 from coupling.tangent import DEFAULT_DELTA, UNIT_DIRECTIONS
-from yade_rev import QuasiStatic, RevState, make_rev
-
-#: --relax: the quasi-static settings replaced ("none": loading only; "relaxed": yade_rev's default relaxation).
-RELAX_PROTOCOLS = {
-    "none": {"min_relax_steps": 0, "max_relax_steps": 0},
-    "relaxed": {
-        name: getattr(QuasiStatic(), name) for name in ("min_relax_steps", "max_relax_steps", "relax_tolerance")
-    },
-}
+from yade_rev import RevState, make_rev
 
 
 def sweep(rev, state: RevState, direction: np.ndarray, ts: np.ndarray) -> np.ndarray:
@@ -95,7 +87,8 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     case = run_case_of(args.folder)
     if args.relax != "case":
-        protocol = dataclasses.replace(case.rev_spec.quasi_static, **RELAX_PROTOCOLS[args.relax])
+        qs = case.rev_spec.quasi_static
+        protocol = qs.loading_only() if args.relax == "none" else qs.relaxed()
         case = dataclasses.replace(case, rev_spec=dataclasses.replace(case.rev_spec, quasi_static=protocol))
     only = {int(g) for g in args.only.split(",") if g}
     data = read_run(args.folder / "run.h5")

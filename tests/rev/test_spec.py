@@ -83,3 +83,13 @@ def test_dict_and_pickle_round_trip():
     s = RevSpec(n_discs=64, effects=("friction",), quasi_static=QuasiStatic(min_relax_steps=7))
     assert RevSpec.from_dict(s.to_dict()) == s
     assert pickle.loads(pickle.dumps(s)) == s
+
+
+def test_the_two_relaxation_protocols_of_a_quasi_static_setting():
+    qs = QuasiStatic(steps_per_strain=3e5, min_relax_steps=7, max_relax_steps=70, relax_tolerance=1e-2)
+    none, relaxed = qs.loading_only(), qs.relaxed()
+    assert not none.relaxes and none.steps_per_strain == 3e5
+    default = QuasiStatic()
+    assert (relaxed.min_relax_steps, relaxed.max_relax_steps, relaxed.relax_tolerance) == (
+        default.min_relax_steps, default.max_relax_steps, default.relax_tolerance,
+    ) and relaxed.steps_per_strain == 3e5  # fmt: skip
