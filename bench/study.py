@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cases.schema import toml_value
+
 log = logging.getLogger("bench.study")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,10 +65,10 @@ class Knob:
             if value == "none":
                 return ("rev.quasi_static.min_relax_steps=0", "rev.quasi_static.max_relax_steps=0")
             relaxed = ("rev.quasi_static.min_relax_steps=100", "rev.quasi_static.max_relax_steps=20000")
-            return (*relaxed, f"{self.key}={_toml(value)}")
+            return (*relaxed, f"{self.key}={toml_value(value)}")
         if self.name == "tolerance":  # the floor acceptance must stay at or above the tolerance
-            return (f"{self.key}={_toml(value)}", f"solver.acceptable_residual={_toml(max(2e-2, 2 * value))}")
-        return (f"{self.key}={_toml(value)}",)
+            return (f"{self.key}={toml_value(value)}", f"solver.acceptable_residual={toml_value(max(2e-2, 2 * value))}")
+        return (f"{self.key}={toml_value(value)}",)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,14 +82,6 @@ class Extent:
     grid_values: dict
     gauss_points: tuple[int, ...]
     rough_meshes: tuple[int, ...] = ()
-
-
-def _toml(value) -> str:
-    if isinstance(value, str):
-        return f'"{value}"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
 
 
 def extents() -> dict[str, Extent]:

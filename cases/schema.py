@@ -146,7 +146,8 @@ def table_of(obj: Any, *, skip: typing.Iterable[str] = ()) -> dict:
 # ----------------------------------------------------------------------------------------------
 # Writing TOML
 # ----------------------------------------------------------------------------------------------
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """``value`` (bool, int, float, str or a list of them) as TOML text (also for ``--set KEY=VALUE``)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -156,7 +157,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} to TOML")
 
 
@@ -165,7 +166,7 @@ def _is_table_list(value: Any) -> bool:
 
 
 def _toml_key(key: str) -> str:
-    return key if key.replace("_", "").replace("-", "").isalnum() else _toml_value(key)
+    return key if key.replace("_", "").replace("-", "").isalnum() else toml_value(key)
 
 
 def _toml_table(table: dict, prefix: str, lines: list[str]) -> None:
@@ -173,7 +174,7 @@ def _toml_table(table: dict, prefix: str, lines: list[str]) -> None:
         lines.append(f"\n[{prefix}]")
     for key, value in table.items():
         if not isinstance(value, dict) and not _is_table_list(value):
-            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+            lines.append(f"{_toml_key(key)} = {toml_value(value)}")
     for key, value in table.items():
         sub = f"{prefix}.{_toml_key(key)}" if prefix else _toml_key(key)
         if isinstance(value, dict):
@@ -181,7 +182,7 @@ def _toml_table(table: dict, prefix: str, lines: list[str]) -> None:
         elif _is_table_list(value):
             for item in value:
                 lines.append(f"\n[[{sub}]]")
-                lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in item.items())
+                lines.extend(f"{_toml_key(k)} = {toml_value(v)}" for k, v in item.items())
 
 
 def dumps(data: dict) -> str:
