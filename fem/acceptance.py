@@ -46,13 +46,16 @@ class AcceptancePolicy(Protocol):
 
     def fallback(self) -> Candidate | None: ...
 
+    def limit(self, candidate: Candidate) -> float: ...
+
 
 @dataclass
 class FloorAcceptance:
     """Stalled-attempt acceptance (NewtonSettings.acceptable_residual): an attempt that fails, or whose
     residual makes no STALL_PROGRESS progress for ``stall_iterations`` iterates, keeps its best iterate
     (lowest residual, constraints holding) when that one's residual is <= ``acceptable_residual`` and,
-    with ``floor_multiple``, <= floor_multiple x the iterate's own measured floor.
+    with ``floor_multiple``, <= floor_multiple x the iterate's own measured floor; with ``floor_acceptance``
+    also when, above that, it is <= floor_acceptance x its floor and <= ``floor_acceptance_cap``.
 
     Newton calls ``reset`` at the start of each attempt, ``observe`` at every iterate after the
     predictor, and ``fallback`` when the attempt failed.
@@ -61,6 +64,8 @@ class FloorAcceptance:
     acceptable_residual: float
     stall_iterations: int
     floor_multiple: float | None = None
+    floor_acceptance: float | None = None
+    floor_acceptance_cap: float = 0.1
     best: Candidate | None = field(default=None, init=False)
     progress_residual: float = field(default=np.inf, init=False)
     progress_iterate: int = field(default=0, init=False)
@@ -95,8 +100,12 @@ class FloorAcceptance:
     def limit(self, candidate: Candidate) -> float:
         """The residual up to which ``candidate`` may be kept."""
         if self.floor_multiple is None:
-            return self.acceptable_residual
-        return floor_limit(self.floor_multiple, self.acceptable_residual, candidate.floor)
+            limit = self.acceptable_residual
+        else:
+            limit = floor_limit(self.floor_multiple, self.acceptable_residual, candidate.floor)
+        if self.floor_acceptance is None:
+            return limit
+        return max(limit, floor_limit(self.floor_acceptance, self.floor_acceptance_cap, candidate.floor))
 
     def fallback(self) -> Candidate | None:
         """The iterate to accept after a failed or stalled attempt, or None."""

@@ -192,9 +192,10 @@ def newton(
             raise AttemptFailed(str(failure), failure.outcome) from None
         iterate = system.residual(chosen.x, chosen.multipliers, False)
         logger.warning(
-            "step to %s: accepted iterate %d at the noise floor (residual %.2e <= acceptable_residual "
-            "%.2e) after: %s",
-            label, chosen.iterate, chosen.residual, acceptance.acceptable_residual, failure,
+            "step to %s: accepted iterate %d at the noise floor (residual %.2e <= %.2e: acceptable_residual "
+            "%.2e, measured floor %.2e) after: %s",
+            label, chosen.iterate, chosen.residual, acceptance.limit(chosen), acceptance.acceptable_residual,
+            chosen.floor, failure,
         )  # fmt: skip
         return NewtonResult(Outcome.ACCEPTED_AT_FLOOR, iterate, chosen.iterate, chosen.residuals, chosen.energies)
 

@@ -72,6 +72,11 @@ class NewtonSettings:
     when set (the cap), and its last correction changed the unknowns by at most floor_correction x their
     change over the attempt. With it, a stalled attempt's best iterate is accepted only if it is below
     floor_multiple x its own floor too. None (default): the floor is recorded, never used.
+    floor_acceptance: a stalled or failed attempt's best iterate is also kept, above acceptable_residual,
+    when its residual is <= floor_acceptance x its own measured floor and <= floor_acceptance_cap (the guard
+    against keeping garbage): for a material whose stress moves by itself by more than the tolerance (a DEM
+    REV collapsing past its peak, measured in bench/diagnosis section 10), where no correction can balance
+    the step. None (default): acceptable_residual alone decides.
     """
 
     residual_tolerance: float = 1e-8
@@ -90,6 +95,8 @@ class NewtonSettings:
     trust_radius: float | None = None
     floor_multiple: float | None = None
     floor_correction: float = 0.1
+    floor_acceptance: float | None = None
+    floor_acceptance_cap: float = 0.1
     residual_norm: str = "total"
 
     def __post_init__(self):
@@ -125,6 +132,16 @@ class NewtonSettings:
                 np.isfinite(self.floor_multiple) and self.floor_multiple > 0,
                 f"floor_multiple must be None or finite and > 0, got {self.floor_multiple!r}",
             )
+        if self.floor_acceptance is not None:
+            require(
+                np.isfinite(self.floor_acceptance) and self.floor_acceptance > 0,
+                f"floor_acceptance must be None or finite and > 0, got {self.floor_acceptance!r}",
+            )
+        require(
+            np.isfinite(self.floor_acceptance_cap) and self.floor_acceptance_cap >= self.residual_tolerance,
+            f"floor_acceptance_cap must be finite and >= residual_tolerance ({self.residual_tolerance!r}), "
+            f"got {self.floor_acceptance_cap!r}",
+        )
         require(
             np.isfinite(self.floor_correction) and self.floor_correction > 0,
             f"floor_correction must be finite and > 0, got {self.floor_correction!r}",

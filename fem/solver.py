@@ -186,7 +186,10 @@ def _attempt(
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None
     if settings.acceptable_residual is not None:
-        acceptance = FloorAcceptance(settings.acceptable_residual, settings.stall_iterations, settings.floor_multiple)
+        acceptance = FloorAcceptance(
+            settings.acceptable_residual, settings.stall_iterations, settings.floor_multiple,
+            settings.floor_acceptance, settings.floor_acceptance_cap,
+        )  # fmt: skip
     system = disc.system(u, lam, settings.trust_radius)
     return newton(
         system, settings, u[bc.free], mu,

@@ -84,9 +84,31 @@ def test_a_stalled_best_iterate_is_kept_only_near_its_measured_floor():
     assert observe(FloorAcceptance(2e-2, 2, floor_multiple=3.0), stalled, 5e-3).residual == 1.24e-2
 
 
+def test_floor_acceptance_keeps_a_stalled_best_above_the_fixed_cap_only_on_a_large_measured_floor():
+    def kept(policy, floor, residuals=(2e-1, 4.3e-2, 4.2e-2, 4.1e-2)):  # step 196 of the rough run (section 10)
+        policy.reset()
+        for k, r in enumerate(residuals):
+            it = Iterate(np.full(1, float(k)), np.zeros(0), np.zeros(1), r, True, False, floor=floor)
+            policy.observe(k, it, list(residuals[:k]), [np.nan] * k)
+        return policy.fallback()
+
+    assert kept(FloorAcceptance(2e-2, 2), 2e-2) is None  # the fixed cap alone: cut
+    assert kept(FloorAcceptance(2e-2, 2, floor_acceptance=3.0), 1e-2) is None  # 4.1e-2 > 3 x 1e-2: cut
+    assert kept(FloorAcceptance(2e-2, 2, floor_acceptance=3.0), 2e-2).residual == 4.1e-2  # <= 6e-2: kept
+    guarded = FloorAcceptance(2e-2, 2, floor_acceptance=3.0, floor_acceptance_cap=4e-2)
+    assert kept(guarded, 2e-2) is None  # the guard: a huge floor never keeps more than the cap
+    # Below acceptable_residual: kept as without floor_acceptance, whatever the floor.
+    small = (5e-2, 1.3e-2, 1.25e-2, 1.24e-2)
+    assert kept(FloorAcceptance(2e-2, 2, floor_acceptance=3.0), 0.0, small).residual == 1.24e-2
+
+
 def test_floor_settings_are_validated():
     with pytest.raises(Exception, match="floor_multiple"):
         NewtonSettings(floor_multiple=0.0)
+    with pytest.raises(Exception, match="floor_acceptance must"):
+        NewtonSettings(floor_acceptance=-1.0)
+    with pytest.raises(Exception, match="floor_acceptance_cap"):
+        NewtonSettings(floor_acceptance_cap=float("inf"))
     with pytest.raises(Exception, match="floor_correction"):
         NewtonSettings(floor_correction=float("nan"))
 
