@@ -90,6 +90,9 @@ class DemMaterial:
     worker computed them (coupling.identity: YADE's rare round-off alternative in one worker split a
     homogeneous field otherwise). trust_states: accept checkpoint states (``states``) not signed by this
     user's key (the CLI's --trust-states); yade_rev's scene checks apply whatever it says.
+    drift_floor: for a spec without relaxation, each point's ``stress_noise`` is its committed state's drift
+    over min_steps at dF = 0 (one more run per committed state and step; coupling.store), the floor that
+    fem.NewtonSettings.floor_acceptance reads; otherwise it is the relaxation's noise (0 without relaxation).
     """
 
     def __init__(
@@ -112,6 +115,7 @@ class DemMaterial:
         rest_tangent: str = "elastic",
         trust_states: bool = False,
         tangent_memory: dict[str, np.ndarray] | None = None,
+        drift_floor: bool = False,
     ):
         if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
             raise CouplingSettingsError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
@@ -148,6 +152,7 @@ class DemMaterial:
         )
         self._trial_increments: np.ndarray | None = None
         self.trust_states = bool(trust_states)
+        self.drift_floor = bool(drift_floor)
         self._setup(cache_dir, threads, states)
 
     def _setup(self, cache_dir, threads: int, states) -> None:
@@ -166,6 +171,7 @@ class DemMaterial:
                     states=shipped,
                     threads=threads,
                     trust=self.trust_states,
+                    drift_floor=self.drift_floor,
                 )
             )
         started = time.perf_counter()

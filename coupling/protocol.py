@@ -32,7 +32,8 @@ class Setup:
     or None (every point starts from the spec's sample); keys/states: committed state keys per
     point and the state bytes by key, when resuming from a checkpoint (then seeds are ignored);
     trust: accept states not signed by this user's key (the CLI's --trust-states; the scene checks of
-    yade_rev still apply).
+    yade_rev still apply); drift_floor: a spec without relaxation reports as each trial's stress noise its
+    committed state's drift (coupling.store.GaussPointStore.drift).
     """
 
     gauss_points: tuple[int, ...]
@@ -43,6 +44,7 @@ class Setup:
     states: dict[str, bytes] | None = None
     threads: int = 1
     trust: bool = False
+    drift_floor: bool = False
     version: int = PROTOCOL_VERSION
 
 

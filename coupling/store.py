@@ -65,6 +65,8 @@ class GaussPointStore:
         # A committed state's void ratio and stress noise (2, 2), known when a run of this store produced it
         # (for the trials of a zero increment, which run nothing).
         self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
+        self.drift_floor = False
+        self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, message: Setup) -> None:
@@ -73,6 +75,7 @@ class GaussPointStore:
         from yade_rev import RevSpec, RevState, set_threads
 
         set_threads(message.threads)
+        self.drift_floor = bool(message.drift_floor)
         spec = RevSpec.from_dict(message.spec)
         seeds = message.seeds if message.seeds is not None else (spec.seed,) * len(message.gauss_points)
         if len(seeds) != len(message.gauss_points):
@@ -184,9 +187,35 @@ class GaussPointStore:
         self._account(result, stats)
         self._states[trial_key] = state
         # dem_steps counts the n loading steps plus the one that completes the deferred velGrad.
-        trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.void_ratio(), result.stress_noise)
+        void_ratio = rev.void_ratio()
+        noise = self._noise(committed_key, rev, result.stress_noise, stats)
+        trial = _Trial(trial_key, result.P, result.dem_steps - 1, void_ratio, noise)
         self._trials[trial_key] = trial
         return trial
+
+    def _noise(self, committed_key: str, rev, measured: np.ndarray, stats: CallStats) -> np.ndarray:
+        """A trial's stress noise (2, 2): its run's relaxation noise, or with drift_floor and a spec that does
+        not relax, its committed state's drift."""
+        if not self.drift_floor or rev.spec.quasi_static.relaxes:
+            return measured
+        return self.drift(committed_key, stats)
+
+    def drift(self, committed_key: str, stats: CallStats) -> np.ndarray:
+        """|P - P_committed| (2, 2) after the committed state merely ran on for ``min_steps`` at dF = 0.
+
+        Without relaxation a committed state is a moving one: any increment, however small, runs at least
+        min_steps, over which its stress drifts by this much whatever the increment (by up to 11 % of |P| at
+        a collapsing point, bench/diagnosis section 10): the scale below which Newton's corrections cannot
+        balance it. One run of min_steps per committed state, measured when first asked.
+        """
+        if committed_key not in self._drift:
+            committed = self._states[committed_key]
+            rev = self._rev_for(committed)
+            n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
+            result, _ = rev.advance(committed, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
+            self._account(result, stats)
+            self._drift[committed_key] = np.abs(result.P - np.asarray(committed.P))
+        return self._drift[committed_key]
 
     def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.
@@ -206,6 +235,7 @@ class GaussPointStore:
             # Its relaxation's noise is not in the state: unknown, 0 (no floor is claimed for it).
             reading = self._committed_reading[committed_key] = (rev.void_ratio(), np.zeros((2, 2)))
         void_ratio, noise = reading
+        noise = self._noise(committed_key, rev, noise, stats)
         stats.saved_runs += 1
         n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
         trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio, noise)
@@ -249,8 +279,9 @@ class GaussPointStore:
         alive = set(self._committed.values())
         for key in [key for key in self._states if key not in alive]:
             del self._states[key]
-        for key in [key for key in self._committed_reading if key not in alive]:
-            del self._committed_reading[key]
+        for cache in (self._committed_reading, self._drift):
+            for key in [key for key in cache if key not in alive]:
+                del cache[key]
 
     def export_states(self) -> StatesReply:
         """The committed key of every owned point and each committed state's bytes, once."""

@@ -1,7 +1,7 @@
 """What the Gauss points of a stopped run look like at its last checkpoint: smooth or jumping, loading or softening.
 
     PYTHONPATH=. /usr/bin/python3 bench/diagnosis/stuck.py RUN_FOLDER [--span 2e-4] [--points 9]
-        [--relax case|none|relaxed] [--only 0,5,...]
+        [--relax case|none|relaxed] [--only 0,5,...] [--trust-states]
 
 For every Gauss point g of the run's checkpoint (its committed REV states, read from run.h5), takes the
 direction of its last committed increment d_g = dF_g / max|dF_g| (from the last two field records) and
@@ -84,6 +84,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--points", type=int, default=9)
     parser.add_argument("--relax", choices=("case", "none", "relaxed"), default="case")
     parser.add_argument("--only", default="", help="comma-separated Gauss points (default: all)")
+    parser.add_argument(
+        "--trust-states", action="store_true", help="read states signed by another user (a run made elsewhere)"
+    )
     args = parser.parse_args(argv)
     case = run_case_of(args.folder)
     if args.relax != "case":
@@ -107,7 +110,7 @@ def main(argv: list[str]) -> int:
     for g, key in sorted(checkpoint.keys.items()):
         if only and g not in only:
             continue
-        state = RevState.from_bytes(checkpoint.states[key])
+        state = RevState.from_bytes(checkpoint.states[key], trust=args.trust_states)
         rev = revs(state.spec_key)
         scale = np.abs(last_increment[g]).max()
         direction = last_increment[g] / scale

@@ -272,3 +272,31 @@ def test_per_point_seeds_give_a_heterogeneous_field(small_spec, rev_cache, compr
         keys, states = material.export_states()
     assert np.array_equal(P[0], P[1]) and not np.array_equal(P[0], P[2])
     assert len(states) == 2 and keys[0] == keys[1] != keys[2]
+
+
+def test_drift_floor_reports_the_committed_states_drift_over_min_steps(small_spec, rev_cache, compression):
+    """Without relaxation, drift_floor makes each trial's stress noise |P(min_steps at dF = 0) - P_committed|
+    of its committed state (bench/diagnosis section 10): bitwise the REV driven directly, one run more per
+    committed state; without drift_floor the noise of a protocol that does not relax is 0."""
+    import dataclasses
+
+    from yade_rev import Rev
+
+    spec = dataclasses.replace(small_spec, quasi_static=small_spec.quasi_static.loading_only())
+    rev = Rev(spec, cache_dir=rev_cache)
+    _, first = rev.advance(rev.reference, compression)
+    n_steps = spec.quasi_static.n_steps(np.eye(2))
+    drifted, _ = rev.advance(first, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
+    expected = np.abs(drifted.P - first.P)
+    F1 = (np.eye(2) + compression)[None]
+    counts, noises = {}, {}
+    for drift_floor in (True, False):
+        with _material(spec, rev_cache, drift_floor=drift_floor) as material:
+            material.evaluate(F1, tangent=False)
+            material.commit()
+            material.evaluate(F1 + compression, tangent=False)
+            noises[drift_floor] = material.stress_noise()[0]
+            counts[drift_floor] = material.stats.total.runs
+    assert np.array_equal(noises[True], expected) and expected.max() > 0
+    assert not np.any(noises[False])
+    assert counts[True] == counts[False] + 2  # the reference's drift, then the committed state's
