@@ -29,6 +29,18 @@ def test_the_localising_case_gives_every_gauss_point_its_own_sample():
     assert not case.homogeneous
 
 
+def test_the_heterogeneous_cases_measure_the_drift_floor_they_accept_at():
+    from cases.runner import material_options
+
+    for name in ("biaxial-drained-rough", "biaxial-drained-localising"):
+        case = load_case(name)
+        assert case.newton.floor_acceptance == 3.0 and material_options(case, 16)["drift_floor"] is True
+    # A protocol that relaxes measures its noise already; a case without floor_acceptance needs no drift run.
+    relaxed = load_case("biaxial-drained-rough", overrides=["rev.quasi_static.max_relax_steps=20000"])
+    assert "drift_floor" not in material_options(relaxed, 16)
+    assert "drift_floor" not in material_options(load_case("biaxial-drained-lubricated"), 16)
+
+
 @pytest.mark.parametrize("name", PAPER)
 @pytest.mark.parametrize("preset", [None, "quick"])
 def test_case_file_loads_and_validates(name, preset):

@@ -53,10 +53,13 @@ def _undrained(material, sigma0: float, strain: float) -> Problem:
     return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
 
 
-def _solve(spec, cache, settings, stepping, tangent, strain=0.02, max_increment=5e-3, delta=None, case=_rough):
+def _solve(
+    spec, cache, settings, stepping, tangent, strain=0.02, max_increment=5e-3, delta=None, case=_rough, **options
+):
     with DemMaterial(
-        spec, 4, pool="inprocess", cache_dir=cache, tangent=tangent, max_increment=max_increment, delta=delta
-    ) as material:
+        spec, 4, pool="inprocess", cache_dir=cache, tangent=tangent, max_increment=max_increment, delta=delta,
+        **options,
+    ) as material:  # fmt: skip
         result = solve(case(material, spec.sigma0, strain), stepping, settings)
         return result, material.stats.total.runs
 
@@ -75,6 +78,30 @@ def test_the_rough_platen_goes_past_its_peak_to_two_percent(small_spec, rev_cach
     # Every step records the floor its REVs' measured noise makes: far below the tolerance (issue 17, item 1).
     floors = np.array([record.floor for record in result.history])
     assert np.all(floors > 0) and floors.max() < ROUGH.residual_tolerance, floors
+
+
+def test_revs_that_do_not_relax_measure_their_drift_as_the_floor_of_every_step(small_spec, rev_cache):
+    """The shipped rough protocol (no relaxation, drift_floor, floor_acceptance = 3) to 1 %: without
+    relaxation the REVs measure no noise, so every step's floor is the committed states' drift over
+    min_steps (bench/diagnosis section 10), > 0 at every step, and each distinct committed state costs
+    one drift run per step."""
+    spec = dataclasses.replace(small_spec, quasi_static=small_spec.quasi_static.loading_only())
+    settings = dataclasses.replace(ROUGH, floor_acceptance=3.0)
+    stepping = Stepping(n_steps=5, min_increment=1 / 80, target_dF=2.5e-3)
+    runs = {}
+    for drift_floor in (True, False):
+        result, runs[drift_floor] = _solve(
+            spec, rev_cache, settings, stepping, "secant", strain=0.01, drift_floor=drift_floor
+        )
+        assert result.state.load_factor == 1.0 and _finite(result)
+        floors = np.array([record.floor for record in result.history])
+        if drift_floor:
+            assert np.all(floors > 0) and floors.max() < settings.floor_acceptance_cap, floors
+            steps = len(result.history)
+        else:
+            assert not np.any(floors), floors
+    # One drift run per committed state and step: the reference's (shared by the 4 points) and then 4.
+    assert runs[True] - runs[False] == 1 + 4 * (steps - 1), (runs, steps)
 
 
 @pytest.mark.slow

@@ -1,0 +1,52 @@
+"""Branch a stopped run at its checkpoint into a new folder with other settings, to try a remedy at the
+very state where it stopped (diagnosis only: the branch is not the run its settings would make from the
+start, since the steps before the checkpoint were made with the old ones).
+
+    PYTHONPATH=. /usr/bin/python3 bench/diagnosis/branch.py RUN_FOLDER OUT CASE [--set KEY=VALUE ...]
+    python3 -m cases run CASE --resume --trust-states --out OUT --set KEY=VALUE ...
+
+Copies run.h5 (its checkpoint) and direct.h5 into OUT.partial and records the new settings as the run's
+own, so that ``cases run --resume`` with the same ``--set`` continues from the checkpoint
+(bench/diagnosis/README.md, section 10).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import h5py
+
+from cases.config import load_case
+from cases.runner import coupling_config, staging_dir
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder", type=Path)
+    parser.add_argument("out", type=Path)
+    parser.add_argument("case")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args(argv)
+    case = load_case(args.case, overrides=args.overrides)
+    stage = staging_dir(args.out)
+    if stage.exists() or args.out.exists():
+        raise SystemExit(f"{args.out} (or {stage}) exists: choose another folder")
+    stage.mkdir(parents=True)
+    for name in ("run.h5", "direct.h5"):
+        if (args.folder / name).is_file():
+            shutil.copy2(args.folder / name, stage / name)
+    with h5py.File(stage / "run.h5", "r+") as h5:
+        if "checkpoint" not in h5:
+            raise SystemExit(f"{args.folder}: run.h5 has no checkpoint")
+        h5.attrs["config"] = json.dumps(coupling_config(case), sort_keys=True)
+        h5.attrs["status"], h5.attrs["message"] = "running", ""
+    print(f"{stage}: resume it with python3 -m cases run {args.case} --resume --trust-states --out {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
