@@ -183,21 +183,21 @@ class GaussPointStore:
     def _main_run(self, committed_key: str, trial_key: str, increment: np.ndarray, stats: CallStats) -> _Trial:
         committed = self._states[committed_key]
         rev = self._rev_for(committed)
+        drift = self._drift_noise(committed_key, rev, stats)  # first: the live scene stays the trial's
         result, state = rev.advance(committed, increment, keep_state=True)
         self._account(result, stats)
         self._states[trial_key] = state
         # dem_steps counts the n loading steps plus the one that completes the deferred velGrad.
-        void_ratio = rev.void_ratio()
-        noise = self._noise(committed_key, rev, result.stress_noise, stats)
-        trial = _Trial(trial_key, result.P, result.dem_steps - 1, void_ratio, noise)
+        noise = result.stress_noise if drift is None else drift
+        trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.void_ratio(), noise)
         self._trials[trial_key] = trial
         return trial
 
-    def _noise(self, committed_key: str, rev, measured: np.ndarray, stats: CallStats) -> np.ndarray:
-        """A trial's stress noise (2, 2): its run's relaxation noise, or with drift_floor and a spec that does
-        not relax, its committed state's drift."""
+    def _drift_noise(self, committed_key: str, rev, stats: CallStats) -> np.ndarray | None:
+        """With drift_floor and a spec that does not relax, the stress noise of every trial from the committed
+        state: its drift; None otherwise (a trial's noise is then its own run's)."""
         if not self.drift_floor or rev.spec.quasi_static.relaxes:
-            return measured
+            return None
         return self.drift(committed_key, stats)
 
     def drift(self, committed_key: str, stats: CallStats) -> np.ndarray:
@@ -235,7 +235,8 @@ class GaussPointStore:
             # Its relaxation's noise is not in the state: unknown, 0 (no floor is claimed for it).
             reading = self._committed_reading[committed_key] = (rev.void_ratio(), np.zeros((2, 2)))
         void_ratio, noise = reading
-        noise = self._noise(committed_key, rev, noise, stats)
+        drift = self._drift_noise(committed_key, rev, stats)
+        noise = noise if drift is None else drift
         stats.saved_runs += 1
         n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
         trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio, noise)

@@ -289,14 +289,17 @@ def test_drift_floor_reports_the_committed_states_drift_over_min_steps(small_spe
     drifted, _ = rev.advance(first, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
     expected = np.abs(drifted.P - first.P)
     F1 = (np.eye(2) + compression)[None]
-    counts, noises = {}, {}
+    counts, noises, answers = {}, {}, {}
     for drift_floor in (True, False):
-        with _material(spec, rev_cache, drift_floor=drift_floor) as material:
+        # The elastic tangent reads the trial's own scene: the drift run must not have replaced it.
+        with _material(spec, rev_cache, tangent="elastic", drift_floor=drift_floor) as material:
             material.evaluate(F1, tangent=False)
             material.commit()
-            material.evaluate(F1 + compression, tangent=False)
+            answers[drift_floor] = material.evaluate(F1 + compression)
             noises[drift_floor] = material.stress_noise()[0]
             counts[drift_floor] = material.stats.total.runs
     assert np.array_equal(noises[True], expected) and expected.max() > 0
     assert not np.any(noises[False])
     assert counts[True] == counts[False] + 2  # the reference's drift, then the committed state's
+    for with_drift, without in zip(answers[True], answers[False], strict=True):  # P and A
+        assert np.array_equal(with_drift, without)
