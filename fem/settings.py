@@ -72,11 +72,13 @@ class NewtonSettings:
     when set (the cap), and its last correction changed the unknowns by at most floor_correction x their
     change over the attempt. With it, a stalled attempt's best iterate is accepted only if it is below
     floor_multiple x its own floor too. None (default): the floor is recorded, never used.
-    floor_acceptance: a stalled or failed attempt's best iterate is also kept, above acceptable_residual,
-    when its residual is <= floor_acceptance x its own measured floor and <= floor_acceptance_cap (the guard
-    against keeping garbage): for a material whose stress moves by itself by more than the tolerance (a DEM
-    REV collapsing past its peak, measured in bench/diagnosis section 10), where no correction can balance
-    the step. None (default): acceptable_residual alone decides.
+    floor_acceptance: the last attempt of a step (no cut may follow it: the run would stop) may also keep its
+    best iterate above acceptable_residual when its residual is <= floor_acceptance x its own measured floor
+    and <= floor_acceptance_cap (the guard against keeping garbage): for a material whose stress moves by
+    itself by more than the tolerance (a DEM REV collapsing past its peak), where no correction and no cut
+    can balance the step. Only the last attempt: applied to every attempt it kept imbalance that cuts would
+    have removed, step after step, and the paper-size rough run stopped earlier (5.41 % against 6.19 %;
+    bench/diagnosis section 10). None (default): acceptable_residual alone decides.
     """
 
     residual_tolerance: float = 1e-8

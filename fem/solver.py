@@ -145,8 +145,9 @@ def _converge_step(
     size, cuts = state.increment, 0
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
+        last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
         try:
-            result = _attempt(disc, settings, state, lam, increment)
+            result = _attempt(disc, settings, state, lam, increment, last)
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
             disc.problem.material.revert()
@@ -155,7 +156,7 @@ def _converge_step(
             logger.warning(
                 "step %d to lam=%.6g failed (%s); cutting the increment to %.3e", state.step + 1, lam, failure, size
             )
-            if size < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0:
+            if last:
                 raise ConvergenceError(
                     f"step {state.step + 1} from lam={state.load_factor:.6g} failed with increment "
                     f"{abs(increment):.3e} (next {size:.3e} < min_increment {stepping.min_increment:g}): {failure}",
@@ -165,9 +166,10 @@ def _converge_step(
 
 
 def _attempt(
-    disc: Discretisation, settings: NewtonSettings, state: SolverState, lam: float, increment: float
+    disc: Discretisation, settings: NewtonSettings, state: SolverState, lam: float, increment: float, last: bool
 ) -> NewtonResult:
-    """One Newton attempt from the converged ``state`` to load factor lam (predictor, then Newton)."""
+    """One Newton attempt from the converged ``state`` to load factor lam (predictor, then Newton); ``last``:
+    no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to."""
     bc = disc.bc
     u = state.displacement.reshape(-1).copy()
     if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
@@ -188,7 +190,7 @@ def _attempt(
     if settings.acceptable_residual is not None:
         acceptance = FloorAcceptance(
             settings.acceptable_residual, settings.stall_iterations, settings.floor_multiple,
-            settings.floor_acceptance, settings.floor_acceptance_cap,
+            settings.floor_acceptance if last else None, settings.floor_acceptance_cap,
         )  # fmt: skip
     system = disc.system(u, lam, settings.trust_radius)
     return newton(

@@ -529,3 +529,31 @@ def test_a_per_direction_tolerance_holds_the_lightly_loaded_direction_too():
     np.testing.assert_allclose(per_direction.residuals[1:7], 10 * np.array(total.residuals[1:7]), rtol=1e-9)
     # ... so three more halvings of the imbalance (2^3 ~ 10).
     assert per_direction.iterations == total.iterations + 4
+
+
+class _NoisyWithFloor(_Noisy):
+    """The noisy material, saying how noisy it is (stress_noise): the floor floor_acceptance reads."""
+
+    def stress_noise(self):
+        return np.full((16, 2, 2), self.amplitude)  # 2 x 2 Q8, 4 Gauss points each
+
+
+def test_floor_acceptance_keeps_a_stalled_best_only_on_the_last_attempt_a_step_may_make():
+    """Cut first: the attempts that may still be cut are cut (1 -> 0.5 -> 0.25); the last one (a cut would
+    be below min_increment) keeps its best iterate within floor_acceptance x its floor. Companion: without
+    floor_acceptance the same run stops."""
+    settings = NewtonSettings(
+        residual_tolerance=1e-6, criterion="residual", max_iterations=8, acceptable_residual=1e-6, stall_iterations=2
+    )
+    stepping = Stepping(n_steps=1, min_increment=0.25, cut_factor=0.5)
+    mesh = rectangle(1.0, 1.0, 2, 2, element="Q8")
+    conditions = (Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.05))
+    problem = Problem(mesh, _NoisyWithFloor(mu=1.0, lam=2.0), conditions)
+    with pytest.raises(ConvergenceError, match="min_increment"):
+        solve(problem, stepping, settings)
+    lenient = dataclasses.replace(settings, floor_acceptance=10.0)
+    result = solve(problem, stepping, lenient)
+    assert result.state.load_factor == 1.0
+    first = result.history[0]
+    assert first.cuts == 2 and first.increment == pytest.approx(0.25) and first.noise_floor
+    assert all(r.noise_floor and r.residuals[-1] <= 10.0 * r.floor for r in result.history)
