@@ -3,8 +3,7 @@
 Prints, for a non-homogeneous set of Gauss points (each its own increment of F) with the paper's
 forward-difference tangent:
 - overhead = total wall time / time inside YADE's stepping loops, and where the rest goes
-  (state restore, and the parts of one restore: YADE's own deserialisation against our checks; state save,
-  messages and Python);
+  (state restore, state save, messages and Python);
 - speed-up of the local process pool from 1 to 2 workers.
 Targets (issue 5): overhead under 10 % at 400 discs; speed-up over 1.8 on 2 cores.
 
@@ -34,30 +33,6 @@ def one_run(spec, n_points, iterations, workers, increments):
             material.commit()
         wall = time.perf_counter() - started
         return wall, material.stats
-
-
-def restore_parts(spec, repeat: int = 20) -> dict[str, float]:
-    """Milliseconds of each part of one restore of the sample's reference state (yade_rev.scene.restore_payload):
-    the payload's class check, YADE's own deserialisation, the fresh engine list, the live scene's class check."""
-    from yade_rev import scene
-
-    rev = Rev(spec)
-    payload = rev.reference.payload
-    rev.restore(rev.reference)
-    O = scene.omega()
-    parts = {
-        "class check of the bytes": lambda: scene.class_inventory(payload),
-        "YADE stringToScene": lambda: O.stringToScene(payload),
-        "fresh engines": lambda: setattr(O, "engines", scene.engines_for(spec)),
-        "class check of the scene": scene.live_classes,
-    }
-    timings = {}
-    for name, part in parts.items():
-        started = time.perf_counter()
-        for _ in range(repeat):
-            part()
-        timings[name] = 1e3 * (time.perf_counter() - started) / repeat
-    return timings
 
 
 def main() -> None:
@@ -105,8 +80,7 @@ def main() -> None:
                 f"  restore   {total.restore_time:7.2f} s  ({100 * total.restore_time / stepping:5.1f} % of stepping, "
                 f"{1e3 * total.restore_time / total.runs:.1f} ms a run)"
             )
-            parts = restore_parts(spec)
-            print("    one restore of the reference state: " + ", ".join(f"{k} {v:.2f} ms" for k, v in parts.items()))
+            print("    (the parts of one restore: bench/bench_state_check.py)")
             print(f"  save      {total.save_time:7.2f} s  ({100 * total.save_time / stepping:5.1f} %)")
             rest = wall - stepping - total.restore_time - total.save_time
             print(f"  messages, Python, stress reads: {rest:.2f} s ({100 * rest / stepping:.1f} %)")

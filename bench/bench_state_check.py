@@ -3,13 +3,17 @@
 For 400 discs (and any N given): the bare ``stringToScene`` of the old restore; the byte scan of the
 class keys; the engine-list rebuild; the live-scene check on a sample and, for comparison, a walk of
 every body and contact in Python; the whole ``Rev.restore``; ``RevState.from_bytes`` with the HMAC
-(and with ``trust=True``, sha256 only). Medians of interleaved repeats.
+(and with ``trust=True``, sha256 only). Medians of interleaved repeats. Then what skipping the restore would
+give (issue 16): the next increment run from the live scene of a state just saved (only the engine list
+replaced, as a restore does) against the same increment from that state restored; not bitwise equal is
+not an option (every run must start from the same bits whatever ran before).
 
     PYTHONPATH=. OMP_NUM_THREADS=1 /usr/bin/python3 bench/bench_state_check.py [N ...]
 """
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import sys
 import time
@@ -58,6 +62,26 @@ def bench(n: int, repeat: int = 30) -> None:
         print(f"{name:40s} {med * 1e3:7.3f} ms  {med / base:6.1%} of stringToScene")
 
 
+def skip_restore(n: int) -> None:
+    """|P| difference between an increment run from the live scene of a just-saved state (fresh engines) and
+    the same increment run from that state restored (no relaxation, the shipped protocol)."""
+    spec = RevSpec(n_discs=n)
+    spec = dataclasses.replace(spec, quasi_static=spec.quasi_static.loading_only())
+    rev = Rev(spec)
+    increment = np.array([[0.3e-3, 0.0], [0.0, -1e-3]])
+    _, state = rev.advance(rev.reference, increment)
+    restored, _ = rev.advance(state, increment, keep_state=False)
+    rev.advance(rev.reference, increment)  # the live scene is ``state`` again, just saved
+    scene.omega().engines = scene.engines_for(spec)
+    live = rev.deform(increment)
+    difference = np.abs(live.P - restored.P).max() / np.abs(restored.P).max()
+    print(
+        f"skipping the restore ({n} discs): bitwise equal {np.array_equal(live.P, restored.P)}, "
+        f"max |dP|/|P| {difference:.1e}"
+    )
+
+
 if __name__ == "__main__":
     for arg in sys.argv[1:] or ["400"]:
         bench(int(arg))
+        skip_restore(int(arg))
