@@ -5,23 +5,22 @@ start, since the steps before the checkpoint were made with the old ones).
     PYTHONPATH=. /usr/bin/python3 bench/diagnosis/branch.py RUN_FOLDER OUT CASE [--set KEY=VALUE ...]
     python3 -m cases run CASE --resume --trust-states --out OUT --set KEY=VALUE ...
 
-Copies run.h5 (its checkpoint) and direct.h5 into OUT.partial and records the new settings as the run's
-own, so that ``cases run --resume`` with the same ``--set`` continues from the checkpoint
+Writes the run's records and checkpoint (coupling.runfile) with the new settings as the run's own into
+OUT.partial, with its direct.h5, so that ``cases run --resume`` with the same ``--set`` continues from the checkpoint
 (bench/diagnosis/README.md, section 10).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
 import shutil
 import sys
 from pathlib import Path
 
-import h5py
-
 from cases.config import load_case
 from cases.runner import coupling_config, staging_dir
+from coupling.runfile import read_run, write_run
 
 
 def main(argv: list[str]) -> int:
@@ -35,15 +34,13 @@ def main(argv: list[str]) -> int:
     stage = staging_dir(args.out)
     if stage.exists() or args.out.exists():
         raise SystemExit(f"{args.out} (or {stage}) exists: choose another folder")
+    data = read_run(args.folder / "run.h5")
+    if data.checkpoint is None:
+        raise SystemExit(f"{args.folder}: run.h5 has no checkpoint")
     stage.mkdir(parents=True)
-    for name in ("run.h5", "direct.h5"):
-        if (args.folder / name).is_file():
-            shutil.copy2(args.folder / name, stage / name)
-    with h5py.File(stage / "run.h5", "r+") as h5:
-        if "checkpoint" not in h5:
-            raise SystemExit(f"{args.folder}: run.h5 has no checkpoint")
-        h5.attrs["config"] = json.dumps(coupling_config(case), sort_keys=True)
-        h5.attrs["status"], h5.attrs["message"] = "running", ""
+    write_run(stage / "run.h5", dataclasses.replace(data, config=coupling_config(case), status="running", message=""))
+    if (args.folder / "direct.h5").is_file():
+        shutil.copy2(args.folder / "direct.h5", stage / "direct.h5")
     print(f"{stage}: resume it with python3 -m cases run {args.case} --resume --trust-states --out {args.out}")
     return 0
 
