@@ -35,7 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from cases.config import relaxation_overrides
 from cases.schema import toml_value
+from yade_rev.spec import QuasiStatic
 
 log = logging.getLogger("bench.study")
 
@@ -63,9 +65,8 @@ class Knob:
             return (f"mesh.nx={value}", f"mesh.ny={value}")
         if self.name == "relaxation":  # "none" (the shipped cases), or relaxed to this unbalanced-force ratio
             if value == "none":
-                return ("rev.quasi_static.min_relax_steps=0", "rev.quasi_static.max_relax_steps=0")
-            relaxed = ("rev.quasi_static.min_relax_steps=100", "rev.quasi_static.max_relax_steps=20000")
-            return (*relaxed, f"{self.key}={toml_value(value)}")
+                return relaxation_overrides(QuasiStatic().loading_only())
+            return (*relaxation_overrides(QuasiStatic()), f"{self.key}={toml_value(value)}")
         if self.name == "tolerance":  # the floor acceptance must stay at or above the tolerance
             return (f"{self.key}={toml_value(value)}", f"solver.acceptable_residual={toml_value(max(2e-2, 2 * value))}")
         return (f"{self.key}={toml_value(value)}",)

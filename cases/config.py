@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from cases.errors import CaseError
-from cases.schema import build, check_keys, coerce, dumps, table_of
+from cases.schema import build, check_keys, coerce, dumps, table_of, toml_value
 from cases.sections import (
     COMPONENTS,
     DIRECT_PATHS,
@@ -217,6 +217,15 @@ def parse_override(item: str) -> tuple[str, Any]:
     if not sep or not key or any(not part for part in key.split(".")):
         raise CaseError(f"override {item!r}: expected KEY=VALUE with a dotted key, e.g. rev.n_discs=100")
     return key, parse_value(value.strip())
+
+
+def relaxation_overrides(protocol: QuasiStatic) -> tuple[str, str]:
+    """The ``--set`` text that gives a case the relaxation of ``protocol`` (its min and max_relax_steps), e.g.
+    ``relaxation_overrides(QuasiStatic())`` for yade_rev's default relaxation, ``.loading_only()`` for none."""
+    return tuple(
+        f"rev.quasi_static.{name}={toml_value(getattr(protocol, name))}"
+        for name in ("min_relax_steps", "max_relax_steps")
+    )
 
 
 def apply_overrides(data: dict, overrides: typing.Iterable[tuple[str, Any]], origin: str) -> dict:

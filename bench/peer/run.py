@@ -22,6 +22,8 @@ from pathlib import Path
 
 from bench.peer import adapter, report
 from bench.peer.measure import run_child
+from cases.config import relaxation_overrides
+from yade_rev.spec import QuasiStatic
 
 ROOT = Path(__file__).resolve().parents[2]
 PYTHON = "/usr/bin/python3"
@@ -32,21 +34,13 @@ CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-r
 # "fixed-steps": the load steps the peer takes (1e-3, cut only when they fail; the rough case otherwise
 # sizes them by its worst point, solver.stepping.target_dF); "elastic": the peer's tangent is
 # utils.getStressAndTangent, the contact stiffness.
+PEER_RATE = ["rev.quasi_static.steps_per_strain=1e5", "rev.quasi_static.min_steps=2"]
+RELAXED = list(relaxation_overrides(QuasiStatic()))
 VARIANTS = {
     "default": [],
-    "peer-rate": [
-        "rev.quasi_static.steps_per_strain=1e5",
-        "rev.quasi_static.min_steps=2",
-        "rev.quasi_static.min_relax_steps=0",
-        "rev.quasi_static.max_relax_steps=0",
-    ],
-    "peer-rate-relaxed": [
-        "rev.quasi_static.steps_per_strain=1e5",
-        "rev.quasi_static.min_steps=2",
-        "rev.quasi_static.min_relax_steps=100",
-        "rev.quasi_static.max_relax_steps=20000",
-    ],
-    "relaxed": ["rev.quasi_static.min_relax_steps=100", "rev.quasi_static.max_relax_steps=20000"],
+    "peer-rate": [*PEER_RATE, *relaxation_overrides(QuasiStatic().loading_only())],
+    "peer-rate-relaxed": [*PEER_RATE, *RELAXED],
+    "relaxed": RELAXED,
     "fixed-steps": ["solver.stepping.target_dF=1.0"],
     "elastic": ['tangent.kind="elastic"'],
 }
