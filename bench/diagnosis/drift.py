@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.diagnosis.stuck import _revs_of
+from bench.diagnosis.stuck import revs_of
 from cases.figures import run_case_of
 from coupling.runfile import read_run
 from yade_rev import RevState
@@ -38,7 +38,7 @@ def main(argv: list[str]) -> int:
     checkpoint = read_run(args.folder / "run.h5").checkpoint
     if checkpoint is None:
         raise SystemExit(f"{args.folder}: run.h5 has no checkpoint")
-    revs = _revs_of(case, len(checkpoint.keys))
+    revs = revs_of(case, len(checkpoint.keys))
     print(f"{args.folder}: checkpoint at step {checkpoint.step}, min_steps {case.rev_spec.quasi_static.min_steps}")
     print(f"{'gp':>3s} {'|P|/sigma0':>10s} {'unbalanced':>10s} " + " ".join(f"{f'drift {n}':>10s}" for n in steps))
     worst = []

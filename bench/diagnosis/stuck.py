@@ -63,7 +63,7 @@ def tangent_eigen(rev, state: RevState, P0: np.ndarray, delta: float) -> float:
     return float(eigen[0] / np.abs(eigen).max())
 
 
-def _revs_of(case, n_gauss_points: int):
+def revs_of(case, n_gauss_points: int):
     """spec key -> the Rev of that sample (one per seed with pool.heterogeneous_seeds), made when first asked."""
     seeds = material_options(case, n_gauss_points).get("seeds") or [case.rev_spec.seed]
     specs = {spec.key(): spec for spec in (dataclasses.replace(case.rev_spec, seed=seed) for seed in set(seeds))}
@@ -102,7 +102,7 @@ def main(argv: list[str]) -> int:
     last_increment = F[-1] - F[-2]
     if not np.allclose(F[-1], checkpoint.committed_F, rtol=0, atol=1e-12):
         raise SystemExit(f"{args.folder}: the checkpoint is not the last field record")
-    revs = _revs_of(case, len(checkpoint.keys))
+    revs = revs_of(case, len(checkpoint.keys))
     ts = np.linspace(-args.span, args.span, args.points)
     rows = []
     print(f"{args.folder}: step {len(F) - 1}, {len(ts)} runs per point over +-{args.span:g}, relax: {args.relax}")
