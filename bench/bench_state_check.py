@@ -3,10 +3,10 @@
 For 400 discs (and any N given): the bare ``stringToScene`` of the old restore; the byte scan of the
 class keys; the engine-list rebuild; the live-scene check on a sample and, for comparison, a walk of
 every body and contact in Python; the whole ``Rev.restore``; ``RevState.from_bytes`` with the HMAC
-(and with ``trust=True``, sha256 only). Medians of interleaved repeats. Then what skipping the restore would
-give (issue 16): the next increment run from the live scene of a state just saved (only the engine list
-replaced, as a restore does) against the same increment from that state restored; not bitwise equal is
-not an option (every run must start from the same bits whatever ran before).
+(and with ``trust=True``, sha256 only). Medians of interleaved repeats. Then the restore skipped
+(yade_rev.live, issue 16): the next increment run from the live scene of a state just saved (only the
+engine list replaced, as a restore does) against the same increment from that state restored; they must be
+bitwise equal (every run starts from the same bits whatever ran before).
 
     PYTHONPATH=. OMP_NUM_THREADS=1 /usr/bin/python3 bench/bench_state_check.py [N ...]
 """
@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from yade_rev import Rev, RevSpec, RevState, scene
+from yade_rev import Rev, RevSpec, RevState, live, scene
 
 
 def full_walk() -> set[str]:
@@ -62,22 +62,28 @@ def bench(n: int, repeat: int = 30) -> None:
         print(f"{name:40s} {med * 1e3:7.3f} ms  {med / base:6.1%} of stringToScene")
 
 
-def skip_restore(n: int) -> None:
-    """|P| difference between an increment run from the live scene of a just-saved state (fresh engines) and
-    the same increment run from that state restored (no relaxation, the shipped protocol)."""
+def skip_restore(n: int, repeat: int = 20) -> None:
+    """The restore skipped (yade_rev.live): the next increment run from the live scene of a state just saved
+    against the same increment from that state restored; bitwise equal, and what each restore costs."""
     spec = RevSpec(n_discs=n)
     spec = dataclasses.replace(spec, quasi_static=spec.quasi_static.loading_only())
     rev = Rev(spec)
     increment = np.array([[0.3e-3, 0.0], [0.0, -1e-3]])
-    _, state = rev.advance(rev.reference, increment)
-    restored, _ = rev.advance(state, increment, keep_state=False)
-    rev.advance(rev.reference, increment)  # the live scene is ``state`` again, just saved
-    scene.omega().engines = scene.engines_for(spec)
-    live = rev.deform(increment)
-    difference = np.abs(live.P - restored.P).max() / np.abs(restored.P).max()
+    results, restore_times = {}, {}
+    for capacity in (0, 16):
+        live.set_capacity(capacity)
+        times = []
+        for _ in range(repeat):
+            _, state = rev.advance(rev.reference, increment)
+            result, _ = rev.advance(state, increment, keep_state=False)
+            times.append(result.restore_time)
+        results[capacity], restore_times[capacity] = result.P, statistics.median(times)
+    live.set_capacity(live.capacity_from_env())
+    difference = np.abs(results[16] - results[0]).max() / np.abs(results[0]).max()
     print(
-        f"skipping the restore ({n} discs): bitwise equal {np.array_equal(live.P, restored.P)}, "
-        f"max |dP|/|P| {difference:.1e}"
+        f"skipping the restore ({n} discs): bitwise equal {np.array_equal(results[16], results[0])} "
+        f"(max |dP|/|P| {difference:.1e}); restore {restore_times[0] * 1e3:.2f} ms, skipped "
+        f"{restore_times[16] * 1e3:.2f} ms (a fresh engine list)"
     )
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from yade_rev import scene
+from yade_rev import live, scene
 from yade_rev.errors import SpecError
 from yade_rev.rev import Rev, relax_live
 from yade_rev.spec import QuasiStatic
@@ -144,6 +144,7 @@ def run_path(
     qs = quasi_static or rev.spec.quasi_static
     t0 = time.perf_counter()
     rev.restore(rev.reference)
+    live.scenes().changing()  # this scene now runs the path: no REV state is live in it any more
     O = scene.omega()
     dt = O.dt
     d_eps = axial_strain / n_records

@@ -86,8 +86,8 @@ def scene_from_sample(spec: RevSpec, sample: Sample) -> None:
     law set the geometry and the normal forces), then each gets the sample's tangential force.
     """
     y = yade()
+    scene.reset()
     O = scene.omega()
-    O.reset()
     O.periodic = True
     h3 = np.diag([1.0, 1.0, spec.cell_depth])
     h3[:2, :2] = sample.h

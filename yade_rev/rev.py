@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import fractional_matrix_power
 
-from yade_rev import inspection, prepare, scene
+from yade_rev import inspection, live, prepare, scene
 from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.relaxation import Relaxation
 from yade_rev.relaxation import relax as relax_sample
@@ -153,15 +153,23 @@ class Rev(RevBase):
                 f"state of spec {state.spec_key!r} cannot be restored into a Rev of spec {self.spec.key()!r}"
             )
         t0 = time.perf_counter()
-        scene.restore_payload(state.payload, self.spec, source=f"state of spec {state.spec_key}")
+        live_scenes = live.scenes()
+        if live_scenes.switch_to(state):  # still live in a scene of this process: bitwise the restore
+            scene.replace_engines(self.spec)
+        else:
+            live_scenes.claim()
+            scene.restore_payload(state.payload, self.spec, source=f"state of spec {state.spec_key}")
+            live_scenes.remember(state)
         return time.perf_counter() - t0
 
     def save(self) -> RevState:
-        """Snapshot the live scene."""
+        """Snapshot the live scene (first dropping its potential contacts, which a save leaves out, so that
+        the live scene stays bitwise the state: :mod:`yade_rev.live`)."""
+        live.drop_potential_contacts()
         O = scene.omega()
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
-        return RevState(
+        state = RevState(
             F=F,
             P=first_piola(F, sigma),
             cauchy=sigma,
@@ -169,6 +177,8 @@ class Rev(RevBase):
             payload=bytes(O.sceneToString()),
             iteration=int(O.iter),
         )
+        live.scenes().remember(state)
+        return state
 
     # -- imposed deformation ---------------------------------------------------------------------------
     @scene.no_code()  # no DEM step of a REV runs Python (YADE-NOTES, "Saved states are code")
@@ -198,6 +208,7 @@ class Rev(RevBase):
             raise DeformationError(f"n_steps = {n!r}: expected a positive int")
         n = int(n)
         O = scene.omega()
+        live.scenes().changing()
         L = velocity_gradient(dF_rel, n, O.dt)
         step = O.step
         t_step = time.perf_counter()
@@ -208,6 +219,9 @@ class Rev(RevBase):
         step()
         relaxed = relax_live(qs, step) if relax else None
         step_time = time.perf_counter() - t_step
+        # Before the stress is read, so that this run's P is the P of its saved state (and of that state
+        # restored) to the last bit: erasing reorders the contacts the stress sums over.
+        live.drop_potential_contacts()
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
         return DeformResult(

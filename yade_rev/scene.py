@@ -218,8 +218,16 @@ def no_code() -> Iterator[None]:
         _guard["depth"] -= 1
 
 
+def reset() -> None:
+    """``O.reset()``, which also deletes every scene but scene 0: :mod:`yade_rev.live` forgets its records."""
+    from yade_rev import live
+
+    omega().reset()
+    live.scenes().forget_all()
+
+
 def _refuse(source: str, what: str) -> UnsafeStateError:
-    omega().reset()  # nothing of a refused state stays live
+    reset()  # nothing of a refused state stays live
     return UnsafeStateError(f"{source}: {what}: refused (a REV state holds only discs, contacts and its cell)")
 
 
@@ -238,17 +246,22 @@ def restore_payload(payload: bytes, spec: RevSpec, *, source: str = "state") -> 
     except UnsafeStateError as exc:
         raise _refuse(source, f"{exc} while loading: an engine label is Python") from None
     except RuntimeError as exc:
-        O.reset()
+        reset()
         raise StateError(
             f"{source}: YADE cannot read the scene ({str(exc).splitlines()[0]}): a corrupt payload"
         ) from None
     if O.subStep != -1 or O.subStepping or len(O._nextEngines):
         raise _refuse(source, f"the scene was saved inside a step (subStep = {O.subStep}), expected -1")
-    with no_code():
-        O.engines = engines_for(spec)
+    replace_engines(spec)
     bad = live_classes() - ALLOWED_CLASSES
     if bad:
         raise _refuse(source, f"the live scene holds {sorted(bad)}, classes off the allow-list")
+
+
+def replace_engines(spec: RevSpec) -> None:
+    """Give the live scene a fresh engine list for ``spec`` (a fresh collider: what a restore does)."""
+    with no_code():
+        omega().engines = engines_for(spec)
 
 
 def live_classes(sample: int = LIVE_SAMPLE) -> set[str]:
@@ -295,8 +308,8 @@ def build_scene(spec: RevSpec, *, friction: float = 0.0, damping: float = 0.2) -
     """Reset Omega and build the loose random sample of ``spec`` in the live scene."""
     y = yade()
     utils = y.utils
+    reset()
     O = omega()
-    O.reset()
     O.periodic = True
     centres, radii, side = random_cloud(spec)
     O.cell.setBox(side, side, spec.cell_depth)
