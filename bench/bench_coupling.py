@@ -8,6 +8,7 @@ forward-difference tangent:
 Targets (issue 5): overhead under 10 % at 400 discs; speed-up over 1.8 on 2 cores.
 
     PYTHONPATH=. /usr/bin/python3 bench/bench_coupling.py [--discs 400] [--points 8] [--iterations 3] [--no-relax]
+        [--tangent forward|secant] [--live-scenes N]
 """
 
 from __future__ import annotations
@@ -15,16 +16,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import time
 
 import numpy as np
 
 from coupling import DemMaterial
-from yade_rev import Rev, RevSpec
+from yade_rev import Rev, RevSpec, live
 
 
-def one_run(spec, n_points, iterations, workers, increments):
-    with DemMaterial(spec, n_points, pool="process", workers=workers) as material:
+def one_run(spec, n_points, iterations, workers, increments, tangent):
+    with DemMaterial(spec, n_points, pool="process", workers=workers, tangent=tangent) as material:
         started = time.perf_counter()
         F = np.tile(np.eye(2), (n_points, 1, 1))
         for step in range(2):
@@ -47,8 +49,22 @@ def main() -> None:
     parser.add_argument(
         "--no-relax", action="store_true", help="no relaxation after an increment (the shipped cases' protocol)"
     )
+    parser.add_argument(
+        "--tangent",
+        choices=("forward", "secant"),
+        default="forward",
+        help="forward: 5 REV runs per point and evaluation (the paper's); secant: 1 (the shipped cases')",
+    )
+    parser.add_argument(
+        "--live-scenes",
+        type=int,
+        default=None,
+        help=f"YADE scenes a worker keeps live (${live.CAPACITY_ENV}; 0: restore before every run)",
+    )
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
+    if args.live_scenes is not None:
+        os.environ[live.CAPACITY_ENV] = str(args.live_scenes)  # the workers read it when they start
     spec = RevSpec(n_discs=args.discs)
     if args.no_relax:
         spec = dataclasses.replace(spec, quasi_static=spec.quasi_static.loading_only())
@@ -62,11 +78,12 @@ def main() -> None:
     increments = base + rng.uniform(-0.3, 0.3, size=(args.points, 2, 2)) * args.strain
     print(
         f"{args.discs} discs, {args.points} Gauss points (distinct increments of {args.strain:g}), "
-        f"{args.iterations} Newton evaluations x 2 steps, forward tangent (5 REV runs per point)"
+        f"{args.iterations} Newton evaluations x 2 steps, {args.tangent} tangent, "
+        f"{live.capacity_from_env()} live scenes per worker"
     )
     walls = {}
     for workers in (1, 2):
-        wall, stats = one_run(spec, args.points, args.iterations, workers, increments)
+        wall, stats = one_run(spec, args.points, args.iterations, workers, increments, args.tangent)
         walls[workers] = wall
         total = stats.total
         busy = [w.wall_time for w in stats.per_worker]

@@ -137,25 +137,22 @@ class GaussPointStore:
             owner = b"" if message.dedupe else f"gp{gp}".encode()
             trial_key = state_key(committed_key, increment.tobytes(), owner)
             trial = self._trials.get(trial_key)
-            live = False
             if trial is None and not np.any(increment):
                 trial = self._at_rest(committed_key, trial_key, stats)
             elif trial is None:
                 trial = self._main_run(committed_key, trial_key, increment, stats)
-                live = True
             else:
                 stats.saved_runs += 1
             for column, offset in enumerate(message.offsets):
                 offset_key = np.ascontiguousarray(offset, dtype=float).tobytes()
                 if offset_key not in trial.perturbed:
                     trial.perturbed[offset_key] = self._offset_run(committed_key, trial, increment + offset, stats)
-                    live = False
                 else:
                     stats.saved_runs += 1
                 perturbed[row, column] = trial.perturbed[offset_key]
             if message.stiffness:
                 if trial.stiffness is None:
-                    trial.stiffness = self._stiffness(trial, live, stats)
+                    trial.stiffness = self._stiffness(trial, stats)
                 stiffness[row] = trial.stiffness
             stress[row] = trial.stress
             void_ratio[row] = trial.void_ratio
@@ -183,7 +180,7 @@ class GaussPointStore:
     def _main_run(self, committed_key: str, trial_key: str, increment: np.ndarray, stats: CallStats) -> _Trial:
         committed = self._states[committed_key]
         rev = self._rev_for(committed)
-        drift = self._drift_noise(committed_key, rev, stats)  # first: the live scene stays the trial's
+        drift = self._drift_noise(committed_key, rev, stats)
         result, state = rev.advance(committed, increment, keep_state=True)
         self._account(result, stats)
         self._states[trial_key] = state
@@ -252,13 +249,13 @@ class GaussPointStore:
         self._account(result, stats)
         return result.P
 
-    def _stiffness(self, trial: _Trial, live: bool, stats: CallStats) -> np.ndarray:
+    def _stiffness(self, trial: _Trial, stats: CallStats) -> np.ndarray:
+        """The affine stiffness of the trial's state (a switch of scene when it is still live, yade_rev.live)."""
         state = self._states[trial.key]
         rev = self._rev_for(state)
-        if not live:
-            started = time.perf_counter()
-            rev.restore(state)
-            stats.restore_time += time.perf_counter() - started
+        started = time.perf_counter()
+        rev.restore(state)
+        stats.restore_time += time.perf_counter() - started
         return rev.affine_stiffness()
 
     # -- step control ---------------------------------------------------------------------------

@@ -303,3 +303,28 @@ def test_drift_floor_reports_the_committed_states_drift_over_min_steps(small_spe
     assert counts[True] == counts[False] + 2  # the reference's drift, then the committed state's
     for with_drift, without in zip(answers[True], answers[False], strict=True):  # P and A
         assert np.array_equal(with_drift, without)
+
+
+@pytest.mark.parametrize("tangent", ["forward", "secant"])
+def test_live_scenes_change_no_bit_of_the_results(small_spec, rev_cache, compression, tangent):
+    """Runs from states still live in a scene (yade_rev.live) give the bits of runs from restored states."""
+    from yade_rev import live
+
+    F = np.eye(2) + np.stack([compression, 0.5 * compression])
+    outputs, reused = [], []
+    try:
+        for capacity in (0, 16):
+            scenes = live.set_capacity(capacity)
+            with _material(small_spec, rev_cache, n_gp=2, tangent=tangent) as material:
+                results = []
+                for step in (1, 2):
+                    for iteration in (1.0, 1.1):
+                        results += material.evaluate(F + (step - 1 + iteration) * compression)
+                    material.commit()
+            outputs.append(results)
+            reused.append(scenes.reused)
+    finally:
+        live.set_capacity(live.capacity_from_env())
+    assert reused[0] == 0 and reused[1] > 0, reused
+    for k, (a, b) in enumerate(zip(*outputs, strict=True)):
+        assert np.array_equal(a, b), f"output {k}: apart by {np.abs(a - b).max() / np.abs(a).max():.1e}"
