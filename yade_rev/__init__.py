@@ -14,6 +14,11 @@ refuse an unsigned or foreign state (:class:`UntrustedStateError`) unless ``trus
 ``scene.ALLOWED_CLASSES`` or running Python (:class:`UnsafeStateError`) and replaces the engine list by
 the spec's (bitwise the same trajectory); no DEM step of a REV may run Python. Cost: 1-2 ms on an
 18-24 ms restore of 400 discs (``bench/bench_state_check.py``).
+
+Live scenes (:mod:`yade_rev.live`). A state this process has just saved or restored stays live in its YADE
+scene (in one of several with ``$YADE_REV_LIVE_SCENES``); restoring it again is a fresh engine list, bitwise
+the full restore, because a run ends (and a save starts) by erasing the potential contacts that a saved
+scene never holds.
 """
 
 from yade_rev._finder import YADE_PATH, YadeNotFoundError, limit_blas_threads, set_threads, yade, yade_threads

@@ -8,6 +8,13 @@ YADE holds several scenes at once (``O.addScene``, ``O.switchToScene`` in 0.2 us
 restored state is remembered with the scene that holds it, in up to ``capacity`` scenes, and a restore of
 a state still live there is a switch to that scene and a fresh engine list.
 
+How many scenes pay (bench/bench_live_scenes.py: 400 discs, increments of 1e-4, loading only): one, the
+default. With one scene a homogeneous run, whose next increment starts from the trial accepted last,
+skips half its restores (restore time -45 %, wall -13 %). More scenes keep several points' states live
+(8 points with their own increments, 16 scenes: restore time -23 %), but a run in a scene other than the
+last one used starts with cold caches: stepping and saves got 2-5 % slower, and the wall time moved by
+-3 % to +2 % in two measurements: not worth the memory (about 1 MB a scene) by default.
+
 Bitwise, not nearly. A saved state never holds YADE's potential contacts (pairs whose bounds overlap but
 whose discs do not touch; ``InteractionContainer::preSave`` skips them), while the live container keeps
 them among the real ones; a run from the live scene then meets new contacts in another order than the
@@ -20,7 +27,7 @@ A remembered scene is trusted only while its fingerprint (iteration, time, body 
 is the one recorded: code that steps or loads the current scene behind this module's back (a direct DEM,
 a test) makes it miss, never reuse a changed scene.
 
-``$YADE_REV_LIVE_SCENES`` sets the capacity (default 16; 0 restores every time, as before).
+``$YADE_REV_LIVE_SCENES`` sets the capacity (default 1; 0 restores every time, as before).
 """
 
 from __future__ import annotations
@@ -36,7 +43,7 @@ from yade_rev.errors import SpecError
 
 log = logging.getLogger(__name__)
 
-DEFAULT_CAPACITY = 16
+DEFAULT_CAPACITY = 1
 CAPACITY_ENV = "YADE_REV_LIVE_SCENES"
 
 
