@@ -35,6 +35,7 @@ def full_walk() -> set[str]:
 
 
 def bench(n: int, repeat: int = 30) -> None:
+    live.set_capacity(0)  # every Rev.restore below restores (the same state would otherwise stay live)
     rev = Rev(RevSpec(n_discs=n))
     _, state = rev.advance(rev.reference, np.array([[0.0, 1e-4], [0.0, -1e-4]]))
     data = state.to_bytes()
@@ -55,6 +56,7 @@ def bench(n: int, repeat: int = 30) -> None:
             t0 = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t0)
+    live.set_capacity(live.capacity_from_env())
     base = statistics.median(times["stringToScene (old restore)"])
     print(f"\n== {n} discs, {len(O.interactions)} interactions, state {len(data) / 1e3:.0f} kB, median of {repeat}")
     for name, ts in times.items():
