@@ -2,7 +2,8 @@
 
 Gauss point ``g`` lives in worker ``g % n_workers`` for the whole run and its REV states stay
 there. A call sends each worker the ids and increments of its points and waits for every reply;
-all workers compute at the same time. Every REV run starts from a restored state, so the
+all workers compute at the same time. Every REV run starts from a restored state (or from the
+same state still live in one of the worker's YADE scenes, bitwise the same: yade_rev.live), so the
 results do not depend on which worker ran what: 1 and N workers give bitwise-equal results.
 The MPI pool (coupling.mpi, ranks 1..K-1 as workers) is imported only when asked for.
 """
