@@ -146,7 +146,7 @@ class LiveScenes:
 
     def claim(self) -> None:
         """Make current a scene that may be overwritten: the current one or the most recently used of those
-        holding nothing still referenced (warm memory: a save from a cold scene was measured 12 % slower),
+        holding nothing still referenced (warm memory: runs and saves in a cold scene measured 2-5 % slower),
         else a new one while under capacity, else the least recently used."""
         if self.capacity <= 1:
             self._current().holds = None
