@@ -1,7 +1,8 @@
 """Coupling overhead and parallel speed-up, measured in one run (shared machines are noisy).
 
 Prints, for a non-homogeneous set of Gauss points (each its own increment of F) with the paper's
-forward-difference tangent:
+forward-difference tangent (``--tangent secant``: the shipped cases' one) and the default live scenes
+(``--live-scenes N``, yade_rev.live):
 - overhead = total wall time / time inside YADE's stepping loops, and where the rest goes
   (state restore, state save, messages and Python);
 - speed-up of the local process pool from 1 to 2 workers.

@@ -37,8 +37,8 @@ import logging
 import os
 import weakref
 from dataclasses import dataclass
-from typing import Any
 
+from yade_rev import scene
 from yade_rev.errors import SpecError
 
 log = logging.getLogger(__name__)
@@ -57,22 +57,16 @@ class _Slot:
     last_used: int = 0
 
 
-def _omega() -> Any:
-    from yade_rev import scene
-
-    return scene.omega()
-
-
 def fingerprint() -> tuple:
     """What changes when the current scene is stepped or replaced: iteration, time, bodies, contacts, cell."""
-    O = _omega()
+    O = scene.omega()
     cell = O.cell if O.periodic else None
     return (O.iter, O.time, len(O.bodies), len(O.interactions), None if cell is None else tuple(cell.hSize))
 
 
 def drop_potential_contacts() -> None:
     """Erase the contacts a save leaves out (so that the live scene equals its restored copy, bitwise)."""
-    _omega().interactions.eraseNonReal()
+    scene.omega().interactions.eraseNonReal()
 
 
 def capacity_from_env() -> int:
@@ -103,7 +97,7 @@ class LiveScenes:
         self.reused = 0  # restores skipped (a statistic for benchmarks and tests)
 
     def _current(self) -> _Slot:
-        scene_id = _omega().thisScene
+        scene_id = scene.omega().thisScene
         slot = self._slots.get(scene_id)
         if slot is None:
             slot = self._slots[scene_id] = _Slot(scene_id)
@@ -112,7 +106,7 @@ class LiveScenes:
     def _switch(self, scene_id: int) -> bool:
         """Make scene ``scene_id`` current; False (and every record forgotten) when it is gone: an
         ``O.reset()`` behind this module's back keeps only scene 0 (:func:`yade_rev.scene.reset` tells it)."""
-        O = _omega()
+        O = scene.omega()
         O.switchToScene(scene_id)
         if O.thisScene == scene_id:
             return True
@@ -128,7 +122,7 @@ class LiveScenes:
         """Make the scene holding ``state`` current, when one still does; False otherwise."""
         if self.capacity == 0:
             return False
-        O = _omega()
+        O = scene.omega()
         for slot in list(self._slots.values()):
             if slot.holds is not None and slot.holds() is state:
                 previous = O.thisScene
@@ -151,7 +145,7 @@ class LiveScenes:
         if self.capacity <= 1:
             self._current().holds = None
             return
-        O = _omega()
+        O = scene.omega()
         current = self._current()
         free = [s for s in self._slots.values() if s.holds is None or s.holds() is None]
         if current in free:  # the scene in use stays in use: its memory is warm in the caches
