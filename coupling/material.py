@@ -330,6 +330,14 @@ class DemMaterial:
         if self.strategy != "lagged" or self._tangent_age >= tangents.LAGGED_STEPS:
             self._step_tangent = None
 
+    def forget_tangent(self) -> bool:
+        """Drop the tangent held from earlier steps ("lagged", "secant"); whether one was held. fem's predictor
+        asks when that tangent's response leaves the trust region: the next tangent is then measured afresh
+        (at rest: ``rest_tangent``)."""
+        held = self._step_tangent is not None
+        self._step_tangent = None
+        return held
+
     def revert(self) -> None:
         """Forget the trials; every Gauss point is back at its committed state."""
         self.pool.revert()

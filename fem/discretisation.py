@@ -7,6 +7,7 @@ held in the step's template displacement (``Discretisation.system``).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,8 @@ from .mesh import gauss_points
 from .newton import Iterate, NewtonSystem
 from .problem import Problem
 from .settings import RESIDUAL_NORMS
+
+logger = logging.getLogger(__name__)
 
 # Constraint equations are linear: after one Newton correction they hold to round-off.
 CONSTRAINT_TOLERANCE = 1e-10
@@ -63,6 +66,13 @@ def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
         bound = np.where(slope > 0, (radius - offset) / slope, np.where(slope < 0, (-radius - offset) / slope, np.inf))
     bound = bound[inside & np.isfinite(bound)]
     return float(np.clip(bound.min(), 0.0, 1.0)) if bound.size else 1.0
+
+
+def _forget_tangent(material) -> bool:
+    """Ask a material holding a tangent from earlier steps to drop it (an optional ``forget_tangent() ->
+    bool``, see fem.protocol); whether it did (False for a material without one)."""
+    forget = getattr(material, "forget_tangent", None)
+    return bool(forget()) if callable(forget) else False
 
 
 @dataclass
@@ -238,26 +248,53 @@ class Discretisation:
         return self.solve_linear(K, lin.R_free, lin.violation)
 
     def predict(
-        self, u: ndarray, mu: ndarray, lam: float, jump: ndarray, trust_radius: float | None = None
+        self,
+        u: ndarray,
+        mu: ndarray,
+        lam: float,
+        jump: ndarray,
+        trust_radius: float | None = None,
+        refresh_below: float | None = None,
     ) -> tuple[ndarray, ndarray, float]:
         """The tangent predictor: the converged state u (n_dofs,) moved by the linearised response to the
         prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu and the relative
         residual of the converged state at lam (the predictor's iterate). With ``trust_radius`` the response
-        of the free DOFs is shortened so that no entry of F - F(u) exceeds it where the jump alone does not."""
+        of the free DOFs is shortened so that no entry of F - F(u) exceeds it where the jump alone does not;
+        a held tangent whose response is shortened below ``refresh_below`` is dropped and the predictor
+        computed again (NewtonSettings.refresh_below)."""
         bc = self.bc
-        iterate = self.residual(u, mu, lam, tangent=True)
+        committed = u
+        moved = u.copy()
+        moved[bc.fixed] += jump
+        iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
+        if refresh_below is not None and step_length < refresh_below and _forget_tangent(self.problem.material):
+            # A tangent the material held from earlier steps predicts a response beyond the trust region:
+            # measured past the peak of the lubricated test, such a held secant tangent (not elliptic)
+            # split the 16 equal Gauss points apart and the attempt stalled; the material's fresh one did not.
+            logger.info(
+                "lam=%.6g: the held tangent's predictor left the trust region (step length %.3g): predicting "
+                "again with the material's fresh tangent", lam, step_length,
+            )  # fmt: skip
+            iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
+        moved[bc.free] += step_length * du
+        return moved, mu + step_length * (mu_new - mu), iterate.residual
+
+    def _linear_response(
+        self, committed: ndarray, moved: ndarray, mu: ndarray, lam: float, jump: ndarray, trust_radius: float | None
+    ) -> tuple[Iterate, ndarray, ndarray, float]:
+        """The predictor's iterate at the ``committed`` displacement (n_dofs,), the linearised response du of
+        the free DOFs (n_free,) and multipliers to the ``jump`` (n_fixed,), and its step length (1 without
+        a ``trust_radius``; the limit measured from ``committed`` to ``moved``, which has the jump)."""
+        bc = self.bc
+        iterate = self.residual(committed, mu, lam, tangent=True)
         lin: Linearisation = iterate.data
         K = self.tangent(iterate)
         R_free = lin.R_free + K[bc.free][:, bc.fixed] @ jump
         du, mu_new = self.solve_linear(K, R_free, lin.violation + self.C_fixed @ jump)
-        committed = u
-        u = u.copy()
-        u[bc.fixed] += jump
         step_length = 1.0  # the predictor is a full step (same arithmetic as a Newton update)
         if trust_radius is not None:
-            step_length = self._limit(u, du, trust_radius, origin=committed)
-        u[bc.free] += step_length * du
-        return u, mu + step_length * (mu_new - mu), iterate.residual
+            step_length = self._limit(moved, du, trust_radius, origin=committed)
+        return iterate, du, mu_new, step_length
 
     def system(self, template: ndarray, lam: float, trust_radius: float | None = None) -> NewtonSystem:
         """Newton's callables at load factor lam; ``template`` (n_dofs,) holds the Dirichlet values. With

@@ -16,6 +16,9 @@ class Material(Protocol):
     forgets every trial since the last commit (step cutting). A material may also offer
     ``stress_noise() -> (n_gp, 2, 2) | None``, how uncertain its last P is (a DEM REV's relaxed stress
     still moves): the discretisation assembles it into the iterate's measured floor (fem.acceptance).
+    A material that carries a tangent from step to step (a secant update) may offer ``forget_tangent() ->
+    bool``, which drops it and says whether it held one: the tangent predictor asks when the response that
+    tangent predicts leaves the trust region, and predicts again with the material's fresh tangent.
     """
 
     def evaluate(self, F: ndarray, tangent: bool = True) -> tuple[ndarray, ndarray | None]:

@@ -183,7 +183,7 @@ def _attempt(
     first, residuals, energies = 0, (), ()
     if np.any(jump != 0.0):
         # The predictor's iterate (the unchanged state) is not a candidate: Newton's norms start after it.
-        u, mu, residual = disc.predict(u, mu, lam, jump, settings.trust_radius)
+        u, mu, residual = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below)
         first, residuals, energies = 1, (residual,), (0.0,)
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None

@@ -131,7 +131,8 @@ def test_lagged_tangent_serves_the_next_steps_and_the_predictor(small_spec, rev_
 def test_secant_tangent_is_measured_once_then_updated_by_every_evaluation(small_spec, rev_cache, compression):
     """'secant': a forward tangent at the first non-rest tangent (5 runs), then Broyden's update from each
     evaluation (1 run each, stress-only ones too) so that A : (dF' - dF) = P' - P; it serves the next step's
-    predictor at rest; a revert (step cut) drops it and the next tangent is measured again."""
+    predictor at rest; forget_tangent (fem's predictor) or a revert (step cut) drops it and the next tangent is
+    measured again."""
     F = (np.eye(2) + compression)[None]
     with _material(small_spec, rev_cache, tangent="secant") as material:
         _, measured = material.evaluate(F)
@@ -145,9 +146,16 @@ def test_secant_tangent_is_measured_once_then_updated_by_every_evaluation(small_
         material.commit()
         _, at_rest = material.evaluate(material.committed_F)  # the tangent predictor's call: no run, no update
         assert np.array_equal(at_rest, updated) and material.stats.total.runs == 7
-        material.revert()
+        # fem's predictor may drop the held tangent (forget_tangent); at rest the fresh one is the affine
+        # stiffness, and the next non-rest tangent is measured again.
+        assert material.forget_tangent() and not material.forget_tangent()
+        _, fresh = material.evaluate(material.committed_F)
+        assert not np.array_equal(fresh, updated) and material.stats.total.runs == 7
         material.evaluate(material.committed_F + compression[None])
         assert material.stats.total.runs == 7 + 5
+        material.revert()
+        material.evaluate(material.committed_F + compression[None])
+        assert material.stats.total.runs == 7 + 5 + 5
 
 
 def test_one_and_two_workers_are_bitwise_identical(small_spec, rev_cache, compression):

@@ -1,0 +1,87 @@
+"""The tangent predictor and a tangent held from earlier steps (Material.forget_tangent)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fem.boundary import Dirichlet
+from fem.errors import ConvergenceError
+from fem.materials import NeoHookean
+from fem.mesh import rectangle
+from fem.solver import NewtonSettings, Problem, Stepping, solve
+
+MU, LAM = 1.0, 2.0
+STRAIN, STEPS = 0.04, 4  # 1e-2 of axial strain per step
+# A trust region 3x the step's strain: the true tangent's predictor stays inside it, the stale one's leaves it.
+SETTINGS = NewtonSettings(residual_tolerance=1e-10, criterion="residual", max_iterations=30, trust_radius=0.03)
+STALE_MU = -0.5  # the stale tangent's shear modulus: not elliptic, as the held secant tangent was where
+# the lubricated test's Gauss points split apart (bench/diagnosis/README.md, section 12)
+
+
+def _stale_tangent(F: np.ndarray) -> np.ndarray:
+    """The NeoHookean tangent (n_gp, 2, 2, 2, 2) at F with mu = STALE_MU, which the class refuses: A is
+    linear in mu, so it is extrapolated from mu = 1 and 2."""
+    one, two = NeoHookean(1.0, LAM).evaluate(F, True)[1], NeoHookean(2.0, LAM).evaluate(F, True)[1]
+    return one + (STALE_MU - 1.0) * (two - one)
+
+
+class HeldTangent:
+    """A NeoHookean that, like a DEM material's secant tangent, carries a tangent from one step to the next:
+    after every commit it answers with a stale held tangent (_stale_tangent) until ``forget_tangent``
+    or a revert drops it."""
+
+    def __init__(self) -> None:
+        self.inner = NeoHookean(MU, LAM)
+        self.held = False
+        self.forgotten = 0
+
+    def evaluate(self, F, tangent=True):
+        P, A = self.inner.evaluate(F, tangent)
+        return P, (_stale_tangent(F) if tangent and self.held else A)
+
+    def commit(self) -> None:
+        self.held = True
+
+    def revert(self) -> None:
+        self.held = False
+
+    def forget_tangent(self) -> bool:
+        held, self.held = self.held, False
+        self.forgotten += held
+        return held
+
+
+def _compression(material) -> Problem:
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    conditions = (Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 0), Dirichlet("top", 1, -STRAIN))
+    return Problem(mesh, material, conditions)
+
+
+def test_a_held_tangent_whose_predictor_leaves_the_trust_region_is_dropped(caplog):
+    """From the second step on the held tangent's predictor would leave the trust region: the predictor drops
+    it and predicts again with the fresh tangent, so every step asks the material for the same first iterate
+    as a material without a held tangent (the plain NeoHookean, which has no forget_tangent): it converges in
+    as many iterates to the same state. Companion: without NewtonSettings.refresh_below the solve fails."""
+    fresh = NeoHookean(MU, LAM)
+    plain = solve(_compression(fresh), Stepping(n_steps=STEPS), SETTINGS)
+
+    held = HeldTangent()
+    with caplog.at_level("INFO", logger="fem.discretisation"):
+        result = solve(_compression(held), Stepping(n_steps=STEPS), SETTINGS)
+    assert result.state.load_factor == 1.0 and sum(r.cuts for r in result.history) == 0
+    assert held.forgotten == STEPS - 1
+    assert sum("the held tangent's predictor left the trust region" in r.message for r in caplog.records) == STEPS - 1
+    assert [r.iterations for r in result.history] == [r.iterations for r in plain.history]
+    np.testing.assert_allclose(result.state.displacement, plain.state.displacement, atol=1e-12)
+
+    # Companion (refresh_below None): the stale tangent's predictor, shortened, then Newton with it.
+    with pytest.raises(ConvergenceError):
+        solve(_compression(HeldTangent()), Stepping(n_steps=STEPS), dataclasses.replace(SETTINGS, refresh_below=None))
+
+
+def test_refresh_below_is_validated():
+    with pytest.raises(ValueError, match=r"refresh_below must be None or in \(0, 1\], got 0.0"):
+        NewtonSettings(refresh_below=0.0)
