@@ -254,7 +254,7 @@ class Discretisation:
         lam: float,
         jump: ndarray,
         trust_radius: float | None = None,
-        refresh_below: float | None = None,
+        refresh_below: float = 0.0,
     ) -> tuple[ndarray, ndarray, float]:
         """The tangent predictor: the converged state u (n_dofs,) moved by the linearised response to the
         prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu and the relative
@@ -267,7 +267,7 @@ class Discretisation:
         moved = u.copy()
         moved[bc.fixed] += jump
         iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
-        if refresh_below is not None and step_length < refresh_below and _forget_tangent(self.problem.material):
+        if step_length < refresh_below and _forget_tangent(self.problem.material):
             # A tangent the material held from earlier steps predicts a response beyond the trust region:
             # measured past the peak of the lubricated test, such a held secant tangent (not elliptic)
             # split the 16 equal Gauss points apart and the attempt stalled; the material's fresh one did not.

@@ -72,7 +72,7 @@ class NewtonSettings:
     held secant tangent that had lost ellipticity split its 16 equal Gauss points apart (step length 0.45),
     and the cut steps that followed cost 59 % of the run's REV runs; on the rough quick case, refreshing
     at the step lengths 0.7-0.9 seen there cost 16 % more REV runs (bench/diagnosis/README.md, section 12).
-    None: never.
+    0: never.
     floor_multiple: convergence that knows the material's noise (a material with ``stress_noise``, such as
     the DEM REV: how much each relaxed P still moved at the end of its relaxation). The noise is assembled
     like the residual into a floor (Iterate.floor); an iterate after at least one correction is converged
@@ -103,7 +103,7 @@ class NewtonSettings:
     acceptable_residual: float | None = None
     stall_iterations: int = 3
     trust_radius: float | None = None
-    refresh_below: float | None = 0.5
+    refresh_below: float = 0.5
     floor_multiple: float | None = None
     floor_correction: float = 0.1
     floor_acceptance: float | None = None
@@ -138,11 +138,10 @@ class NewtonSettings:
                 np.isfinite(self.trust_radius) and self.trust_radius > 0,
                 f"trust_radius must be None or finite and > 0, got {self.trust_radius!r}",
             )
-        if self.refresh_below is not None:
-            require(
-                np.isfinite(self.refresh_below) and 0 < self.refresh_below <= 1,
-                f"refresh_below must be None or in (0, 1], got {self.refresh_below!r}",
-            )
+        require(
+            np.isfinite(self.refresh_below) and 0 <= self.refresh_below <= 1,
+            f"refresh_below must be in [0, 1], got {self.refresh_below!r}",
+        )
         if self.floor_multiple is not None:
             require(
                 np.isfinite(self.floor_multiple) and self.floor_multiple > 0,

@@ -77,11 +77,11 @@ def test_a_held_tangent_whose_predictor_leaves_the_trust_region_is_dropped(caplo
     assert [r.iterations for r in result.history] == [r.iterations for r in plain.history]
     np.testing.assert_allclose(result.state.displacement, plain.state.displacement, atol=1e-12)
 
-    # Companion (refresh_below None): the stale tangent's predictor, shortened, then Newton with it.
+    # Companion (refresh_below 0: never): the stale tangent's predictor, shortened, then Newton with it.
     with pytest.raises(ConvergenceError):
-        solve(_compression(HeldTangent()), Stepping(n_steps=STEPS), dataclasses.replace(SETTINGS, refresh_below=None))
+        solve(_compression(HeldTangent()), Stepping(n_steps=STEPS), dataclasses.replace(SETTINGS, refresh_below=0.0))
 
 
 def test_refresh_below_is_validated():
-    with pytest.raises(ValueError, match=r"refresh_below must be None or in \(0, 1\], got 0.0"):
-        NewtonSettings(refresh_below=0.0)
+    with pytest.raises(ValueError, match=r"refresh_below must be in \[0, 1\], got 1.5"):
+        NewtonSettings(refresh_below=1.5)
