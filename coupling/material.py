@@ -66,33 +66,29 @@ class DemMaterial:
     start from the spec's sample); dedupe: identical (state, increment) pairs run once;
     tangent_memory: a checkpoint's ``material`` arrays (``tangent_memory()``), to resume bitwise.
 
-    increment_quantum: increments of F are rounded to multiples of this power of two before they
-    reach the REVs (default 2^-40, about 1e-12, far below the DEM stress noise of ~1e-4), so
-    Gauss points whose F agree to round-off (every point of a homogeneous test: the FEM computes
-    their F through different shape-function derivatives) receive bitwise-equal increments and
-    share their runs. ``committed_F`` is the FEM's F, so the zero increment of an unchanged
-    iterate stays exactly zero; the REV's own F differs from it by the roundings (<= 2^-41 per
-    step). None turns it off.
+    increment_quantum: increments of F are rounded to multiples of this power of two before they reach the REVs
+    (default 2^-40, about 1e-12, far below the DEM stress noise of ~1e-4), so Gauss points whose F agree to
+    round-off (every point of a homogeneous test: the FEM computes their F through different shape-function
+    derivatives) receive bitwise-equal increments and share their runs. ``committed_F`` is the FEM's F, so the
+    zero increment of an unchanged iterate stays exactly zero; the REV's own F differs from it by the roundings
+    (<= 2^-41 per step). None turns it off.
 
-    max_increment: the largest |dF| entry a REV is asked to follow in one run. A Newton iterate
-    beyond it (a diverging iteration) raises fem's MaterialFailure, so the solver cuts the step
-    instead of spending minutes of DEM steps on a meaningless increment.
+    max_increment: the largest |dF| entry a REV is asked to follow in one run. A Newton iterate beyond it (diverging)
+    raises fem's MaterialFailure: the solver cuts the step instead of spending minutes on a meaningless increment.
 
-    rest_tangent: the tangent asked for when every increment is exactly zero (fem's tangent
-    predictor evaluates the committed state itself): "elastic" (default) takes the affine contact
-    stiffness, which needs no run and is positive definite; "strategy" perturbs as for any other
-    iterate. A one-sided perturbation of a sample at rest under a deviatoric stress measures one
-    branch of an incrementally non-linear response: nearly zero stiffness in the direction of
-    plastic flow, and a nearly singular predictor (measured: a drained biaxial at 400 discs asked
-    its REVs for |dF| ~ 0.1 in the second step). An upper-bound stiffness predicts too little, safely.
+    rest_tangent: the tangent asked for when every increment is exactly zero (fem's tangent predictor
+    evaluates the committed state itself): "elastic" (default) takes the affine contact stiffness (no run,
+    positive definite); "strategy" perturbs as for any other iterate. A one-sided perturbation of a sample at
+    rest under a deviatoric stress measures one branch of an incrementally non-linear response: nearly zero
+    stiffness in the direction of plastic flow, a nearly singular predictor (measured: a drained biaxial at
+    400 discs asked its REVs for |dF| ~ 0.1 in the second step). An upper bound predicts too little, safely.
 
-    With dedupe, points of equal state key and equal increment get their first point's answer whichever
-    worker computed them (coupling.identity: YADE's rare round-off alternative in one worker split a
-    homogeneous field otherwise). trust_states: accept checkpoint states (``states``) not signed by this
-    user's key (the CLI's --trust-states); yade_rev's scene checks apply whatever it says.
-    drift_floor: for a spec without relaxation, each point's ``stress_noise`` is its committed state's drift
-    over min_steps at dF = 0 (one more run per committed state and step; coupling.store), the floor that
-    fem.NewtonSettings.floor_acceptance reads; otherwise it is the relaxation's noise (0 without relaxation).
+    With dedupe, points of equal state key and increment get their first point's answer whichever worker computed
+    them (coupling.identity: YADE's rare round-off alternative in one worker split a homogeneous field otherwise).
+    trust_states: accept checkpoint states not signed by this user's key (--trust-states); yade_rev's scene checks
+    apply whatever it says. drift_floor: for a spec without relaxation, each point's ``stress_noise`` is its
+    committed state's drift over min_steps at dF = 0 (one more run per committed state and step, coupling.store),
+    read by fem.NewtonSettings.floor_acceptance; otherwise the relaxation's noise (0 without relaxation).
     """
 
     def __init__(
@@ -331,18 +327,16 @@ class DemMaterial:
             self._step_tangent = None
 
     def forget_tangent(self) -> bool:
-        """Drop the tangent held from earlier steps ("lagged", "secant"); whether one was held. fem's predictor
-        asks when that tangent's response leaves the trust region: the next tangent is then measured afresh
-        (at rest: ``rest_tangent``)."""
-        held = self._step_tangent is not None
-        self._step_tangent = None
+        """Drop the tangent held from earlier steps ("lagged", "secant"), which fem's predictor asks when its
+        response left the trust region; whether one was held. The next one is measured afresh."""
+        held, self._step_tangent = self._step_tangent is not None, None
         return held
 
     def revert(self) -> None:
         """Forget the trials; every Gauss point is back at its committed state."""
         self.pool.revert()
         self._trial_F = None
-        self._step_tangent = None
+        self.forget_tangent()
         self._last_sample = self._committed_start()
 
     # -- checkpoints and life cycle -------------------------------------------------------------

@@ -1,14 +1,16 @@
 """Where the Gauss points of a homogeneous test split apart: every material evaluation of a resumed run, logged.
 
-    PYTHONPATH=. /usr/bin/python3 bench/diagnosis/split.py RUN_FOLDER OUT [cases run options, e.g. --workers 2]
+    PYTHONPATH=. /usr/bin/python3 bench/diagnosis/split.py RUN_FOLDER OUT CASE [cases run options, e.g. --workers 2]
 
 RUN_FOLDER is a run folder, finished or interrupted (``.partial``), whose checkpoint sits before the steps
-to look at (a run interrupted after the step, checkpoint_every = 5). It is copied to OUT.partial and resumed
-with fem at DEBUG level (every iterate's residual, trust-region shortening) and, per material evaluation:
-how many distinct F the Gauss points have and how far apart (spread of F, of P over |P|), the largest and
-smallest |F - F_committed|; and for each tangent taken at the committed state (the predictor's), the least
-over directions N of det Q(N), Q_ik = A_iJkL N_J N_L (the acoustic tensor: negative when the tangent is
-not elliptic), over |A|^2. RUN_FOLDER is not touched. Section 12 of bench/diagnosis/README.md.
+to look at (a run interrupted after the step, checkpoint_every = 5; or a branch of one, bench/diagnosis/branch.py).
+It is copied to OUT.partial and resumed as ``cases run CASE --resume`` (CASE: RUN_FOLDER/config.toml, or for a
+branch its case name and ``--set`` options) with fem at DEBUG level (every iterate's residual, trust-region
+shortening) and, per material evaluation: how many distinct F the Gauss points have and how far apart (spread of
+F, of P over |P|), the largest and smallest |F - F_committed|; and for each tangent taken at the committed state
+(the predictor's), the least over directions N of det Q(N), Q_ik = A_iJkL N_J N_L (the acoustic tensor:
+negative when the tangent is not elliptic), over |A|^2. RUN_FOLDER is not touched. Section 12 of
+bench/diagnosis/README.md.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ def _logged(evaluate):
 
 
 def main(argv: list[str]) -> int:
-    source, out = Path(argv[0]), Path(argv[1])
+    source, out, case = Path(argv[0]), Path(argv[1]), argv[2]
     stage = out.with_name(out.name + ".partial")
     if stage.exists() or out.exists():
         raise SystemExit(f"{out} or {stage} exists: choose a new OUT")
@@ -70,7 +72,7 @@ def main(argv: list[str]) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     logging.getLogger("fem").setLevel(logging.DEBUG)
     Discretisation.evaluate = _logged(Discretisation.evaluate)
-    return cli.main(["run", str(source / "config.toml"), "--resume", "--out", str(out), "--no-direct", *argv[2:]])
+    return cli.main(["run", case, "--resume", "--out", str(out), "--no-direct", *argv[3:]])
 
 
 if __name__ == "__main__":
