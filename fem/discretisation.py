@@ -21,6 +21,7 @@ from .errors import AttemptFailed, MaterialError, MaterialFailure, SettingsError
 from .mesh import gauss_points
 from .newton import Iterate, NewtonSystem
 from .problem import Problem
+from .protocol import forget_tangent
 from .settings import RESIDUAL_NORMS
 
 logger = logging.getLogger(__name__)
@@ -66,13 +67,6 @@ def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
         bound = np.where(slope > 0, (radius - offset) / slope, np.where(slope < 0, (-radius - offset) / slope, np.inf))
     bound = bound[inside & np.isfinite(bound)]
     return float(np.clip(bound.min(), 0.0, 1.0)) if bound.size else 1.0
-
-
-def _forget_tangent(material) -> bool:
-    """Ask a material holding a tangent from earlier steps to drop it (an optional ``forget_tangent() ->
-    bool``, see fem.protocol); whether it did (False for a material without one)."""
-    forget = getattr(material, "forget_tangent", None)
-    return bool(forget()) if callable(forget) else False
 
 
 @dataclass
@@ -267,7 +261,7 @@ class Discretisation:
         moved = u.copy()
         moved[bc.fixed] += jump
         iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
-        if step_length < refresh_below and _forget_tangent(self.problem.material):
+        if step_length < refresh_below and forget_tangent(self.problem.material):
             # A tangent the material held from earlier steps predicts a response beyond the trust region:
             # measured past the peak of the lubricated test, such a held secant tangent (not elliptic)
             # split the 16 equal Gauss points apart and the attempt stalled; the material's fresh one did not.

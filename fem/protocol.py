@@ -41,3 +41,10 @@ class Material(Protocol):
     def revert(self) -> None:
         """Forget trial states; back to the committed state."""
         ...
+
+
+def forget_tangent(material) -> bool:
+    """Ask a material holding a tangent from earlier steps to drop it (its optional ``forget_tangent() ->
+    bool``, see Material); whether it did (False for a material without the method)."""
+    forget = getattr(material, "forget_tangent", None)
+    return bool(forget()) if callable(forget) else False

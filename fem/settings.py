@@ -73,6 +73,11 @@ class NewtonSettings:
     and the cut steps that followed cost 59 % of the run's REV runs; on the rough quick case, refreshing
     at the step lengths 0.7-0.9 seen there cost 16 % more REV runs (bench/diagnosis/README.md, section 12).
     0: never.
+    retry_fresh_tangent: when the last attempt of a step (the one after which the run would stop) fails and
+    the material held its tangent from earlier steps, the same increment is tried once more with the
+    material's fresh tangent (logged). Default True: measured at paper size on the rough case, such an
+    attempt failed at 6.82 % where a resume of the run, which starts from the fresh tangent, converged in 2
+    iterates and carried on (bench/diagnosis/README.md, section 12).
     floor_multiple: convergence that knows the material's noise (a material with ``stress_noise``, such as
     the DEM REV: how much each relaxed P still moved at the end of its relaxation). The noise is assembled
     like the residual into a floor (Iterate.floor); an iterate after at least one correction is converged
@@ -104,6 +109,7 @@ class NewtonSettings:
     stall_iterations: int = 3
     trust_radius: float | None = None
     refresh_below: float = 0.5
+    retry_fresh_tangent: bool = True
     floor_multiple: float | None = None
     floor_correction: float = 0.1
     floor_acceptance: float | None = None

@@ -20,6 +20,7 @@ from .discretisation import Discretisation
 from .errors import AttemptFailed, ConvergenceError, EquilibriumError, SettingsError
 from .newton import NewtonResult, Outcome, newton
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
+from .protocol import forget_tangent
 from .settings import NewtonSettings, Stepping
 
 logger = logging.getLogger(__name__)
@@ -142,7 +143,7 @@ def _converge_step(
 ) -> tuple[NewtonResult, _Step]:
     """Attempt the next step, cutting the increment after every failure down to min_increment."""
     target = stepping.milestones[state.milestone]
-    size, cuts = state.increment, 0
+    size, cuts, retried = state.increment, 0, False
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
         last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
@@ -150,7 +151,18 @@ def _converge_step(
             result = _attempt(disc, settings, state, lam, increment, last)
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
+            held = forget_tangent(disc.problem.material)
             disc.problem.material.revert()
+            if last and held and settings.retry_fresh_tangent and not retried:
+                # The run would stop: the same increment once more with the material's fresh tangent
+                # (measured at paper size on the rough case: a held secant tangent failed there where a
+                # resume, which starts from the fresh one, converged in 2 iterates and carried on).
+                logger.warning(
+                    "step %d to lam=%.6g failed (%s) with the tangent held from earlier steps; trying it again "
+                    "with the material's fresh tangent", state.step + 1, lam, failure,
+                )  # fmt: skip
+                retried = True
+                continue
             cuts += 1
             size = abs(increment) * stepping.cut_factor
             logger.warning(

@@ -1,4 +1,4 @@
-"""The tangent predictor and a tangent held from earlier steps (Material.forget_tangent)."""
+"""A tangent held from earlier steps (Material.forget_tangent): the predictor's refresh and the last attempt's retry."""
 
 from __future__ import annotations
 
@@ -77,9 +77,25 @@ def test_a_held_tangent_whose_predictor_leaves_the_trust_region_is_dropped(caplo
     assert [r.iterations for r in result.history] == [r.iterations for r in plain.history]
     np.testing.assert_allclose(result.state.displacement, plain.state.displacement, atol=1e-12)
 
-    # Companion (refresh_below 0: never): the stale tangent's predictor, shortened, then Newton with it.
+    # Companion (refresh_below 0: never; no retry either): the stale tangent's predictor, then Newton with it.
+    neither = dataclasses.replace(SETTINGS, refresh_below=0.0, retry_fresh_tangent=False)
     with pytest.raises(ConvergenceError):
-        solve(_compression(HeldTangent()), Stepping(n_steps=STEPS), dataclasses.replace(SETTINGS, refresh_below=0.0))
+        solve(_compression(HeldTangent()), Stepping(n_steps=STEPS), neither)
+
+
+def test_a_last_attempt_that_fails_with_a_held_tangent_is_tried_again_with_the_fresh_one(caplog):
+    """No cut is left (min_increment is the step): an attempt with the stale held tangent fails, and instead of
+    stopping the run the solver tries the same increment once more with the material's fresh tangent, which
+    converges; every step after the first does so. Companion: without retry_fresh_tangent the run stops."""
+    stepping = Stepping(n_steps=STEPS, min_increment=1.0 / STEPS)
+    no_refresh = dataclasses.replace(SETTINGS, refresh_below=0.0)
+    with caplog.at_level("WARNING", logger="fem.solver"):
+        result = solve(_compression(HeldTangent()), stepping, no_refresh)
+    assert result.state.load_factor == 1.0 and sum(r.cuts for r in result.history) == 0
+    retries = [r for r in caplog.records if "trying it again with the material's fresh tangent" in r.message]
+    assert len(retries) == STEPS - 1
+    with pytest.raises(ConvergenceError, match="step 2 "):
+        solve(_compression(HeldTangent()), stepping, dataclasses.replace(no_refresh, retry_fresh_tangent=False))
 
 
 def test_refresh_below_is_validated():
