@@ -20,8 +20,9 @@ import h5py
 from cases import cli
 
 
-def main(argv: list[str]) -> int:
-    source, out = Path(argv[0]), Path(argv[1])
+def replay(source: Path, out: Path, case: str, options: list[str]) -> int:
+    """Copy the run folder ``source`` to OUT.partial, mark it interrupted and resume it as ``cases run CASE
+    --resume`` (with ``options``) with fem at DEBUG level; the CLI's exit code. Shared with split.py."""
     stage = out.with_name(out.name + ".partial")
     if stage.exists() or out.exists():
         raise SystemExit(f"{out} or {stage} exists: choose a new OUT")
@@ -30,7 +31,12 @@ def main(argv: list[str]) -> int:
         h5.attrs["status"] = "interrupted"
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     logging.getLogger("fem").setLevel(logging.DEBUG)
-    return cli.main(["run", str(source / "config.toml"), "--resume", "--out", str(out), "--no-direct"])
+    return cli.main(["run", case, "--resume", "--out", str(out), "--no-direct", *options])
+
+
+def main(argv: list[str]) -> int:
+    source = Path(argv[0])
+    return replay(source, Path(argv[1]), str(source / "config.toml"), [])
 
 
 if __name__ == "__main__":

@@ -16,14 +16,12 @@ bench/diagnosis/README.md.
 from __future__ import annotations
 
 import logging
-import shutil
 import sys
 from pathlib import Path
 
-import h5py
 import numpy as np
 
-from cases import cli
+from bench.diagnosis.replay import replay
 from fem.discretisation import Discretisation
 
 log = logging.getLogger("diagnosis.split")
@@ -62,17 +60,8 @@ def _logged(evaluate):
 
 
 def main(argv: list[str]) -> int:
-    source, out, case = Path(argv[0]), Path(argv[1]), argv[2]
-    stage = out.with_name(out.name + ".partial")
-    if stage.exists() or out.exists():
-        raise SystemExit(f"{out} or {stage} exists: choose a new OUT")
-    shutil.copytree(source, stage)
-    with h5py.File(stage / "run.h5", "r+") as h5:
-        h5.attrs["status"] = "interrupted"
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
-    logging.getLogger("fem").setLevel(logging.DEBUG)
     Discretisation.evaluate = _logged(Discretisation.evaluate)
-    return cli.main(["run", case, "--resume", "--out", str(out), "--no-direct", *argv[3:]])
+    return replay(Path(argv[0]), Path(argv[1]), argv[2], argv[3:])
 
 
 if __name__ == "__main__":
