@@ -1,10 +1,11 @@
-"""Instrumentation of fem.solver from outside: what each Newton iterate asked of each Gauss point.
+"""Instrumentation of fem's solver from outside: what each Newton iterate asked of each Gauss point.
 
-``Recorder.install()`` wraps (monkeypatches, reversibly) fem.solver's ``_newton`` (attempt
-boundaries and outcome), ``_Discretisation.evaluate`` (u, F, P, A of every material call),
-``_Discretisation.solve_linear`` (the operator K actually factorised), ``_Discretisation.external``
-(optionally dropping the follower load stiffness) and ``_line_search`` (trial step lengths).
-Nothing in fem/ is edited; the coordinator adapts the patched names after the solver split.
+``Recorder.install()`` wraps (monkeypatches, reversibly) fem.solver's ``_attempt`` (attempt boundaries
+and outcome), ``Discretisation.evaluate`` (u, F, P, A of every material call),
+``Discretisation.solve_linear`` (the operator K actually factorised), ``Discretisation.load_stiffness``
+(optionally dropping the follower load stiffness) and fem.newton's two line searches (trial step
+lengths). Nothing in fem/ is edited; tests/bench/test_diagnosis_instrument.py checks that the patched
+names still exist and that the split below closes.
 
 Per iterate k -> k+1 of an attempt the recorder splits the new residual exactly as
 
@@ -13,18 +14,22 @@ Per iterate k -> k+1 of an attempt the recorder splits the new residual exactly 
 with du = u_{k+1} - u_k (fixed DOFs included: the predictor's jump), K the operator used,
 e_g = [B_g^T w_g (P_g^{k+1} - P_g^k - A_g : dF_g)]_free the linearisation error of Gauss point g
 through the assembly, and e_load = -[f_ext(u_{k+1}) - f_ext(u_k) - K_load du]_free that of the
-follower pressure. All norms are divided by the solver's scale max(|f_int|, |f_ext|) of iterate k+1.
+follower pressure. All norms are divided by the scale max(|f_int|, |f_ext|) of iterate k+1 (the
+solver's "total" residual norm; the rough case has no constraint rows).
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fem import solver as fs
+from fem import newton as fem_newton
+from fem import solver as fem_solver
+from fem.discretisation import Discretisation
+from fem.errors import AttemptFailed
 
 log = logging.getLogger("diagnosis")
 
@@ -44,12 +49,12 @@ class Iterate:
     K: object | None = None
     residual: float = np.nan
     step_length: float = np.nan
-    trials: list = field(default_factory=list)  # line search: (s, g/g0, relative residual)
+    trials: list = field(default_factory=list)  # line search: (s, g/g0 or r/r0, relative residual)
 
 
 @dataclass
 class Attempt:
-    """One call of fem.solver._newton: a step (or a cut step) from a committed state to lam."""
+    """One call of fem.solver._attempt: a step (or a cut step) from a committed state to lam."""
 
     lam: float
     increment: float
@@ -74,7 +79,7 @@ def per_gauss_point_forces(assembler, P: np.ndarray) -> np.ndarray:
 def free_residual(disc, u: np.ndarray, P: np.ndarray, lam: float) -> tuple[np.ndarray, float]:
     """r_free = (f_int - f_ext)[free] (n_free,) and the solver's scale max(|f_int|, |f_ext|)."""
     f_int = disc.assembler.internal_force(P)
-    f_ext, _ = disc.external(u, lam, tangent=False)
+    f_ext = disc.external_force(u, lam)
     scale = max(np.linalg.norm(f_int), np.linalg.norm(f_ext))
     return (f_int - f_ext)[disc.bc.free], scale
 
@@ -97,12 +102,12 @@ class Recorder:
 
     # -- patching ------------------------------------------------------------------------------
     def install(self) -> Recorder:
-        disc_cls = fs._Discretisation
-        self._patch(fs, "_newton", self._newton)
-        self._patch(fs, "_line_search", self._line_search)
-        self._patch(disc_cls, "evaluate", self._evaluate)
-        self._patch(disc_cls, "solve_linear", self._solve_linear)
-        self._patch(disc_cls, "external", self._external)
+        self._patch(fem_solver, "_attempt", self._attempt)
+        self._patch(fem_newton, "line_search", self._line_search)
+        self._patch(fem_newton, "residual_line_search", self._line_search)
+        self._patch(Discretisation, "evaluate", self._evaluate)
+        self._patch(Discretisation, "solve_linear", self._solve_linear)
+        self._patch(Discretisation, "load_stiffness", self._load_stiffness)
         return self
 
     def uninstall(self) -> None:
@@ -122,25 +127,23 @@ class Recorder:
         self.uninstall()
 
     # -- wrappers ------------------------------------------------------------------------------
-    def _newton(self, original):
-        def wrapped(disc, settings, state, lam, increment):
+    def _attempt(self, original):
+        def wrapped(disc, settings, state, lam, increment, last):
             self.disc = disc
             committed = getattr(disc.problem.material, "committed_F", None)
-            attempt = Attempt(float(lam), float(increment), None if committed is None else committed.copy())
+            if committed is None:  # a material without committed_F (a fem material): F of the state
+                committed = disc.assembler.deformation_gradient(state.displacement.reshape(-1, 2))
+            attempt = Attempt(float(lam), float(increment), committed.copy())
             self.attempts.append(attempt)
             started = time.perf_counter()
             try:
-                result = original(disc, settings, state, lam, increment)
-            except fs._StepFailed as failure:
+                result = original(disc, settings, state, lam, increment, last)
+            except AttemptFailed as failure:
                 attempt.outcome = f"failed: {failure}"
                 raise
             finally:
                 attempt.wall_time = time.perf_counter() - started
-            attempt.outcome = (
-                f"accepted at the floor (iterate {result.iterations})"
-                if result.noise_floor
-                else f"converged in {result.iterations}"
-            )
+            attempt.outcome = f"{result.outcome.value} (iterate {result.iterations})"
             return result
 
         return wrapped
@@ -154,7 +157,7 @@ class Recorder:
             attempt = recorder.attempts[-1] if recorder.attempts else None
             try:
                 ev = original(disc, u, tangent)
-            except fs._StepFailed:
+            except AttemptFailed:
                 if attempt is not None and not recorder._in_line_search:
                     attempt.failed_F = disc.assembler.deformation_gradient(u.reshape(-1, 2))
                 raise
@@ -181,42 +184,38 @@ class Recorder:
 
         return wrapped
 
-    def _external(self, original):
+    def _load_stiffness(self, original):
         recorder = self
 
-        def wrapped(disc, u, lam, tangent):
-            f_ext, K_load = original(disc, u, lam, tangent)
-            if recorder.drop_load_stiffness:
-                K_load = None
-            return f_ext, K_load
+        def wrapped(disc, lam):
+            return None if recorder.drop_load_stiffness else original(disc, lam)
 
         return wrapped
 
     def _line_search(self, original):
+        """Either line search of fem.newton: its last argument before ``s`` is g0 (dx . r) for the
+        energy rule, the relative residual for the "residual" rule; trials record the ratio to it."""
         recorder = self
 
-        def wrapped(disc, settings, u, mu, du, mu_new, lam, g0):
-            inner = fs._Discretisation.evaluate
+        def wrapped(system, settings, x, mu, dx, mu_new, reference, s=1.0):
             trials = []
+            energy_rule = original is recorder._saved.get((fem_newton, "line_search"))
 
-            def logging_evaluate(d, trial, tangent):
-                s = float(np.dot(trial[d.bc.free] - u[d.bc.free], du) / np.dot(du, du))
+            def logging_residual(trial_x, trial_mu, tangent):
+                along = float(np.dot(trial_x - x, dx) / np.dot(dx, dx))
                 try:
-                    ev = inner(d, trial, tangent)
-                except fs._StepFailed:
-                    trials.append((s, np.nan, np.nan))  # refused (|dF| > max_increment): halved
+                    trial = system.residual(trial_x, trial_mu, tangent)
+                except AttemptFailed:
+                    trials.append((along, np.nan, np.nan))  # refused (|dF| > max_increment): halved
                     raise
-                f_ext, _ = d.external(trial, lam, tangent=False)
-                g = float(du @ (d.assembler.internal_force(ev.P) - f_ext)[d.bc.free])
-                trials.append((s, g / g0 if g0 else np.nan, recorder.residual(d, trial, ev.P, lam)))
-                return ev
+                measure = float(dx @ trial.r) if energy_rule else trial.residual
+                trials.append((along, measure / reference if reference else np.nan, trial.residual))
+                return trial
 
-            fs._Discretisation.evaluate = logging_evaluate
             recorder._in_line_search = True
             try:
-                s = original(disc, settings, u, mu, du, mu_new, lam, g0)
+                s = original(replace(system, residual=logging_residual), settings, x, mu, dx, mu_new, reference, s)
             finally:
-                fs._Discretisation.evaluate = inner
                 recorder._in_line_search = False
             it = recorder.attempts[-1].iterates[-1]
             it.step_length, it.trials = float(s), trials
@@ -244,10 +243,9 @@ class Recorder:
         K = a.K
         Kdu = (K @ du)[free] if K is not None else np.zeros_like(r0)
         e_gp = per_gauss_point_forces(disc.assembler, linearisation_error(a.A, a.P, b.P, dF))[:, free]
-        external = self._saved.get((fs._Discretisation, "external"), fs._Discretisation.external)
-        f0, K_load = external(disc, a.u, attempt.lam, True)
-        f1, _ = external(disc, b.u, attempt.lam, False)
-        K_used_load = None if self.drop_load_stiffness else K_load
+        load_stiffness = self._saved.get((Discretisation, "load_stiffness"), Discretisation.load_stiffness)
+        f0, f1 = disc.external_force(a.u, attempt.lam), disc.external_force(b.u, attempt.lam)
+        K_used_load = None if self.drop_load_stiffness else load_stiffness(disc, attempt.lam)
         load_lin = (K_used_load @ du)[free] if K_used_load is not None else 0.0
         e_load = -((f1 - f0)[free] - load_lin)
         check = r0 + Kdu + e_gp.sum(axis=0) + e_load - r1

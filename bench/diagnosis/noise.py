@@ -28,8 +28,7 @@ import numpy as np
 from bench.diagnosis.instrument import free_residual, per_gauss_point_forces
 from bench.diagnosis.stall import _Inert, load, read_attempts
 from cases import build
-from cases.config import build_rev_spec
-from fem import solver as fs
+from fem.discretisation import Discretisation
 from yade_rev import QuasiStatic, Rev, RevState, scene
 from yade_rev.relaxation import RELAX_CHECK_EVERY
 from yade_rev.rev import first_piola
@@ -113,12 +112,12 @@ def main(argv: list[str]) -> int:
     checkpoint = pickle.loads((out / f"step-{args.step}.pkl").read_bytes())
     _, attempts = read_attempts(out / args.attempts)
     attempt, it, k = stalled_iterate(attempts, checkpoint["load_factor"])
-    spec = build_rev_spec(case.rev)
+    spec = case.rev_spec
     rev = Rev(spec)
     n_gp = mesh.n_gauss_points
     states = [RevState.from_bytes(checkpoint["states"][checkpoint["keys"][g]]) for g in range(n_gp)]
     dF = it.F - checkpoint["committed_F"]
-    disc = fs._Discretisation(build.problem(case, _Inert(), mesh))
+    disc = Discretisation(build.problem(case, _Inert(), mesh))
     _, scale = free_residual(disc, it.u, it.P, attempt.lam)
     print(f"attempt to lam={attempt.lam:.4g} ({attempt.outcome}); iterate {k}, residual {it.residual:.3e}; "
           f"max |dF| {np.abs(dF).max():.2e}; residual scale {scale:.4e}")  # fmt: skip

@@ -12,7 +12,8 @@ errors (largest three named) and the follower load's, and by DOF group. Every co
 committed state goes to DIR/step-K.pkl, every attempt's iterates to DIR/attempts.pkl.
 
 ``variants`` retries the step after checkpoint K, never committing, with one change at a time:
-the follower load stiffness dropped, rest_tangent "strategy", tangent "modified", tangent "elastic".
+the follower load stiffness dropped, rest_tangent "strategy", tangent "modified", tangent "elastic",
+fem's trust region off (the first diagnosis's prototype of it is fem's ``trust_radius`` since).
 """
 
 from __future__ import annotations
@@ -28,19 +29,24 @@ from pathlib import Path
 import numpy as np
 
 import coupling
-from bench.diagnosis.instrument import Recorder, TimeLimit, free_residual
+from bench.diagnosis.instrument import Recorder, TimeLimit
 from bench.diagnosis.report import describe
 from cases import build
-from cases.config import build_rev_spec, load_case
-from fem import solver as fs
+from cases.config import load_case
+from cases.runner import material_options
+from fem import solver as fem_solver
+from fem.discretisation import Discretisation
+from fem.errors import ConvergenceError
 from fem.mesh import gauss_points
+from fem.problem import SolverState
+from fem.settings import Stepping
 
 CASE = "biaxial-drained-rough"
-# Material attributes to set, or "drop_load_stiffness", "newton" (NewtonSettings fields), "trust_region".
+# Material attributes to set, or "drop_load_stiffness", "newton" (NewtonSettings fields).
 VARIANTS = {
     "baseline": {},
     "max-increment-0.01": {"max_increment": 0.01},
-    "trust-region": {"trust_region": True},
+    "no-trust-region": {"newton": {"trust_radius": None}},
     "ls-tolerance-0.9": {"newton": {"line_search_tolerance": 0.9}},
     "no-load-stiffness": {"drop_load_stiffness": True},
     "rest-strategy": {"rest_tangent": "strategy"},
@@ -55,15 +61,10 @@ def load(overrides: list[str], preset: str | None = "quick"):
 
 
 def make_material(case, n_gp: int, checkpoint: dict | None = None):
-    kwargs = {}
+    options = {**material_options(case, n_gp), "pool": "inprocess", "workers": 1}
     if checkpoint is not None:
-        kwargs = {"states": (checkpoint["keys"], checkpoint["states"]), "committed_F": checkpoint["committed_F"]}
-    if case.tangent.max_increment is not None:
-        kwargs["max_increment"] = case.tangent.max_increment
-    return coupling.DemMaterial(
-        build_rev_spec(case.rev), n_gp, tangent=case.tangent.kind, delta=case.tangent.delta,
-        pool="inprocess", workers=1, dedupe=case.pool.dedupe, **kwargs,
-    )  # fmt: skip
+        options.update(states=(checkpoint["keys"], checkpoint["states"]), committed_F=checkpoint["committed_F"])
+    return coupling.DemMaterial(case.rev_spec, n_gp, **options)
 
 
 def print_attempts(recorder: Recorder, X: np.ndarray, start: int = 0) -> int:
@@ -97,8 +98,8 @@ def trace(args) -> None:
     started = time.perf_counter()
     try:
         with recorder:
-            fs.solve(problem, build.stepping(case), build.newton(case), on_step=on_step, keep_fields=False)
-    except (TimeLimit, fs.ConvergenceError) as stop:
+            fem_solver.solve(problem, case.stepping, case.newton, on_step=on_step, keep_fields=False)
+    except (TimeLimit, ConvergenceError) as stop:
         print(f"== stopped: {stop}")
     finally:
         (out / "attempts.pkl").write_bytes(pickle.dumps((recorder.drop_load_stiffness, recorder.attempts)))
@@ -120,7 +121,7 @@ def report(args) -> None:
     drop, attempts = read_attempts(Path(args.out) / "attempts.pkl")
     recorder = Recorder(drop_load_stiffness=drop)
     recorder.attempts = attempts
-    recorder.disc = fs._Discretisation(build.problem(case, _Inert(), mesh))
+    recorder.disc = Discretisation(build.problem(case, _Inert(), mesh))
     print_attempts(recorder, gauss_points(mesh))
 
 
@@ -142,28 +143,25 @@ def variants(args) -> None:
     mesh = build.make_mesh(case)
     X = gauss_points(mesh)
     checkpoint = pickle.loads((Path(args.out) / f"step-{args.step}.pkl").read_bytes())
-    state = fs.SolverState.from_arrays(checkpoint["solver"])
+    state = SolverState.from_arrays(checkpoint["solver"])
     target = state.load_factor + state.increment
     for name in args.only or list(VARIANTS):
         material = make_material(case, mesh.n_gauss_points, checkpoint)
         options = dict(VARIANTS[name])
-        newton = replace(build.newton(case), **options.pop("newton", {}))
+        newton = replace(case.newton, **options.pop("newton", {}))
         recorder = Recorder(drop_load_stiffness=options.pop("drop_load_stiffness", False),
                             deadline=time.time() + 60 * args.minutes)  # fmt: skip
-        trust = options.pop("trust_region", False)
         for attribute, value in options.items():
             setattr(material, attribute, value)
-        stepping = fs.Stepping(n_steps=1, load_factors=(target,), min_increment=state.increment)
+        stepping = Stepping(n_steps=1, load_factors=(target,), min_increment=state.increment)
         start = replace(state, milestone=0)
         problem = build.problem(case, material, mesh)
         started, runs = time.perf_counter(), material.stats.total.runs
         print(f"#### variant {name}: step from lam={state.load_factor:.4g} to {target:.4g}", flush=True)
         try:
             with recorder:
-                if trust:  # inside the recorder's wrapper, which logs the trials; uninstall restores fem's
-                    fs._line_search = recorder._line_search(trust_region_search)
-                fs.solve(problem, stepping, newton, start=start, keep_fields=False)
-        except (TimeLimit, fs.ConvergenceError) as stop:
+                fem_solver.solve(problem, stepping, newton, start=start, keep_fields=False)
+        except (TimeLimit, ConvergenceError) as stop:
             print(f"   stopped: {str(stop)[:200]}")
         (Path(args.out) / f"attempts-{name}.pkl").write_bytes(
             pickle.dumps((recorder.drop_load_stiffness, recorder.attempts))
@@ -173,37 +171,6 @@ def variants(args) -> None:
         print(f"#### {name}: {time.perf_counter() - started:.0f} s, {stats.runs - runs} REV runs, "
               f"{stats.dem_steps} DEM steps", flush=True)  # fmt: skip
         material.close()
-
-
-def trust_region_search(disc, settings, u, mu, du, mu_new, lam, g0) -> float:
-    """A remedy prototype replacing fem.solver._line_search: start at the largest s <= 1 whose iterate
-    asks no Gauss point for more than 0.9 max_increment, accept the first s whose residual norm is
-    below the current one, else halve (at most line_search_max trials)."""
-    material = disc.problem.material
-    free = disc.bc.free
-    step = np.zeros_like(u)
-    step[free] = du
-    base = disc.assembler.deformation_gradient(u.reshape(-1, 2)) - material.committed_F
-    slope = disc.assembler.deformation_gradient(step.reshape(-1, 2)) - np.eye(2)
-    cap = 0.9 * material.max_increment
-    with np.errstate(divide="ignore", invalid="ignore"):
-        limits = np.where(np.abs(base + slope) > cap, (np.sign(slope) * cap - base) / slope, np.inf)
-    s = float(min(1.0, np.min(limits[limits > 0], initial=1.0)))
-    ev0 = disc.evaluate(u, tangent=False)
-    r0, _ = free_residual(disc, u, ev0.P, lam)
-    for _ in range(settings.line_search_max):
-        trial = u.copy()
-        trial[free] += s * du
-        try:
-            ev = disc.evaluate(trial, tangent=False)
-        except fs._StepFailed:
-            s *= 0.5
-            continue
-        r, _ = free_residual(disc, trial, ev.P, lam)
-        if np.linalg.norm(r) < np.linalg.norm(r0):
-            return s
-        s *= 0.5
-    return s
 
 
 def main(argv: list[str]) -> int:
