@@ -26,6 +26,7 @@ from coupling.protocol import (
     StatesReply,
     check_version,
 )
+from yade_rev import pending as pending_runs
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +68,7 @@ class GaussPointStore:
         self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
         self.drift_floor = False
         self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
+        self._at_commit = CallStats()  # the saves (or runs) that commit made, reported by the next call
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, message: Setup) -> None:
@@ -75,6 +77,7 @@ class GaussPointStore:
         from yade_rev import RevSpec, RevState, set_threads
 
         set_threads(message.threads)
+        pending_runs.reserve(len(message.gauss_points))
         self.drift_floor = bool(message.drift_floor)
         spec = RevSpec.from_dict(message.spec)
         seeds = message.seeds if message.seeds is not None else (spec.seed,) * len(message.gauss_points)
@@ -122,7 +125,7 @@ class GaussPointStore:
         """Run the main increment (and the offset runs) of each requested Gauss point."""
         check_version(message)
         started = time.perf_counter()
-        stats = CallStats()
+        stats, self._at_commit = self._at_commit, CallStats()
         n_points, n_offsets = len(message.gauss_points), len(message.offsets)
         if message.increments.shape != (n_points, 2, 2):
             raise ProtocolError(f"increments have shape {message.increments.shape}, expected ({n_points}, 2, 2)")
@@ -181,7 +184,8 @@ class GaussPointStore:
         committed = self._states[committed_key]
         rev = self._rev_for(committed)
         drift = self._drift_noise(committed_key, rev, stats)
-        result, state = rev.advance(committed, increment, keep_state=True)
+        # Saved only if it is kept (yade_rev.pending): one trial a point and step is.
+        result, state = pending_runs.advance(rev, committed, increment)
         self._account(result, stats)
         self._states[trial_key] = state
         # dem_steps counts the n loading steps plus the one that completes the deferred velGrad.
@@ -251,7 +255,7 @@ class GaussPointStore:
 
     def _stiffness(self, trial: _Trial, stats: CallStats) -> np.ndarray:
         """The affine stiffness of the trial's state (a switch of scene when it is still live, yade_rev.live)."""
-        state = self._states[trial.key]
+        state = self._kept(trial.key, stats)
         rev = self._rev_for(state)
         started = time.perf_counter()
         rev.restore(state)
@@ -263,9 +267,20 @@ class GaussPointStore:
         """Each evaluated point's last trial becomes its committed state."""
         for gp, trial_key in self._trial_of.items():
             trial = self._trials[trial_key]  # its key is the committed one for a zero increment
+            self._kept(trial.key, self._at_commit)
             self._committed[gp] = trial.key
             self._committed_reading[trial.key] = (trial.void_ratio, trial.noise)
         self._forget_trials()
+
+    def _kept(self, key: str, stats: CallStats):
+        """The RevState under ``key``, saved now (or its run made again) if it was still pending."""
+        state = self._states[key]
+        saved, rerun, save_time = pending_runs.keep(self._rev_for(state), state)
+        if rerun is not None:
+            self._account(rerun, stats)
+        stats.save_time += save_time
+        self._states[key] = saved
+        return saved
 
     def revert(self) -> None:
         """Drop every trial; committed states stay as they were."""

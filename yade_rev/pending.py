@@ -1,0 +1,82 @@
+"""Trial states saved only when they are kept: a run's end stays live, unsaved, in a YADE scene of its own.
+
+A Newton iterate runs every Gauss point's increment from its committed state and must keep the state it
+ends in, since any trial may become the committed one. But one trial a point and step is kept; the others
+are dropped when the step commits. Saving each one (YADE's ``sceneToString``, 7.9 ms at 400 discs, more in
+a loaded run) was, at the peer's loading rate, most of the 24.5 ms of state switching per run against
+16.5 ms of DEM stepping (bench/peer/README.md, tenth session). So :func:`advance` leaves the run's end in
+its scene (yade_rev.live remembers it there) and returns a :class:`PendingState`; :func:`keep` makes the
+RevState when it is wanted: saved from that scene, bitwise what a save right after the run gives (nothing
+touched the scene since: its fingerprint says so), or, when the scene was reused for other runs, the same
+run made again from the same state, bitwise the same again (every run starts from a restored state:
+yade_rev.rev). Only engines whose runs stay in a YADE scene defer (``Rev``, with live scenes enabled);
+the others save at once.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from yade_rev import live
+from yade_rev.state import DeformResult, RevState
+
+
+@dataclass(eq=False)
+class PendingState:
+    """A run's end, still unsaved in a live scene: the run (``origin``, ``dF``, ``n_steps``,
+    ``quasi_static``) that makes it again, its sample's ``spec_key``, and its F and P (2, 2)."""
+
+    origin: RevState
+    dF: np.ndarray
+    n_steps: int | None
+    quasi_static: object | None
+    spec_key: str
+    F: np.ndarray
+    P: np.ndarray
+
+
+def defers(rev) -> bool:
+    """Whether ``rev`` leaves its runs' ends unsaved: a YADE ``Rev`` with at least two live scenes (one
+    scene would be reused by the very next run)."""
+    from yade_rev.rev import Rev
+
+    return isinstance(rev, Rev) and live.scenes().capacity >= 2
+
+
+def advance(
+    rev, state: RevState, dF: np.ndarray, *, n_steps: int | None = None, quasi_static=None
+) -> tuple[DeformResult, RevState | PendingState]:
+    """``rev.advance(state, dF, keep_state=True)``, whose new state is a PendingState when ``rev`` defers."""
+    if not defers(rev):
+        return rev.advance(state, dF, keep_state=True, n_steps=n_steps, quasi_static=quasi_static)
+    result, _ = rev.advance(state, dF, keep_state=False, n_steps=n_steps, quasi_static=quasi_static)
+    pending = PendingState(state, np.array(dF, dtype=float), n_steps, quasi_static, state.spec_key, result.F, result.P)
+    live.scenes().remember(pending)
+    return result, pending
+
+
+def keep(rev, state: RevState | PendingState) -> tuple[RevState, DeformResult | None, float]:
+    """The RevState of ``state`` (itself when it is one), the result of the run made again when its scene
+    was reused (else None), and the seconds a save from its live scene took."""
+    if not isinstance(state, PendingState):
+        return state, None, 0.0
+    started = time.perf_counter()
+    if live.scenes().switch_to(state):
+        saved = rev.save()
+        return saved, None, time.perf_counter() - started
+    result, saved = rev.advance(
+        state.origin, state.dF, keep_state=True, n_steps=state.n_steps, quasi_static=state.quasi_static
+    )
+    return saved, result, 0.0
+
+
+def reserve(n_points: int) -> None:
+    """Enough live scenes for one pending trial per Gauss point of this process (``n_points``), one scene
+    for runs that keep nothing (tangent offsets, drifts) and one more; $YADE_REV_LIVE_SCENES = 0 (restore
+    every time, save every run) is left alone. About 1 MB a scene at 400 discs."""
+    wanted = n_points + 2
+    if 0 < live.scenes().capacity < wanted:
+        live.set_capacity(wanted)
