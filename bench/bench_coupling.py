@@ -80,7 +80,8 @@ def main() -> None:
     print(
         f"{args.discs} discs, {args.points} Gauss points (distinct increments of {args.strain:g}), "
         f"{args.iterations} Newton evaluations x 2 steps, {args.tangent} tangent, "
-        f"{live.capacity_from_env()} live scenes per worker"
+        f"${live.CAPACITY_ENV} = {live.capacity_from_env()} (a store raises 1 to its points + 2 for the trials "
+        "it has not saved yet, yade_rev.pending)"
     )
     walls = {}
     for workers in (1, 2):

@@ -27,7 +27,10 @@ A remembered scene is trusted only while its fingerprint (iteration, time, body 
 is the one recorded: code that steps or loads the current scene behind this module's back (a direct DEM,
 a test) makes it miss, never reuse a changed scene.
 
-``$YADE_REV_LIVE_SCENES`` sets the capacity (default 1; 0 restores every time, as before).
+``$YADE_REV_LIVE_SCENES`` sets the capacity (default 1; 0 restores every time and saves every run, as
+before). A Gauss-point store raises the default to one scene per point it owns plus two
+(:func:`yade_rev.pending.reserve`): its trials stay unsaved in their scenes until one is kept, which
+halved the state switching of a rough-platen run (bench/peer/README.md, tenth session).
 """
 
 from __future__ import annotations
