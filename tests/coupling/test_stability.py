@@ -105,13 +105,23 @@ def test_revs_that_do_not_relax_measure_their_drift_as_the_floor_of_every_step(s
 
 
 @pytest.mark.slow
-def test_companion_the_settings_of_before_pay_six_times_the_runs(small_spec, rev_cache):
-    """Without the secant tangent, trust region, residual line search and step sizing the same run completes
-    too, at about six times the REV runs (measured 1604 against 260)."""
+def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, rev_cache):
+    """Without the secant tangent, trust region, residual line search and step sizing the same run either
+    stops short of 2 % or pays far more REV runs: it completed at 1604 runs against 260 (2026-12-16); since
+    the eighth session's erase of potential contacts changed the REVs' round-off it stops at its step 15
+    (lam 0.84, cut below min_increment), after more runs than the shipped settings' whole run."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160)
-    result, runs = _solve(small_spec, rev_cache, BEFORE, stepping, "forward")
-    assert result.state.load_factor == 1.0
-    assert runs > 3 * 500, runs
+    with DemMaterial(
+        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="forward", max_increment=5e-3
+    ) as material:
+        try:
+            solve(_rough(material, small_spec.sigma0, 0.02), stepping, BEFORE)
+            completed = True
+        except ConvergenceError:
+            completed = False
+        runs = material.stats.total.runs
+    assert runs > 500, runs  # the shipped settings' whole run: 260
+    assert not completed or runs > 3 * 500, (completed, runs)
 
 
 def test_a_load_step_too_large_for_the_revs_is_cut_and_recovered(small_spec, rev_cache):
