@@ -3,14 +3,14 @@
 A Newton iterate runs every Gauss point's increment from its committed state and must keep the state it
 ends in, since any trial may become the committed one. But one trial a point and step is kept; the others
 are dropped when the step commits. Saving each one (YADE's ``sceneToString``, 7.9 ms at 400 discs, more in
-a loaded run) was, at the peer's loading rate, most of the 24.5 ms of state switching per run against
-16.5 ms of DEM stepping (bench/peer/README.md, tenth session). So :func:`advance` leaves the run's end in
-its scene (yade_rev.live remembers it there) and returns a :class:`PendingState`; :func:`keep` makes the
-RevState when it is wanted: saved from that scene, bitwise what a save right after the run gives (nothing
-touched the scene since: its fingerprint says so), or, when the scene was reused for other runs, the same
-run made again from the same state, bitwise the same again (every run starts from a restored state:
-yade_rev.rev). Only engines whose runs stay in a YADE scene defer (``Rev``, with live scenes enabled);
-the others save at once.
+a loaded run) was, at the peer's loading rate, about half of the 24.5 ms of state switching per run against
+16.5 ms of DEM stepping (12.2 ms of switching with this module; bench/peer/README.md, tenth session). So
+:func:`advance` leaves the run's end in its scene (yade_rev.live remembers it there) and returns a
+:class:`PendingState`; :func:`keep` makes the RevState when it is wanted: saved from that scene, bitwise
+what a save right after the run gives (nothing touched the scene since: its fingerprint says so), or, when
+the scene was reused for other runs, the same run made again from the same state, bitwise the same again
+(every run starts from a restored state: yade_rev.rev). Only engines whose runs stay in a YADE scene defer
+(``Rev``, with live scenes enabled); the others save at once.
 """
 
 from __future__ import annotations
