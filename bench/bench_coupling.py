@@ -38,7 +38,7 @@ def one_run(spec, n_points, iterations, workers, increments, tangent):
         return wall, material.stats
 
 
-def main() -> None:
+def _arguments() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--discs", type=int, default=400)
     parser.add_argument("--points", type=int, default=8)
@@ -62,7 +62,11 @@ def main() -> None:
         default=None,
         help=f"YADE scenes a worker keeps live (${live.CAPACITY_ENV}; 0: restore before every run)",
     )
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = _arguments()
     logging.basicConfig(level=logging.WARNING)
     if args.live_scenes is not None:
         os.environ[live.CAPACITY_ENV] = str(args.live_scenes)  # the workers read it when they start
