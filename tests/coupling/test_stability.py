@@ -107,9 +107,9 @@ def test_revs_that_do_not_relax_measure_their_drift_as_the_floor_of_every_step(s
 @pytest.mark.slow
 def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, rev_cache):
     """Without the secant tangent, trust region, residual line search and step sizing the same run either
-    stops short of 2 % or pays far more REV runs: it completed at 1604 runs against 260 (2026-12-16); since
-    the eighth session's erase of potential contacts changed the REVs' round-off it stops at its step 15
-    (lam 0.84, cut below min_increment), after more runs than the shipped settings' whole run."""
+    stops short of 2 % or pays far more REV runs: it completed at 1604 runs against 260 (2026-12-16); on
+    2026-12-17 it stopped at its step 15 (lam 0.84, cut below min_increment; which change of the REVs or of
+    fem made it stop was not traced), after more runs than the shipped settings' whole run."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160)
     with DemMaterial(
         small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="forward", max_increment=5e-3
