@@ -15,28 +15,8 @@ import pytest
 
 from coupling.protocol import Evaluate, Setup
 from coupling.store import GaussPointStore
+from tests.rev.helpers import INCREMENTS
 from yade_rev import Rev, RevState, live, pending
-
-INCREMENTS = [
-    np.array([[3e-4, 0.0], [0.0, -1e-3]]),
-    np.array([[1e-4, 2e-4], [0.0, -2e-3]]),
-    np.array([[-2e-4, 0.0], [1e-4, 1e-3]]),
-]
-
-
-@pytest.fixture(scope="module")
-def loading_rev(spec100, cache_dir) -> Rev:
-    """The 100-disc sample with the shipped cases' protocol (no relaxation)."""
-    rev = Rev(dataclasses.replace(spec100, quasi_static=spec100.quasi_static.loading_only()), cache_dir=cache_dir)
-    _ = rev.reference
-    return rev
-
-
-@pytest.fixture
-def capacity():
-    """Set the live-scene capacity for one test, then put the default back."""
-    yield live.set_capacity
-    live.set_capacity(live.capacity_from_env())
 
 
 def _saved_at_once(rev: Rev, increment: np.ndarray) -> RevState:
