@@ -21,28 +21,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from yade_rev import live
+from yade_rev.rev import Rev
 from yade_rev.state import DeformResult, RevState
 
 
 @dataclass(eq=False)
 class PendingState:
     """A run's end, still unsaved in a live scene: the run (``origin``, ``dF``, ``n_steps``,
-    ``quasi_static``) that makes it again, its sample's ``spec_key``, and its F and P (2, 2)."""
+    ``quasi_static``) that makes it again, and its sample's ``spec_key``."""
 
     origin: RevState
     dF: np.ndarray
     n_steps: int | None
     quasi_static: object | None
     spec_key: str
-    F: np.ndarray
-    P: np.ndarray
 
 
 def defers(rev) -> bool:
     """Whether ``rev`` leaves its runs' ends unsaved: a YADE ``Rev`` with at least two live scenes (one
     scene would be reused by the very next run)."""
-    from yade_rev.rev import Rev
-
     return isinstance(rev, Rev) and live.scenes().capacity >= 2
 
 
@@ -53,7 +50,7 @@ def advance(
     if not defers(rev):
         return rev.advance(state, dF, keep_state=True, n_steps=n_steps, quasi_static=quasi_static)
     result, _ = rev.advance(state, dF, keep_state=False, n_steps=n_steps, quasi_static=quasi_static)
-    pending = PendingState(state, np.array(dF, dtype=float), n_steps, quasi_static, state.spec_key, result.F, result.P)
+    pending = PendingState(state, np.array(dF, dtype=float), n_steps, quasi_static, state.spec_key)
     live.scenes().remember(pending)
     return result, pending
 
