@@ -199,7 +199,7 @@ class Recorder:
 
         def wrapped(system, settings, x, mu, dx, mu_new, reference, s=1.0):
             trials = []
-            energy_rule = original is recorder._saved.get((fem_newton, "line_search"))
+            energy_rule = settings.line_search_rule != "residual"
 
             def logging_residual(trial_x, trial_mu, tangent):
                 along = float(np.dot(trial_x - x, dx) / np.dot(dx, dx))
