@@ -58,6 +58,7 @@ class Settings:
     timeout: float = 1800.0
     elastic_timeout: float = 900.0
     out: Path = ROOT / "runs" / "bench-peer"
+    seed: int = 0
 
     @property
     def n_steps(self) -> int:
@@ -67,6 +68,7 @@ class Settings:
 def common_overrides(s: Settings) -> list[str]:
     return [
         f"rev.n_discs={s.discs}",
+        f"rev.seed={s.seed}",
         f"loading.axial_strain={s.n_steps * STRAIN_PER_STEP!r}",
         f"loading.n_steps={s.n_steps}",
         "mesh.nx=2",
@@ -162,13 +164,25 @@ def parse(argv: list[str] | None) -> tuple[Settings, bool, tuple[str, ...]]:
         help="comma-separated run names (e.g. ours-rough-elastic): run just these and add them to OUT/runs.json",
     )
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "bench-peer")
+    p.add_argument("--seed", type=int, default=0, help="the REV sample's seed (rev.seed), for both codes (default 0)")
     a = p.parse_args(argv)
+    if a.seed < 0:
+        p.error(f"--seed {a.seed}: expected a whole number >= 0")
     cases, variants = tuple(a.cases.split(",")), tuple(a.variants.split(","))
     bad = [c for c in cases if c not in CASES] + [v for v in variants if v not in VARIANTS]
     if bad:
         p.error(f"unknown case or variant {bad}: expected cases from {list(CASES)}, variants from {list(VARIANTS)}")
     settings = Settings(
-        a.discs, a.strain, a.workers, cases, variants, a.slow_rate, a.timeout, a.elastic_timeout, a.out.resolve()
+        a.discs,
+        a.strain,
+        a.workers,
+        cases,
+        variants,
+        a.slow_rate,
+        a.timeout,
+        a.elastic_timeout,
+        a.out.resolve(),
+        a.seed,
     )
     return settings, a.report_only, tuple(n for n in a.only.split(",") if n)
 
@@ -207,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         runs = {**json.loads(record.read_text()), "packing": runs["packing"]}
         runs["settings"]["variants"] = sorted({*runs["settings"]["variants"], *s.variants}, key=list(VARIANTS).index)
         todo = [(name, job) for name, job in todo if name in only]
-    print(f"bench-peer: {s.discs} discs, {s.n_steps} steps of {STRAIN_PER_STEP}, {s.workers} workers -> {s.out}")
+    steps = f"{s.n_steps} steps of {STRAIN_PER_STEP}"
+    print(f"bench-peer: {s.discs} discs (seed {s.seed}), {steps}, {s.workers} workers -> {s.out}")
     for name, job in todo:
         load = os.getloadavg()[0]
         runs[name] = job(runs["packing"])
