@@ -99,10 +99,11 @@ def test_one_peer_step_on_our_packing(tmp_path, cache_dir):
 
 
 def test_the_benchmark_end_to_end(tmp_path, cache_dir):
-    """`python3 -m bench.peer` on one small step: the slow direct DEM, the peer and our default, the table.
+    """`python3 -m bench.peer` on one small step: the slow direct DEM, the peer and our default, the table;
+    on a sample other than seed 0, then summarised over samples by `bench.peer.seeds`.
     (The benchmark crashed at its first line for a whole session after a refactor; this keeps it honest.)"""
     out = tmp_path / "bench"
-    argv = ["--discs", "50", "--strain", "0.001", "--cases", "lubricated", "--variants", "default"]
+    argv = ["--discs", "50", "--strain", "0.001", "--cases", "lubricated", "--variants", "default", "--seed", "1"]
     env = dict(os.environ, PYTHONPATH=str(ROOT), FEMXDEM_CACHE=str(cache_dir), OMP_NUM_THREADS="1")
     done = subprocess.run(
         [sys.executable, "-m", "bench.peer", *argv, "--timeout", "300", "--out", str(out)],
@@ -120,3 +121,19 @@ def test_the_benchmark_end_to_end(tmp_path, cache_dir):
         assert 0 <= m["deviation"] < 0.5 and m["rev_runs_per_step"] > 0 and m["dem_steps_per_step"] > 0, (side, m)
     table = (out / "bench-peer.md").read_text()
     assert "| REV runs per step |" in table and "## Acceptance (issue 15)" in table
+    assert "seed = 1" in (out / "ours-lubricated-default" / "config.toml").read_text()
+
+    summary = tmp_path / "summary"
+    done = subprocess.run(
+        [sys.executable, "-m", "bench.peer.seeds", str(out), "--out", str(summary)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    rows = (summary / "seeds.md").read_text()
+    deviation = f"{numbers['ours default']['deviation']:.2%}"
+    assert f"| 1 | lubricated | ours default | {deviation} |" in rows, rows
+    assert "| lubricated | ours default | 1 |" in rows and (summary / "seeds.png").stat().st_size > 10_000
