@@ -6,8 +6,9 @@ reads benchmark folders made with ``python3 -m bench.peer --seed N ... --out DIR
 or both) and writes, to ``--out``:
 
 - ``seeds.md``: per seed and case, each side's max relative deviation of q/p' from the slow direct DEM up
-  to its peak, the peaks, and the wall time to 1 % axial strain with the ratio peer / ours; then the
-  mean and the number of seeds where ours is at least as accurate as the peer;
+  to its peak, the peaks, the wall time to 1 % axial strain, and the ratios peer / ours of the time to
+  1 % and to the furthest strain both reached; then per side the mean and median over the seeds, the
+  number of seeds where ours is at least as accurate as the peer, and the mean ratios;
 - ``seeds.png``: q/p' against axial strain, one panel per seed and case, the direct DEM and both codes.
 
     PYTHONPATH=. /usr/bin/python3 -m bench.peer.seeds DIR [DIR ...] --out OUT
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.peer import report
+from bench.peer.report import Side
 
 
 def load(folder: Path) -> dict:
@@ -46,51 +48,59 @@ def _number(value: float, fmt: str) -> str:
     return format(value, fmt) if math.isfinite(value) else "n/a"
 
 
-def _speed(peer: dict, ours: dict) -> float:
-    """Peer time / our time to 1 % axial strain (nan when either did not get there)."""
-    return (
-        peer["time_1"] / ours["time_1"] if math.isfinite(peer["time_1"]) and math.isfinite(ours["time_1"]) else math.nan
-    )
+def _speeds(peer: Side, ours: Side) -> tuple[float, float, float]:
+    """Peer time / our time to 1 % axial strain and to the furthest strain both reached (nan where either
+    did not get there), and that strain."""
+    end = min(float(peer.eps[-1]), float(ours.eps[-1]))
+
+    def speed(strain: float) -> float:
+        return report.time_to(peer, strain) / report.time_to(ours, strain)
+
+    return speed(0.01), speed(end), end
+
+
+def _mean(values: list[float]) -> str:
+    finite = [v for v in values if math.isfinite(v)]
+    return _number(float(np.mean(finite)), ".2f") if finite else "n/a"
 
 
 def table(benches: list[dict]) -> list[str]:
     """Markdown rows per seed and case, then per case and variant the mean over the seeds."""
     lines = [
         "| seed | case | side | max deviation of q/p' to the DEM's peak | peak q/p' (DEM) | strain at peak (DEM) "
-        "| time to 1 % (s) | peer / ours to 1 % |",
-        "|---|---|---|---|---|---|---|---|",
+        "| time to 1 % (s) | peer / ours to 1 % | peer / ours to the end (strain) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    pooled: dict[tuple[str, str], list[tuple[float, float, bool]]] = {}
+    pooled: dict[tuple[str, str], list[tuple[float, float, float, bool]]] = {}
     for bench in sorted(benches, key=lambda b: b["seed"]):
         for case, sides in bench["cases"].items():
-            peer = sides["peer"][1]
-            for label, (_side, m) in sides.items():
-                speed = math.nan if label == "peer" else _speed(peer, m)
+            peer_side, peer = sides["peer"]
+            for label, (side, m) in sides.items():
+                to_1, to_end, end = (math.nan,) * 3 if label == "peer" else _speeds(peer_side, side)
+                speeds = (
+                    "| | |" if label == "peer" else f"| {_number(to_1, '.2f')} | {_number(to_end, '.2f')} ({end:.3f}) |"
+                )
                 lines.append(
                     f"| {bench['seed']} | {case} | {label} | {m['deviation']:.2%} "
                     f"| {m['peak']:.3f} ({m['ref_peak']:.3f}) "
-                    f"| {m['peak_eps']:.4f} ({m['ref_eps']:.3f}) | {_number(m['time_1'], '.1f')} "
-                    f"| {'' if label == 'peer' else _number(speed, '.2f')} |"
+                    f"| {m['peak_eps']:.4f} ({m['ref_eps']:.3f}) | {_number(m['time_1'], '.1f')} {speeds}"
                 )
                 at_least = m["deviation"] <= peer["deviation"]
-                pooled.setdefault((case, label), []).append((m["deviation"], speed, at_least))
+                pooled.setdefault((case, label), []).append((m["deviation"], to_1, to_end, at_least))
     lines += [
         "",
-        "| case | side | seeds | mean max deviation | median | ours at least as accurate | mean peer / ours to 1 % |",
+        "| case | side | seeds | mean max deviation | median | ours at least as accurate "
+        "| mean peer / ours to 1 % | to the end |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    lines.append("|---|---|---|---|---|---|---|")
     for (case, label), rows in pooled.items():
         dev = np.array([r[0] for r in rows])
-        speed = np.array([r[1] for r in rows])
-        better = "" if label == "peer" else f"{sum(r[2] for r in rows)} of {len(rows)}"
-        mean_speed = (
-            ""
-            if label == "peer"
-            else _number(float(np.nanmean(speed)) if np.isfinite(speed).any() else math.nan, ".2f")
-        )
-        lines.append(
-            f"| {case} | {label} | {len(rows)} | {np.mean(dev):.2%} | {np.median(dev):.2%} | {better} | {mean_speed} |"
-        )
+        if label == "peer":
+            tail = "| | | |"
+        else:
+            better = f"{sum(r[3] for r in rows)} of {len(rows)}"
+            tail = f"| {better} | {_mean([r[1] for r in rows])} | {_mean([r[2] for r in rows])} |"
+        lines.append(f"| {case} | {label} | {len(rows)} | {np.mean(dev):.2%} | {np.median(dev):.2%} {tail}")
     return lines
 
 
