@@ -8,7 +8,8 @@ or both) and writes, to ``--out``:
 - ``seeds.md``: per seed and case, each side's max relative deviation of q/p' from the slow direct DEM up
   to its peak, the peaks, the wall time to 1 % axial strain, and the ratios peer / ours of the time to
   1 % and to the furthest strain both reached; then per side the mean and median over the seeds, the
-  number of seeds where ours is at least as accurate as the peer, and the mean ratios;
+  number of seeds where ours is at least as accurate as the peer, and the mean ratios; and how far our
+  q/p' is from the peer's up to the DEM's peak (the two codes solve the same problem);
 - ``seeds.png``: q/p' against axial strain, one panel per seed and case, the direct DEM and both codes.
 
     PYTHONPATH=. /usr/bin/python3 -m bench.peer.seeds DIR [DIR ...] --out OUT
@@ -59,6 +60,18 @@ def _speeds(peer: Side, ours: Side) -> tuple[float, float, float]:
     return speed(0.01), speed(end), end
 
 
+def _from_peer(peer: Side, ours: Side, up_to: float) -> float:
+    """Max relative deviation of our q/p' from the peer's, at the peer's records up to ``up_to`` (both codes
+    solve the same boundary-value problem: this is what separates them, where the direct DEM is an element
+    test and the rough case is not one)."""
+    eta_peer, eta_ours = report.ratio(peer.cauchy), report.ratio(ours.cauchy)
+    keep = (peer.eps > 0) & (peer.eps <= min(up_to, float(ours.eps[-1])) + 1e-9)
+    if not keep.any():
+        return math.nan
+    ours_at = np.interp(peer.eps[keep], ours.eps, eta_ours)
+    return float(np.max(np.abs(ours_at - eta_peer[keep]) / eta_peer[keep]))
+
+
 def _mean(values: list[float]) -> str:
     finite = [v for v in values if math.isfinite(v)]
     return _number(float(np.mean(finite)), ".2f") if finite else "n/a"
@@ -68,8 +81,8 @@ def table(benches: list[dict]) -> list[str]:
     """Markdown rows per seed and case, then per case and variant the mean over the seeds."""
     lines = [
         "| seed | case | side | max deviation of q/p' to the DEM's peak | peak q/p' (DEM) | strain at peak (DEM) "
-        "| time to 1 % (s) | peer / ours to 1 % | peer / ours to the end (strain) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| time to 1 % (s) | peer / ours to 1 % | peer / ours to the end (strain) | from the peer, to the DEM's peak |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     pooled: dict[tuple[str, str], list[tuple[float, float, float, bool]]] = {}
     for bench in sorted(benches, key=lambda b: b["seed"]):
@@ -77,9 +90,11 @@ def table(benches: list[dict]) -> list[str]:
             peer_side, peer = sides["peer"]
             for label, (side, m) in sides.items():
                 to_1, to_end, end = (math.nan,) * 3 if label == "peer" else _speeds(peer_side, side)
-                speeds = (
-                    "| | |" if label == "peer" else f"| {_number(to_1, '.2f')} | {_number(to_end, '.2f')} ({end:.3f}) |"
-                )
+                if label == "peer":
+                    speeds = "| | | |"
+                else:
+                    apart = _from_peer(peer_side, side, m["ref_eps"])
+                    speeds = f"| {_number(to_1, '.2f')} | {_number(to_end, '.2f')} ({end:.3f}) | {apart:.2%} |"
                 lines.append(
                     f"| {bench['seed']} | {case} | {label} | {m['deviation']:.2%} "
                     f"| {m['peak']:.3f} ({m['ref_peak']:.3f}) "
@@ -112,8 +127,12 @@ def figure(benches: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     panels = [(b, case) for b in sorted(benches, key=lambda b: b["seed"]) for case in b["cases"]]
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4), squeeze=False, sharey=True)
-    for ax, (bench, case) in zip(axes[0], panels, strict=True):
+    columns = min(3, len(panels))
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.4 * rows), squeeze=False, sharey=True)
+    for ax in axes.flat[len(panels) :]:
+        ax.set_visible(False)
+    for ax, (bench, case) in zip(axes.flat, panels, strict=False):
         direct = bench["direct"]
         ax.plot(direct.eps_a * 100, direct.ratio, "k-", lw=2, label="direct DEM, slow limit")
         for label, (side, m) in bench["cases"][case].items():
@@ -128,7 +147,8 @@ def figure(benches: list[dict], path: Path) -> None:
         ax.set_xlabel("axial strain (%)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
-    axes[0][0].set_ylabel("q / p'")
+    for row in axes:
+        row[0].set_ylabel("q / p'")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
