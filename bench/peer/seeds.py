@@ -42,7 +42,7 @@ def load(folder: Path) -> dict:
             if f"ours-{case}-{variant}" in runs:
                 sides[f"ours {variant}"] = report.load_ours(f"ours {variant}", runs[f"ours-{case}-{variant}"])
         cases[case] = {label: (side, report.metrics(side, direct)) for label, side in sides.items()}
-    return {"seed": int(settings.get("seed", 0)), "folder": str(folder), "direct": direct, "cases": cases}
+    return {"seed": int(settings.get("seed", 0)), "direct": direct, "cases": cases}
 
 
 def _number(value: float, fmt: str) -> str:
