@@ -173,16 +173,16 @@ def parse(argv: list[str] | None) -> tuple[Settings, bool, tuple[str, ...]]:
     if bad:
         p.error(f"unknown case or variant {bad}: expected cases from {list(CASES)}, variants from {list(VARIANTS)}")
     settings = Settings(
-        a.discs,
-        a.strain,
-        a.workers,
-        cases,
-        variants,
-        a.slow_rate,
-        a.timeout,
-        a.elastic_timeout,
-        a.out.resolve(),
-        a.seed,
+        discs=a.discs,
+        strain=a.strain,
+        workers=a.workers,
+        cases=cases,
+        variants=variants,
+        slow_rate=a.slow_rate,
+        timeout=a.timeout,
+        elastic_timeout=a.elastic_timeout,
+        out=a.out.resolve(),
+        seed=a.seed,
     )
     return settings, a.report_only, tuple(n for n in a.only.split(",") if n)
 
@@ -215,10 +215,15 @@ def main(argv: list[str] | None = None) -> int:
     if report_only:
         print(report.write(s.out, json.loads(record.read_text())))
         return 0
+    earlier = json.loads(record.read_text()) if only else {}
+    if only and earlier["settings"].get("seed", 0) != s.seed:  # one folder, one sample
+        seed = earlier["settings"].get("seed", 0)
+        print(f"bench-peer: --only with --seed {s.seed} into {record}, made with --seed {seed}", file=sys.stderr)
+        return 2
     runs: dict = {"settings": {**asdict(s), "out": str(s.out)}, "packing": export(s)}
     todo = jobs(s)
     if only:  # add these runs to an earlier invocation's (same settings but for the variants)
-        runs = {**json.loads(record.read_text()), "packing": runs["packing"]}
+        runs = {**earlier, "packing": runs["packing"]}
         runs["settings"]["variants"] = sorted({*runs["settings"]["variants"], *s.variants}, key=list(VARIANTS).index)
         todo = [(name, job) for name, job in todo if name in only]
     steps = f"{s.n_steps} steps of {STRAIN_PER_STEP}"
