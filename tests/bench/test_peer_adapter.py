@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from bench.peer import adapter
+from tests.bench.helpers import ROOT, project_python
 
-ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(
     adapter.escript_missing() is not None, reason=f"the peer needs escript: {adapter.escript_missing()}"
 )
@@ -104,14 +104,8 @@ def test_the_benchmark_end_to_end(tmp_path, cache_dir):
     (The benchmark crashed at its first line for a whole session after a refactor; this keeps it honest.)"""
     out = tmp_path / "bench"
     argv = ["--discs", "50", "--strain", "0.001", "--cases", "lubricated", "--variants", "default", "--seed", "1"]
-    env = dict(os.environ, PYTHONPATH=str(ROOT), FEMXDEM_CACHE=str(cache_dir), OMP_NUM_THREADS="1")
-    done = subprocess.run(
-        [sys.executable, "-m", "bench.peer", *argv, "--timeout", "300", "--out", str(out)],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=600,
+    done = project_python(
+        "-m", "bench.peer", *argv, "--timeout", "300", "--out", str(out), cache_dir=cache_dir, timeout=600
     )
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
     numbers = json.loads((out / "bench-peer.json").read_text())["lubricated"]
@@ -124,14 +118,7 @@ def test_the_benchmark_end_to_end(tmp_path, cache_dir):
     assert "seed = 1" in (out / "ours-lubricated-default" / "config.toml").read_text()
 
     summary = tmp_path / "summary"
-    done = subprocess.run(
-        [sys.executable, "-m", "bench.peer.seeds", str(out), "--out", str(summary)],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    done = project_python("-m", "bench.peer.seeds", str(out), "--out", str(summary), cache_dir=cache_dir, timeout=120)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
     rows = (summary / "seeds.md").read_text()
     deviation = f"{numbers['ours default']['deviation']:.2%}"
