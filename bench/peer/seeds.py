@@ -89,10 +89,11 @@ def table(benches: list[dict]) -> list[str]:
         for case, sides in bench["cases"].items():
             peer_side, peer = sides["peer"]
             for label, (side, m) in sides.items():
-                to_1, to_end, end = (math.nan,) * 3 if label == "peer" else _speeds(peer_side, side)
                 if label == "peer":
+                    to_1 = to_end = math.nan
                     speeds = "| | | |"
                 else:
+                    to_1, to_end, end = _speeds(peer_side, side)
                     apart = _from_peer(peer_side, side, m["ref_eps"])
                     speeds = f"| {_number(to_1, '.2f')} | {_number(to_end, '.2f')} ({end:.3f}) | {apart:.2%} |"
                 lines.append(
