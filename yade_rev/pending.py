@@ -28,13 +28,17 @@ from yade_rev.state import DeformResult, RevState
 @dataclass(eq=False)
 class PendingState:
     """A run's end, still unsaved in a live scene: the run (``origin``, ``dF``, ``n_steps``,
-    ``quasi_static``) that makes it again, and its sample's ``spec_key``."""
+    ``quasi_static``) that makes it again."""
 
     origin: RevState
     dF: np.ndarray
     n_steps: int | None
     quasi_static: object | None
-    spec_key: str
+
+    @property
+    def spec_key(self) -> str:
+        """Its sample's key, as a RevState has one: the origin's."""
+        return self.origin.spec_key
 
 
 def defers(rev) -> bool:
@@ -50,7 +54,7 @@ def advance(
     if not defers(rev):
         return rev.advance(state, dF, keep_state=True, n_steps=n_steps, quasi_static=quasi_static)
     result, _ = rev.advance(state, dF, keep_state=False, n_steps=n_steps, quasi_static=quasi_static)
-    pending = PendingState(state, np.array(dF, dtype=float), n_steps, quasi_static, state.spec_key)
+    pending = PendingState(state, np.array(dF, dtype=float), n_steps, quasi_static)
     live.scenes().remember(pending)
     return result, pending
 
