@@ -159,11 +159,17 @@ def test_companion_the_forward_tangent_at_a_noise_sized_delta_pays_seven_times_t
     assert runs > 1000, runs
 
 
-def test_a_dense_sample_sheared_undrained_dilates_strongly_and_completes(small_spec, rev_cache):
+@pytest.fixture(scope="module")
+def undrained_shipped(small_spec, rev_cache):
+    """The undrained element to 3 % with the shipped settings: (result, REV runs), once for its two tests."""
+    stepping = Stepping(n_steps=10, min_increment=1 / 80, target_dF=2.5e-3)
+    return _solve(small_spec, rev_cache, ROUGH, stepping, "secant", strain=0.03, case=_undrained)
+
+
+def test_a_dense_sample_sheared_undrained_dilates_strongly_and_completes(small_spec, undrained_shipped):
     """At constant area the dense sample's dilatancy raises the mean stress far above sigma0 (the undrained
     case's (p', q) path climbing its line): the stiffening REVs must not stall Newton."""
-    stepping = Stepping(n_steps=10, min_increment=1 / 80, target_dF=2.5e-3)
-    result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "secant", strain=0.03, case=_undrained)
+    result, runs = undrained_shipped
     assert result.state.load_factor == 1.0 and _finite(result)
     mean = [-np.trace(f.cauchy.mean(axis=0)) / 2 / small_spec.sigma0 for f in result.fields]
     assert mean[-1] > 1.5, mean  # p' / sigma0 at 3 %: strong dilatancy
@@ -185,13 +191,17 @@ def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache
         assert np.all(np.isfinite(P))
 
 
-def test_companion_the_settings_of_before_pay_twice_the_runs_undrained(small_spec, rev_cache):
+def test_companion_the_settings_of_before_pay_far_more_runs_undrained(small_spec, rev_cache, undrained_shipped):
     """The same undrained element with the forward tangent, the du . r line search, stall after 2 iterates and
-    no trust region: it completes too, at about twice the REV runs (measured 140 against 69)."""
+    no trust region: it completes too, at more REV runs than the shipped settings in the same session
+    (measured 140 against 69 on one machine, 101 against 71 on another, the same commit: the 64-disc
+    sample's trajectory is bitwise the same from run to run on one machine, not from machine to machine,
+    so the ratio is asserted, not a count)."""
     stepping = Stepping(n_steps=10, min_increment=1 / 80)
     result, runs = _solve(small_spec, rev_cache, BEFORE, stepping, "forward", strain=0.03, case=_undrained)
     assert result.state.load_factor == 1.0
-    assert runs > 105, runs
+    _, shipped_runs = undrained_shipped
+    assert runs > 1.25 * shipped_runs, (runs, shipped_runs)
 
 
 @pytest.mark.slow
