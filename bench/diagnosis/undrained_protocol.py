@@ -1,14 +1,16 @@
 """How far apart two direct DEMs of one undrained sample are when only their loading protocol differs.
 
     PYTHONPATH=. /usr/bin/python3 bench/diagnosis/undrained_protocol.py [--seeds 0 2 3 4] [--strain 0.03]
-        [--runs RUN_FOLDER ...]
+        [--runs RUN_FOLDER ...] [--twins]
 
 For each seed, the shipped undrained case's direct DEM is run twice to ``--strain`` in records of 1e-3:
 loaded continuously (the reference of the case) and with one DEM step at rest after each record (what
 every FEM x DEM increment does: it ends with one step at velGrad 0). Their deviation, per record the
 relative Frobenius norm of the stress difference, is the sample's own sensitivity to its protocol: the
 scale below which a FEM x DEM deviation from its direct DEM says nothing about the coupling. For each run
-folder given, the same statistics of the FEM x DEM against its direct DEM (cases.results.deviation).
+folder given, the same statistics of the FEM x DEM against its direct DEM (cases.results.deviation), and
+with ``--twins`` against its paused twin too: the direct DEM of the run's own sample and strain with the
+step at rest after each record, the FEM x DEM's protocol (one more direct DEM per folder).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import numpy as np
 
 from cases.config import load_case
 from cases.figures import curves_of, read_folder_run, run_case_of
-from cases.results import deviation
+from cases.results import Curve, deviation
 
 
 def summary(rel: np.ndarray, eps: np.ndarray) -> str:
@@ -31,27 +33,39 @@ def summary(rel: np.ndarray, eps: np.ndarray) -> str:
     return ", ".join(parts) + f", median to 3% {100 * np.median(rel[1:][eps[1:] <= 0.03 + 1e-9]):.2f} %"
 
 
-def direct_against_itself(seed: int, strain: float) -> str:
+def _direct_path(spec, case, strain: float, paused: bool):
     import yade_rev
     from yade_rev import direct as yade_direct
 
+    rev = yade_rev.Rev(spec)
+    return yade_direct.run_path(rev, "undrained", strain, round(strain / 1e-3), shear=case.direct.shear, relax=paused)
+
+
+def direct_against_itself(seed: int, strain: float) -> str:
     case = load_case("biaxial-undrained")
-    rev = yade_rev.Rev(dataclasses.replace(case.rev_spec, seed=seed))
-    n_records = round(strain / 1e-3)
-    stress = {}
-    for paused in (False, True):
-        path = yade_direct.run_path(rev, "undrained", strain, n_records, shear=case.direct.shear, relax=paused)
-        stress[paused] = np.asarray(path.cauchy)
-        eps = np.asarray(path.axial_strain)
+    spec = dataclasses.replace(case.rev_spec, seed=seed)
+    paths = {paused: _direct_path(spec, case, strain, paused) for paused in (False, True)}
+    stress = {paused: np.asarray(path.cauchy) for paused, path in paths.items()}
+    eps = np.asarray(paths[False].axial_strain)
     rel = np.linalg.norm(stress[True] - stress[False], axis=(1, 2)) / np.linalg.norm(stress[False], axis=(1, 2))
     return f"seed {seed}: direct DEM paused vs continuous: {summary(rel, eps)}"
 
 
-def fem_against_direct(folder: Path) -> str:
+def fem_against_direct(folder: Path, twins: bool = False) -> list[str]:
+    """The FEM x DEM of ``folder`` against its direct DEM and, with ``twins``, against its paused twin."""
     case = run_case_of(folder)
     curves = curves_of(folder, case, run=read_folder_run(folder))
     found = deviation(curves["fem"], curves["direct"])
-    return f"{folder}: FEM x DEM vs its direct DEM: {summary(found['per_record'], curves['fem'].eps_a)}"
+    lines = [f"{folder}: FEM x DEM vs its direct DEM: {summary(found['per_record'], curves['fem'].eps_a)}"]
+    if twins:
+        path = _direct_path(case.rev_spec, case, float(curves["fem"].eps_a.max()), paused=True)
+        F = np.asarray(path.F)
+        twin = Curve(
+            "paused twin", np.asarray(path.axial_strain), np.linalg.det(F) - 1.0, np.asarray(path.cauchy), case.sigma0
+        )
+        found = deviation(curves["fem"], twin)
+        lines.append(f"{folder}: FEM x DEM vs its paused twin: {summary(found['per_record'], curves['fem'].eps_a)}")
+    return lines
 
 
 def main(argv: list[str]) -> int:
@@ -59,11 +73,13 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seeds", type=int, nargs="*", default=[0])
     parser.add_argument("--strain", type=float, default=0.03)
     parser.add_argument("--runs", type=Path, nargs="*", default=[])
+    parser.add_argument("--twins", action="store_true", help="also each run against its paused twin")
     args = parser.parse_args(argv)
     for seed in args.seeds:
         print(direct_against_itself(seed, args.strain), flush=True)
     for folder in args.runs:
-        print(fem_against_direct(folder), flush=True)
+        for line in fem_against_direct(folder, args.twins):
+            print(line, flush=True)
     return 0
 
 
