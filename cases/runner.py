@@ -278,6 +278,8 @@ def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
         options["max_increment"] = case.tangent.max_dF
     if case.newton.floor_acceptance is not None and not case.rev_spec.quasi_static.relaxes:
         options["drift_floor"] = True  # the floor floor_acceptance reads, for REVs that do not relax
+    if case.pool.settle_drift > 0:
+        options["settle_drift"] = case.pool.settle_drift
     return options
 
 

@@ -132,11 +132,16 @@ class PoolConfig:
     workers: int | None = None
     dedupe: bool = True
     heterogeneous_seeds: bool = False
+    # REVs that do not relax: a committed state drifting at rest by more than this fraction of its |P| runs
+    # on at its fixed F before the next step (coupling.DemMaterial's settle_drift); 0: never.
+    settle_drift: float = 0.0
 
     def __post_init__(self) -> None:
         _one_of(self.kind, POOLS, "pool.kind")
         if self.workers is not None:
             positive(self.workers, "pool.workers")
+        if not (isinstance(self.settle_drift, int | float) and 0 <= self.settle_drift < 1):
+            raise CaseError(f"pool.settle_drift must be a number in [0, 1), got {self.settle_drift!r}")
 
 
 @dataclass(frozen=True)

@@ -89,6 +89,10 @@ class DemMaterial:
     apply whatever it says. drift_floor: for a spec without relaxation, each point's ``stress_noise`` is its
     committed state's drift over min_steps at dF = 0 (one more run per committed state and step, coupling.store),
     read by fem.NewtonSettings.floor_acceptance; otherwise the relaxation's noise (0 without relaxation).
+    settle_drift: > 0 (a spec without relaxation), a committed state whose drift exceeds this fraction of its
+    largest |P| entry runs on at its fixed F (the drift run's end becomes the committed state) before the
+    step's trials start from it: a collapsing REV does part of its collapse at rest instead of in Newton's
+    residual (coupling.store.GaussPointStore._settled). 0 (default): never.
     """
 
     def __init__(
@@ -112,6 +116,7 @@ class DemMaterial:
         trust_states: bool = False,
         tangent_memory: dict[str, np.ndarray] | None = None,
         drift_floor: bool = False,
+        settle_drift: float = 0.0,
     ):
         if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
             raise CouplingSettingsError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
@@ -149,6 +154,9 @@ class DemMaterial:
         self._trial_increments: np.ndarray | None = None
         self.trust_states = bool(trust_states)
         self.drift_floor = bool(drift_floor)
+        if not (np.isfinite(settle_drift) and settle_drift >= 0):
+            raise CouplingSettingsError(f"settle_drift must be finite and >= 0, got {settle_drift!r}")
+        self.settle_drift = float(settle_drift)
         self._setup(cache_dir, threads, states)
 
     def _setup(self, cache_dir, threads: int, states) -> None:
@@ -168,6 +176,7 @@ class DemMaterial:
                     threads=threads,
                     trust=self.trust_states,
                     drift_floor=self.drift_floor,
+                    settle_drift=self.settle_drift,
                 )
             )
         started = time.perf_counter()

@@ -33,7 +33,8 @@ class Setup:
     point and the state bytes by key, when resuming from a checkpoint (then seeds are ignored);
     trust: accept states not signed by this user's key (the CLI's --trust-states; the scene checks of
     yade_rev still apply); drift_floor: a spec without relaxation reports as each trial's stress noise its
-    committed state's drift (coupling.store.GaussPointStore.drift).
+    committed state's drift (coupling.store.GaussPointStore.drift); settle_drift: > 0, a committed state
+    drifting by more than this fraction of its |P| is replaced by its drift run's end (GaussPointStore._settled).
     """
 
     gauss_points: tuple[int, ...]
@@ -45,6 +46,7 @@ class Setup:
     threads: int = 1
     trust: bool = False
     drift_floor: bool = False
+    settle_drift: float = 0.0
     version: int = PROTOCOL_VERSION
 
 
@@ -67,7 +69,8 @@ class Evaluate:
 
 @dataclass
 class CallStats:
-    """What a call cost: REV runs done and saved, DEM steps, and where the wall time went (s)."""
+    """What a call cost: REV runs done and saved, DEM steps, and where the wall time went (s); settled: the
+    committed states that ran on at rest because they drifted (coupling.store.GaussPointStore._settled)."""
 
     runs: int = 0
     saved_runs: int = 0
@@ -77,6 +80,7 @@ class CallStats:
     step_time: float = 0.0
     restore_time: float = 0.0
     save_time: float = 0.0
+    settled: int = 0
 
     def add(self, other: CallStats) -> None:
         """Accumulate ``other`` into this record."""

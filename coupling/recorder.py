@@ -93,6 +93,7 @@ def history_row(record, wall: float, delta: CallStats | None, worker_runs: list[
         "yade_time": 0.0 if delta is None else float(delta.step_time),
         "switch_time": 0.0 if delta is None else float(delta.restore_time + delta.save_time),
         "cuts": int(getattr(record, "cuts", 0)),
+        "settled": 0 if delta is None else int(delta.settled),
         "noise_floor": bool(getattr(record, "noise_floor", False)),
         "residual_floor": float(getattr(record, "floor", np.nan)),
         "floor_converged": bool(getattr(record, "floor_converged", False)),
@@ -193,6 +194,8 @@ class RunRecorder:
             notes.append("at the measured floor")
         if getattr(record, "noise_floor", False):
             notes.append("best iterate kept")
+        if delta.settled:
+            notes.append(f"{delta.settled} settled")
         log.info(
             "step %d  load %.4f  Newton %d (residuals %s%s)  REV runs %d (+%d shared)  split %s  %.1f s  ETA %s",
             record.step,

@@ -67,7 +67,10 @@ class GaussPointStore:
         # (for the trials of a zero increment, which run nothing).
         self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
         self.drift_floor = False
+        self.settle_drift = 0.0
         self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
+        self._drift_end: dict[str, tuple[object, float, np.ndarray]] = {}  # its run's end (see _settled)
+        self._settled_keys: set[str] = set()  # committed states made by settling: not settled again
         self._at_commit = CallStats()  # the saves (or runs) that commit made, reported by the next call
 
     # -- set-up ---------------------------------------------------------------------------------
@@ -77,8 +80,10 @@ class GaussPointStore:
         from yade_rev import RevSpec, RevState, set_threads
 
         set_threads(message.threads)
-        pending_runs.reserve(len(message.gauss_points))
         self.drift_floor = bool(message.drift_floor)
+        self.settle_drift = float(message.settle_drift)
+        # With settling, a drift run's end waits unsaved too (_settled) beside each point's pending trial.
+        pending_runs.reserve(len(message.gauss_points) * (2 if self.settle_drift > 0 else 1))
         spec = RevSpec.from_dict(message.spec)
         seeds = message.seeds if message.seeds is not None else (spec.seed,) * len(message.gauss_points)
         if len(seeds) != len(message.gauss_points):
@@ -135,7 +140,7 @@ class GaussPointStore:
         void_ratio = np.empty(n_points)
         noise = np.empty((n_points, 2, 2))
         for row, (gp, increment) in enumerate(zip(message.gauss_points, message.increments, strict=True)):
-            committed_key = self._committed_key(gp)
+            committed_key = self._settled(gp, self._committed_key(gp), stats)
             increment = np.ascontiguousarray(increment, dtype=float) + 0.0  # canonical zero
             owner = b"" if message.dedupe else f"gp{gp}".encode()
             trial_key = state_key(committed_key, increment.tobytes(), owner)
@@ -213,10 +218,45 @@ class GaussPointStore:
             committed = self._states[committed_key]
             rev = self._rev_for(committed)
             n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
-            result, _ = rev.advance(committed, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
+            if self.settle_drift > 0 and committed_key not in self._settled_keys:
+                # Its end may become the committed state (_settled): left unsaved until then.
+                result, end = pending_runs.advance(rev, committed, np.zeros((2, 2)), n_steps=n_steps)
+                self._drift_end[committed_key] = (end, rev.void_ratio(), result.P)
+            else:
+                result, _ = rev.advance(committed, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
             self._account(result, stats)
             self._drift[committed_key] = np.abs(result.P - np.asarray(committed.P))
         return self._drift[committed_key]
+
+    def _settled(self, gp: int, committed_key: str, stats: CallStats) -> str:
+        """``gp``'s committed key, after settling it when its state collapses by itself.
+
+        With ``settle_drift`` > 0 (a spec without relaxation), a committed state whose drift at rest (see drift)
+        exceeds settle_drift x its largest |P| entry is replaced by the end of that drift run, the state having
+        run on at a fixed F: the step's trials then start from a state that has done part of its collapse,
+        instead of Newton trying to balance a stress that moves by itself (bench/diagnosis, section 15). Once
+        per committed state: a settled state is not settled again before its next commit.
+        """
+        if self.settle_drift <= 0 or committed_key in self._settled_keys:
+            return committed_key
+        committed = self._states[committed_key]
+        if self._rev_for(committed).spec.quasi_static.relaxes:
+            return committed_key
+        drift = self.drift(committed_key, stats)
+        drift_end = self._drift_end.pop(committed_key, None)  # its live scene is free again unless settling
+        if drift.max() <= self.settle_drift * np.abs(np.asarray(committed.P)).max():
+            return committed_key
+        settled_key = state_key(committed_key, "settled")
+        if settled_key not in self._states:
+            end, void_ratio, P = drift_end
+            saved = self._kept_state(end, stats)
+            self._states[settled_key] = saved
+            self._committed_reading[settled_key] = (void_ratio, drift)
+            stats.settled += 1
+            log.info("worker %d: gp %d settled (drift %.2e of |P| %.2e)", self.worker, gp, drift.max(), np.abs(P).max())
+        self._settled_keys.add(settled_key)
+        self._committed[gp] = settled_key
+        return settled_key
 
     def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.
@@ -274,12 +314,15 @@ class GaussPointStore:
 
     def _kept(self, key: str, stats: CallStats):
         """The RevState under ``key``, saved now (or its run made again) if it was still pending."""
-        state = self._states[key]
+        saved = self._states[key] = self._kept_state(self._states[key], stats)
+        return saved
+
+    def _kept_state(self, state, stats: CallStats):
+        """``state`` as a RevState: saved now (or its run made again) if it is a pending one."""
         saved, rerun, save_time = pending_runs.keep(self._rev_for(state), state)
         if rerun is not None:
             self._account(rerun, stats)
         stats.save_time += save_time
-        self._states[key] = saved
         return saved
 
     def revert(self) -> None:
@@ -292,9 +335,10 @@ class GaussPointStore:
         alive = set(self._committed.values())
         for key in [key for key in self._states if key not in alive]:
             del self._states[key]
-        for cache in (self._committed_reading, self._drift):
+        for cache in (self._committed_reading, self._drift, self._drift_end):
             for key in [key for key in cache if key not in alive]:
                 del cache[key]
+        self._settled_keys &= alive
 
     def export_states(self) -> StatesReply:
         """The committed key of every owned point and each committed state's bytes, once."""
