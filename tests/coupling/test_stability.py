@@ -68,9 +68,15 @@ def _finite(result) -> bool:
     return all(np.all(np.isfinite(f.P)) and np.all(np.isfinite(f.F)) for f in result.fields)
 
 
-def test_the_rough_platen_goes_past_its_peak_to_two_percent(small_spec, rev_cache):
+@pytest.fixture(scope="module")
+def rough_shipped(small_spec, rev_cache):
+    """The rough element to 2 % with the shipped settings: (result, REV runs), once for its two tests."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
-    result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "secant")
+    return _solve(small_spec, rev_cache, ROUGH, stepping, "secant")
+
+
+def test_the_rough_platen_goes_past_its_peak_to_two_percent(small_spec, rough_shipped):
+    result, runs = rough_shipped
     assert result.state.load_factor == 1.0 and _finite(result)
     ratio = [abs(f.P[:, 1, 1].mean() / f.P[:, 0, 0].mean()) for f in result.fields]
     assert int(np.argmax(ratio)) < len(ratio) - 1, "the stress ratio peaks before the end"
@@ -105,11 +111,13 @@ def test_revs_that_do_not_relax_measure_their_drift_as_the_floor_of_every_step(s
 
 
 @pytest.mark.slow
-def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, rev_cache):
+def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, rev_cache, rough_shipped):
     """Without the secant tangent, trust region, residual line search and step sizing the same run either
     stops short of 2 % or pays far more REV runs: it completed at 1604 runs against 260 (2026-12-16); on
     2026-12-17 it stopped at its step 15 (lam 0.84, cut below min_increment; which change of the REVs or of
-    fem made it stop was not traced), after more runs than the shipped settings' whole run."""
+    fem made it stop was not traced), after more runs than the shipped settings' whole run; on 2026-12-23,
+    another machine, it completed at 1340 runs. Asserted against the shipped settings' runs in the same session
+    (a count does not carry from one machine to another, as for the undrained pair below)."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160)
     with DemMaterial(
         small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="forward", max_increment=5e-3
@@ -120,8 +128,9 @@ def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, 
         except ConvergenceError:
             completed = False
         runs = material.stats.total.runs
-    assert runs > 500, runs  # the shipped settings' whole run: 260
-    assert not completed or runs > 3 * 500, (completed, runs)
+    _, shipped_runs = rough_shipped
+    assert runs > 1.5 * shipped_runs, (runs, shipped_runs)  # measured 260 for the shipped settings' whole run
+    assert not completed or runs > 3 * shipped_runs, (completed, runs, shipped_runs)
 
 
 def test_a_load_step_too_large_for_the_revs_is_cut_and_recovered(small_spec, rev_cache):
