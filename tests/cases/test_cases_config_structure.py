@@ -168,3 +168,12 @@ def test_validating_a_case_does_not_load_yade():
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_pool_settle_drift_reaches_the_material_and_is_validated():
+    """[pool] settle_drift goes to coupling.DemMaterial only when set; a value outside [0, 1) is refused."""
+    assert "settle_drift" not in material_options(load_case("biaxial-drained-localising"), 128)
+    case = load_case("biaxial-drained-localising", overrides=["pool.settle_drift=0.02"])
+    assert material_options(case, 128)["settle_drift"] == 0.02
+    with pytest.raises(CaseError, match=r"pool.settle_drift must be a number in \[0, 1\), got 1.5"):
+        load_case("biaxial-drained-localising", overrides=["pool.settle_drift=1.5"])
