@@ -172,8 +172,9 @@ def test_validating_a_case_does_not_load_yade():
 
 def test_pool_settle_drift_reaches_the_material_and_is_validated():
     """[pool] settle_drift goes to coupling.DemMaterial only when set; a value outside [0, 1) is refused."""
-    assert "settle_drift" not in material_options(load_case("biaxial-drained-localising"), 128)
-    case = load_case("biaxial-drained-localising", overrides=["pool.settle_drift=0.02"])
-    assert material_options(case, 128)["settle_drift"] == 0.02
+    assert "settle_drift" not in material_options(load_case("biaxial-drained-rough"), 16)
+    case = load_case("biaxial-drained-rough", overrides=["pool.settle_drift=0.03"])
+    assert material_options(case, 16)["settle_drift"] == 0.03
+    assert material_options(load_case("biaxial-drained-localising"), 128)["settle_drift"] == 0.02  # shipped
     with pytest.raises(CaseError, match=r"pool.settle_drift must be a number in \[0, 1\), got 1.5"):
         load_case("biaxial-drained-localising", overrides=["pool.settle_drift=1.5"])
