@@ -235,7 +235,7 @@ class GaussPointStore:
         exceeds settle_drift x its largest |P| entry is replaced by the end of that drift run, the state having
         run on at a fixed F: the step's trials then start from a state that has done part of its collapse,
         instead of Newton trying to balance a stress that moves by itself (bench/diagnosis, section 15). Once
-        per committed state: a settled state is not settled again before its next commit.
+        per committed state and step: a cut step's retries start from the settled state as it is.
         """
         if self.settle_drift <= 0 or committed_key in self._settled_keys:
             return committed_key
@@ -311,6 +311,9 @@ class GaussPointStore:
             self._committed[gp] = trial.key
             self._committed_reading[trial.key] = (trial.void_ratio, trial.noise)
         self._forget_trials()
+        # A state settled this step and committed again by a zero increment may settle again next step, as
+        # it would after a resume (which starts with no memory of settling): restarts stay bitwise.
+        self._settled_keys.clear()
 
     def _kept(self, key: str, stats: CallStats):
         """The RevState under ``key``, saved now (or its run made again) if it was still pending."""
