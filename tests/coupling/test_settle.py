@@ -71,3 +71,20 @@ def test_a_settled_state_is_not_settled_again_within_its_step(loading_spec, rev_
 def test_settle_drift_must_be_a_fraction(loading_spec, rev_cache):
     with pytest.raises(CouplingSettingsError, match=r"settle_drift must be finite and >= 0, got -0\.1"):
         DemMaterial(loading_spec, 1, pool="inprocess", cache_dir=rev_cache, settle_drift=-0.1)
+
+
+def test_a_run_resumed_from_its_states_settles_as_the_uninterrupted_one(loading_spec, rev_cache):
+    """Two increments with settling at every step, straight on and through export_states: bitwise equal."""
+    second = np.diag([1.0 + 8e-4, 1.0 - 2e-3])[None]
+    with _loaded(loading_spec, rev_cache, settle_drift=1e-12) as material:
+        states = material.export_states()
+        committed_F = material.committed_F.copy()
+        straight, _ = material.evaluate(second, tangent=False)
+        assert material.stats.last.settled == 1
+    with DemMaterial(
+        loading_spec, 1, pool="inprocess", cache_dir=rev_cache, tangent="secant", settle_drift=1e-12,
+        states=states, committed_F=committed_F,
+    ) as resumed:  # fmt: skip
+        again, _ = resumed.evaluate(second, tangent=False)
+        assert resumed.stats.last.settled == 1
+    np.testing.assert_array_equal(straight, again)
