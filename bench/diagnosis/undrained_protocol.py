@@ -18,13 +18,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from cases import direct
 from cases.config import load_case
 from cases.figures import curves_of, read_folder_run, run_case_of
-from cases.results import Curve, deviation
+from cases.results import Curve, deviation, direct_curve
 
 
 def summary(rel: np.ndarray, eps: np.ndarray) -> str:
@@ -33,22 +35,31 @@ def summary(rel: np.ndarray, eps: np.ndarray) -> str:
     return ", ".join(parts) + f", median to 3% {100 * np.median(rel[1:][eps[1:] <= 0.03 + 1e-9]):.2f} %"
 
 
-def _direct_path(spec, case, strain: float, paused: bool):
+def direct_against_itself(seed: int, strain: float) -> str:
     import yade_rev
     from yade_rev import direct as yade_direct
 
-    rev = yade_rev.Rev(spec)
-    return yade_direct.run_path(rev, "undrained", strain, round(strain / 1e-3), shear=case.direct.shear, relax=paused)
-
-
-def direct_against_itself(seed: int, strain: float) -> str:
     case = load_case("biaxial-undrained")
-    spec = dataclasses.replace(case.rev_spec, seed=seed)
-    paths = {paused: _direct_path(spec, case, strain, paused) for paused in (False, True)}
-    stress = {paused: np.asarray(path.cauchy) for paused, path in paths.items()}
-    eps = np.asarray(paths[False].axial_strain)
+    rev = yade_rev.Rev(dataclasses.replace(case.rev_spec, seed=seed))
+    n_records = round(strain / 1e-3)
+    stress = {}
+    for paused in (False, True):
+        path = yade_direct.run_path(rev, "undrained", strain, n_records, shear=case.direct.shear, relax=paused)
+        stress[paused] = np.asarray(path.cauchy)
+        eps = np.asarray(path.axial_strain)
     rel = np.linalg.norm(stress[True] - stress[False], axis=(1, 2)) / np.linalg.norm(stress[False], axis=(1, 2))
     return f"seed {seed}: direct DEM paused vs continuous: {summary(rel, eps)}"
+
+
+def paused_twin(case) -> Curve:
+    """The case's direct DEM paused one step after each of its load steps' records: what the report makes as
+    the relaxed twin (cases.report), here of a run that does not relax (one step at rest, no relaxation)."""
+    twin = dataclasses.replace(
+        case, direct=dataclasses.replace(case.direct, relax=True, n_records=case.loading.n_steps)
+    )
+    with tempfile.TemporaryDirectory() as folder:
+        path = direct.save(direct.run(twin), Path(folder), direct.TWIN_FILE)
+        return direct_curve(path, case.sigma0, "paused twin")
 
 
 def fem_against_direct(folder: Path, twins: bool = False) -> list[str]:
@@ -58,12 +69,7 @@ def fem_against_direct(folder: Path, twins: bool = False) -> list[str]:
     found = deviation(curves["fem"], curves["direct"])
     lines = [f"{folder}: FEM x DEM vs its direct DEM: {summary(found['per_record'], curves['fem'].eps_a)}"]
     if twins:
-        path = _direct_path(case.rev_spec, case, float(curves["fem"].eps_a.max()), paused=True)
-        F = np.asarray(path.F)
-        twin = Curve(
-            "paused twin", np.asarray(path.axial_strain), np.linalg.det(F) - 1.0, np.asarray(path.cauchy), case.sigma0
-        )
-        found = deviation(curves["fem"], twin)
+        found = deviation(curves["fem"], paused_twin(case))
         lines.append(f"{folder}: FEM x DEM vs its paused twin: {summary(found['per_record'], curves['fem'].eps_a)}")
     return lines
 
