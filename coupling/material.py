@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from coupling import tangent as tangents
+from coupling.arguments import check_settings, checked_seeds
 from coupling.errors import CallOrderError, CouplingSettingsError, WorkerError
 from coupling.identity import SNAP_TOLERANCE, StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
@@ -24,32 +25,6 @@ from fem.errors import MaterialFailure
 from yade_rev import limit_blas_threads
 
 log = logging.getLogger(__name__)
-
-
-def _check_settings(delta: float, increment_quantum: float | None, max_increment: float, rest_tangent: str) -> None:
-    """DemMaterial's numeric settings, each refused with the value and what is expected."""
-    if not np.isfinite(delta) or delta <= 0:
-        raise CouplingSettingsError(f"delta must be a positive finite number, got {delta!r}")
-    if increment_quantum is not None:
-        exponent = np.log2(increment_quantum) if increment_quantum > 0 else np.nan
-        if not (np.isfinite(exponent) and exponent == round(exponent) and -60 <= exponent <= -20):
-            raise CouplingSettingsError(
-                f"increment_quantum must be a power of two between 2^-60 and 2^-20, got {increment_quantum!r}"
-            )
-    if not (np.isfinite(max_increment) and max_increment > 0):
-        raise CouplingSettingsError(f"max_increment must be a positive finite number, got {max_increment!r}")
-    if rest_tangent not in ("elastic", "strategy"):
-        raise CouplingSettingsError(f"rest_tangent must be 'elastic' or 'strategy', got {rest_tangent!r}")
-
-
-def _checked_seeds(seeds, n_gauss_points: int) -> list[int] | None:
-    """One int seed per Gauss point, or None (all points start from the spec's sample)."""
-    if seeds is None:
-        return None
-    seeds = [int(s) for s in np.asarray(seeds).ravel()]
-    if len(seeds) != n_gauss_points:
-        raise CouplingSettingsError(f"{len(seeds)} seeds given for {n_gauss_points} Gauss points")
-    return seeds
 
 
 class DemMaterial:
@@ -118,11 +93,9 @@ class DemMaterial:
         drift_floor: bool = False,
         settle_drift: float = 0.0,
     ):
-        if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
-            raise CouplingSettingsError(f"n_gauss_points must be a positive int, got {n_gauss_points!r}")
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
-        _check_settings(self.delta, increment_quantum, max_increment, rest_tangent)
+        check_settings(n_gauss_points, self.delta, increment_quantum, max_increment, rest_tangent, settle_drift)
         # The FEM's small batched linear algebra and the workers' (which inherit it): one BLAS thread.
         limit_blas_threads()
         self.increment_quantum = increment_quantum
@@ -131,7 +104,7 @@ class DemMaterial:
         self.spec = spec
         self.n_gauss_points = int(n_gauss_points)
         self.dedupe = bool(dedupe)
-        self.seeds = seeds = _checked_seeds(seeds, self.n_gauss_points)
+        self.seeds = seeds = checked_seeds(seeds, self.n_gauss_points)
         self.pool: Pool = make_pool(pool, workers, threads) if isinstance(pool, str) else pool
         self._owner = owner_of(np.arange(self.n_gauss_points), self.pool.n_workers)
         self._points = [np.flatnonzero(self._owner == w) for w in range(self.pool.n_workers)]
@@ -154,8 +127,6 @@ class DemMaterial:
         self._trial_increments: np.ndarray | None = None
         self.trust_states = bool(trust_states)
         self.drift_floor = bool(drift_floor)
-        if not (np.isfinite(settle_drift) and settle_drift >= 0):
-            raise CouplingSettingsError(f"settle_drift must be finite and >= 0, got {settle_drift!r}")
         self.settle_drift = float(settle_drift)
         self._setup(cache_dir, threads, states)
 
