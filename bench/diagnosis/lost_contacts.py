@@ -23,6 +23,7 @@ from cases.build import make_mesh
 from cases.figures import run_case_of
 from coupling.runfile import read_run
 from fem.assembly import Assembler
+from fem.materials import SaintVenantKirchhoff
 
 
 def zero_modes(case, dead: list[int]) -> tuple[int, int]:
@@ -30,10 +31,8 @@ def zero_modes(case, dead: list[int]) -> tuple[int, int]:
     without stiffness and an isotropic one (lambda = mu = 1) elsewhere; and the number of free dofs."""
     mesh = make_mesh(case)
     assembler = Assembler(mesh)
-    delta = np.eye(2)
-    isotropic = np.einsum("ij,kl->ijkl", delta, delta) + np.einsum("ik,jl->ijkl", delta, delta)
-    isotropic = isotropic + np.einsum("il,jk->ijkl", delta, delta)
-    A = np.repeat(isotropic[None], assembler.weights.size, axis=0)
+    identity = np.repeat(np.eye(2)[None], assembler.weights.size, axis=0)
+    _, A = SaintVenantKirchhoff(lam=1.0, mu=1.0).evaluate(identity)  # the isotropic stiffness at F = I
     A[list(dead)] = 0.0
     held = set()
     for boundary in case.boundary:
