@@ -69,7 +69,7 @@ class GaussPointStore:
         self.drift_floor = False
         self.settle_drift = 0.0
         self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
-        self._drift_end: dict[str, tuple[object, float, np.ndarray]] = {}  # its run's end (see _settled)
+        self._drift_end: dict[str, tuple[object, float]] = {}  # its run's end and void ratio (see _settled)
         self._settled_keys: set[str] = set()  # committed states made by settling: not settled again
         self._at_commit = CallStats()  # the saves (or runs) that commit made, reported by the next call
 
@@ -221,7 +221,7 @@ class GaussPointStore:
             if self.settle_drift > 0 and committed_key not in self._settled_keys:
                 # Its end may become the committed state (_settled): left unsaved until then.
                 result, end = pending_runs.advance(rev, committed, np.zeros((2, 2)), n_steps=n_steps)
-                self._drift_end[committed_key] = (end, rev.void_ratio(), result.P)
+                self._drift_end[committed_key] = (end, rev.void_ratio())
             else:
                 result, _ = rev.advance(committed, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
             self._account(result, stats)
@@ -244,16 +244,17 @@ class GaussPointStore:
             return committed_key
         drift = self.drift(committed_key, stats)
         drift_end = self._drift_end.pop(committed_key, None)  # its live scene is free again unless settling
-        if drift.max() <= self.settle_drift * np.abs(np.asarray(committed.P)).max():
+        scale = np.abs(np.asarray(committed.P)).max()
+        if drift.max() <= self.settle_drift * scale:
             return committed_key
         settled_key = state_key(committed_key, "settled")
         if settled_key not in self._states:
-            end, void_ratio, P = drift_end
+            end, void_ratio = drift_end
             saved = self._kept_state(end, stats)
             self._states[settled_key] = saved
             self._committed_reading[settled_key] = (void_ratio, drift)
             stats.settled += 1
-            log.info("worker %d: gp %d settled (drift %.2e of |P| %.2e)", self.worker, gp, drift.max(), np.abs(P).max())
+            log.info("worker %d: gp %d settled (drift %.2e, |P| %.2e)", self.worker, gp, drift.max(), scale)
         self._settled_keys.add(settled_key)
         self._committed[gp] = settled_key
         return settled_key
