@@ -29,7 +29,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
     [tangent]   kind (forward | central | modified | elastic), delta, max_dF (the |dF| guard)
     [solver]    the fields of fem.solver.NewtonSettings; [solver.stepping] those of
                 fem.solver.Stepping but n_steps (it comes from [loading])
-    [pool]      kind (process | inprocess | mpi, under mpiexec), workers, dedupe, heterogeneous_seeds, settle_drift
+    [pool]      kind (process | inprocess | mpi), workers, dedupe, heterogeneous_seeds, settle_drift, settle_windows
     [output]    checkpoint_every, field_steps or field_strains (the steps whose Gauss-point fields are mapped)
     [direct]    path (oedometer | drained | undrained | none), n_records, lateral_stress, shear
     [presets.X] dotted overrides, e.g. "rev.n_discs" = 100

@@ -280,6 +280,7 @@ def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
         options["drift_floor"] = True  # the floor floor_acceptance reads, for REVs that do not relax
     if case.pool.settle_drift > 0:
         options["settle_drift"] = case.pool.settle_drift
+        options["settle_windows"] = case.pool.settle_windows
     return options
 
 

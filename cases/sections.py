@@ -135,6 +135,8 @@ class PoolConfig:
     # REVs that do not relax: a committed state drifting at rest by more than this fraction of its |P| runs
     # on at its fixed F before the next step (coupling.DemMaterial's settle_drift); 0: never.
     settle_drift: float = 0.0
+    # The most windows of min_steps a settling runs on, stopping after the first that drifts by less.
+    settle_windows: int = 1
 
     def __post_init__(self) -> None:
         _one_of(self.kind, POOLS, "pool.kind")
@@ -142,6 +144,7 @@ class PoolConfig:
             positive(self.workers, "pool.workers")
         if not (isinstance(self.settle_drift, int | float) and 0 <= self.settle_drift < 1):
             raise CaseError(f"pool.settle_drift must be a number in [0, 1), got {self.settle_drift!r}")
+        positive(self.settle_windows, "pool.settle_windows")
 
 
 @dataclass(frozen=True)

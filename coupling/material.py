@@ -67,7 +67,8 @@ class DemMaterial:
     settle_drift: > 0 (a spec without relaxation), a committed state whose drift exceeds this fraction of its
     largest |P| entry runs on at its fixed F (the drift run's end becomes the committed state) before the
     step's trials start from it: a collapsing REV does part of its collapse at rest instead of in Newton's
-    residual (coupling.store.GaussPointStore._settled). 0 (default): never.
+    residual (coupling.store.GaussPointStore._settled). 0 (default): never. settle_windows: a settling runs on
+    for up to this many windows of min_steps, while the last window still drifted by more than that (1: one).
     """
 
     def __init__(
@@ -92,10 +93,13 @@ class DemMaterial:
         tangent_memory: dict[str, np.ndarray] | None = None,
         drift_floor: bool = False,
         settle_drift: float = 0.0,
+        settle_windows: int = 1,
     ):
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
-        check_settings(n_gauss_points, self.delta, increment_quantum, max_increment, rest_tangent, settle_drift)
+        check_settings(
+            n_gauss_points, self.delta, increment_quantum, max_increment, rest_tangent, settle_drift, settle_windows
+        )
         # The FEM's small batched linear algebra and the workers' (which inherit it): one BLAS thread.
         limit_blas_threads()
         self.increment_quantum = increment_quantum
@@ -128,6 +132,7 @@ class DemMaterial:
         self.trust_states = bool(trust_states)
         self.drift_floor = bool(drift_floor)
         self.settle_drift = float(settle_drift)
+        self.settle_windows = int(settle_windows)
         self._setup(cache_dir, threads, states)
 
     def _setup(self, cache_dir, threads: int, states) -> None:
@@ -148,6 +153,7 @@ class DemMaterial:
                     trust=self.trust_states,
                     drift_floor=self.drift_floor,
                     settle_drift=self.settle_drift,
+                    settle_windows=self.settle_windows,
                 )
             )
         started = time.perf_counter()

@@ -34,7 +34,8 @@ class Setup:
     trust: accept states not signed by this user's key (the CLI's --trust-states; the scene checks of
     yade_rev still apply); drift_floor: a spec without relaxation reports as each trial's stress noise its
     committed state's drift (coupling.store.GaussPointStore.drift); settle_drift: > 0, a committed state
-    drifting by more than this fraction of its |P| is replaced by its drift run's end (GaussPointStore._settled).
+    drifting by more than this fraction of its |P| is replaced by its drift run's end (GaussPointStore._settled),
+    run on for up to settle_windows windows of min_steps while the last one drifted by as much.
     """
 
     gauss_points: tuple[int, ...]
@@ -47,6 +48,7 @@ class Setup:
     trust: bool = False
     drift_floor: bool = False
     settle_drift: float = 0.0
+    settle_windows: int = 1
     version: int = PROTOCOL_VERSION
 
 

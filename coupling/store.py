@@ -68,6 +68,7 @@ class GaussPointStore:
         self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
         self.drift_floor = False
         self.settle_drift = 0.0
+        self.settle_windows = 1
         self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
         self._drift_end: dict[str, tuple[object, float]] = {}  # its run's end and void ratio (see _settled)
         self._settled_keys: set[str] = set()  # committed states made by settling: not settled again
@@ -82,6 +83,7 @@ class GaussPointStore:
         set_threads(message.threads)
         self.drift_floor = bool(message.drift_floor)
         self.settle_drift = float(message.settle_drift)
+        self.settle_windows = int(message.settle_windows)
         # With settling, a drift run's end waits unsaved too (_settled) beside each point's pending trial.
         pending_runs.reserve(len(message.gauss_points) * (2 if self.settle_drift > 0 else 1))
         spec = RevSpec.from_dict(message.spec)
@@ -235,7 +237,9 @@ class GaussPointStore:
         exceeds settle_drift x its largest |P| entry is replaced by the end of that drift run, the state having
         run on at a fixed F: the step's trials then start from a state that has done part of its collapse,
         instead of Newton trying to balance a stress that moves by itself (bench/diagnosis, section 15). Once
-        per committed state and step: a cut step's retries start from the settled state as it is.
+        per committed state and step: a cut step's retries start from the settled state as it is. With
+        settle_windows > 1 it runs on for more windows of min_steps while the last one still drifted by more
+        than that (a collapse slower than one window, section 15).
         """
         if self.settle_drift <= 0 or committed_key in self._settled_keys:
             return committed_key
@@ -245,19 +249,36 @@ class GaussPointStore:
         drift = self.drift(committed_key, stats)
         drift_end = self._drift_end.pop(committed_key, None)  # its live scene is free again unless settling
         scale = np.abs(np.asarray(committed.P)).max()
-        if drift.max() <= self.settle_drift * scale:
+        threshold = self.settle_drift * scale
+        if drift.max() <= threshold:
             return committed_key
-        settled_key = state_key(committed_key, "settled")
+        # Over several windows the threshold decides where the settling ends: both belong to its key.
+        how = "settled" if self.settle_windows == 1 else f"settled {self.settle_windows} {self.settle_drift!r}"
+        settled_key = state_key(committed_key, how)
         if settled_key not in self._states:
             end, void_ratio = drift_end
-            saved = self._kept_state(end, stats)
+            saved, void_ratio, windows = self._run_on(self._kept_state(end, stats), void_ratio, drift, threshold, stats)
             self._states[settled_key] = saved
             self._committed_reading[settled_key] = (void_ratio, drift)
             stats.settled += 1
-            log.info("worker %d: gp %d settled (drift %.2e, |P| %.2e)", self.worker, gp, drift.max(), scale)
+            log.info("worker %d: gp %d settled over %d window(s) (drift %.2e)", self.worker, gp, windows, drift.max())
         self._settled_keys.add(settled_key)
         self._committed[gp] = settled_key
         return settled_key
+
+    def _run_on(self, state, void_ratio: float, drift: np.ndarray, threshold: float, stats: CallStats):
+        """``state`` run on at rest for up to settle_windows - 1 more windows of min_steps, while the window
+        before drifted by more than ``threshold`` (|P| units); returns the end, its void ratio and the windows
+        run in all (the first is the drift run that made ``state``)."""
+        rev = self._rev_for(state)
+        n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
+        windows = 1
+        while windows < self.settle_windows and drift.max() > threshold:
+            result, end = rev.advance(state, np.zeros((2, 2)), keep_state=True, n_steps=n_steps)
+            self._account(result, stats)
+            drift, state, void_ratio = np.abs(result.P - np.asarray(state.P)), end, rev.void_ratio()
+            windows += 1
+        return state, void_ratio, windows
 
     def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.

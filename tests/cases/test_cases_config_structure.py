@@ -178,3 +178,8 @@ def test_pool_settle_drift_reaches_the_material_and_is_validated():
     assert material_options(load_case("biaxial-drained-localising"), 128)["settle_drift"] == 0.02  # shipped
     with pytest.raises(CaseError, match=r"pool.settle_drift must be a number in \[0, 1\), got 1.5"):
         load_case("biaxial-drained-localising", overrides=["pool.settle_drift=1.5"])
+    assert material_options(case, 16)["settle_windows"] == 1  # the default: one window
+    windows = load_case("biaxial-drained-rough", overrides=["pool.settle_drift=0.03", "pool.settle_windows=8"])
+    assert material_options(windows, 16)["settle_windows"] == 8
+    with pytest.raises(CaseError, match=r"pool.settle_windows = 0: expected a positive number"):
+        load_case("biaxial-drained-rough", overrides=["pool.settle_windows=0"])

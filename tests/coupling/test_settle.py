@@ -22,9 +22,12 @@ def loading_spec(small_spec):
     return dataclasses.replace(small_spec, quasi_static=small_spec.quasi_static.loading_only())
 
 
-def _loaded(spec, cache, settle_drift: float) -> DemMaterial:
+def _loaded(spec, cache, settle_drift: float, settle_windows: int = 1) -> DemMaterial:
     """The material after one committed compression increment (its at-rest trial not yet asked)."""
-    material = DemMaterial(spec, 1, pool="inprocess", cache_dir=cache, tangent="secant", settle_drift=settle_drift)
+    material = DemMaterial(
+        spec, 1, pool="inprocess", cache_dir=cache, tangent="secant", settle_drift=settle_drift,
+        settle_windows=settle_windows,
+    )  # fmt: skip
     material.evaluate(np.diag([1.0 + 4e-4, 1.0 - 1e-3])[None], tangent=False)
     material.commit()
     return material
@@ -46,6 +49,63 @@ def test_a_drifting_state_is_replaced_by_its_drift_runs_end(loading_spec, rev_ca
     np.testing.assert_array_equal(P_rest[0], result.P)  # bitwise its drift run's end
     assert settled_keys[0] != keys[0]
     np.testing.assert_array_equal(RevState.from_bytes(settled_states[settled_keys[0]]).P, result.P)
+
+
+def _windows_at_rest(spec, cache, committed: RevState, n_windows: int) -> list:
+    """The ends of ``n_windows`` runs of min_steps at F fixed, one after the other from ``committed``."""
+    rev = Rev(spec, cache_dir=cache)
+    n_steps = spec.quasi_static.n_steps(np.eye(2))
+    state, ends = committed, []
+    for _ in range(n_windows):
+        _, state = rev.advance(state, np.zeros((2, 2)), keep_state=True, n_steps=n_steps)
+        ends.append(state)
+    return ends
+
+
+def _settling(spec, cache, settle_drift: float, settle_windows: int) -> tuple[DemMaterial, RevState]:
+    """A settling material resumed from one compression increment committed without settling, and that
+    committed state (so that it does not depend on the settling settings)."""
+    with _loaded(spec, cache, settle_drift=0.0) as plain:
+        states, committed_F = plain.export_states(), plain.committed_F.copy()
+    material = DemMaterial(
+        spec, 1, pool="inprocess", cache_dir=cache, tangent="secant", settle_drift=settle_drift,
+        settle_windows=settle_windows, states=states, committed_F=committed_F,
+    )  # fmt: skip
+    return material, RevState.from_bytes(states[1][states[0][0]])
+
+
+def test_settle_windows_run_on_while_the_last_window_drifts(loading_spec, rev_cache):
+    """settle_windows = 3, every window drifting above settle_drift |P|: the settled state is bitwise the
+    third window's end at F fixed, in three runs and one settling."""
+    material, committed = _settling(loading_spec, rev_cache, settle_drift=1e-12, settle_windows=3)
+    with material:
+        P_rest, _ = material.evaluate(material.committed_F.copy(), tangent=False)
+        assert (material.stats.last.settled, material.stats.last.runs) == (1, 3)
+    ends = _windows_at_rest(loading_spec, rev_cache, committed, 3)
+    for before, after in zip([committed, *ends[:-1]], ends, strict=True):
+        assert np.abs(after.P - before.P).max() > 1e-12 * np.abs(committed.P).max()  # every window drifts
+    np.testing.assert_array_equal(P_rest[0], ends[-1].P)
+
+
+def test_settle_windows_stop_after_the_first_window_at_rest(loading_spec, rev_cache):
+    """A settle_drift below the first window's drift but at or above a later one's: the settling stops after
+    that window, well before the 10 allowed."""
+    with _loaded(loading_spec, rev_cache, settle_drift=0.0) as plain:
+        keys, states = plain.export_states()
+    committed = RevState.from_bytes(states[keys[0]])
+    ends = _windows_at_rest(loading_spec, rev_cache, committed, 4)
+    scale = np.abs(committed.P).max()
+    drifts = [np.abs(a.P - b.P).max() / scale for b, a in zip([committed, *ends[:-1]], ends, strict=True)]
+    settle_drift = min(drifts[1:]) * (1 + 1e-9)
+    if not settle_drift < drifts[0]:
+        pytest.skip(f"this sample's first window drifts the least ({drifts}): no threshold to test")
+    expected = next(k for k, d in enumerate(drifts) if d <= settle_drift)  # index of the last window run
+    material, _ = _settling(loading_spec, rev_cache, settle_drift=settle_drift, settle_windows=10)
+    with material:
+        P_rest, _ = material.evaluate(material.committed_F.copy(), tangent=False)
+        assert (material.stats.last.settled, material.stats.last.runs) == (1, expected + 1)
+    assert expected >= 1
+    np.testing.assert_array_equal(P_rest[0], ends[expected].P)
 
 
 def test_a_state_drifting_less_than_settle_drift_stays(loading_spec, rev_cache):
@@ -71,6 +131,8 @@ def test_a_settled_state_is_not_settled_again_within_its_step(loading_spec, rev_
 def test_settle_drift_must_be_a_fraction(loading_spec, rev_cache):
     with pytest.raises(CouplingSettingsError, match=r"settle_drift must be finite and >= 0, got -0\.1"):
         DemMaterial(loading_spec, 1, pool="inprocess", cache_dir=rev_cache, settle_drift=-0.1)
+    with pytest.raises(CouplingSettingsError, match=r"settle_windows must be an int >= 1, got 0"):
+        DemMaterial(loading_spec, 1, pool="inprocess", cache_dir=rev_cache, settle_windows=0)
 
 
 def test_a_run_resumed_from_its_states_settles_as_the_uninterrupted_one(loading_spec, rev_cache):
