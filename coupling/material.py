@@ -115,12 +115,9 @@ class DemMaterial:
         self.committed_F = np.tile(np.eye(2), (self.n_gauss_points, 1, 1))
         if committed_F is not None:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
-        self._trial_F: np.ndarray | None = None
-        self._trial_P: np.ndarray | None = None
+        self._no_trial()
         self._init_tangent_memory(tangent_memory or {})
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
-        self._trial_void_ratio: np.ndarray | None = None
-        self._trial_noise: np.ndarray | None = None
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
         # Identical points get identical answers across workers (coupling.identity); with dedupe only.
         self._identity = (
@@ -128,12 +125,19 @@ class DemMaterial:
             if self.dedupe
             else None
         )
-        self._trial_increments: np.ndarray | None = None
         self.trust_states = bool(trust_states)
         self.drift_floor = bool(drift_floor)
         self.settle_drift = float(settle_drift)
         self.settle_windows = int(settle_windows)
         self._setup(cache_dir, threads, states)
+
+    def _no_trial(self) -> None:
+        """No trial evaluated yet: its F, P (n_gp, 2, 2), void ratios (n_gp,), noise and increments."""
+        self._trial_F: np.ndarray | None = None
+        self._trial_P: np.ndarray | None = None
+        self._trial_void_ratio: np.ndarray | None = None
+        self._trial_noise: np.ndarray | None = None
+        self._trial_increments: np.ndarray | None = None
 
     def _setup(self, cache_dir, threads: int, states) -> None:
         spec_dict = self.spec.to_dict()
