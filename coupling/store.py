@@ -40,6 +40,11 @@ def state_key(*parts: bytes | str) -> str:
     return digest.hexdigest()
 
 
+def _rest_steps(rev) -> int:
+    """The DEM steps of a run at dF = 0 (min_steps): a drift window, and a zero increment's offsets."""
+    return rev.spec.quasi_static.n_steps(np.eye(2))
+
+
 @dataclass
 class _Trial:
     """What is known of one trial (committed state + increment) within the current step."""
@@ -219,7 +224,7 @@ class GaussPointStore:
         if committed_key not in self._drift:
             committed = self._states[committed_key]
             rev = self._rev_for(committed)
-            n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
+            n_steps = _rest_steps(rev)
             if self.settle_drift > 0 and committed_key not in self._settled_keys:
                 # Its end may become the committed state (_settled): left unsaved until then.
                 result, end = pending_runs.advance(rev, committed, np.zeros((2, 2)), n_steps=n_steps)
@@ -248,8 +253,7 @@ class GaussPointStore:
             return committed_key
         drift = self.drift(committed_key, stats)
         drift_end = self._drift_end.pop(committed_key, None)  # its live scene is free again unless settling
-        scale = np.abs(np.asarray(committed.P)).max()
-        threshold = self.settle_drift * scale
+        threshold = self.settle_drift * np.abs(np.asarray(committed.P)).max()
         if drift.max() <= threshold:
             return committed_key
         # Over several windows the threshold decides where the settling ends: both belong to its key.
@@ -271,7 +275,7 @@ class GaussPointStore:
         before drifted by more than ``threshold`` (|P| units); returns the end, its void ratio and the windows
         run in all (the first is the drift run that made ``state``)."""
         rev = self._rev_for(state)
-        n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
+        n_steps = _rest_steps(rev)
         windows = 1
         while windows < self.settle_windows and drift.max() > threshold:
             result, end = rev.advance(state, np.zeros((2, 2)), keep_state=True, n_steps=n_steps)
@@ -301,7 +305,7 @@ class GaussPointStore:
         drift = self._drift_noise(committed_key, rev, stats)
         noise = noise if drift is None else drift
         stats.saved_runs += 1
-        n_steps = rev.spec.quasi_static.n_steps(np.eye(2))
+        n_steps = _rest_steps(rev)
         trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio, noise)
         self._trials[trial_key] = trial
         return trial
