@@ -34,7 +34,7 @@ import time
 import numpy as np
 
 from coupling.errors import CouplingError, ProtocolError, WorkerError
-from coupling.pools import _Exchanging, raise_failures, serve
+from coupling.pools import _Exchanging, delivered, raise_failures, serve
 from coupling.protocol import Ack, EvaluateReply, Shutdown
 
 log = logging.getLogger(__name__)
@@ -271,7 +271,7 @@ class MpiPool(_Exchanging):
             source, reply = self._link.receive(TAG_REPLY, pending, self._lost)
             if source not in pending:
                 raise ProtocolError(f"a reply from MPI rank {source}, which was asked nothing")
-            replies[source - 1] = reply
+            replies[source - 1] = delivered(source - 1, reply)
             pending.discard(source)
         self._link.complete(requests, ranks, self._lost)
         raise_failures(replies)

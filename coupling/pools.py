@@ -25,12 +25,14 @@ import numpy as np
 from coupling.errors import CouplingSettingsError, ProtocolError, WorkerDied, WorkerError
 from coupling.faults import FAULT_ENV, injected_fault
 from coupling.protocol import (
+    MAX_LOG_RECORDS,
     Ack,
     Commit,
     Evaluate,
     EvaluateReply,
     ExportStates,
     Failure,
+    Logged,
     Revert,
     Setup,
     Shutdown,
@@ -139,10 +141,50 @@ def _fault(worker: int) -> tuple[str, int] | None:
     return injected_fault(str(worker))
 
 
+class _LogCollector(logging.Handler):
+    """Keeps a worker's log records (INFO and above) until its next reply takes them along (serve)."""
+
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.records: list[tuple[int, str, str]] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if record.exc_info:
+            message += "\n" + logging.Formatter().formatException(record.exc_info)
+        self.records.append((record.levelno, record.name, message))
+
+    def take(self, reply):
+        """``reply`` in a Logged envelope with the records kept since the last one (as is when none)."""
+        if not self.records:
+            return reply
+        records, self.records = self.records, []
+        kept = tuple(records[:MAX_LOG_RECORDS])
+        return Logged(reply, kept, dropped=len(records) - len(kept))
+
+
+def delivered(worker: int, reply):
+    """``reply`` out of its Logged envelope, once its worker's records are logged on this side under their
+    own logger names, prefixed by the worker (so they reach the run log, coupling.run)."""
+    if not isinstance(reply, Logged):
+        return reply
+    for level, name, message in reply.records:
+        logging.getLogger(name).log(level, "worker %d: %s", worker, message)
+    if reply.dropped:
+        log.warning("worker %d: %d more log records of one call not forwarded", worker, reply.dropped)
+    return reply.reply
+
+
 def serve(worker: int, connection) -> None:
-    """A worker's loop: a store, and one reply for every pickled message until Shutdown."""
+    """A worker's loop: a store, and one reply for every pickled message until Shutdown. The records this
+    process logs at INFO and above travel with the replies (delivered)."""
     from yade_rev.errors import RevError
 
+    collector = _LogCollector()
+    root = logging.getLogger()
+    root.addHandler(collector)
+    if root.getEffectiveLevel() > logging.INFO:
+        root.setLevel(logging.INFO)
     store = GaussPointStore(worker)
     fault, evaluations = _fault(worker), 0
     while True:
@@ -164,7 +206,7 @@ def serve(worker: int, connection) -> None:
         except Exception as error:  # the FEM side raises it, with the worker's traceback
             text = f"{type(error).__name__}: {error}"
             reply = Failure(worker, text, traceback.format_exc(), material=isinstance(error, RevError))
-        connection.send(reply)
+        connection.send(collector.take(reply))
 
 
 #: The coordinator's pid, given to each worker process, to catch a parent that died before the worker
@@ -237,7 +279,7 @@ class ProcessPool(_Exchanging):
                 replies.append(None)
                 continue
             try:
-                replies.append(connection.recv())
+                replies.append(delivered(worker, connection.recv()))
             except EOFError:
                 dead[worker] = f"died (exit code {self._processes[worker].wait()})"
                 replies.append(None)

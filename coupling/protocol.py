@@ -178,6 +178,22 @@ class Shutdown:
 
 
 @dataclass(frozen=True)
+class Logged:
+    """A worker process's reply with the log records it emitted while making it (INFO and above): its own
+    log is not the run's, so they travel with the reply and the pool logs them on the FEM side
+    (coupling.pools.delivered). records: (level, logger name, message) each, at most MAX_LOG_RECORDS."""
+
+    reply: object
+    records: tuple[tuple[int, str, str], ...]
+    dropped: int = 0
+    version: int = PROTOCOL_VERSION
+
+
+#: A bound on the records one reply carries (a REV warning repeated per run must not flood the pipe).
+MAX_LOG_RECORDS = 100
+
+
+@dataclass(frozen=True)
 class Failure:
     """A worker could not carry out a request: the exception's type, text and traceback; ``material``:
     the REV itself failed (a yade_rev.RevError: an increment it cannot follow), which fem treats as a

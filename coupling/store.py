@@ -265,7 +265,7 @@ class GaussPointStore:
             self._states[settled_key] = saved
             self._committed_reading[settled_key] = (void_ratio, drift)
             stats.settled += 1
-            log.info("worker %d: gp %d settled over %d window(s) (drift %.2e)", self.worker, gp, windows, drift.max())
+            log.info("gp %d settled over %d window(s) (drift %.2e)", gp, windows, drift.max())
         self._settled_keys.add(settled_key)
         self._committed[gp] = settled_key
         return settled_key

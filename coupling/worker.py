@@ -7,7 +7,6 @@ chatter) and serves pickled protocol messages until Shutdown or end of input.
 from __future__ import annotations
 
 import ctypes
-import logging
 import os
 import signal
 import sys
@@ -39,7 +38,7 @@ def main(argv: list[str]) -> None:
     _die_with_parent()
     # Ctrl-C reaches the whole process group: the coordinator decides (it stops after the current step).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.basicConfig(level=logging.WARNING, format=f"worker {worker} %(levelname)s %(name)s: %(message)s")
+    # No handler of its own: serve sends the records with the replies, into the run log (coupling.pools).
     serve(worker, _Duplex(Connection(write_fd, readable=False), Connection(read_fd, writable=False)))
 
 

@@ -165,6 +165,13 @@ def test_run_log_has_busy_and_idle_time_of_every_rank(complete):
         assert all(float(value) >= 0 for entry in busy_idle for value in entry.split(":")[1].split("/")), line
 
 
+def test_records_of_worker_ranks_and_processes_reach_the_run_log(complete):
+    for pool in ("mpi", "process"):
+        text = (complete[pool] / "run.log").read_text()
+        for worker in (0, 1):
+            assert f"yade_rev.rev: worker {worker}: loaded the prepared REV" in text, f"{pool}: worker {worker}"
+
+
 def test_killed_rank_stops_the_run_naming_it_and_checkpoints_resume_across_pools(complete, tmp_path, cache_dir):
     """MPI, a rank killed -> resumed under the process pool, its driver killed -> resumed under MPI to the end
     (a process-pool worker killed is replaced without stopping the run: tests/coupling/test_recovery.py)."""
