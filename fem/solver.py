@@ -74,10 +74,11 @@ def solve(
         state, record, step_fields = _converged_step(disc, stepping, state, result, step)
         record.wall_time = time.perf_counter() - started
         record.evaluations = disc.evaluations - evaluations_before
+        # A converged iterate that asked for no tangent (tangent_on_demand) has no Newton energy: "-".
+        energy = "-" if np.isnan(record.energies[-1]) else f"{record.energies[-1]:.2e}"
         logger.info(
-            "step %d lam=%.6g: %d iterations, residual %.2e, energy %.2e, %d cut(s)",
-            record.step, record.load_factor, record.iterations,
-            record.residuals[-1], record.energies[-1], record.cuts,
+            "step %d lam=%.6g: %d iterations, residual %.2e, energy %s, %d cut(s)",
+            record.step, record.load_factor, record.iterations, record.residuals[-1], energy, record.cuts,
         )  # fmt: skip
         history.append(record)
         if keep_fields:
