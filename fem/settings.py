@@ -65,7 +65,7 @@ class NewtonSettings:
     search's trials resolve the noise, not a descent: measured on the localising specimen's fine mesh, the
     steps kept at their best iterate took 52 % of the REV runs at 3.6 runs per point and iterate; a branch
     of that run with this on reached the same load (1.66 % to 1.92 % axial strain) in 32 % fewer REV runs,
-    keeping more steps at their best iterate (11 of 26 against 7 of 50, all below acceptable_residual), and
+    keeping more steps at their best iterate (11 of 26 against 6 of 38, all below acceptable_residual), and
     the rough quick case took 21 % fewer (bench/diagnosis/README.md, section 16). False (default):
     stall_iterations alone decides.
     trust_radius: the largest change of an entry of F (at any Gauss point) that one correction, or the
