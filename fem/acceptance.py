@@ -55,9 +55,7 @@ class FloorAcceptance:
     residual makes no STALL_PROGRESS progress for ``stall_iterations`` iterates, keeps its best iterate
     (lowest residual, constraints holding) when that one's residual is <= ``acceptable_residual`` and,
     with ``floor_multiple``, <= floor_multiple x the iterate's own measured floor; with ``floor_acceptance``
-    also when, above that, it is <= floor_acceptance x its floor and <= ``floor_acceptance_cap``. With
-    ``stall_on_rise`` an attempt also stalls at an iterate (after its first) whose residual is not below its
-    predecessor's, when its best so far may be kept (NewtonSettings.stall_on_rise).
+    also when, above that, it is <= floor_acceptance x its floor and <= ``floor_acceptance_cap``.
 
     Newton calls ``reset`` at the start of each attempt, ``observe`` at every iterate after the
     predictor, and ``fallback`` when the attempt failed.
@@ -68,16 +66,12 @@ class FloorAcceptance:
     floor_multiple: float | None = None
     floor_acceptance: float | None = None
     floor_acceptance_cap: float = 0.1
-    stall_on_rise: bool = False
     best: Candidate | None = field(default=None, init=False)
     progress_residual: float = field(default=np.inf, init=False)
     progress_iterate: int = field(default=0, init=False)
-    first_iterate: int | None = field(default=None, init=False)
-    rise: tuple[float, float] | None = field(default=None, init=False)
 
     def reset(self) -> None:
         self.best, self.progress_residual, self.progress_iterate = None, np.inf, 0
-        self.first_iterate, self.rise = None, None
 
     def observe(self, k: int, iterate: Iterate, residuals: list[float], energies: list[float]) -> Outcome:
         """Note iterate k (whose norms are not yet in residuals, energies); STALLED or CONTINUE."""
@@ -94,19 +88,9 @@ class FloorAcceptance:
         if k - self.progress_iterate >= self.stall_iterations:
             # Accepted by fallback() when the best is acceptable; otherwise the step is cut at once.
             return Outcome.STALLED
-        if self.first_iterate is None:
-            self.first_iterate = k
-        elif self.stall_on_rise and residual >= residuals[-1] and self.fallback() is not None:
-            self.rise = (residuals[-1], residual)
-            return Outcome.STALLED
         return Outcome.CONTINUE
 
     def stall_message(self, k: int, residual: float) -> str:
-        if self.rise is not None:
-            return (
-                f"residual {residual:.3e}: no decrease from {self.rise[0]:.3e} along the last correction "
-                f"(iterate {k}), stall_on_rise"
-            )
         return (
             f"residual {residual:.3e}: no {1 - STALL_PROGRESS:.0%} progress on "
             f"{self.progress_residual:.3e} (iterate {self.progress_iterate}) for "

@@ -58,16 +58,6 @@ class NewtonSettings:
     such an iterate. A stalled attempt whose best residual is above acceptable_residual fails at once (the
     step is cut) instead of running on to max_iterations: measured on the rough-platen case, such attempts
     crawl at about 1 % per iterate for minutes and the half step converges in 4-5 iterates.
-    stall_on_rise: with acceptable_residual, an attempt also stops as stalled at the first iterate (after the
-    first one of the attempt) whose residual does not fall below its predecessor's, i.e. the line search found
-    no decrease along the last correction, when its best iterate so far may be kept: that best iterate is
-    kept then instead of stall_iterations iterates later. For a noisy material near its floor the line
-    search's trials resolve the noise, not a descent: measured on the localising specimen's fine mesh, the
-    steps kept at their best iterate took 52 % of the REV runs at 3.6 runs per point and iterate; a branch
-    of that run with this on reached the same load (1.66 % to 1.92 % axial strain) in 32 % fewer REV runs,
-    keeping more steps at their best iterate (11 of 26 against 6 of 38, all below acceptable_residual), and
-    the rough quick case took 21 % fewer (bench/diagnosis/README.md, section 16). False (default):
-    stall_iterations alone decides.
     trust_radius: the largest change of an entry of F (at any Gauss point) that one correction, or the
     predictor from the committed state, may make. A longer one is shortened to the largest step length
     that stays within it (a trust region around the iterate; line search then starts from that length),
@@ -117,7 +107,6 @@ class NewtonSettings:
     tangent_on_demand: bool = False
     acceptable_residual: float | None = None
     stall_iterations: int = 3
-    stall_on_rise: bool = False
     trust_radius: float | None = None
     refresh_below: float = 0.5
     retry_fresh_tangent: bool = True
@@ -146,9 +135,6 @@ class NewtonSettings:
                 f"acceptable_residual must be None or finite and >= residual_tolerance "
                 f"({self.residual_tolerance!r}), got {self.acceptable_residual!r}",
             )
-        require(
-            isinstance(self.stall_on_rise, bool), f"stall_on_rise must be true or false, got {self.stall_on_rise!r}"
-        )
         require(
             isinstance(self.stall_iterations, int) and self.stall_iterations >= 1,
             f"stall_iterations must be an integer >= 1, got {self.stall_iterations!r}",

@@ -203,7 +203,7 @@ def _attempt(
     if settings.acceptable_residual is not None:
         acceptance = FloorAcceptance(
             settings.acceptable_residual, settings.stall_iterations, settings.floor_multiple,
-            settings.floor_acceptance if last else None, settings.floor_acceptance_cap, settings.stall_on_rise,
+            settings.floor_acceptance if last else None, settings.floor_acceptance_cap,
         )  # fmt: skip
     system = disc.system(u, lam, settings.trust_radius)
     return newton(

@@ -29,8 +29,7 @@ FAILED = re.compile(r"fem\.solver: step \d+ to lam=\S+ failed \((?:.*\(iterate (
 DONE = re.compile(r"fem\.solver: step (\d+) lam=\S+: (\d+) iterations")
 #: a step kept at its best iterate: its attempt ran on for the stall's iterates after the best one's
 KEPT = re.compile(
-    r"fem\.newton: step to lam=\S+: accepted iterate \d+ at the noise floor"
-    r".*\(iterate (\d+)\)(?: for (\d+) iterates|, stall_on_rise)"
+    r"fem\.newton: step to lam=\S+: accepted iterate \d+ at the noise floor.*\(iterate (\d+)\) for (\d+) iterates"
 )
 
 
@@ -43,7 +42,7 @@ def iterates_per_step(log: Path, n_steps: int) -> np.ndarray:
             best, after = failed.groups()
             attempt.append(np.nan if best is None else int(best) + int(after) + 1)
         elif kept := KEPT.search(line):
-            last = int(kept.group(1)) + int(kept.group(2) or 0) + 1  # stall_on_rise names its last iterate
+            last = int(kept.group(1)) + int(kept.group(2)) + 1
         elif done := DONE.search(line):
             step = int(done.group(1))
             if step <= n_steps:  # a resumed run logs the steps after its checkpoint again: the last wins

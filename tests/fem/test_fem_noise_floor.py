@@ -132,26 +132,3 @@ def test_floor_acceptance_keeps_a_stalled_best_only_on_the_last_attempt_a_step_m
     first = result.history[0]
     assert first.cuts == 2 and first.increment == pytest.approx(0.25) and first.noise_floor
     assert all(r.noise_floor and r.residuals[-1] <= 10.0 * r.floor for r in result.history)
-
-
-def test_stall_on_rise_keeps_the_best_iterate_at_the_first_rise():
-    """A noisy attempt whose residual rises above its predecessor's with an acceptable best so far stops
-    there (stall_on_rise), keeping that best iterate; companion: without it the attempt runs on until
-    stall_iterations iterates pass without progress (here 52 evaluations against 10, to a lower best)."""
-    settings = NewtonSettings(
-        residual_tolerance=1e-6, criterion="residual", max_iterations=30, acceptable_residual=1e-2,
-        stall_iterations=6, line_search=True, line_search_rule="residual", line_search_max=2,
-    )  # fmt: skip
-    stepping = Stepping(n_steps=1, min_increment=1.0)
-    (late,) = solve(_noisy_problem(), stepping, settings).history
-    (early,) = solve(_noisy_problem(), stepping, dataclasses.replace(settings, stall_on_rise=True)).history
-    assert late.noise_floor and early.noise_floor
-    assert early.evaluations < late.evaluations, (early.evaluations, late.evaluations)
-    assert early.residuals[-1] <= settings.acceptable_residual
-    # It stopped at a rise: the iterate after the kept one was not below its predecessor.
-    assert early.iterations == early.residuals.index(min(early.residuals))
-
-
-def test_stall_on_rise_is_validated():
-    with pytest.raises(ValueError, match="stall_on_rise must be true or false, got 1"):
-        NewtonSettings(stall_on_rise=1)
