@@ -147,8 +147,12 @@ class _LogCollector(logging.Handler):
     def __init__(self):
         super().__init__(logging.INFO)
         self.records: list[tuple[int, str, str]] = []
+        self.dropped = 0
 
     def emit(self, record: logging.LogRecord) -> None:
+        if len(self.records) >= MAX_LOG_RECORDS:  # counted, not kept: a flood stays out of memory too
+            self.dropped += 1
+            return
         message = record.getMessage()
         if record.exc_info:
             message += "\n" + logging.Formatter().formatException(record.exc_info)
@@ -158,9 +162,9 @@ class _LogCollector(logging.Handler):
         """``reply`` in a Logged envelope with the records kept since the last one (as is when none)."""
         if not self.records:
             return reply
-        records, self.records = self.records, []
-        kept = tuple(records[:MAX_LOG_RECORDS])
-        return Logged(reply, kept, dropped=len(records) - len(kept))
+        envelope = Logged(reply, tuple(self.records), dropped=self.dropped)
+        self.records, self.dropped = [], 0
+        return envelope
 
 
 def delivered(worker: int, reply):
