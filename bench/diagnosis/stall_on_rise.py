@@ -8,9 +8,9 @@ k - 1's (the residual line search found no decrease along the last correction) s
 iterate so far is one the attempt could keep (``fallback()``), instead of running on until
 ``stall_iterations`` iterates pass without 10 % progress. Each such stop is logged (logger
 ``bench.diagnosis.stall_on_rise``, in the run log). Measured in bench/diagnosis/README.md, section 16: 21 %
-fewer REV runs on the rough quick case and 32 % on a branch of the fine localising run, but even with the
-shipped rule on the coarse localising run from the start, with three times the steps kept at their best
-iterate: not adopted.
+fewer REV runs on the rough quick case and 32 % on a branch of the fine localising run, but the coarse
+localising run with it from the start kept almost three times the steps at their best iterate and stopped at
+3.57 % (the shipped rule: complete to 5 %): not adopted.
 """
 
 from __future__ import annotations
