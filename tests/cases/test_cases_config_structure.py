@@ -7,6 +7,7 @@ import json
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -116,13 +117,17 @@ def test_the_case_holds_the_built_objects_once():
 
 
 def test_the_shared_block_lives_in_the_base_file():
-    """The four case files name base.toml; it is not a case; the cases set no tangent, rev, pool."""
+    """The four case files name base.toml; it is not a case; the cases set no tangent, rev, and none of
+    base.toml's pool settings (the rough case adds its settling of collapsing REVs)."""
     assert "base" not in [p.stem for p in list_cases()]
+    base_pool = tomllib.loads((ROOT / "cases" / "base.toml").read_text())["pool"]
     for name in PAPER:
         text = (ROOT / "cases" / f"{name}.toml").read_text()
         assert 'base = "base.toml"' in text
-        for section in ("[rev]", "[tangent]", "[pool]"):
+        for section in ("[rev]", "[tangent]"):
             assert section not in text, f"{name}.toml repeats {section}"
+        repeated = set(tomllib.loads(text).get("pool", {})) & set(base_pool)
+        assert not repeated, f"{name}.toml repeats base.toml's pool settings {sorted(repeated)}"
     with pytest.raises(CaseError, match="unknown case 'base'"):
         load_case("base")
 
@@ -172,10 +177,13 @@ def test_validating_a_case_does_not_load_yade():
 
 def test_pool_settle_drift_reaches_the_material_and_is_validated():
     """[pool] settle_drift goes to coupling.DemMaterial only when set; a value outside [0, 1) is refused."""
-    assert "settle_drift" not in material_options(load_case("biaxial-drained-rough"), 16)
-    case = load_case("biaxial-drained-rough", overrides=["pool.settle_drift=0.03"])
+    assert "settle_drift" not in material_options(load_case("biaxial-drained-lubricated"), 16)
+    assert "settle_drift" not in material_options(load_case("biaxial-drained-rough", preset="quick"), 16)
+    case = load_case("biaxial-drained-lubricated", overrides=["pool.settle_drift=0.03"])
     assert material_options(case, 16)["settle_drift"] == 0.03
     assert material_options(load_case("biaxial-drained-localising"), 128)["settle_drift"] == 0.02  # shipped
+    rough = material_options(load_case("biaxial-drained-rough"), 16)  # shipped: 3 windows (a slow collapse)
+    assert (rough["settle_drift"], rough["settle_windows"]) == (5e-3, 3)
     with pytest.raises(CaseError, match=r"pool.settle_drift must be a number in \[0, 1\), got 1.5"):
         load_case("biaxial-drained-localising", overrides=["pool.settle_drift=1.5"])
     assert material_options(case, 16)["settle_windows"] == 1  # the default: one window
