@@ -26,22 +26,22 @@ from fem import acceptance, newton
 
 log = logging.getLogger("bench.diagnosis.short_search_on_stall")
 _observe, _search = acceptance.FloorAcceptance.observe, newton.residual_line_search
-_stalling = {"now": False, "count": 0}
-_trials = 1
+_state = {"stalling": False, "count": 0, "trials": 1}
 
 
 def _observe_patched(self, k, iterate, residuals, energies):
     outcome = _observe(self, k, iterate, residuals, energies)
-    _stalling["now"] = k > self.progress_iterate and self.fallback() is not None
+    _state["stalling"] = k > self.progress_iterate and self.fallback() is not None
     return outcome
 
 
 def _search_patched(system, settings, x, mu, dx, mu_new, residual, s=1.0):
-    if not _stalling["now"]:
+    if not _state["stalling"]:
         return _search(system, settings, x, mu, dx, mu_new, residual, s)
-    _stalling["count"] += 1
-    log.info("shortened line search %d (residual %.3e, %d trial(s))", _stalling["count"], residual, _trials)
-    short = dataclasses.replace(settings, line_search_max=min(_trials, settings.line_search_max))
+    _state["count"] += 1
+    trials = _state["trials"]
+    log.info("shortened line search %d (residual %.3e, %d trial(s))", _state["count"], residual, trials)
+    short = dataclasses.replace(settings, line_search_max=min(trials, settings.line_search_max))
     return _search(system, short, x, mu, dx, mu_new, residual, s)
 
 
@@ -49,7 +49,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--trials", type=int, default=1)
     options, rest = parser.parse_known_args(sys.argv[1:])
-    _trials = options.trials
+    _state["trials"] = options.trials
     acceptance.FloorAcceptance.observe = _observe_patched
     newton.residual_line_search = _search_patched
     sys.exit(cases_main(rest))
