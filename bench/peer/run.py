@@ -33,12 +33,15 @@ CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-r
 # followed by yade_rev's default relaxation (the shipped cases do not relax since session 6: cases/base.toml);
 # "fixed-steps": the load steps the peer takes (1e-3, cut only when they fail; the rough case otherwise
 # sizes them by its worst point, solver.stepping.target_dF); "elastic": the peer's tangent is
-# utils.getStressAndTangent, the contact stiffness.
+# utils.getStressAndTangent, the contact stiffness. "peer-rate-unsettled": the peer's rate without the rough
+# case file's settling of drifting REVs (pool.settle_drift, set for our rate: at the peer's, the states are further
+# from rest and drift more; bench/peer/README.md).
 PEER_RATE = ["rev.quasi_static.steps_per_strain=1e5", "rev.quasi_static.min_steps=2"]
 RELAXED = list(relaxation_overrides(QuasiStatic()))
 VARIANTS = {
     "default": [],
     "peer-rate": [*PEER_RATE, *relaxation_overrides(QuasiStatic().loading_only())],
+    "peer-rate-unsettled": [*PEER_RATE, *relaxation_overrides(QuasiStatic().loading_only()), "pool.settle_drift=0.0"],
     "peer-rate-relaxed": [*PEER_RATE, *RELAXED],
     "relaxed": RELAXED,
     "fixed-steps": ["solver.stepping.target_dF=1.0"],
