@@ -18,6 +18,7 @@ split by weight (largest first, to the least loaded worker), a static split that
 
 from __future__ import annotations
 
+import argparse
 import atexit
 import logging
 import sys
@@ -114,10 +115,15 @@ def weights_report(folder: str, n_workers: int) -> None:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:2] == ["--weights"]:
+    if sys.argv[1:2] == ["--weights"]:  # otherwise every argument is cases' (--workers too)
+        parser = argparse.ArgumentParser(prog="balance.py")
+        parser.add_argument("--weights", required=True, metavar="RUN_FOLDER")
+        parser.add_argument("--workers", type=int, default=2)
+        options = parser.parse_args()
+        if options.workers < 1:
+            parser.error(f"--workers {options.workers}: expected a whole number >= 1")
         logging.basicConfig(level=logging.INFO, format="%(message)s")
-        workers = int(sys.argv[sys.argv.index("--workers") + 1]) if "--workers" in sys.argv else 2
-        weights_report(sys.argv[2], workers)
+        weights_report(options.weights, options.workers)
         sys.exit(0)
     for _name in ("evaluate", "commit", "revert", "export_states", "setup"):
         setattr(pools._Exchanging, _name, _timed(_name, getattr(pools._Exchanging, _name)))

@@ -37,11 +37,12 @@ CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-r
 # case file's settling of drifting REVs (pool.settle_drift, set for our rate: at the peer's, the states are further
 # from rest and drift more; bench/peer/README.md).
 PEER_RATE = ["rev.quasi_static.steps_per_strain=1e5", "rev.quasi_static.min_steps=2"]
+PEER_LOADING = [*PEER_RATE, *relaxation_overrides(QuasiStatic().loading_only())]
 RELAXED = list(relaxation_overrides(QuasiStatic()))
 VARIANTS = {
     "default": [],
-    "peer-rate": [*PEER_RATE, *relaxation_overrides(QuasiStatic().loading_only())],
-    "peer-rate-unsettled": [*PEER_RATE, *relaxation_overrides(QuasiStatic().loading_only()), "pool.settle_drift=0.0"],
+    "peer-rate": PEER_LOADING,
+    "peer-rate-unsettled": [*PEER_LOADING, "pool.settle_drift=0.0"],
     "peer-rate-relaxed": [*PEER_RATE, *RELAXED],
     "relaxed": RELAXED,
     "fixed-steps": ["solver.stepping.target_dF=1.0"],
