@@ -6,8 +6,8 @@ CASE (default biaxial-drained-rough: 400 discs) gives the REV spec. In this proc
 little apart (as a worker holds for its points), then, switching among them as a worker does, each restored
 (``Rev.restore``) and run N DEM steps (default 52, a run at the peer's loading rate): the restore's time, the
 first five steps' and the last twenty's per step; the same spec's long run (2000 steps on one live scene); a
-whole ``Rev.deform`` of N steps after a restore; a save. Section 18 of bench/diagnosis/README.md and the
-sixteenth session's rerun in bench/peer/README.md quote it.
+whole ``Rev.deform`` of N steps after a restore; a save. The sixteenth session's rerun in bench/peer/README.md
+quotes it (logs/short-run-cost-s16.log).
 """
 
 from __future__ import annotations
