@@ -77,11 +77,12 @@ def report() -> None:
         busiest / mean,
         walls.sum() - busiest,
     )
+    busiest_steps, mean_steps = steps.max(axis=1).sum(), steps.mean(axis=1).sum()
     log.info(
         "DEM steps: busiest worker %d, mean %d (makespan / mean %.3f); per worker in all %s",
-        steps.max(axis=1).sum(),
-        steps.mean(axis=1).sum(),
-        steps.max(axis=1).sum() / steps.mean(axis=1).sum(),
+        busiest_steps,
+        mean_steps,
+        busiest_steps / mean_steps,
         steps.sum(axis=0).astype(int).tolist(),
     )
 

@@ -14,12 +14,9 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import time
 
 import numpy as np
-
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import yade_rev
 from cases.config import load_case
