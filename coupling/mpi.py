@@ -36,6 +36,7 @@ import numpy as np
 from coupling.errors import CouplingError, ProtocolError, WorkerError
 from coupling.pools import _Exchanging, delivered, raise_failures, serve
 from coupling.protocol import Ack, EvaluateReply, Shutdown
+from yade_rev import allocator
 
 log = logging.getLogger(__name__)
 
@@ -63,8 +64,9 @@ def mpiexec_command(n_ranks: int, argv: list[str], python: str = sys.executable)
 
 
 def loopback_env(base: dict | None = None) -> dict:
-    """``base`` (default: os.environ) with Open MPI kept on loopback and one YADE thread per rank."""
-    return {**(os.environ if base is None else base), **LOOPBACK_MCA, "OMP_NUM_THREADS": "1"}
+    """``base`` (default: os.environ) with Open MPI kept on loopback, one YADE thread per rank and the ranks'
+    allocator (yade_rev.allocator: jemalloc unless ``$YADE_REV_ALLOCATOR`` says otherwise)."""
+    return {**allocator.environment(base), **LOOPBACK_MCA, "OMP_NUM_THREADS": "1"}
 
 
 class _Link:
@@ -192,6 +194,11 @@ def start(timeout: float | None = None) -> bool:
     os.environ["OMP_NUM_THREADS"] = "1"  # one YADE thread per rank, before YADE is first imported
     worker = session.rank - 1
     log.info("MPI rank %d (pid %d) serves as worker %d of %d", session.rank, os.getpid(), worker, session.size - 1)
+    if allocator.requested() == "jemalloc" and not os.environ.get("LD_PRELOAD") and allocator.jemalloc_library():
+        log.warning(
+            "MPI rank %d runs on the system allocator, whose churned heap slows a long run's DEM steps: launch "
+            "with mpiexec -x LD_PRELOAD=%s (yade_rev.allocator)", session.rank, allocator.jemalloc_library(),
+        )  # fmt: skip
     try:
         serve(worker, _RankConnection(session.link))
     except BaseException as error:  # lost rank 0, or an MPI error: never leave the job hanging

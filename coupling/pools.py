@@ -40,6 +40,7 @@ from coupling.protocol import (
     check_version,
 )
 from coupling.store import GaussPointStore
+from yade_rev import allocator
 
 log = logging.getLogger(__name__)
 
@@ -234,7 +235,7 @@ class ProcessPool(_Exchanging):
         self.n_workers = n_workers
         self._root = str(Path(__file__).resolve().parents[1])
         self._env = {
-            **os.environ,
+            **allocator.environment(),  # jemalloc: a churned glibc heap slows the DEM step (yade_rev.allocator)
             "OMP_NUM_THREADS": str(threads),
             "YADE_REV_THREADS": str(threads),
             "PYTHONPATH": os.pathsep.join(filter(None, [self._root, os.environ.get("PYTHONPATH")])),
