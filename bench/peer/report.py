@@ -310,6 +310,11 @@ def _splits(sides: dict[str, Side]) -> list[str]:
     return out
 
 
+def ours_allocator(runs: dict) -> str:
+    """What our runs' REV workers ran on, as the record says (records before the seventeenth session: not said)."""
+    return runs["settings"].get("ours_allocator", "not recorded")
+
+
 def write(out: Path, runs: dict) -> str:
     """Write OUT/bench-peer.md and OUT/bench-peer.json; returns the markdown."""
     s = runs["settings"]
@@ -317,6 +322,9 @@ def write(out: Path, runs: dict) -> str:
     lines = [
         f"# FEM x DEM side by side with YADE's FEMxDEM: {s['discs']} discs, 16 Gauss points, "
         f"steps of 1e-3 to {s['strain']:g}, {s['workers']} workers",
+        "",
+        f"Allocators: our REV workers {ours_allocator(runs)} (yade_rev.allocator); the peer's processes "
+        f"{', '.join(sorted({runs[n].get('allocator', 'system') for n in runs if n.startswith('peer-')}))}.",
         "",
     ]
     numbers, verdicts, splits = {}, [], []

@@ -23,6 +23,7 @@ from pathlib import Path
 from bench.peer import adapter, report
 from bench.peer.measure import run_child
 from cases.config import relaxation_overrides
+from yade_rev import allocator
 from yade_rev.spec import QuasiStatic
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -63,6 +64,9 @@ class Settings:
     elastic_timeout: float = 900.0
     out: Path = ROOT / "runs" / "bench-peer"
     seed: int = 0
+    # The peer's processes run on the system allocator, as shipped; "jemalloc" preloads ours
+    # (yade_rev.allocator: our REV workers' default) into them too, to compare like with like.
+    peer_allocator: str = "system"
 
     @property
     def n_steps(self) -> int:
@@ -146,9 +150,11 @@ def run_peer(s: Settings, case: str, packing: dict) -> dict:
     }
     (folder / "job.json").write_text(json.dumps(job, indent=1))
     env = adapter.escript_env(_env())
+    if s.peer_allocator == "jemalloc":  # its multiprocessing Pool forks: the workers inherit the preload
+        env["LD_PRELOAD"] = allocator.jemalloc_library()
     argv = [PYTHON, "-m", "bench.peer.peer_side", str(folder / "job.json")]
     child = run_child(argv, log=s.out / f"peer-{case}.log", env=env, cwd=folder, timeout=s.timeout)
-    return {"child": asdict(child), "folder": str(folder)}
+    return {"child": asdict(child), "folder": str(folder), "allocator": s.peer_allocator}
 
 
 def parse(argv: list[str] | None) -> tuple[Settings, bool, tuple[str, ...]]:
@@ -169,7 +175,15 @@ def parse(argv: list[str] | None) -> tuple[Settings, bool, tuple[str, ...]]:
     )
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "bench-peer")
     p.add_argument("--seed", type=int, default=0, help="the REV sample's seed (rev.seed), for both codes (default 0)")
+    p.add_argument(
+        "--peer-allocator",
+        choices=("system", "jemalloc"),
+        default="system",
+        help="the peer's processes' malloc: system (as shipped, default) or jemalloc (our REV workers')",
+    )
     a = p.parse_args(argv)
+    if a.peer_allocator == "jemalloc" and allocator.jemalloc_library() is None:
+        p.error("--peer-allocator jemalloc: libjemalloc2 is not installed (make deps installs it)")
     if a.seed < 0:
         p.error(f"--seed {a.seed}: expected a whole number >= 0")
     cases, variants = tuple(a.cases.split(",")), tuple(a.variants.split(","))
@@ -187,6 +201,7 @@ def parse(argv: list[str] | None) -> tuple[Settings, bool, tuple[str, ...]]:
         elastic_timeout=a.elastic_timeout,
         out=a.out.resolve(),
         seed=a.seed,
+        peer_allocator=a.peer_allocator,
     )
     return settings, a.report_only, tuple(n for n in a.only.split(",") if n)
 
@@ -224,7 +239,9 @@ def main(argv: list[str] | None = None) -> int:
         seed = earlier["settings"].get("seed", 0)
         print(f"bench-peer: --only with --seed {s.seed} into {record}, made with --seed {seed}", file=sys.stderr)
         return 2
-    runs: dict = {"settings": {**asdict(s), "out": str(s.out)}, "packing": export(s)}
+    preload = allocator.environment(_env()).get("LD_PRELOAD", "")  # what our ProcessPool gives its workers
+    ours_allocator = "jemalloc" if "jemalloc" in preload else preload or "system"
+    runs: dict = {"settings": {**asdict(s), "out": str(s.out), "ours_allocator": ours_allocator}, "packing": export(s)}
     todo = jobs(s)
     if only:  # add these runs to an earlier invocation's (same settings but for the variants)
         runs = {**earlier, "packing": runs["packing"]}
