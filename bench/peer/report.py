@@ -278,7 +278,7 @@ def _verdict(case: str, peer: dict, ours: dict[str, dict]) -> list[str]:
         accurate = m["deviation"] <= peer["deviation"] if math.isfinite(m["deviation"]) else False
         if math.isfinite(m["time_2"]) and math.isfinite(peer["time_2"]):
             speed = peer["time_2"] / m["time_2"]
-            verdict = "met" if speed >= target else f"missed by a factor {target / speed:.1f}"
+            verdict = "met" if speed >= target else f"missed by a factor {target / speed:.2f}"
             text = f"{speed:.2f}x faster to 2 % (target {target:g}x: {verdict})"
         elif math.isfinite(m["time_2"]):
             speed = peer["wall_total"] / m["time_2"]
