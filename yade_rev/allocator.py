@@ -2,18 +2,18 @@
 
 A Gauss-point worker restores, runs and saves thousands of YADE scenes; every restore allocates a scene's
 bodies, states and contacts afresh, and under glibc's malloc they land, after a while, scattered through a
-churned heap. The DEM step then slows down: a 400-disc REV stepping at 216 us a step in a fresh process
-stepped at 380-475 us after 500-2000 restore-run-save cycles in one process, as the benchmark's workers did
-(their cost per DEM step grew from 250 to 400-460 us over a rough-platen run), while the same late states
-restored into a fresh process stepped at 190-210 us. With jemalloc preloaded the same cycles stay at
-210-240 us (bench/diagnosis/heap_churn.py, logs/heap-churn-s17.log). Results are bitwise the same: the
-allocator changes where YADE's objects live, not what it computes (the quick rough case, every stress
-and residual, compared in tests/coupling/test_allocator.py on a small case).
+churned heap. The DEM step then slows down: a 400-disc REV stepping at 229 us a step in a fresh process
+stepped at 458 us after 1500 restore-run-save cycles in one process, as the benchmark's workers did (their cost
+per DEM step grew from 250 to 400-460 us over a rough-platen run), while that run's late states restored into
+a fresh process stepped at 194-250 us. With jemalloc preloaded the same cycles stay at 219-300 us, with no trend
+(bench/diagnosis/heap_churn.py, logs/heap-churn-s17.log; bench/diagnosis/README.md, section 19). Results are
+bitwise the same: the allocator changes where YADE's objects live, not what it computes
+(tests/coupling/test_allocator.py; the quick rough case's run file, compared on both).
 
 A preload must be in a process's environment when it starts (loading a malloc into a running process
 would free glibc's blocks with jemalloc's ``free``): so this applies to the processes the project
-starts, the local pool's workers and the ranks ``coupling.mpi`` launches, through :func:`environment`.
-A process started by the user (the FEM process of an in-process pool, a direct DEM) keeps its own;
+starts, the local pool's workers and MPI ranks started with ``coupling.mpi.loopback_env()``, through
+:func:`environment`. A process started by the user (the FEM process of an in-process pool, a direct DEM) keeps its own;
 ``LD_PRELOAD=libjemalloc.so.2`` in front of the command gives it the same.
 
 ``$YADE_REV_ALLOCATOR``: ``jemalloc`` (default; Debian's ``libjemalloc2``, which ``make deps`` installs)
