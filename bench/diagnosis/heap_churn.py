@@ -36,7 +36,8 @@ ALLOCATORS = {"system": None, "jemalloc": "jemalloc", "tcmalloc": "tcmalloc_mini
 
 
 def churn(rev: yade_rev.Rev, cycles: int) -> None:
-    """Restore-run-save cycles among eight states; log the fixed run's cost per DEM step every 250."""
+    """Restore-run-save cycles among eight states; every 250, log the fixed runs' cost per DEM step and the
+    cycles' own cost."""
     states = []
     for k in range(8):
         rev.restore(rev.reference)
@@ -61,9 +62,8 @@ def churn(rev: yade_rev.Rev, cycles: int) -> None:
         rev.deform(INCREMENT * 0.1 * rng.uniform(0.5, 1.5), n_steps=60, relax=False)
         kept = [*kept[-49:], rev.save()]
         if cycle % 250 == 0:
-            cycles_time = time.perf_counter() - started
-            log.info("cycle %d: %.0f us a DEM step; the last 250 cycles %.1f ms each", cycle, fixed_runs(),
-                     4.0 * cycles_time)  # fmt: skip
+            per_cycle = 1e3 * (time.perf_counter() - started) / 250
+            log.info("cycle %d: %.0f us a DEM step; the last 250 cycles %.1f ms each", cycle, fixed_runs(), per_cycle)
             started = time.perf_counter()
 
 
