@@ -26,23 +26,19 @@ import time
 import numpy as np
 
 import yade_rev
+from bench.diagnosis.short_run_cost import INCREMENT, spread_states
 from cases.config import load_case
 from coupling.runfile import read_run
 from yade_rev import live, scene
 
 log = logging.getLogger("bench.diagnosis.heap_churn")
-INCREMENT = np.array([[2.0e-4, 0.0], [0.0, -5.0e-4]])
 ALLOCATORS = {"system": None, "jemalloc": "jemalloc", "tcmalloc": "tcmalloc_minimal"}
 
 
 def churn(rev: yade_rev.Rev, cycles: int) -> None:
     """Restore-run-save cycles among eight states; every 250, log the fixed runs' cost per DEM step and the
     cycles' own cost."""
-    states = []
-    for k in range(8):
-        rev.restore(rev.reference)
-        rev.deform(INCREMENT * (1 + 0.1 * k), n_steps=200, relax=False)
-        states.append(rev.save())
+    states = spread_states(rev)
 
     def fixed_runs() -> float:
         """The median cost of a DEM step (us) of three 400-step runs, one from each of the first states."""

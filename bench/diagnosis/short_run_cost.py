@@ -37,13 +37,20 @@ def step_times(n: int) -> np.ndarray:
     return times
 
 
-def main(case_name: str, n_steps: int) -> None:
-    rev = yade_rev.Rev(load_case(case_name).rev_spec)
+def spread_states(rev: yade_rev.Rev, n: int = 8) -> list[yade_rev.RevState]:
+    """``n`` states a little apart (as a worker holds for its points): the reference loaded by 200 DEM steps
+    of INCREMENT x 1, 1.1, 1.2, ..."""
     states = []
-    for k in range(8):
+    for k in range(n):
         rev.restore(rev.reference)
         rev.deform(INCREMENT * (1 + 0.1 * k), n_steps=200, relax=False)
         states.append(rev.save())
+    return states
+
+
+def main(case_name: str, n_steps: int) -> None:
+    rev = yade_rev.Rev(load_case(case_name).rev_spec)
+    states = spread_states(rev)
     restores, first, last = [], [], []
     for _ in range(5):
         for state in states:
