@@ -151,7 +151,7 @@ def run_peer(s: Settings, case: str, packing: dict) -> dict:
     (folder / "job.json").write_text(json.dumps(job, indent=1))
     env = adapter.escript_env(_env())
     if s.peer_allocator == "jemalloc":  # its multiprocessing Pool forks: the workers inherit the preload
-        env["LD_PRELOAD"] = allocator.jemalloc_library()
+        env = allocator.environment({**env, allocator.ENV_ALLOCATOR: "jemalloc"})
     argv = [PYTHON, "-m", "bench.peer.peer_side", str(folder / "job.json")]
     child = run_child(argv, log=s.out / f"peer-{case}.log", env=env, cwd=folder, timeout=s.timeout)
     return {"child": asdict(child), "folder": str(folder), "allocator": s.peer_allocator}
