@@ -8,7 +8,8 @@ The arguments are those of ``python3 -m cases``. In this (the FEM) process every
 own wall time and DEM steps (their replies' ``CallStats``). At the end it logs: the run's wall time; how much
 of it the FEM process spent outside pool calls; the pool calls' wall; the sum over evaluations of the busiest
 worker's wall (the makespan) against the mean worker's (what a perfect split would take) and the same in DEM
-steps (independent of the machine's load); and the rest of the evaluations' wall (pickling, pipes, waiting).
+steps (independent of the machine's load); each worker's own wall, REV runs and DEM steps with their stepping,
+restore and save times; and the rest of the evaluations' wall (pickling, pipes, waiting).
 
 ``--weights`` estimates, from a run's committed F, what a split by cost rather than round robin could gain: a
 point's DEM steps are proportional to its increments (steps_per_strain * max|dF|), so its weight is the sum over
@@ -29,11 +30,13 @@ import numpy as np
 from cases.cli import main as cases_main
 from coupling import pools
 from coupling.pools import owner_of
+from coupling.protocol import CallStats
 from coupling.runfile import read_run
 
 log = logging.getLogger("bench.diagnosis.balance")
 _calls: dict[str, list[float]] = {}
 _evaluations: list[tuple[float, list[float], list[int]]] = []
+_per_worker: dict[int, CallStats] = {}
 _start = time.perf_counter()
 
 
@@ -48,6 +51,8 @@ def _timed(name, method):
             _evaluations.append(
                 (wall, [reply.stats.wall_time for reply in replies], [reply.stats.dem_steps for reply in replies])
             )
+            for reply in replies:
+                _per_worker.setdefault(reply.worker, CallStats()).add(reply.stats)
         return result
 
     return wrapped
@@ -77,6 +82,20 @@ def report() -> None:
         busiest / mean,
         walls.sum() - busiest,
     )
+    for worker, stats in sorted(_per_worker.items()):
+        log.info(
+            "worker %d: own wall %.1f s, %d runs, %d DEM steps; stepping %.1f s (%.0f us a step), restores %.1f s, "
+            "saves %.1f s (%.2f ms a run)",
+            worker,
+            stats.wall_time,
+            stats.runs,
+            stats.dem_steps,
+            stats.step_time,
+            1e6 * stats.step_time / max(stats.dem_steps, 1),
+            stats.restore_time,
+            stats.save_time,
+            1e3 * (stats.restore_time + stats.save_time) / max(stats.runs, 1),
+        )
     busiest_steps, mean_steps = steps.max(axis=1).sum(), steps.mean(axis=1).sum()
     log.info(
         "DEM steps: busiest worker %d, mean %d (makespan / mean %.3f); per worker in all %s",
