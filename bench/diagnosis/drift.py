@@ -1,6 +1,7 @@
 """How far a committed REV state's stress moves when it is merely run on: the "zero increment" jump.
 
-    PYTHONPATH=. /usr/bin/python3 bench/diagnosis/drift.py RUN_FOLDER [--steps 1,10,100,300] [--trust-states]
+    PYTHONPATH=. /usr/bin/python3 bench/diagnosis/drift.py RUN_FOLDER [--steps 1,10,100,300] [--only 5,10]
+        [--trust-states]
 
 Without relaxation (the shipped cases) a committed state is a dynamic one: its discs still move. The
 material answers a zero increment with the committed P itself (no run, coupling.store), but any non-zero
@@ -29,10 +30,12 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder", type=Path)
     parser.add_argument("--steps", default="1,10,100,300", help="comma-separated numbers of DEM steps")
+    parser.add_argument("--only", default="", help="comma-separated Gauss points (default: all)")
     parser.add_argument(
         "--trust-states", action="store_true", help="read states signed by another user (a run made elsewhere)"
     )
     args = parser.parse_args(argv)
+    only = {int(g) for g in args.only.split(",")} if args.only else None
     steps = [int(n) for n in args.steps.split(",")]
     case = run_case_of(args.folder)
     checkpoint = read_run(args.folder / "run.h5").checkpoint
@@ -43,6 +46,8 @@ def main(argv: list[str]) -> int:
     print(f"{'gp':>3s} {'|P|/sigma0':>10s} {'unbalanced':>10s} " + " ".join(f"{f'drift {n}':>10s}" for n in steps))
     worst = []
     for g, key in sorted(checkpoint.keys.items()):
+        if only is not None and g not in only:
+            continue
         state = RevState.from_bytes(checkpoint.states[key], trust=args.trust_states)
         rev = revs(state.spec_key)
         scale = np.abs(state.P).max()
