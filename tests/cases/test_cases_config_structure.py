@@ -182,8 +182,8 @@ def test_pool_settle_drift_reaches_the_material_and_is_validated():
     case = load_case("biaxial-drained-lubricated", overrides=["pool.settle_drift=0.03"])
     assert material_options(case, 16)["settle_drift"] == 0.03
     assert material_options(load_case("biaxial-drained-localising"), 128)["settle_drift"] == 0.02  # shipped
-    rough = material_options(load_case("biaxial-drained-rough"), 16)  # shipped: up to 100 windows (a collapse)
-    assert (rough["settle_drift"], rough["settle_windows"]) == (1e-3, 100)
+    rough = material_options(load_case("biaxial-drained-rough"), 16)  # shipped: up to 10 windows (a collapse)
+    assert (rough["settle_drift"], rough["settle_windows"]) == (1e-3, 10)
     with pytest.raises(CaseError, match=r"pool.settle_drift must be a number in \[0, 1\), got 1.5"):
         load_case("biaxial-drained-localising", overrides=["pool.settle_drift=1.5"])
     assert material_options(case, 16)["settle_windows"] == 1  # the default: one window
