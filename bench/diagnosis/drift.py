@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.diagnosis.stuck import revs_of
+from bench.diagnosis.stuck import forward_tangent, revs_of
 from cases.figures import run_case_of
 from coupling.runfile import read_run
-from coupling.tangent import DEFAULT_DELTA, UNIT_DIRECTIONS
+from coupling.tangent import DEFAULT_DELTA
 from yade_rev import RevState
 
 
@@ -31,10 +31,7 @@ def forward_tangent_size(rev, state: RevState, n_steps: int) -> float:
     """The largest |entry| of the forward tangent dP/dF at ``state``: 4 runs of DEFAULT_DELTA from it against
     one at dF = 0, all of ``n_steps`` (so that the state's own drift over them cancels)."""
     at_rest = rev.advance(state, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)[0].P
-    columns = [
-        rev.advance(state, DEFAULT_DELTA * e, keep_state=False, n_steps=n_steps)[0].P - at_rest for e in UNIT_DIRECTIONS
-    ]
-    return float(np.abs(np.stack(columns)).max() / DEFAULT_DELTA)
+    return float(np.abs(forward_tangent(rev, state, at_rest, DEFAULT_DELTA, n_steps)).max())
 
 
 def main(argv: list[str]) -> int:
@@ -58,7 +55,8 @@ def main(argv: list[str]) -> int:
     if checkpoint is None:
         raise SystemExit(f"{args.folder}: run.h5 has no checkpoint")
     revs = revs_of(case, len(checkpoint.keys))
-    print(f"{args.folder}: checkpoint at step {checkpoint.step}, min_steps {case.rev_spec.quasi_static.min_steps}")
+    sigma0, min_steps = case.rev_spec.sigma0, case.rev_spec.quasi_static.min_steps
+    print(f"{args.folder}: checkpoint at step {checkpoint.step}, min_steps {min_steps}")
     header = f"{'gp':>3s} {'|P|/sigma0':>10s} {'unbalanced':>10s} " + " ".join(f"{f'drift {n}':>10s}" for n in steps)
     print(header + (f" {'|A| before':>10s} {'|A| after':>10s} {'|P| after':>10s}" if args.tangent else ""))
     worst = []
@@ -70,15 +68,14 @@ def main(argv: list[str]) -> int:
         scale = np.abs(state.P).max()
         drifts = []
         for n in steps:
-            result, end = rev.advance(state, np.zeros((2, 2)), keep_state=args.tangent, n_steps=n)
+            keep = args.tangent and n == steps[-1]  # the tangent after the last run only
+            result, end = rev.advance(state, np.zeros((2, 2)), keep_state=keep, n_steps=n)
             drifts.append(np.abs(result.P - state.P).max() / scale)
         unbalanced = rev.unbalanced()
         worst.append((drifts[-1], g))
-        sigma0 = case.rev_spec.sigma0
         row = f"{g:3d} {scale / sigma0:10.3f} {unbalanced:10.2e} " + " ".join(f"{d:10.2e}" for d in drifts)
         if args.tangent:
-            n_steps = case.rev_spec.quasi_static.min_steps
-            before, after = (forward_tangent_size(rev, s, n_steps) / sigma0 for s in (state, end))
+            before, after = (forward_tangent_size(rev, s, min_steps) / sigma0 for s in (state, end))
             row += f" {before:10.3g} {after:10.3g} {np.abs(end.P).max() / sigma0:10.3f}"
         print(row, flush=True)
     print("largest drift over", steps[-1], "steps:", ", ".join(f"GP {g} ({d:.1e})" for d, g in sorted(worst)[::-1][:4]))

@@ -55,10 +55,19 @@ def analyse(ts: np.ndarray, P: np.ndarray, direction: np.ndarray) -> tuple[float
     return float(deviation / change), float(loading / unloading)
 
 
+def forward_tangent(rev, state: RevState, P0: np.ndarray, delta: float, n_steps: int | None = None) -> np.ndarray:
+    """The forward tangent dP/dF at ``state`` (4 x 4, components (0,0), (0,1), (1,0), (1,1)): 4 runs of ``delta``
+    from it against ``P0``, of ``n_steps`` each (default: as many as the increment asks)."""
+    columns = [
+        (rev.advance(state, delta * e, keep_state=False, n_steps=n_steps)[0].P - P0).reshape(4) / delta
+        for e in UNIT_DIRECTIONS
+    ]
+    return np.stack(columns, axis=1)
+
+
 def tangent_eigen(rev, state: RevState, P0: np.ndarray, delta: float) -> float:
     """The smallest eigenvalue of the symmetric part of the forward tangent (4 x 4) over its largest |.|."""
-    columns = [(rev.advance(state, delta * e, keep_state=False)[0].P - P0).reshape(4) / delta for e in UNIT_DIRECTIONS]
-    A = np.stack(columns, axis=1)
+    A = forward_tangent(rev, state, P0, delta)
     eigen = np.linalg.eigvalsh(0.5 * (A + A.T))
     return float(eigen[0] / np.abs(eigen).max())
 
