@@ -26,7 +26,7 @@ class NewtonSettings:
     least fem.discretisation.DIRECTION_SCALE_FLOOR of the total's (for tests whose lateral forces are a
     fraction of the axial ones: measured on the drained lubricated biaxial at 400 discs, a step converged
     at a total residual of 9.1e-3 left the lateral stress 2.6 % off sigma0, all of its residual lateral,
-    cases/paper-results/README.md); the relative energy is |du . r| / |du_0 . r_0| (first iterate of the
+    README.md, "What a homogeneous test costs"); the relative energy is |du . r| / |du_0 . r_0| (first iterate of the
     step), so it is not tested at the first iterate: a predictor that already balances is converged.
     A residual_tolerance below the round-off floor of a relative residual (fem.newton.round_off_floor,
     4 eps sqrt(n_free)) cannot be met: the energy test alone then decides, with a warning per step.
