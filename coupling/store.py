@@ -219,7 +219,8 @@ class GaussPointStore:
         Without relaxation a committed state is a moving one: any increment, however small, runs at least
         min_steps, over which its stress drifts by this much whatever the increment (by up to 11 % of |P| at
         a collapsing point, bench/diagnosis section 10): the scale below which Newton's corrections cannot
-        balance it. One run of min_steps per committed state, measured when first asked.
+        balance it. One run of min_steps per committed state, measured when first asked; a settled state's is
+        the drift of its last settling window (_settled), which ended at it.
         """
         if committed_key not in self._drift:
             committed = self._states[committed_key]
@@ -261,19 +262,26 @@ class GaussPointStore:
         settled_key = state_key(committed_key, how)
         if settled_key not in self._states:
             end, void_ratio = drift_end
-            saved, void_ratio, windows = self._run_on(self._kept_state(end, stats), void_ratio, drift, threshold, stats)
+            saved, void_ratio, windows, last_drift = self._run_on(
+                self._kept_state(end, stats), void_ratio, drift, threshold, stats
+            )
             self._states[settled_key] = saved
-            self._committed_reading[settled_key] = (void_ratio, drift)
+            # Its drift is that of the window that ended at it, already run: a drift run of its own cost one
+            # more run per settled point and step (16 of a pre-peak step's 96 at paper size, bench/diagnosis 23).
+            self._committed_reading[settled_key] = (void_ratio, last_drift)
+            self._drift[settled_key] = last_drift
             stats.settled += 1
-            log.info("gp %d settled over %d window(s) (drift %.2e)", gp, windows, drift.max())
+            log.info(
+                "gp %d settled over %d window(s) (drift %.2e, then %.2e)", gp, windows, drift.max(), last_drift.max()
+            )
         self._settled_keys.add(settled_key)
         self._committed[gp] = settled_key
         return settled_key
 
     def _run_on(self, state, void_ratio: float, drift: np.ndarray, threshold: float, stats: CallStats):
         """``state`` run on at rest for up to settle_windows - 1 more windows of min_steps, while the window
-        before drifted by more than ``threshold`` (|P| units); returns the end, its void ratio and the windows
-        run in all (the first is the drift run that made ``state``)."""
+        before drifted by more than ``threshold`` (|P| units); returns the end, its void ratio, the windows
+        run in all (the first is the drift run that made ``state``) and the last window's drift (2, 2)."""
         rev = self._rev_for(state)
         n_steps = _rest_steps(rev)
         windows = 1
@@ -282,7 +290,7 @@ class GaussPointStore:
             self._account(result, stats)
             drift, state, void_ratio = np.abs(result.P - np.asarray(state.P)), end, rev.void_ratio()
             windows += 1
-        return state, void_ratio, windows
+        return state, void_ratio, windows, drift
 
     def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.

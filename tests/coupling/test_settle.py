@@ -62,14 +62,16 @@ def _windows_at_rest(spec, cache, committed: RevState, n_windows: int) -> list:
     return ends
 
 
-def _settling(spec, cache, settle_drift: float, settle_windows: int) -> tuple[DemMaterial, RevState]:
+def _settling(
+    spec, cache, settle_drift: float, settle_windows: int, drift_floor: bool = False
+) -> tuple[DemMaterial, RevState]:
     """A settling material resumed from one compression increment committed without settling, and that
     committed state (so that it does not depend on the settling settings)."""
     with _loaded(spec, cache, settle_drift=0.0) as plain:
         states, committed_F = plain.export_states(), plain.committed_F.copy()
     material = DemMaterial(
         spec, 1, pool="inprocess", cache_dir=cache, tangent="secant", settle_drift=settle_drift,
-        settle_windows=settle_windows, states=states, committed_F=committed_F,
+        settle_windows=settle_windows, states=states, committed_F=committed_F, drift_floor=drift_floor,
     )  # fmt: skip
     return material, RevState.from_bytes(states[1][states[0][0]])
 
@@ -85,6 +87,21 @@ def test_settle_windows_run_on_while_the_last_window_drifts(loading_spec, rev_ca
     for before, after in zip([committed, *ends[:-1]], ends, strict=True):
         assert np.abs(after.P - before.P).max() > 1e-12 * np.abs(committed.P).max()  # every window drifts
     np.testing.assert_array_equal(P_rest[0], ends[-1].P)
+
+
+def test_a_settled_states_drift_floor_is_its_last_window_without_a_run_of_its_own(loading_spec, rev_cache):
+    """With the drift floor (floor_acceptance's), the settled state's noise is the drift of the window that ended
+    at it: three windows, three runs (a drift run of the settled state made it four), and the at-rest trial's
+    noise is bitwise |P_3 - P_2| of the windows run by hand."""
+    material, committed = _settling(loading_spec, rev_cache, settle_drift=1e-12, settle_windows=3, drift_floor=True)
+    with material:
+        P_rest, _ = material.evaluate(material.committed_F.copy(), tangent=False)
+        assert (material.stats.last.settled, material.stats.last.runs) == (1, 3)
+        noise = material.stress_noise()
+    ends = _windows_at_rest(loading_spec, rev_cache, committed, 3)
+    np.testing.assert_array_equal(P_rest[0], ends[-1].P)
+    np.testing.assert_array_equal(noise[0], np.abs(ends[-1].P - ends[-2].P))
+    assert noise[0].max() > 0
 
 
 def test_settle_windows_stop_after_the_first_window_at_rest(loading_spec, rev_cache):
