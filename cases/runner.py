@@ -276,6 +276,8 @@ def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
         options["seeds"] = [case.rev_spec.seed + g for g in range(n_gauss_points)]
     if case.tangent.max_dF is not None:
         options["max_increment"] = case.tangent.max_dF
+    if case.tangent.step_chord:
+        options["step_chord"] = True
     if case.newton.floor_acceptance is not None and not case.rev_spec.quasi_static.relaxes:
         options["drift_floor"] = True  # the floor floor_acceptance reads, for REVs that do not relax
     if case.pool.settle_drift > 0:

@@ -115,9 +115,14 @@ class TangentConfig:
     # The largest |dF| entry one Newton iterate may ask of a Gauss point (coupling.DemMaterial's
     # max_increment; None: its default): beyond it the iterate is refused before any REV run.
     max_dF: float | None = None
+    # "secant" only: after each step the held tangent is updated once more by the step's chord (coupling.DemMaterial's
+    # step_chord), so that the next step's predictor uses the last step's response.
+    step_chord: bool = False
 
     def __post_init__(self) -> None:
         _one_of(self.kind, TANGENTS, "tangent.kind")
+        if self.step_chord and self.kind != "secant":
+            raise CaseError(f"tangent.step_chord = true needs tangent.kind = 'secant', got {self.kind!r}")
         if self.delta is not None:
             positive(self.delta, "tangent.delta")
         if self.max_dF is not None:

@@ -9,7 +9,7 @@ from coupling.errors import CouplingSettingsError
 
 def check_settings(
     n_gauss_points, delta: float, increment_quantum: float | None, max_increment: float, rest_tangent: str,
-    settle_drift: float, settle_windows: int,
+    settle_drift: float, settle_windows: int, strategy: str = "secant", step_chord: bool = False,
 ) -> None:  # fmt: skip
     """DemMaterial's numeric settings, each refused with the value and what is expected."""
     if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
@@ -30,6 +30,12 @@ def check_settings(
         raise CouplingSettingsError(f"settle_drift must be finite and >= 0, got {settle_drift!r}")
     if not isinstance(settle_windows, int | np.integer) or isinstance(settle_windows, bool) or settle_windows < 1:
         raise CouplingSettingsError(f"settle_windows must be an int >= 1, got {settle_windows!r}")
+    if not isinstance(step_chord, bool | np.bool_):
+        raise CouplingSettingsError(f"step_chord must be True or False, got {step_chord!r}")
+    if step_chord and strategy != "secant":
+        raise CouplingSettingsError(
+            f"step_chord updates the held secant tangent: expected tangent 'secant', got {strategy!r}"
+        )
 
 
 def checked_seeds(seeds, n_gauss_points: int) -> list[int] | None:

@@ -69,6 +69,12 @@ class DemMaterial:
     step's trials start from it: a collapsing REV does part of its collapse at rest instead of in Newton's
     residual (coupling.store.GaussPointStore._settled). 0 (default): never. settle_windows: a settling runs on
     for up to this many windows of min_steps, while the last window still drifted by more than that (1: one).
+    step_chord: with tangent "secant", each commit makes one more Broyden update of the held tangent, by the
+    step's chord: from the step's start (its zero-increment trial, the settled state's P, else the committed P)
+    to the committed increment and P. The next step's tangent predictor then maps a step's increment with the
+    response of the last whole step, not with the slope of its last small correction: measured on the
+    paper-size rough case, the predictor's residual fell and a pre-peak step took 2 iterates instead of 3
+    (bench/diagnosis/README.md, section 23). False (default): the within-step updates only.
     """
 
     def __init__(
@@ -94,12 +100,16 @@ class DemMaterial:
         drift_floor: bool = False,
         settle_drift: float = 0.0,
         settle_windows: int = 1,
+        step_chord: bool = False,
     ):
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
         check_settings(
-            n_gauss_points, self.delta, increment_quantum, max_increment, rest_tangent, settle_drift, settle_windows
-        )
+            n_gauss_points, self.delta, increment_quantum, max_increment, rest_tangent, settle_drift, settle_windows,
+            self.strategy, step_chord,
+        )  # fmt: skip
+        self.step_chord = bool(step_chord)
+        self._step_start_P: np.ndarray | None = None  # P (n_gp, 2, 2) of this step's zero-increment trial
         # The FEM's small batched linear algebra and the workers' (which inherit it): one BLAS thread.
         limit_blas_threads()
         self.increment_quantum = increment_quantum
@@ -250,6 +260,8 @@ class DemMaterial:
             last_increments, last_P = self._last_sample
             self._step_tangent = tangents.secant_update(self._step_tangent, increments - last_increments, P - last_P)
         self._last_sample = (increments, P)
+        if not np.any(increments):
+            self._step_start_P = P
 
     def _increments(self, F: np.ndarray) -> np.ndarray:
         """dF = F - F_committed (n_gp, 2, 2) on the increment grid; MaterialFailure beyond max_increment."""
@@ -308,6 +320,8 @@ class DemMaterial:
         self.void_ratio = self._trial_void_ratio
         self._trial_F = None
         self._tangent_age += 1
+        if self.step_chord:
+            self._update_by_chord()
         # The next step's samples start from the committed states: increment zero, the committed P.
         self._committed_P = self._trial_P
         self._last_sample = self._committed_start()
@@ -315,6 +329,15 @@ class DemMaterial:
             return
         if self.strategy != "lagged" or self._tangent_age >= tangents.LAGGED_STEPS:
             self._step_tangent = None
+
+    def _update_by_chord(self) -> None:
+        """step_chord: the held tangent made to map the committed increments (n_gp, 2, 2) onto the step's change
+        of P, from its start (the zero-increment trial, else the committed P) to the committed one."""
+        start = self._step_start_P if self._step_start_P is not None else self._committed_P
+        self._step_start_P = None
+        if self._step_tangent is None or start is None:
+            return
+        self._step_tangent = tangents.secant_update(self._step_tangent, self._trial_increments, self._trial_P - start)
 
     def forget_tangent(self) -> bool:
         """Drop the tangent held from earlier steps ("lagged", "secant"), which fem's predictor asks when its
