@@ -117,17 +117,17 @@ def test_the_case_holds_the_built_objects_once():
 
 
 def test_the_shared_block_lives_in_the_base_file():
-    """The four case files name base.toml; it is not a case; the cases set no tangent, rev, and none of
-    base.toml's pool settings (the rough case adds its settling of collapsing REVs)."""
+    """The four case files name base.toml; it is not a case; the cases set no rev, and none of base.toml's
+    tangent and pool settings (the rough case adds its settling of collapsing REVs and the step chord)."""
     assert "base" not in [p.stem for p in list_cases()]
-    base_pool = tomllib.loads((ROOT / "cases" / "base.toml").read_text())["pool"]
+    base = tomllib.loads((ROOT / "cases" / "base.toml").read_text())
     for name in PAPER:
         text = (ROOT / "cases" / f"{name}.toml").read_text()
         assert 'base = "base.toml"' in text
-        for section in ("[rev]", "[tangent]"):
-            assert section not in text, f"{name}.toml repeats {section}"
-        repeated = set(tomllib.loads(text).get("pool", {})) & set(base_pool)
-        assert not repeated, f"{name}.toml repeats base.toml's pool settings {sorted(repeated)}"
+        assert "[rev]" not in text, f"{name}.toml repeats [rev]"
+        for section in ("tangent", "pool"):
+            repeated = set(tomllib.loads(text).get(section, {})) & set(base[section])
+            assert not repeated, f"{name}.toml repeats base.toml's {section} settings {sorted(repeated)}"
     with pytest.raises(CaseError, match="unknown case 'base'"):
         load_case("base")
 
@@ -191,3 +191,13 @@ def test_pool_settle_drift_reaches_the_material_and_is_validated():
     assert material_options(windows, 16)["settle_windows"] == 8
     with pytest.raises(CaseError, match=r"pool.settle_windows = 0: expected a positive number"):
         load_case("biaxial-drained-rough", overrides=["pool.settle_windows=0"])
+
+
+def test_tangent_step_chord_reaches_the_material_only_where_shipped_and_needs_the_secant():
+    """[tangent] step_chord: on in the rough case file (both presets), off elsewhere; refused without "secant"."""
+    assert material_options(load_case("biaxial-drained-rough"), 16)["step_chord"] is True
+    assert material_options(load_case("biaxial-drained-rough", preset="quick"), 16)["step_chord"] is True
+    for name in ("biaxial-drained-lubricated", "biaxial-undrained", "oedometer", "biaxial-drained-localising"):
+        assert "step_chord" not in material_options(load_case(name), 16), name
+    with pytest.raises(CaseError, match=r"tangent.step_chord = true needs tangent.kind = 'secant', got 'forward'"):
+        load_case("biaxial-drained-rough", overrides=['tangent.kind="forward"'])

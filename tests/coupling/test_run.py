@@ -220,13 +220,17 @@ def test_format_1_files_read_with_the_reference_stress_in_row_0(uninterrupted, t
         read_run(tmp_path / "missing.h5")
 
 
-def test_a_secant_run_resumes_bitwise_with_its_tangent_memory(small_spec, rev_cache, tmp_path):
-    """The "secant" tangent carries a Broyden-updated tangent from step to step: the checkpoint keeps it
-    (run.h5 checkpoint/material), so a resumed run continues on the uninterrupted path; the companion,
-    resumed without it, measures a new tangent and leaves that path (another residual, other REV runs)."""
+@pytest.mark.parametrize("step_chord", [False, True])
+def test_a_secant_run_resumes_bitwise_with_its_tangent_memory(small_spec, rev_cache, tmp_path, step_chord):
+    """The "secant" tangent carries a Broyden-updated tangent from step to step (with step_chord, updated by each
+    step's chord at its commit too): the checkpoint keeps it (run.h5 checkpoint/material), so a resumed run
+    continues on the uninterrupted path; the companion, resumed without it, measures a new tangent and leaves
+    that path (another residual, other REV runs)."""
 
     def run(out, stepping, **arguments):
-        with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", **arguments) as m:
+        with DemMaterial(
+            small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", step_chord=step_chord, **arguments
+        ) as m:
             return run_two_scale(
                 _drained(m, small_spec.sigma0), stepping, NEWTON, out, checkpoint_every=2,
                 resume="states" in arguments, config={"case": "secant"},
