@@ -48,6 +48,9 @@ VARIANTS = {
     "relaxed": RELAXED,
     "fixed-steps": ["solver.stepping.target_dF=1.0"],
     "elastic": ['tangent.kind="elastic"'],
+    # The rough case file's step chord off (its effect at the bench's steps, bench/peer/README.md).
+    "no-chord": ["tangent.step_chord=false"],
+    "peer-rate-no-chord": [*PEER_LOADING, "tangent.step_chord=false"],
 }
 STRAIN_PER_STEP = 1e-3
 
