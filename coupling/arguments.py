@@ -9,7 +9,7 @@ from coupling.errors import CouplingSettingsError
 
 def check_settings(
     n_gauss_points, delta: float, increment_quantum: float | None, max_increment: float, rest_tangent: str,
-    settle_drift: float, settle_windows: int, strategy: str = "secant", step_chord: bool = False,
+    settle_drift: float, settle_windows: int, strategy: str, step_chord: bool,
 ) -> None:  # fmt: skip
     """DemMaterial's numeric settings, each refused with the value and what is expected."""
     if not isinstance(n_gauss_points, int | np.integer) or n_gauss_points < 1:
