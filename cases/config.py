@@ -26,8 +26,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
                 set = "bottom-left", fix = "x"     corner sets of the rectangle pin a rigid-body mode
     [loading]   axial_strain, n_steps
     [rev]       the fields of yade_rev.RevSpec; [rev.quasi_static] those of QuasiStatic
-    [tangent]   kind (forward | central | modified | lagged | secant | elastic), delta, max_dF (the |dF| guard),
-                step_chord (secant: updated by each step's chord)
+    [tangent]   kind (forward | central | modified | lagged | secant | elastic), delta, max_dF, step_chord (secant)
     [solver]    the fields of fem.solver.NewtonSettings; [solver.stepping] those of
                 fem.solver.Stepping but n_steps (it comes from [loading])
     [pool]      kind (process | inprocess | mpi), workers, dedupe, heterogeneous_seeds, settle_drift, settle_windows

@@ -17,6 +17,7 @@ import numpy as np
 from coupling import tangent as tangents
 from coupling.arguments import check_settings, checked_seeds
 from coupling.errors import CallOrderError, CouplingSettingsError, WorkerError
+from coupling.held_tangent import HeldTangent
 from coupling.identity import SNAP_TOLERANCE, StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, MaterialStats, Setup
@@ -108,8 +109,6 @@ class DemMaterial:
             n_gauss_points, self.delta, increment_quantum, max_increment, rest_tangent, settle_drift, settle_windows,
             self.strategy, step_chord,
         )  # fmt: skip
-        self.step_chord = bool(step_chord)
-        self._step_start_P: np.ndarray | None = None  # P (n_gp, 2, 2) of this step's zero-increment trial
         # The FEM's small batched linear algebra and the workers' (which inherit it): one BLAS thread.
         limit_blas_threads()
         self.increment_quantum = increment_quantum
@@ -126,15 +125,12 @@ class DemMaterial:
         if committed_F is not None:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
         self._no_trial()
-        self._init_tangent_memory(tangent_memory or {})
+        self._held = HeldTangent(self.strategy, self.n_gauss_points, step_chord, tangent_memory or {})
         self.void_ratio = np.full(self.n_gauss_points, np.nan)
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
         # Identical points get identical answers across workers (coupling.identity); with dedupe only.
-        self._identity = (
-            StateIdentity(spec, self.n_gauss_points, seeds, None if states is None else states[0])
-            if self.dedupe
-            else None
-        )
+        known_keys = None if states is None else states[0]
+        self._identity = StateIdentity(spec, self.n_gauss_points, seeds, known_keys) if self.dedupe else None
         self.trust_states = bool(trust_states)
         self.drift_floor = bool(drift_floor)
         self.settle_drift = float(settle_drift)
@@ -194,7 +190,7 @@ class DemMaterial:
         same = None
         if self._identity is not None:
             increments, same = self._identity.snap(increments, SNAP_TOLERANCE)
-        reusing = self.strategy in ("modified", "lagged", "secant") and self._step_tangent is not None
+        reusing = self._held.reusing
         # A lagged or secant tangent measured on a loading branch predicts better than the affine one at rest.
         at_rest = (
             self.rest_tangent == "elastic"
@@ -222,20 +218,18 @@ class DemMaterial:
         self._trial_void_ratio = void_ratio
         self._trial_noise = noise
         self._trial_P = P
-        if self.strategy == "secant":
-            self._learn_secant(increments, P)
+        self._held.learn(increments, P)
         if not tangent:
             return P, None
         if want_stiffness:
             return P, tangents.from_affine_stiffness(self._trial_F, stiffness)
         if run_offsets:
             A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
-            if self.strategy in ("modified", "lagged", "secant"):
-                self._step_tangent, self._tangent_age = A, 0
+            self._held.measured(A)
             return P, A
         # modified: the tangent of the step's first iteration; lagged: of an earlier step;
         # secant: the last measured one, Broyden-updated by every evaluation since
-        return P, self._step_tangent
+        return P, self._held.tangent
 
     def _messages(self, increments: np.ndarray, offsets: np.ndarray, stiffness: bool) -> list[Evaluate | None]:
         """One Evaluate per worker (None for a worker without points) for increments (n_gp, 2, 2)."""
@@ -251,17 +245,6 @@ class DemMaterial:
             else None
             for points in self._points
         ]
-
-    def _learn_secant(self, increments: np.ndarray, P: np.ndarray) -> None:
-        """The "secant" strategy's update: every evaluation (stress-only ones too) is one more sample of the
-        map dF -> P from the committed states, and Broyden's update makes the held tangent agree with the
-        change from the previous sample (increments, P: (n_gp, 2, 2))."""
-        if self._step_tangent is not None and self._last_sample is not None:
-            last_increments, last_P = self._last_sample
-            self._step_tangent = tangents.secant_update(self._step_tangent, increments - last_increments, P - last_P)
-        self._last_sample = (increments, P)
-        if not np.any(increments):
-            self._step_start_P = P
 
     def _increments(self, F: np.ndarray) -> np.ndarray:
         """dF = F - F_committed (n_gp, 2, 2) on the increment grid; MaterialFailure beyond max_increment."""
@@ -319,71 +302,26 @@ class DemMaterial:
         self.committed_F = self._trial_F
         self.void_ratio = self._trial_void_ratio
         self._trial_F = None
-        self._tangent_age += 1
-        if self.step_chord:
-            self._update_by_chord()
-        # The next step's samples start from the committed states: increment zero, the committed P.
-        self._committed_P = self._trial_P
-        self._last_sample = self._committed_start()
-        if self.strategy == "secant":
-            return
-        if self.strategy != "lagged" or self._tangent_age >= tangents.LAGGED_STEPS:
-            self._step_tangent = None
-
-    def _update_by_chord(self) -> None:
-        """step_chord: the held tangent made to map the committed increments (n_gp, 2, 2) onto the step's change
-        of P, from its start (the zero-increment trial, else the committed P) to the committed one."""
-        start = self._step_start_P if self._step_start_P is not None else self._committed_P
-        self._step_start_P = None
-        if self._step_tangent is None or start is None:
-            return
-        self._step_tangent = tangents.secant_update(self._step_tangent, self._trial_increments, self._trial_P - start)
+        self._held.commit(self._trial_increments, self._trial_P)
 
     def forget_tangent(self) -> bool:
         """Drop the tangent held from earlier steps ("lagged", "secant"), which fem's predictor asks when its
         response left the trust region; whether one was held. The next one is measured afresh."""
-        held, self._step_tangent = self._step_tangent is not None, None
-        return held
+        return self._held.forget()
 
     def revert(self) -> None:
         """Forget the trials; every Gauss point is back at its committed state."""
         self.pool.revert()
         self._trial_F = None
-        self.forget_tangent()
-        self._last_sample = self._committed_start()
+        self._held.revert()
 
     # -- checkpoints and life cycle -------------------------------------------------------------
     def tangent_memory(self) -> dict[str, np.ndarray]:
         """What the tangent strategy carries from one step to the next (a checkpoint's ``material``): the
         held tangent (n_gp, 2, 2, 2, 2) of "lagged" and "secant", its age in steps, and the committed
-        stress (n_gp, 2, 2) the next secant update starts from. A resume without it would measure a new
-        tangent and leave the uninterrupted run's path."""
-        memory = {"tangent_age": np.array(self._tangent_age)}
-        if self._step_tangent is not None:
-            memory["tangent"] = np.array(self._step_tangent)
-        if self._committed_P is not None:
-            memory["committed_P"] = np.array(self._committed_P)
-        return memory
-
-    def _init_tangent_memory(self, memory: dict[str, np.ndarray]) -> None:
-        """The tangent strategy's step-to-step state: empty, or a checkpoint's (``tangent_memory()``)."""
-        shapes = {"tangent": (self.n_gauss_points, 2, 2, 2, 2), "committed_P": (self.n_gauss_points, 2, 2)}
-        for name, shape in shapes.items():
-            if name in memory and np.shape(memory[name]) != shape:
-                raise CouplingSettingsError(
-                    f"tangent_memory[{name!r}] has shape {np.shape(memory[name])}, expected {shape}"
-                )
-        self._tangent_age = int(memory.get("tangent_age", 0))
-        self._step_tangent = np.array(memory["tangent"], dtype=float) if "tangent" in memory else None
-        self._committed_P = np.array(memory["committed_P"], dtype=float) if "committed_P" in memory else None
-        # "secant": the last evaluation's (increments, P), where the next Broyden update starts
-        self._last_sample = self._committed_start()
-
-    def _committed_start(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The sample of the committed states, (zero increments, committed P), once a P is committed."""
-        if self._committed_P is None:
-            return None
-        return np.zeros_like(self._committed_P), self._committed_P
+        stress (n_gp, 2, 2) the next secant update starts from (coupling.held_tangent). A resume without it
+        would measure a new tangent and leave the uninterrupted run's path."""
+        return self._held.memory()
 
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
         """Committed state key per Gauss point and each distinct state's bytes (for checkpoints): the
