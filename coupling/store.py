@@ -75,7 +75,7 @@ class GaussPointStore:
         self.settle_drift = 0.0
         self.settle_windows = 1
         self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
-        self._drift_end: dict[str, tuple[object, float]] = {}  # its run's end and void ratio (see _settled)
+        self._drift_end: dict[str, tuple[object, float, np.ndarray]] = {}  # its run's end, void ratio, P (_settled)
         self._settled_keys: set[str] = set()  # committed states made by settling: not settled again
         self._at_commit = CallStats()  # the saves (or runs) that commit made, reported by the next call
 
@@ -229,7 +229,7 @@ class GaussPointStore:
             if self.settle_drift > 0 and committed_key not in self._settled_keys:
                 # Its end may become the committed state (_settled): left unsaved until then.
                 result, end = pending_runs.advance(rev, committed, np.zeros((2, 2)), n_steps=n_steps)
-                self._drift_end[committed_key] = (end, rev.void_ratio())
+                self._drift_end[committed_key] = (end, rev.void_ratio(), result.P)
             else:
                 result, _ = rev.advance(committed, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
             self._account(result, stats)
@@ -261,10 +261,7 @@ class GaussPointStore:
         how = "settled" if self.settle_windows == 1 else f"settled {self.settle_windows} {self.settle_drift!r}"
         settled_key = state_key(committed_key, how)
         if settled_key not in self._states:
-            end, void_ratio = drift_end
-            saved, void_ratio, windows, last_drift = self._run_on(
-                self._kept_state(end, stats), void_ratio, drift, threshold, stats
-            )
+            saved, void_ratio, windows, last_drift = self._run_on(*drift_end, drift, threshold, stats)
             self._states[settled_key] = saved
             # Its drift is that of the window that ended at it, already run: a drift run of its own cost one
             # more run per settled point and step (16 of a pre-peak step's 96 at paper size, bench/diagnosis 23).
@@ -278,19 +275,27 @@ class GaussPointStore:
         self._committed[gp] = settled_key
         return settled_key
 
-    def _run_on(self, state, void_ratio: float, drift: np.ndarray, threshold: float, stats: CallStats):
-        """``state`` run on at rest for up to settle_windows - 1 more windows of min_steps, while the window
-        before drifted by more than ``threshold`` (|P| units); returns the end, its void ratio, the windows
-        run in all (the first is the drift run that made ``state``) and the last window's drift (2, 2)."""
-        rev = self._rev_for(state)
-        n_steps = _rest_steps(rev)
-        windows = 1
-        while windows < self.settle_windows and drift.max() > threshold:
-            result, end = rev.advance(state, np.zeros((2, 2)), keep_state=True, n_steps=n_steps)
+    def _run_on(self, end, void_ratio: float, P: np.ndarray, drift: np.ndarray, threshold: float, stats: CallStats):
+        """The drift run's ``end`` (its void ratio, its P) run on at rest for up to settle_windows - 1 more
+        windows of min_steps while the window before drifted by more than ``threshold`` (|P| units), saved once
+        at the end (yade_rev.pending.run_on); returns the end's RevState, its void ratio, the windows run in all
+        (the drift run that made ``end`` is the first) and the last window's drift (2, 2)."""
+        rev = self._rev_for(end)
+        last = {"P": np.asarray(P), "drift": drift}
+
+        def drifts_on(result) -> bool:
+            last["drift"], last["P"] = np.abs(result.P - last["P"]), result.P
+            return bool(last["drift"].max() > threshold)
+
+        saved, windows, reruns, switch_time = pending_runs.run_on(
+            rev, end, n_steps=_rest_steps(rev), go_on=drifts_on, max_windows=self.settle_windows - 1
+        )
+        for result in (*reruns, *windows):
             self._account(result, stats)
-            drift, state, void_ratio = np.abs(result.P - np.asarray(state.P)), end, rev.void_ratio()
-            windows += 1
-        return state, void_ratio, windows, drift
+        stats.restore_time += switch_time  # its one switch and one save: state switching, as the runs' restores
+        if windows:
+            void_ratio = rev.void_ratio()
+        return saved, void_ratio, 1 + len(windows), last["drift"]
 
     def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.

@@ -11,6 +11,10 @@ what a save right after the run gives (nothing touched the scene since: its fing
 the scene was reused for other runs, the same run made again from the same state, bitwise the same again
 (every run starts from a restored state: yade_rev.rev). Only engines whose runs stay in a YADE scene defer
 (``Rev``, with live scenes enabled); the others save at once.
+
+A settling (coupling.store) runs a committed state on at rest, window after window: :func:`run_on` runs the
+windows in one live scene and saves only the last end (at the peer's rate, 2 DEM steps a window, the save
+between windows was the most of a window's cost: bench/peer/README.md, twenty-first session).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from yade_rev import live
+from yade_rev import live, scene
 from yade_rev.rev import Rev
 from yade_rev.state import DeformResult, RevState
 
@@ -72,6 +76,48 @@ def keep(rev, state: RevState | PendingState) -> tuple[RevState, DeformResult | 
         state.origin, state.dF, keep_state=True, n_steps=state.n_steps, quasi_static=state.quasi_static
     )
     return saved, result, 0.0
+
+
+def run_on(rev, state: RevState | PendingState, *, n_steps: int, go_on, max_windows: int):
+    """``state`` run on at dF = 0 by ``rev.run_at_rest(n_steps, go_on, max_windows)``, its end saved once:
+    bitwise what ``advance(keep_state=True)`` window after window from ``keep(rev, state)`` gives.
+
+    Returns the end's RevState, the windows' DeformResults, the runs made again to have ``state`` live (a
+    pending one whose scene was reused: 0 or 1 DeformResult) and the seconds spent switching and saving.
+    An engine that is not a YADE ``Rev`` runs its windows by ``advance``.
+    """
+    if max_windows < 1:
+        saved, rerun, save_time = keep(rev, state)
+        return saved, [], [] if rerun is None else [rerun], save_time
+    if not isinstance(rev, Rev):
+        return _run_on_by_advance(rev, state, n_steps, go_on, max_windows)
+    started, reruns = time.perf_counter(), []
+    if not isinstance(state, PendingState):
+        rev.restore(state)
+    elif live.scenes().switch_to(state):
+        scene.replace_engines(rev.spec)  # what a restore of its saved state does
+    else:
+        result, _ = rev.advance(
+            state.origin, state.dF, keep_state=False, n_steps=state.n_steps, quasi_static=state.quasi_static
+        )
+        reruns.append(result)
+    switch_time = time.perf_counter() - started - sum(result.wall_time for result in reruns)
+    windows = rev.run_at_rest(n_steps, go_on, max_windows)
+    started = time.perf_counter()
+    saved = rev.save()
+    return saved, windows, reruns, switch_time + time.perf_counter() - started
+
+
+def _run_on_by_advance(rev, state, n_steps: int, go_on, max_windows: int):
+    """run_on for an engine whose states are always saved: one ``advance`` a window."""
+    windows, switch_time = [], 0.0
+    while len(windows) < max_windows:
+        result, state = rev.advance(state, np.zeros((2, 2)), keep_state=True, n_steps=n_steps)
+        windows.append(result)
+        switch_time += result.restore_time + result.save_time
+        if not go_on(result):
+            break
+    return state, windows, [], switch_time
 
 
 def reserve(n_points: int) -> None:

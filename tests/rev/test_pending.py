@@ -65,6 +65,52 @@ def test_without_live_scenes_a_run_is_saved_at_once(loading_rev, capacity):
     assert pending.keep(loading_rev, state) == (state, None, 0.0)
 
 
+def _windows_by_advance(rev: Rev, state: RevState, n_steps: int, n_windows: int) -> list[RevState]:
+    """The ends of ``n_windows`` runs of ``n_steps`` at dF = 0, each saved, one after the other from ``state``."""
+    ends = []
+    for _ in range(n_windows):
+        state = rev.advance(state, np.zeros((2, 2)), keep_state=True, n_steps=n_steps)[1]
+        ends.append(state)
+    return ends
+
+
+# The settling windows (coupling.store's _run_on) from a pending end still live, one whose scene was reused, and
+# a saved state (no live scenes).
+@pytest.mark.parametrize(
+    "slots, between, reran", [(8, 2, False), (2, 20, True), (0, 0, False)], ids=["live", "reused", "saved"]
+)
+def test_run_on_is_bitwise_the_windows_run_by_advance_with_one_save(
+    loading_rev, capacity, monkeypatch, slots, between, reran
+):
+    rev, n_steps = loading_rev, 2
+    capacity(0)
+    start = _saved_at_once(rev, INCREMENTS[0])
+    expected = _windows_by_advance(rev, start, n_steps, 3)
+    capacity(slots)
+    state = pending.advance(rev, rev.reference, INCREMENTS[0])[1]
+    held = [pending.advance(rev, rev.reference, INCREMENTS[1 + k % 2])[1] for k in range(between)]
+    saves, original = [], Rev.save
+    monkeypatch.setattr(Rev, "save", lambda self: saves.append(1) or original(self))
+    seen = []
+    end, windows, reruns, switch_time = pending.run_on(
+        rev, state, n_steps=n_steps, go_on=lambda result: seen.append(result) or len(seen) < 3, max_windows=5
+    )
+    assert len(windows) == 3 and windows == seen and len(reruns) == int(reran) and len(held) == between
+    for window, saved in zip(windows, expected, strict=True):
+        np.testing.assert_array_equal(window.P, saved.P)
+    assert len(saves) == 1 and switch_time > 0  # advance window after window saved three times
+    _same_state(rev, end, expected[-1])
+
+
+def test_run_on_without_windows_keeps_the_state(loading_rev, capacity):
+    capacity(8)
+    state = pending.advance(loading_rev, loading_rev.reference, INCREMENTS[0])[1]
+    end, windows, reruns, _ = pending.run_on(loading_rev, state, n_steps=2, go_on=lambda result: True, max_windows=0)
+    assert (windows, reruns) == ([], [])
+    capacity(0)
+    _same_state(loading_rev, end, _saved_at_once(loading_rev, INCREMENTS[0]))
+
+
 def _store_steps(spec, cache_dir: str) -> tuple[dict, dict]:
     """Three Gauss points of their own (no dedupe), two steps of two Newton iterates each with their own
     increments, one tangent offset per iterate (a run that keeps nothing); the committed keys and bytes."""
