@@ -30,7 +30,8 @@ Sections (see ``cases/*.toml`` for complete examples)::
     [solver]    the fields of fem.solver.NewtonSettings; [solver.stepping] those of
                 fem.solver.Stepping but n_steps (it comes from [loading])
     [pool]      kind (process | inprocess | mpi), workers, dedupe, heterogeneous_seeds, settle_drift, settle_windows
-    [output]    checkpoint_every, field_steps or field_strains (the steps whose Gauss-point fields are mapped)
+    [output]    checkpoint_every, field_steps or field_strains (the steps whose Gauss-point fields are mapped;
+                an override of one drops the other)
     [direct]    path (oedometer | drained | undrained | none), n_records, lateral_stress, shear
     [presets.X] dotted overrides, e.g. "rev.n_discs" = 100
 """
@@ -89,20 +90,9 @@ CASES_DIR = Path(__file__).resolve().parent
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Files in cases/ that are bases of the case files, not cases.
 BASE_FILES = ("base.toml",)
-SECTIONS = (
-    "name",
-    "description",
-    "mesh",
-    "boundary",
-    "loading",
-    "rev",
-    "tangent",
-    "solver",
-    "pool",
-    "output",
-    "direct",
-    "presets",
-)
+SECTIONS = tuple("name description mesh boundary loading rev tangent solver pool output direct presets".split())
+#: Keys of [output] of which a case gives one: an override of either drops the other (the file's, its base's).
+ALTERNATIVES = {"field_steps": "field_strains", "field_strains": "field_steps"}
 #: Keys that changed their name or went away: refused with the reason (old run folders say which).
 RETIRED = {
     "tangent.max_increment": "renamed tangent.max_dF (the |dF| guard of one iterate; "
@@ -242,6 +232,8 @@ def apply_overrides(data: dict, overrides: typing.Iterable[tuple[str, Any]], ori
             if not isinstance(node, dict):
                 raise CaseError(f"{origin}: override {key!r}: {part!r} is not a table")
         node[parts[-1]] = value
+        if parts[:-1] == ["output"] and parts[-1] in ALTERNATIVES:
+            node.pop(ALTERNATIVES[parts[-1]], None)
     return data
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from cases.config import CaseError, case_table, config_text, list_cases, load_case, parse_override, validate
+from tests.cases.helpers import ROOT
 
 PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 
@@ -199,10 +200,19 @@ def test_mesh_file_without_the_named_sets(tmp_path):
         prepare(case)
 
 
-def test_field_strains_or_field_steps_not_both():
+def test_field_strains_or_field_steps_not_both(tmp_path):
+    """A file gives one of the two; an override of one replaces the other (the bench's field_steps on the rough
+    case, which maps by strain)."""
     case = load_case("biaxial-drained-localising")
     assert case.output.field_strains == (0.01, 0.025, 0.05) and case.output.field_steps == ()
+    case = load_case("biaxial-drained-rough", overrides=["output.field_steps=[1]"])
+    assert (case.output.field_steps, case.output.field_strains) == ((1,), ())
+    case = load_case("biaxial-drained-rough", preset="quick", overrides=["output.field_steps=[2]"])
+    assert (case.output.field_steps, case.output.field_strains) == ((2,), ())
+    path = tmp_path / "both.toml"
+    text = (ROOT / "cases" / "biaxial-drained-localising.toml").read_text()
+    path.write_text(text.replace("[output]\n", "[output]\nfield_steps = [1]\n"))  # its base is found in cases/
     with pytest.raises(CaseError, match="not both"):
-        load_case("biaxial-drained-localising", overrides=["output.field_steps=[1]"])
+        load_case(path)
     with pytest.raises(CaseError, match="field_strains"):
         load_case("biaxial-drained-localising", overrides=["output.field_strains=[-0.01]"])

@@ -72,9 +72,9 @@ DELIBERATE = {
     "biaxial-drained-rough/none": [
         (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100), (("stepping", "n_steps"), 100),
         (("stepping", "min_increment"), 2e-4), (("direct", "n_records"), 50),
-        (("output", "field_steps"), [25, 50, 100]),
+        (("output", "field_steps"), []),  # field_strains instead (not in the view)
     ],
-    "biaxial-drained-rough/quick": [(("stepping", "min_increment"), 1e-3)],
+    "biaxial-drained-rough/quick": [(("stepping", "min_increment"), 1e-3), (("output", "field_steps"), [])],
 }  # fmt: skip
 
 
