@@ -73,8 +73,11 @@ DELIBERATE = {
         (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100), (("stepping", "n_steps"), 100),
         (("stepping", "min_increment"), 2e-4), (("direct", "n_records"), 50),
         (("output", "field_steps"), []),  # field_strains instead (not in the view)
+        (("newton", "line_search_max"), 2),
     ],
-    "biaxial-drained-rough/quick": [(("stepping", "min_increment"), 1e-3), (("output", "field_steps"), [])],
+    "biaxial-drained-rough/quick": [
+        (("stepping", "min_increment"), 1e-3), (("output", "field_steps"), []), (("newton", "line_search_max"), 2),
+    ],
 }  # fmt: skip
 
 
