@@ -281,11 +281,12 @@ class GaussPointStore:
         at the end (yade_rev.pending.run_on); returns the end's RevState, its void ratio, the windows run in all
         (the drift run that made ``end`` is the first) and the last window's drift (2, 2)."""
         rev = self._rev_for(end)
-        last = {"P": np.asarray(P), "drift": drift}
+        previous_P, last_drift = np.asarray(P), drift
 
         def drifts_on(result) -> bool:
-            last["drift"], last["P"] = np.abs(result.P - last["P"]), result.P
-            return bool(last["drift"].max() > threshold)
+            nonlocal previous_P, last_drift
+            last_drift, previous_P = np.abs(result.P - previous_P), result.P
+            return bool(last_drift.max() > threshold)
 
         saved, windows, reruns, switch_time = pending_runs.run_on(
             rev, end, n_steps=_rest_steps(rev), go_on=drifts_on, max_windows=self.settle_windows - 1
@@ -295,7 +296,7 @@ class GaussPointStore:
         stats.restore_time += switch_time  # its one switch and one save: state switching, as the runs' restores
         if windows:
             void_ratio = rev.void_ratio()
-        return saved, void_ratio, 1 + len(windows), last["drift"]
+        return saved, void_ratio, 1 + len(windows), last_drift
 
     def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.

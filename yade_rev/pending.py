@@ -84,13 +84,10 @@ def run_on(rev, state: RevState | PendingState, *, n_steps: int, go_on, max_wind
 
     Returns the end's RevState, the windows' DeformResults, the runs made again to have ``state`` live (a
     pending one whose scene was reused: 0 or 1 DeformResult) and the seconds spent switching and saving.
-    An engine that is not a YADE ``Rev`` runs its windows by ``advance``.
     """
     if max_windows < 1:
         saved, rerun, save_time = keep(rev, state)
         return saved, [], [] if rerun is None else [rerun], save_time
-    if not isinstance(rev, Rev):
-        return _run_on_by_advance(rev, state, n_steps, go_on, max_windows)
     started, reruns = time.perf_counter(), []
     if not isinstance(state, PendingState):
         rev.restore(state)
@@ -106,18 +103,6 @@ def run_on(rev, state: RevState | PendingState, *, n_steps: int, go_on, max_wind
     started = time.perf_counter()
     saved = rev.save()
     return saved, windows, reruns, switch_time + time.perf_counter() - started
-
-
-def _run_on_by_advance(rev, state, n_steps: int, go_on, max_windows: int):
-    """run_on for an engine whose states are always saved: one ``advance`` a window."""
-    windows, switch_time = [], 0.0
-    while len(windows) < max_windows:
-        result, state = rev.advance(state, np.zeros((2, 2)), keep_state=True, n_steps=n_steps)
-        windows.append(result)
-        switch_time += result.restore_time + result.save_time
-        if not go_on(result):
-            break
-    return state, windows, [], switch_time
 
 
 def reserve(n_points: int) -> None:

@@ -236,23 +236,10 @@ class Rev(RevBase):
             step_time=step_time,
         )
 
-    def run_at_rest(self, n_steps: int, go_on, max_windows: int) -> list[DeformResult]:
-        """Run the live scene on at dF = 0, window after window of ``n_steps``, while ``go_on(the window's
-        DeformResult)`` is true, for at most ``max_windows``; the windows' results.
-
-        Each window after the first starts on a fresh engine list, as a restore of the last one's end would
-        (the live scene is the state restored or made by a run): the windows are bitwise those of
-        ``advance(keep_state=True)`` window after window, without its save between them (7-8 ms at 400
-        discs, four times a window of 2 DEM steps; bench/peer/README.md, twenty-first session).
-        """
-        results: list[DeformResult] = []
-        while len(results) < max_windows:
-            if results:
-                scene.replace_engines(self.spec)
-            results.append(self.deform(np.zeros((2, 2)), n_steps=n_steps))
-            if not go_on(results[-1]):
-                break
-        return results
+    def _between_windows(self) -> None:
+        """A fresh engine list, what a restore of the live scene's save gives it (yade_rev.live), without the
+        save (7-8 ms at 400 discs, four times a window of 2 DEM steps; bench/bench_settling.py)."""
+        scene.replace_engines(self.spec)
 
     # -- the live scene --------------------------------------------------------------------------------
     def deformation_gradient(self) -> np.ndarray:

@@ -326,8 +326,8 @@ def save_cache_entry(state_path: Path, spec, state: RevState, report: Preparatio
 
 class RevBase:
     """What every REV engine shares (yade_rev.Rev, yade_rev.native.NativeRev): its prepared reference sample
-    and report, made (or loaded from the cache) on first access by the engine's ``_make_reference``, which
-    sets ``_reference`` and ``_report``; and ``advance`` as the engine's restore, deform and save."""
+    and report, made (or loaded from the cache) on first access by the engine's ``_make_reference`` (it sets
+    ``_reference``, ``_report``); ``advance`` and ``run_at_rest`` as the engine's restore, deform and save."""
 
     _reference: RevState | None = None
     _report: PreparationReport | None = None
@@ -382,3 +382,19 @@ class RevBase:
             result, wall_time=time.perf_counter() - t0, restore_time=restore_time, save_time=save_time
         )
         return result, new_state
+
+    def run_at_rest(self, n_steps: int, go_on, max_windows: int) -> list[DeformResult]:
+        """The live state run on at dF = 0 for windows of ``n_steps`` while ``go_on(the window's DeformResult)``,
+        at most ``max_windows``; their results. Between two, the live state becomes what its save and restore make
+        (``_between_windows``): bitwise ``advance(keep_state=True)`` window after window (pending.run_on)."""
+        results: list[DeformResult] = []
+        while len(results) < max_windows:
+            if results:
+                self._between_windows()
+            results.append(self.deform(np.zeros((2, 2)), n_steps=n_steps))
+            if not go_on(results[-1]):
+                break
+        return results
+
+    def _between_windows(self) -> None:  # a save and a restore, unless the engine knows a cheaper way
+        self.restore(self.save())
