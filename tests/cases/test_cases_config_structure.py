@@ -54,6 +54,8 @@ DELIBERATE = {
         (("newton", "max_iterations"), 20), (("newton", "stall_iterations"), 4),
         # issue 17 (session 6): no relaxation after an increment (cases/base.toml says why)
         (("rev_spec", "quasi_static", "min_relax_steps"), 0), (("rev_spec", "quasi_static", "max_relax_steps"), 0),
+        # issue 17 (sessions 21-22): at most 2 line-search trials (cases/base.toml says why)
+        (("newton", "line_search_max"), 2),
     ],
     # issue 17: the homogeneous cases to large strain, 1e-3 axial strain per step
     "biaxial-drained-lubricated/none": [
@@ -73,10 +75,9 @@ DELIBERATE = {
         (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100), (("stepping", "n_steps"), 100),
         (("stepping", "min_increment"), 2e-4), (("direct", "n_records"), 50),
         (("output", "field_steps"), []),  # field_strains instead (not in the view)
-        (("newton", "line_search_max"), 2),
     ],
     "biaxial-drained-rough/quick": [
-        (("stepping", "min_increment"), 1e-3), (("output", "field_steps"), []), (("newton", "line_search_max"), 2),
+        (("stepping", "min_increment"), 1e-3), (("output", "field_steps"), []),
     ],
 }  # fmt: skip
 
