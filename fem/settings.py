@@ -75,9 +75,10 @@ class NewtonSettings:
     0: never.
     retry_fresh_tangent: when the last attempt of a step (the one after which the run would stop) fails and
     the material held its tangent from earlier steps, the same increment is tried once more with the
-    material's fresh tangent (logged). Default True: measured at paper size on the rough case, such an
-    attempt failed at 6.82 % where a resume of the run, which starts from the fresh tangent, converged in 2
-    iterates and carried on (bench/diagnosis/README.md, section 12).
+    material's fresh tangent (logged). An attempt that ran on the fresh one already (after a cut, or after
+    its predictor's refresh) is not: it would fail again bit for bit. Default True: measured at paper size
+    on the rough case, such an attempt failed at 6.82 % where a resume of the run, which starts from the
+    fresh tangent, converged in 2 iterates and carried on (bench/diagnosis/README.md, section 12).
     floor_multiple: convergence that knows the material's noise (a material with ``stress_noise``, such as
     the DEM REV: how much each relaxed P still moved at the end of its relaxation). The noise is assembled
     like the residual into a floor (Iterate.floor); an iterate after at least one correction is converged

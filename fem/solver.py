@@ -144,7 +144,8 @@ def _converge_step(
 ) -> tuple[NewtonResult, _Step]:
     """Attempt the next step, cutting the increment after every failure down to min_increment."""
     target = stepping.milestones[state.milestone]
-    size, cuts, retried = state.increment, 0, False
+    # Only the step's first attempt starts from the tangent held since earlier steps: a failure reverts it.
+    size, cuts, from_held = state.increment, 0, True
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
         last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
@@ -154,15 +155,17 @@ def _converge_step(
         except AttemptFailed as failure:
             held = forget_tangent(disc.problem.material)
             disc.problem.material.revert()
-            if last and held and settings.retry_fresh_tangent and not retried:
+            from_held, retry = False, from_held and not failure.tangent_refreshed
+            if last and held and settings.retry_fresh_tangent and retry:
                 # The run would stop: the same increment once more with the material's fresh tangent
                 # (measured at paper size on the rough case: a held secant tangent failed there where a
-                # resume, which starts from the fresh one, converged in 2 iterates and carried on).
+                # resume, which starts from the fresh one, converged in 2 iterates and carried on). An
+                # attempt that already ran on the fresh one (after a cut, or its predictor's refresh) would
+                # only fail again bit for bit: the localising 3x6 mesh's last step did, 49 s more.
                 logger.warning(
                     "step %d to lam=%.6g failed (%s) with the tangent held from earlier steps; trying it again "
                     "with the material's fresh tangent", state.step + 1, lam, failure,
                 )  # fmt: skip
-                retried = True
                 continue
             cuts += 1
             size = abs(increment) * stepping.cut_factor
@@ -193,10 +196,10 @@ def _attempt(
         u[bc.fixed] += jump
         jump = np.zeros_like(jump)
     mu = state.multipliers.copy()
-    first, residuals, energies = 0, (), ()
+    first, residuals, energies, refreshed = 0, (), (), False
     if np.any(jump != 0.0):
         # The predictor's iterate (the unchanged state) is not a candidate: Newton's norms start after it.
-        u, mu, residual = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below)
+        u, mu, residual, refreshed = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below)
         first, residuals, energies = 1, (residual,), (0.0,)
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None
@@ -206,10 +209,14 @@ def _attempt(
             settings.floor_acceptance if last else None, settings.floor_acceptance_cap,
         )  # fmt: skip
     system = disc.system(u, lam, settings.trust_radius)
-    return newton(
-        system, settings, u[bc.free], mu,
-        acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",
-    )  # fmt: skip
+    try:
+        return newton(
+            system, settings, u[bc.free], mu,
+            acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",
+        )  # fmt: skip
+    except AttemptFailed as failure:
+        failure.tangent_refreshed = refreshed
+        raise
 
 
 def _sized_by_the_gauss_points(

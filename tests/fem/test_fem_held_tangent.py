@@ -98,6 +98,54 @@ def test_a_last_attempt_that_fails_with_a_held_tangent_is_tried_again_with_the_f
         solve(_compression(HeldTangent()), stepping, dataclasses.replace(no_refresh, retry_fresh_tangent=False))
 
 
+class RemeasuredTangent(HeldTangent):
+    """A held tangent as the DEM material's secant one: after a revert the next tangent asked is measured
+    afresh (the true one) and held from then on, so a failed attempt always leaves a tangent to forget."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.measured = False
+
+    def evaluate(self, F, tangent=True):
+        self.measured = self.measured or tangent
+        return super().evaluate(F, tangent)
+
+    def forget_tangent(self) -> bool:
+        held, self.measured = super().forget_tangent() or self.measured, False
+        return held
+
+
+def _failed_attempts(caplog, stepping: Stepping, settings: NewtonSettings) -> tuple[int, int]:
+    """(retries, cuts) logged by a solve whose every attempt fails, from a material holding the stale tangent
+    as after a committed step."""
+    material = RemeasuredTangent()
+    material.held = True
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="fem.solver"), pytest.raises(ConvergenceError, match="step 1 "):
+        solve(_compression(material), stepping, settings)
+    messages = [r.message for r in caplog.records]
+    return (
+        sum("trying it again with the material's fresh tangent" in m for m in messages),
+        sum("cutting the increment" in m for m in messages),
+    )
+
+
+def test_an_attempt_that_ran_on_the_fresh_tangent_is_not_tried_again(caplog):
+    """Every attempt fails (one Newton iterate allowed at 1e-10). Trying again with the fresh tangent an attempt
+    that already ran on it would repeat it bit for bit, so the retry is only for an attempt that ran on the
+    tangent held from earlier steps: not for the cut attempt after the first one's revert, nor for a first
+    attempt whose predictor dropped the held tangent itself. Companion: a first attempt that is the last one
+    (no cut allowed) and kept the held tangent is tried again."""
+    failing = dataclasses.replace(SETTINGS, refresh_below=0.0, max_iterations=1)
+    one_cut, no_cut = (
+        Stepping(n_steps=STEPS, min_increment=0.5 / STEPS),
+        Stepping(n_steps=STEPS, min_increment=1.0 / STEPS),
+    )
+    assert _failed_attempts(caplog, one_cut, failing) == (0, 2)
+    assert _failed_attempts(caplog, no_cut, dataclasses.replace(failing, refresh_below=0.5)) == (0, 1)
+    assert _failed_attempts(caplog, no_cut, failing) == (1, 1)
+
+
 def test_refresh_below_is_validated():
     with pytest.raises(ValueError, match=r"refresh_below must be in \[0, 1\], got 1.5"):
         NewtonSettings(refresh_below=1.5)
