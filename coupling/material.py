@@ -309,6 +309,10 @@ class DemMaterial:
         response left the trust region; whether one was held. The next one is measured afresh."""
         return self._held.forget()
 
+    def holds_tangent(self) -> bool:
+        """Whether the next tangent asked is the one held from earlier steps (no perturbation runs)."""
+        return self._held.reusing
+
     def revert(self) -> None:
         """Forget the trials; every Gauss point is back at its committed state."""
         self.pool.revert()

@@ -18,7 +18,9 @@ class Material(Protocol):
     still moves): the discretisation assembles it into the iterate's measured floor (fem.acceptance).
     A material that carries a tangent from step to step (a secant update) may offer ``forget_tangent() ->
     bool``, which drops it and says whether it held one: the tangent predictor asks when the response that
-    tangent predicts leaves the trust region, and predicts again with the material's fresh tangent.
+    tangent predicts leaves the trust region, and predicts again with the material's fresh tangent. With it
+    ``holds_tangent() -> bool`` says, without dropping it, whether the next tangent asked is a held one (the
+    solver tries a failed last attempt again with the fresh tangent only if it ran on a held one).
     """
 
     def evaluate(self, F: ndarray, tangent: bool = True) -> tuple[ndarray, ndarray | None]:
@@ -48,3 +50,12 @@ def forget_tangent(material) -> bool:
     bool``, see Material); whether it did (False for a material without the method)."""
     forget = getattr(material, "forget_tangent", None)
     return bool(forget()) if callable(forget) else False
+
+
+def holds_tangent(material) -> bool:
+    """Whether the material's next tangent is one held from earlier steps (its optional ``holds_tangent()``; a
+    material that can ``forget_tangent`` but does not say is taken to hold one, one without either not)."""
+    holds = getattr(material, "holds_tangent", None)
+    if callable(holds):
+        return bool(holds())
+    return callable(getattr(material, "forget_tangent", None))

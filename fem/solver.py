@@ -20,7 +20,7 @@ from .discretisation import Discretisation
 from .errors import AttemptFailed, ConvergenceError, EquilibriumError, SettingsError
 from .newton import NewtonResult, Outcome, newton
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
-from .protocol import forget_tangent
+from .protocol import forget_tangent, holds_tangent
 from .settings import NewtonSettings, Stepping
 
 logger = logging.getLogger(__name__)
@@ -144,24 +144,24 @@ def _converge_step(
 ) -> tuple[NewtonResult, _Step]:
     """Attempt the next step, cutting the increment after every failure down to min_increment."""
     target = stepping.milestones[state.milestone]
-    # Only the step's first attempt starts from the tangent held since earlier steps: a failure reverts it.
-    size, cuts, from_held = state.increment, 0, True
+    size, cuts = state.increment, 0
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
         last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
+        from_held = holds_tangent(disc.problem.material)
         try:
             result = _attempt(disc, settings, state, lam, increment, last)
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
             held = forget_tangent(disc.problem.material)
             disc.problem.material.revert()
-            from_held, retry = False, from_held and not failure.tangent_refreshed
-            if last and held and settings.retry_fresh_tangent and retry:
+            retry = held and from_held and not failure.tangent_refreshed
+            if last and settings.retry_fresh_tangent and retry:
                 # The run would stop: the same increment once more with the material's fresh tangent
                 # (measured at paper size on the rough case: a held secant tangent failed there where a
                 # resume, which starts from the fresh one, converged in 2 iterates and carried on). An
-                # attempt that already ran on the fresh one (after a cut, or its predictor's refresh) would
-                # only fail again bit for bit: the localising 3x6 mesh's last step did, 49 s more.
+                # attempt that already ran on the fresh one (after a cut, in a branched run, or after its
+                # predictor's refresh) would only fail again bit for bit: the localising 3x6 mesh's last step did.
                 logger.warning(
                     "step %d to lam=%.6g failed (%s) with the tangent held from earlier steps; trying it again "
                     "with the material's fresh tangent", state.step + 1, lam, failure,

@@ -53,6 +53,9 @@ class HeldTangent:
         self.forgotten += held
         return held
 
+    def holds_tangent(self) -> bool:
+        return self.held
+
 
 def _compression(material) -> Problem:
     mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
@@ -115,11 +118,11 @@ class RemeasuredTangent(HeldTangent):
         return held
 
 
-def _failed_attempts(caplog, stepping: Stepping, settings: NewtonSettings) -> tuple[int, int]:
+def _failed_attempts(caplog, stepping: Stepping, settings: NewtonSettings, held: bool = True) -> tuple[int, int]:
     """(retries, cuts) logged by a solve whose every attempt fails, from a material holding the stale tangent
-    as after a committed step."""
+    as after a committed step (``held``), or none."""
     material = RemeasuredTangent()
-    material.held = True
+    material.held = held
     caplog.clear()
     with caplog.at_level("WARNING", logger="fem.solver"), pytest.raises(ConvergenceError, match="step 1 "):
         solve(_compression(material), stepping, settings)
@@ -134,8 +137,9 @@ def test_an_attempt_that_ran_on_the_fresh_tangent_is_not_tried_again(caplog):
     """Every attempt fails (one Newton iterate allowed at 1e-10). Trying again with the fresh tangent an attempt
     that already ran on it would repeat it bit for bit, so the retry is only for an attempt that ran on the
     tangent held from earlier steps: not for the cut attempt after the first one's revert, nor for a first
-    attempt whose predictor dropped the held tangent itself. Companion: a first attempt that is the last one
-    (no cut allowed) and kept the held tangent is tried again."""
+    attempt whose predictor dropped the held tangent itself, nor for one that started without a held tangent
+    (a branched run's first step). Companion: a first attempt that is the last one (no cut allowed) and kept
+    the held tangent is tried again."""
     failing = dataclasses.replace(SETTINGS, refresh_below=0.0, max_iterations=1)
     one_cut, no_cut = (
         Stepping(n_steps=STEPS, min_increment=0.5 / STEPS),
@@ -143,6 +147,7 @@ def test_an_attempt_that_ran_on_the_fresh_tangent_is_not_tried_again(caplog):
     )
     assert _failed_attempts(caplog, one_cut, failing) == (0, 2)
     assert _failed_attempts(caplog, no_cut, dataclasses.replace(failing, refresh_below=0.5)) == (0, 1)
+    assert _failed_attempts(caplog, no_cut, failing, held=False) == (0, 1)
     assert _failed_attempts(caplog, no_cut, failing) == (1, 1)
 
 
