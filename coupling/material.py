@@ -309,9 +309,10 @@ class DemMaterial:
         response left the trust region; whether one was held. The next one is measured afresh."""
         return self._held.forget()
 
-    def holds_tangent(self) -> bool:
-        """Whether the next tangent asked is the one held from earlier steps (no perturbation runs)."""
-        return self._held.reusing
+    def holds_earlier_tangent(self) -> bool:
+        """Whether the held tangent was measured in an earlier step (not this one's fresh tangent: after a cut,
+        a predictor's refresh or in a branched run's first step)."""
+        return self._held.reusing and self._held.age > 0
 
     def revert(self) -> None:
         """Forget the trials; every Gauss point is back at its committed state."""

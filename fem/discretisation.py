@@ -249,20 +249,19 @@ class Discretisation:
         jump: ndarray,
         trust_radius: float | None = None,
         refresh_below: float = 0.0,
-    ) -> tuple[ndarray, ndarray, float, bool]:
+    ) -> tuple[ndarray, ndarray, float]:
         """The tangent predictor: the converged state u (n_dofs,) moved by the linearised response to the
-        prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu, the relative
-        residual of the converged state at lam (the predictor's iterate) and whether the held tangent was
-        dropped. With ``trust_radius`` the response of the free DOFs is shortened so that no entry of F - F(u)
-        exceeds it where the jump alone does not; a held tangent whose response is shortened below
-        ``refresh_below`` is dropped and the predictor computed again (NewtonSettings.refresh_below)."""
+        prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu and the relative
+        residual of the converged state at lam (the predictor's iterate). With ``trust_radius`` the response
+        of the free DOFs is shortened so that no entry of F - F(u) exceeds it where the jump alone does not;
+        a held tangent whose response is shortened below ``refresh_below`` is dropped and the predictor
+        computed again (NewtonSettings.refresh_below)."""
         bc = self.bc
         committed = u
         moved = u.copy()
         moved[bc.fixed] += jump
         iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
-        refreshed = step_length < refresh_below and forget_tangent(self.problem.material)
-        if refreshed:
+        if step_length < refresh_below and forget_tangent(self.problem.material):
             # A tangent the material held from earlier steps predicts a response beyond the trust region:
             # measured past the peak of the lubricated test, such a held secant tangent (not elliptic)
             # split the 16 equal Gauss points apart and the attempt stalled; the material's fresh one did not.
@@ -272,7 +271,7 @@ class Discretisation:
             )  # fmt: skip
             iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
         moved[bc.free] += step_length * du
-        return moved, mu + step_length * (mu_new - mu), iterate.residual, refreshed
+        return moved, mu + step_length * (mu_new - mu), iterate.residual
 
     def _linear_response(
         self, committed: ndarray, moved: ndarray, mu: ndarray, lam: float, jump: ndarray, trust_radius: float | None

@@ -38,13 +38,11 @@ class AttemptFailed(FemError):
     """One Newton attempt of a load step failed: an unusable iterate (an inverted Gauss point, a failed or
     non-finite material evaluation, a singular tangent), divergence, a stall or no convergence. The solver
     reverts the material and cuts the increment. ``outcome`` names the reason (a ``fem.newton.Outcome``)
-    when Newton's convergence test gave it, None for an unusable iterate. ``tangent_refreshed``: the
-    attempt's predictor dropped the tangent held from earlier steps for the fresh one (set by the solver)."""
+    when Newton's convergence test gave it, None for an unusable iterate."""
 
     def __init__(self, message: str, outcome: Any = None):
         super().__init__(message)
         self.outcome = outcome
-        self.tangent_refreshed = False
 
 
 class ConvergenceError(FemError):

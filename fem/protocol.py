@@ -19,8 +19,9 @@ class Material(Protocol):
     A material that carries a tangent from step to step (a secant update) may offer ``forget_tangent() ->
     bool``, which drops it and says whether it held one: the tangent predictor asks when the response that
     tangent predicts leaves the trust region, and predicts again with the material's fresh tangent. With it
-    ``holds_tangent() -> bool`` says, without dropping it, whether the next tangent asked is a held one (the
-    solver tries a failed last attempt again with the fresh tangent only if it ran on a held one).
+    ``holds_earlier_tangent() -> bool`` says, without dropping it, whether the tangent it holds was measured in
+    an earlier step (the solver tries a failed last attempt again with the fresh tangent only then: one that
+    ran on the fresh tangent would fail again bit for bit).
     """
 
     def evaluate(self, F: ndarray, tangent: bool = True) -> tuple[ndarray, ndarray | None]:
@@ -52,10 +53,8 @@ def forget_tangent(material) -> bool:
     return bool(forget()) if callable(forget) else False
 
 
-def holds_tangent(material) -> bool:
-    """Whether the material's next tangent is one held from earlier steps (its optional ``holds_tangent()``; a
-    material that can ``forget_tangent`` but does not say is taken to hold one, one without either not)."""
-    holds = getattr(material, "holds_tangent", None)
-    if callable(holds):
-        return bool(holds())
-    return callable(getattr(material, "forget_tangent", None))
+def holds_earlier_tangent(material) -> bool:
+    """Whether the material holds a tangent measured in an earlier step (its optional
+    ``holds_earlier_tangent()``; False for a material without the method)."""
+    earlier = getattr(material, "holds_earlier_tangent", None)
+    return bool(earlier()) if callable(earlier) else False

@@ -20,7 +20,7 @@ from .discretisation import Discretisation
 from .errors import AttemptFailed, ConvergenceError, EquilibriumError, SettingsError
 from .newton import NewtonResult, Outcome, newton
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
-from .protocol import forget_tangent, holds_tangent
+from .protocol import forget_tangent, holds_earlier_tangent
 from .settings import NewtonSettings, Stepping
 
 logger = logging.getLogger(__name__)
@@ -148,15 +148,14 @@ def _converge_step(
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
         last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
-        from_held = holds_tangent(disc.problem.material)
         try:
             result = _attempt(disc, settings, state, lam, increment, last)
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
+            earlier = holds_earlier_tangent(disc.problem.material)
             held = forget_tangent(disc.problem.material)
             disc.problem.material.revert()
-            retry = held and from_held and not failure.tangent_refreshed
-            if last and settings.retry_fresh_tangent and retry:
+            if last and held and earlier and settings.retry_fresh_tangent:
                 # The run would stop: the same increment once more with the material's fresh tangent
                 # (measured at paper size on the rough case: a held secant tangent failed there where a
                 # resume, which starts from the fresh one, converged in 2 iterates and carried on). An
@@ -196,10 +195,10 @@ def _attempt(
         u[bc.fixed] += jump
         jump = np.zeros_like(jump)
     mu = state.multipliers.copy()
-    first, residuals, energies, refreshed = 0, (), (), False
+    first, residuals, energies = 0, (), ()
     if np.any(jump != 0.0):
         # The predictor's iterate (the unchanged state) is not a candidate: Newton's norms start after it.
-        u, mu, residual, refreshed = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below)
+        u, mu, residual = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below)
         first, residuals, energies = 1, (residual,), (0.0,)
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None
@@ -209,14 +208,10 @@ def _attempt(
             settings.floor_acceptance if last else None, settings.floor_acceptance_cap,
         )  # fmt: skip
     system = disc.system(u, lam, settings.trust_radius)
-    try:
-        return newton(
-            system, settings, u[bc.free], mu,
-            acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",
-        )  # fmt: skip
-    except AttemptFailed as failure:
-        failure.tangent_refreshed = refreshed
-        raise
+    return newton(
+        system, settings, u[bc.free], mu,
+        acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",
+    )  # fmt: skip
 
 
 def _sized_by_the_gauss_points(

@@ -143,12 +143,15 @@ def test_secant_tangent_is_measured_once_then_updated_by_every_evaluation(small_
         secant = np.einsum("giJkL,gkL->giJ", updated, 0.25 * compression[None])
         assert np.allclose(secant, P3 - P2, rtol=0, atol=1e-9 * np.abs(P3).max())
         assert not np.allclose(np.einsum("giJkL,gkL->giJ", measured, 0.25 * compression[None]), P3 - P2)
+        assert not material.holds_earlier_tangent()  # measured in this step (fem retries no attempt on it)
         material.commit()
+        assert material.holds_earlier_tangent()
         _, at_rest = material.evaluate(material.committed_F)  # the tangent predictor's call: no run, no update
         assert np.array_equal(at_rest, updated) and material.stats.total.runs == 7
         # fem's predictor may drop the held tangent (forget_tangent); at rest the fresh one is the affine
         # stiffness, and the next non-rest tangent is measured again.
         assert material.forget_tangent() and not material.forget_tangent()
+        assert not material.holds_earlier_tangent()
         _, fresh = material.evaluate(material.committed_F)
         assert not np.array_equal(fresh, updated) and material.stats.total.runs == 7
         material.evaluate(material.committed_F + compression[None])

@@ -53,7 +53,7 @@ class HeldTangent:
         self.forgotten += held
         return held
 
-    def holds_tangent(self) -> bool:
+    def holds_earlier_tangent(self) -> bool:
         return self.held
 
 
