@@ -43,6 +43,11 @@ class HeldTangent:
         """Whether the next tangent asked for is the held one (no perturbation runs)."""
         return self.strategy in HOLDING and self.tangent is not None
 
+    @property
+    def from_earlier_step(self) -> bool:
+        """Whether the held tangent was measured in an earlier step (age >= 1), not in this one."""
+        return self.reusing and self.age > 0
+
     def learn(self, increments: np.ndarray, P: np.ndarray) -> None:
         """The "secant" strategy's update from one evaluation (stress-only ones too; increments, P: (n_gp, 2, 2)):
         Broyden's update makes the held tangent agree with the change from the previous sample."""

@@ -312,7 +312,7 @@ class DemMaterial:
     def holds_earlier_tangent(self) -> bool:
         """Whether the held tangent was measured in an earlier step (not this one's fresh tangent: after a cut,
         a predictor's refresh or in a branched run's first step)."""
-        return self._held.reusing and self._held.age > 0
+        return self._held.from_earlier_step
 
     def revert(self) -> None:
         """Forget the trials; every Gauss point is back at its committed state."""

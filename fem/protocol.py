@@ -46,15 +46,17 @@ class Material(Protocol):
         ...
 
 
+def _ask(material, method: str) -> bool:
+    """The answer of the material's optional method ``method() -> bool`` (see Material); False without it."""
+    answer = getattr(material, method, None)
+    return bool(answer()) if callable(answer) else False
+
+
 def forget_tangent(material) -> bool:
-    """Ask a material holding a tangent from earlier steps to drop it (its optional ``forget_tangent() ->
-    bool``, see Material); whether it did (False for a material without the method)."""
-    forget = getattr(material, "forget_tangent", None)
-    return bool(forget()) if callable(forget) else False
+    """Ask a material holding a tangent from earlier steps to drop it; whether it did."""
+    return _ask(material, "forget_tangent")
 
 
 def holds_earlier_tangent(material) -> bool:
-    """Whether the material holds a tangent measured in an earlier step (its optional
-    ``holds_earlier_tangent()``; False for a material without the method)."""
-    earlier = getattr(material, "holds_earlier_tangent", None)
-    return bool(earlier()) if callable(earlier) else False
+    """Whether the material holds a tangent measured in an earlier step."""
+    return _ask(material, "holds_earlier_tangent")

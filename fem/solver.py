@@ -153,9 +153,9 @@ def _converge_step(
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
             earlier = holds_earlier_tangent(disc.problem.material)
-            held = forget_tangent(disc.problem.material)
+            forget_tangent(disc.problem.material)
             disc.problem.material.revert()
-            if last and held and earlier and settings.retry_fresh_tangent:
+            if last and earlier and settings.retry_fresh_tangent:
                 # The run would stop: the same increment once more with the material's fresh tangent
                 # (measured at paper size on the rough case: a held secant tangent failed there where a
                 # resume, which starts from the fresh one, converged in 2 iterates and carried on). An
