@@ -97,6 +97,9 @@ def history_row(record, wall: float, delta: CallStats | None, worker_runs: list[
         "noise_floor": bool(getattr(record, "noise_floor", False)),
         "residual_floor": float(getattr(record, "floor", np.nan)),
         "floor_converged": bool(getattr(record, "floor_converged", False)),
+        "stabilising": float(getattr(record, "stabilising", 0.0)),
+        "stabilising_work": float(getattr(record, "stabilising_work", 0.0)),
+        "work": float(getattr(record, "work", 0.0)),
         "mean_cauchy": np.asarray(record.mean_cauchy, dtype=float),
         "worker_runs": np.asarray(worker_runs, dtype=np.int64),
     }
@@ -194,6 +197,8 @@ class RunRecorder:
             notes.append("at the measured floor")
         if getattr(record, "noise_floor", False):
             notes.append("best iterate kept")
+        if getattr(record, "stabilising", 0.0):
+            notes.append(f"stabilised, force {record.stabilising:.1e}")
         if delta.settled:
             notes.append(f"{delta.settled} settled")
         log.info(

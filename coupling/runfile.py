@@ -14,6 +14,9 @@ file in the same folder, then a rename) after every converged step and at the en
   ``noise_floor`` (accepted at its best iterate, see fem.NewtonSettings.acceptable_residual),
   ``residual_floor`` (the floor the REVs' measured stress noise makes, fem.acceptance; NaN in files before
   it), ``floor_converged`` (converged at that floor, fem.NewtonSettings.floor_multiple),
+  ``stabilising``, ``stabilising_work``, ``work`` (a stabilised step's relative stabilising force and its work,
+  0 for the others, and every step's work f_int . du: fem.StepRecord, fem.NewtonSettings.stabilisation; NaN
+  in files before them),
   ``mean_cauchy`` (n, 2, 2) (row 0: the initial stress), ``worker_runs`` (n, n_workers; a run resumed with
   more workers has zeros in the columns its earlier rows lacked), and
   ``boundary_forces/<set>`` (n, 2) (from row 1: the reference state has no solve);

@@ -23,6 +23,7 @@ from .newton import Iterate, NewtonSystem
 from .problem import Problem
 from .protocol import forget_tangent
 from .settings import RESIDUAL_NORMS
+from .stabilisation import Stabilisation
 
 logger = logging.getLogger(__name__)
 
@@ -85,7 +86,7 @@ class Linearisation:
     """What the tangent and the correction of an iterate need (``Iterate.data``).
 
     u: (n_dofs,) the displacement; R_free: (n_free,) f_int - f_ext on the free DOFs (no constraint
-    forces); violation: (n_constraints,) C u - d(lam); f_int: (n_dofs,) of the residual's evaluation.
+    forces; with a stabilised attempt's force); violation: (n_constraints,) C u - d(lam); f_int: (n_dofs,).
     """
 
     u: ndarray
@@ -94,6 +95,7 @@ class Linearisation:
     f_int: ndarray
     R_free: ndarray
     violation: ndarray
+    stabilisation: Stabilisation | None = None  # its force is in R_free, its stiffness in the operator
 
 
 class Discretisation:
@@ -198,15 +200,20 @@ class Discretisation:
         scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), np.linalg.norm(u), 1e-300)
         return bool(np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * scale)
 
-    def residual(self, u: ndarray, mu: ndarray, lam: float, tangent: bool) -> Iterate:
-        """The iterate at displacement u (n_dofs,) and multipliers mu: r = (f_int - f_ext)[free] + C_f^T mu,
-        its relative residual and constraint check; with ``tangent`` the material's tangent too."""
+    def residual(
+        self, u: ndarray, mu: ndarray, lam: float, tangent: bool, stabilisation: Stabilisation | None = None
+    ) -> Iterate:
+        """The iterate at displacement u (n_dofs,) and multipliers mu: r = (f_int - f_ext)[free] + C_f^T mu
+        (+ the stabilising force, fem.stabilisation), its relative residual and constraint check; with
+        ``tangent`` the material's tangent too."""
         bc = self.bc
         evaluation = self.evaluate(u, tangent)
         f_int = self.assembler.internal_force(evaluation.P)
         f_ext = self.external_force(u, lam)
-        R = f_int - f_ext
-        r = R[bc.free] + (self.C_free.T @ mu if len(mu) else 0.0)
+        R_free = (f_int - f_ext)[bc.free]
+        if stabilisation is not None:
+            R_free = R_free + stabilisation.force(u[bc.free])
+        r = R_free + (self.C_free.T @ mu if len(mu) else 0.0)
         violation = bc.C @ u - bc.constraint_rhs(lam)
         floor = 0.0
         if evaluation.noise is not None:
@@ -220,12 +227,13 @@ class Discretisation:
             residual=self.relative_residual(r, f_int, f_ext),
             constraints_ok=self.constraints_hold(u, violation, lam),
             has_tangent=evaluation.A is not None,
-            data=Linearisation(u, lam, evaluation, f_int, R[bc.free], violation),
+            data=Linearisation(u, lam, evaluation, f_int, R_free, violation, stabilisation),
             floor=floor,
         )
 
     def tangent(self, iterate: Iterate) -> sp.csr_matrix:
-        """K - K_load (n_dofs, n_dofs) at an iterate; evaluates the material's tangent there if it lacks it."""
+        """K - K_load (+ the stabilisation's springs) (n_dofs, n_dofs) at an iterate; evaluates the material's
+        tangent there if it lacks it."""
         lin: Linearisation = iterate.data
         if lin.evaluation.A is None:
             lin.evaluation = self.evaluate(lin.u, tangent=True)
@@ -234,6 +242,8 @@ class Discretisation:
         K_load = self.load_stiffness(lin.lam)
         if K_load is not None:
             K = K - K_load
+        if lin.stabilisation is not None:
+            K = K + lin.stabilisation.operator(self.bc.free, K.shape[0])
         return K
 
     def correction(self, K: sp.csr_matrix, iterate: Iterate) -> tuple[ndarray, ndarray]:
@@ -249,18 +259,21 @@ class Discretisation:
         jump: ndarray,
         trust_radius: float | None = None,
         refresh_below: float = 0.0,
-    ) -> tuple[ndarray, ndarray, float]:
+        stabilisation: float | None = None,
+    ) -> tuple[ndarray, ndarray, float, Stabilisation | None]:
         """The tangent predictor: the converged state u (n_dofs,) moved by the linearised response to the
-        prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu and the relative
-        residual of the converged state at lam (the predictor's iterate). With ``trust_radius`` the response
-        of the free DOFs is shortened so that no entry of F - F(u) exceeds it where the jump alone does not;
-        a held tangent whose response is shortened below ``refresh_below`` is dropped and the predictor
-        computed again (NewtonSettings.refresh_below)."""
+        prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu, the relative
+        residual of the converged state at lam (the predictor's iterate) and, with a ``stabilisation``
+        factor, the springs made from the operator there, which the response includes (None without).
+        With ``trust_radius`` the response of the free DOFs is shortened so that no entry of F - F(u) exceeds
+        it where the jump alone does not; a held tangent whose response is shortened below ``refresh_below``
+        is dropped and the predictor computed again (NewtonSettings.refresh_below)."""
         bc = self.bc
         committed = u
         moved = u.copy()
         moved[bc.fixed] += jump
-        iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
+        response = (committed, moved, mu, lam, jump, trust_radius, stabilisation)
+        iterate, du, mu_new, step_length, springs = self._linear_response(*response)
         if step_length < refresh_below and forget_tangent(self.problem.material):
             # A tangent the material held from earlier steps predicts a response beyond the trust region:
             # measured past the peak of the lubricated test, such a held secant tangent (not elliptic)
@@ -269,31 +282,42 @@ class Discretisation:
                 "lam=%.6g: the held tangent's predictor left the trust region (step length %.3g): predicting "
                 "again with the material's fresh tangent", lam, step_length,
             )  # fmt: skip
-            iterate, du, mu_new, step_length = self._linear_response(committed, moved, mu, lam, jump, trust_radius)
+            iterate, du, mu_new, step_length, springs = self._linear_response(*response)
         moved[bc.free] += step_length * du
-        return moved, mu + step_length * (mu_new - mu), iterate.residual
+        return moved, mu + step_length * (mu_new - mu), iterate.residual, springs
 
     def _linear_response(
-        self, committed: ndarray, moved: ndarray, mu: ndarray, lam: float, jump: ndarray, trust_radius: float | None
-    ) -> tuple[Iterate, ndarray, ndarray, float]:
+        self, committed: ndarray, moved: ndarray, mu: ndarray, lam: float, jump: ndarray, trust_radius, stabilisation
+    ) -> tuple[Iterate, ndarray, ndarray, float, Stabilisation | None]:
         """The predictor's iterate at the ``committed`` displacement (n_dofs,), the linearised response du of
-        the free DOFs (n_free,) and multipliers to the ``jump`` (n_fixed,), and its step length (1 without
-        a ``trust_radius``; the limit measured from ``committed`` to ``moved``, which has the jump)."""
+        the free DOFs (n_free,) and multipliers to the ``jump`` (n_fixed,), its step length (1 without
+        a ``trust_radius``; the limit measured from ``committed`` to ``moved``, which has the jump), and the
+        springs of a ``stabilisation`` factor (in the response; None without)."""
         bc = self.bc
         iterate = self.residual(committed, mu, lam, tangent=True)
         lin: Linearisation = iterate.data
         K = self.tangent(iterate)
+        springs = None
+        if stabilisation is not None:
+            springs = Stabilisation.of(stabilisation, K, bc.free, committed)
+            K = K + springs.operator(bc.free, K.shape[0])
         R_free = lin.R_free + K[bc.free][:, bc.fixed] @ jump
         du, mu_new = self.solve_linear(K, R_free, lin.violation + self.C_fixed @ jump)
         step_length = 1.0  # the predictor is a full step (same arithmetic as a Newton update)
         if trust_radius is not None:
             step_length = self._limit(moved, du, trust_radius, origin=committed)
-        return iterate, du, mu_new, step_length
+        return iterate, du, mu_new, step_length, springs
 
-    def system(self, template: ndarray, lam: float, trust_radius: float | None = None) -> NewtonSystem:
+    def system(
+        self,
+        template: ndarray,
+        lam: float,
+        trust_radius: float | None = None,
+        stabilisation: Stabilisation | None = None,
+    ) -> NewtonSystem:
         """Newton's callables at load factor lam; ``template`` (n_dofs,) holds the Dirichlet values. With
         ``trust_radius``, corrections are limited so that none changes an entry of F at any Gauss point by
-        more than it (``step_limit``)."""
+        more than it (``step_limit``); with ``stabilisation``, its force and springs are in every iterate."""
         free = self.bc.free
 
         def displacement(x: ndarray) -> ndarray:
@@ -302,7 +326,7 @@ class Discretisation:
             return u
 
         def residual(x: ndarray, mu: ndarray, tangent: bool) -> Iterate:
-            return self.residual(displacement(x), mu, lam, tangent)
+            return self.residual(displacement(x), mu, lam, tangent, stabilisation)
 
         step_limit = None
         if trust_radius is not None:

@@ -138,6 +138,9 @@ class StepRecord:
     noise_floor: the step was accepted at its best iterate (NewtonSettings.acceptable_residual).
     floor: the measured residual floor of the accepted iterate (fem.acceptance; 0 when the material
         measures no noise); floor_converged: it was converged at that floor (NewtonSettings.floor_multiple).
+    stabilising: the relative norm of the stabilising force the step was converged with (its imbalance
+        without it; 0: not stabilised, NewtonSettings.stabilisation); stabilising_work: that force's work
+        over the step; work: the converged internal forces' work f_int . du over the step's increment.
     """
 
     step: int
@@ -154,6 +157,9 @@ class StepRecord:
     noise_floor: bool = False
     floor: float = 0.0
     floor_converged: bool = False
+    stabilising: float = 0.0
+    stabilising_work: float = 0.0
+    work: float = 0.0
 
 
 @dataclass

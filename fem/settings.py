@@ -93,6 +93,13 @@ class NewtonSettings:
     can balance the step. Only the last attempt: applied to every attempt it kept imbalance that cuts would
     have removed, step after step, and the paper-size rough run stopped earlier (5.41 % against 6.19 %;
     bench/diagnosis section 10). None (default): acceptable_residual alone decides.
+    stabilisation: when the last attempt of a step (the run would stop) fails, it is made once more (logged)
+    on the residual plus a stabilising force: springs of one stiffness, stabilisation x the mean |K_ii|,
+    that tie each free DOF to its committed value (K the operator at the committed state; fem.stabilisation).
+    It is converged on that residual; the springs' force is the imbalance left (StepRecord.stabilising),
+    their work is recorded (StepRecord.stabilising_work, against StepRecord.work). For a material that
+    collapses locally at a fixed F (a DEM REV losing its stress past its peak), where no cut balances the
+    step. None (default): never.
     """
 
     residual_tolerance: float = 1e-8
@@ -116,6 +123,7 @@ class NewtonSettings:
     floor_acceptance: float | None = None
     floor_acceptance_cap: float = 0.1
     residual_norm: str = "total"
+    stabilisation: float | None = None
 
     def __post_init__(self):
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
@@ -168,6 +176,11 @@ class NewtonSettings:
             np.isfinite(self.floor_correction) and self.floor_correction > 0,
             f"floor_correction must be finite and > 0, got {self.floor_correction!r}",
         )
+        if self.stabilisation is not None:
+            require(
+                np.isfinite(self.stabilisation) and self.stabilisation > 0,
+                f"stabilisation must be None or finite and > 0, got {self.stabilisation!r}",
+            )
         require(self.criterion in CRITERIA, f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         require(self.predictor in PREDICTORS, f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
         require(

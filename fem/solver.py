@@ -22,6 +22,7 @@ from .newton import NewtonResult, Outcome, newton
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
 from .protocol import forget_tangent, holds_earlier_tangent
 from .settings import NewtonSettings, Stepping
+from .stabilisation import Stabilisation
 
 logger = logging.getLogger(__name__)
 
@@ -76,9 +77,10 @@ def solve(
         record.evaluations = disc.evaluations - evaluations_before
         # A converged iterate that asked for no tangent (tangent_on_demand) has no Newton energy: "-".
         energy = "-" if np.isnan(record.energies[-1]) else f"{record.energies[-1]:.2e}"
+        stabilised = f", stabilising force {record.stabilising:.2e}" if record.stabilising else ""
         logger.info(
-            "step %d lam=%.6g: %d iterations, residual %.2e, energy %s, %d cut(s)",
-            record.step, record.load_factor, record.iterations, record.residuals[-1], energy, record.cuts,
+            "step %d lam=%.6g: %d iterations, residual %.2e, energy %s, %d cut(s)%s",
+            record.step, record.load_factor, record.iterations, record.residuals[-1], energy, record.cuts, stabilised,
         )  # fmt: skip
         history.append(record)
         if keep_fields:
@@ -144,12 +146,12 @@ def _converge_step(
 ) -> tuple[NewtonResult, _Step]:
     """Attempt the next step, cutting the increment after every failure down to min_increment."""
     target = stepping.milestones[state.milestone]
-    size, cuts = state.increment, 0
+    size, cuts, stabilise = state.increment, 0, False
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
         last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
         try:
-            result = _attempt(disc, settings, state, lam, increment, last)
+            result = _attempt(disc, settings, state, lam, increment, last, stabilise)
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
             earlier = holds_earlier_tangent(disc.problem.material)
@@ -166,6 +168,13 @@ def _converge_step(
                     "with the material's fresh tangent", state.step + 1, lam, failure,
                 )  # fmt: skip
                 continue
+            if last and settings.stabilisation is not None and not stabilise:
+                logger.warning(
+                    "step %d to lam=%.6g failed (%s); trying it again stabilised (springs of %g x the operator's "
+                    "mean diagonal at the committed state)", state.step + 1, lam, failure, settings.stabilisation,
+                )  # fmt: skip
+                stabilise = True
+                continue
             cuts += 1
             size = abs(increment) * stepping.cut_factor
             logger.warning(
@@ -181,10 +190,17 @@ def _converge_step(
 
 
 def _attempt(
-    disc: Discretisation, settings: NewtonSettings, state: SolverState, lam: float, increment: float, last: bool
+    disc: Discretisation,
+    settings: NewtonSettings,
+    state: SolverState,
+    lam: float,
+    increment: float,
+    last: bool,
+    stabilise: bool = False,
 ) -> NewtonResult:
     """One Newton attempt from the converged ``state`` to load factor lam (predictor, then Newton); ``last``:
-    no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to."""
+    no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to;
+    ``stabilise``: with NewtonSettings.stabilisation's springs (fem.stabilisation)."""
     bc = disc.bc
     u = state.displacement.reshape(-1).copy()
     if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
@@ -195,10 +211,12 @@ def _attempt(
         u[bc.fixed] += jump
         jump = np.zeros_like(jump)
     mu = state.multipliers.copy()
-    first, residuals, energies = 0, (), ()
+    first, residuals, energies, springs = 0, (), (), None
+    factor = settings.stabilisation if stabilise else None
     if np.any(jump != 0.0):
         # The predictor's iterate (the unchanged state) is not a candidate: Newton's norms start after it.
-        u, mu, residual = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below)
+        predicted = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below, factor)
+        u, mu, residual, springs = predicted
         first, residuals, energies = 1, (residual,), (0.0,)
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None
@@ -207,11 +225,27 @@ def _attempt(
             settings.acceptable_residual, settings.stall_iterations, settings.floor_multiple,
             settings.floor_acceptance if last else None, settings.floor_acceptance_cap,
         )  # fmt: skip
-    system = disc.system(u, lam, settings.trust_radius)
+    if factor is not None and springs is None:  # no predictor ran: the operator at the committed state
+        committed = state.displacement.reshape(-1)
+        operator = disc.tangent(disc.residual(committed, state.multipliers, lam, tangent=True))
+        springs = Stabilisation.of(factor, operator, bc.free, committed)
+    system = disc.system(u, lam, settings.trust_radius, springs)
     return newton(
         system, settings, u[bc.free], mu,
         acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",
     )  # fmt: skip
+
+
+def _stabilised_record(disc: Discretisation, lin, committed: np.ndarray) -> dict[str, float]:
+    """The step's work f_int . du (the converged internal forces over its displacement increment) and, for
+    a stabilised step, the relative norm of the spring's force left in it and the spring's work."""
+    record = {"work": float(np.dot(lin.f_int, lin.u - committed.reshape(-1)))}
+    if lin.stabilisation is not None:
+        x = lin.u[disc.bc.free]
+        f_ext = disc.external_force(lin.u, lin.lam)
+        record["stabilising"] = disc.relative_residual(lin.stabilisation.force(x), lin.f_int, f_ext)
+        record["stabilising_work"] = lin.stabilisation.work(x)
+    return record
 
 
 def _sized_by_the_gauss_points(
@@ -270,6 +304,7 @@ def _converged_step(
         noise_floor=result.outcome is Outcome.ACCEPTED_AT_FLOOR,
         floor=result.iterate.floor,
         floor_converged=result.outcome is Outcome.MEASURED_FLOOR,
+        **_stabilised_record(disc, lin, state.displacement),
     )
     fields = StepFields(
         new_state.step, new_state.load_factor, ev.F, ev.P, cauchy_from(ev.F, ev.P), new_state.displacement,
