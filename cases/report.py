@@ -18,7 +18,7 @@ import numpy as np
 from cases import direct, plots
 from cases.config import CaseConfig, load_case
 from cases.figures import curves_of, field_maps, read_folder_run, run_case_of
-from cases.results import Curve, deviation
+from cases.results import Curve, deviation, stabilised_steps
 from cases.runner import run_case, with_workers
 from coupling.runfile import RunData
 
@@ -50,6 +50,7 @@ def run_numbers(folder: Path, run: RunData | None = None) -> dict:
             numbers["newton_max"] = float(np.max(iterations[1:]))
         kept = run.column("noise_floor")
         numbers["kept"] = int(np.sum(kept[1:])) if kept is not None else 0
+        numbers.update(stabilised_steps(run))
     if (folder / "direct.h5").is_file():
         import h5py
 

@@ -33,6 +33,8 @@ class Curve:
         cauchy: (n, 2, 2) macroscopic Cauchy stress, tension positive.
         kept: (n,) bool, the records of steps accepted at their best iterate after a stall (the figures
             mark them); empty for a curve without solver (the direct DEM).
+        stabilising: (n,) the relative stabilising force of each record's step (0: not stabilised,
+            fem.NewtonSettings.stabilisation; the figures mark them); empty as ``kept``.
     """
 
     label: str
@@ -42,6 +44,7 @@ class Curve:
     sigma0: float
     extra: dict = field(default_factory=dict)
     kept: ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    stabilising: ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def p(self) -> ndarray:
@@ -130,7 +133,9 @@ def fem_curve(case, run: RunData, label: str) -> Curve:
     n = min(len(eps_a), len(cauchy))
     kept = run.column("noise_floor")
     kept = np.zeros(n, dtype=bool) if kept is None else np.asarray(kept[:n], dtype=bool)
-    return Curve(label, eps_a[:n], eps_v[:n], cauchy[:n], case.sigma0, kept=kept)
+    stabilising = run.column("stabilising")  # NaN in the rows of files before it: not stabilised
+    stabilising = np.zeros(n) if stabilising is None else np.nan_to_num(np.asarray(stabilising[:n], dtype=float))
+    return Curve(label, eps_a[:n], eps_v[:n], cauchy[:n], case.sigma0, kept=kept, stabilising=stabilising)
 
 
 def deviation(fem: Curve, ref: Curve) -> dict:
@@ -160,4 +165,18 @@ def deviation(fem: Curve, ref: Curve) -> dict:
         "eps_peak": eps_peak,
         "peak_reached": not rising,
         "per_record": rel,
+    }
+
+
+def stabilised_steps(run) -> dict:
+    """The stabilised steps of a run (fem.NewtonSettings.stabilisation): how many, their largest relative
+    stabilising force, and the springs' work as a share of the run's work (sum of |f_int . du|); {} for a run
+    that has none (or a file before them)."""
+    force, work, total = (run.column(name) for name in ("stabilising", "stabilising_work", "work"))
+    if force is None or not np.nansum(force[1:]) > 0:
+        return {}
+    return {
+        "stabilised": int(np.sum(force[1:] > 0)),
+        "stabilising_max": float(np.nanmax(force[1:])),
+        "stabilising_work_share": float(np.nansum(work[1:]) / np.nansum(np.abs(total[1:]))),
     }

@@ -23,6 +23,7 @@ from cases import build, direct
 from cases.config import CaseConfig, case_table, config_text
 from cases.errors import CaseError, RunFolderError
 from cases.figures import CONFIG, plot_run
+from cases.results import stabilised_steps
 
 logger = logging.getLogger(__name__)
 LOG = "run.log"
@@ -223,6 +224,16 @@ def run_case(
     return out
 
 
+def _log_stabilised(run) -> None:
+    """One line on the run's stabilised steps, when it has any (fem.NewtonSettings.stabilisation)."""
+    numbers = stabilised_steps(run)
+    if numbers:
+        logger.warning(
+            "%d step(s) stabilised: stabilising force up to %.2e of the forces, the springs' work %.2g %% of "
+            "the run's", numbers["stabilised"], numbers["stabilising_max"], 100 * numbers["stabilising_work_share"],
+        )  # fmt: skip
+
+
 def _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, cache_dir, trust_states) -> None:
     """The run itself, into ``stage``, published as ``out`` when finished (run_case holds the folder's lock)."""
     need_direct = (direct_only or with_direct) and case.direct.path != "none"
@@ -334,7 +345,9 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, 
                 getattr(state, "load_factor", float("nan")),
                 error,
             )
+            _log_stabilised(recorder.data)
             return recorder.data
+        _log_stabilised(recorder.data)
         output = finish_run(recorder, result)
         total = output.material_stats["total"]
         logger.info(
