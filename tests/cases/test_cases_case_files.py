@@ -30,6 +30,7 @@ def test_the_localising_case_gives_every_gauss_point_its_own_sample():
     medium = load_case("biaxial-drained-localising", preset="medium")
     assert (medium.mesh.nx, medium.mesh.ny, medium.pool.settle_windows) == (3, 6, 10)
     assert (medium.newton.floor_acceptance, medium.newton.floor_acceptance_cap) == (10.0, 0.2)
+    assert case.newton.stabilisation == medium.newton.stabilisation == coarse.newton.stabilisation == 0.1
     assert medium.rev_spec == case.rev_spec and case.pool.settle_windows == 1
     assert not case.homogeneous
 

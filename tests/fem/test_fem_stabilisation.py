@@ -53,7 +53,7 @@ STEPPING = Stepping(n_steps=2, min_increment=0.5)
 
 
 def test_without_stabilisation_the_step_after_the_collapse_stops_the_run():
-    with pytest.raises(ConvergenceError, match="step 2 .*singular tangent"):
+    with pytest.raises(ConvergenceError, match=r"step 2 .*singular tangent"):
         solve(_column(), STEPPING, NewtonSettings(**SETTINGS))
 
 
@@ -76,3 +76,17 @@ def test_the_stabilised_attempt_converges_and_records_the_imbalance_it_leaves():
 def test_stabilisation_is_validated():
     with pytest.raises(ValueError, match="stabilisation must be None or finite and > 0"):
         NewtonSettings(stabilisation=0.0)
+
+
+def test_a_run_whose_last_attempts_never_fail_is_the_same_with_stabilisation_bit_for_bit():
+    """Inert until a last attempt fails: a NeoHookean column compressed in steps small enough to be last
+    ones (min_increment = the step) gives the same displacements, residuals and records with it."""
+    mesh = rectangle(1.0, 2.0, 1, 2, element="Q4")
+    conditions = (Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.1))
+    problem = Problem(mesh, NeoHookean(mu=1.0, lam=2.0), conditions)
+    stepping = Stepping(n_steps=4, min_increment=0.25)
+    plain = solve(problem, stepping, NewtonSettings(**SETTINGS))
+    stabilised = solve(problem, stepping, NewtonSettings(**SETTINGS, stabilisation=0.1))
+    np.testing.assert_array_equal(plain.state.displacement, stabilised.state.displacement)
+    for a, b in zip(plain.history, stabilised.history, strict=True):
+        assert a.residuals == b.residuals and a.work == b.work and b.stabilising == 0.0
