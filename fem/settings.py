@@ -129,6 +129,10 @@ class NewtonSettings:
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
             value = getattr(self, name)
             require(np.isfinite(value) and value > 0, f"{name} must be finite and > 0, got {value!r}")
+        for name in ("trust_radius", "floor_multiple", "floor_acceptance", "stabilisation"):
+            value = getattr(self, name)
+            if value is not None:
+                require(np.isfinite(value) and value > 0, f"{name} must be None or finite and > 0, got {value!r}")
         require(
             isinstance(self.max_iterations, int) and self.max_iterations >= 1,
             f"max_iterations must be an integer >= 1, got {self.max_iterations!r}",
@@ -148,25 +152,10 @@ class NewtonSettings:
             isinstance(self.stall_iterations, int) and self.stall_iterations >= 1,
             f"stall_iterations must be an integer >= 1, got {self.stall_iterations!r}",
         )
-        if self.trust_radius is not None:
-            require(
-                np.isfinite(self.trust_radius) and self.trust_radius > 0,
-                f"trust_radius must be None or finite and > 0, got {self.trust_radius!r}",
-            )
         require(
             np.isfinite(self.refresh_below) and 0 <= self.refresh_below <= 1,
             f"refresh_below must be in [0, 1], got {self.refresh_below!r}",
         )
-        if self.floor_multiple is not None:
-            require(
-                np.isfinite(self.floor_multiple) and self.floor_multiple > 0,
-                f"floor_multiple must be None or finite and > 0, got {self.floor_multiple!r}",
-            )
-        if self.floor_acceptance is not None:
-            require(
-                np.isfinite(self.floor_acceptance) and self.floor_acceptance > 0,
-                f"floor_acceptance must be None or finite and > 0, got {self.floor_acceptance!r}",
-            )
         require(
             np.isfinite(self.floor_acceptance_cap) and self.floor_acceptance_cap >= self.residual_tolerance,
             f"floor_acceptance_cap must be finite and >= residual_tolerance ({self.residual_tolerance!r}), "
@@ -176,11 +165,6 @@ class NewtonSettings:
             np.isfinite(self.floor_correction) and self.floor_correction > 0,
             f"floor_correction must be finite and > 0, got {self.floor_correction!r}",
         )
-        if self.stabilisation is not None:
-            require(
-                np.isfinite(self.stabilisation) and self.stabilisation > 0,
-                f"stabilisation must be None or finite and > 0, got {self.stabilisation!r}",
-            )
         require(self.criterion in CRITERIA, f"criterion must be one of {CRITERIA}, got {self.criterion!r}")
         require(self.predictor in PREDICTORS, f"predictor must be one of {PREDICTORS}, got {self.predictor!r}")
         require(

@@ -238,7 +238,7 @@ def _attempt(
 
 def _stabilised_record(disc: Discretisation, lin, committed: np.ndarray) -> dict[str, float]:
     """The step's work f_int . du (the converged internal forces over its displacement increment) and, for
-    a stabilised step, the relative norm of the spring's force left in it and the spring's work."""
+    a stabilised step, the relative norm of the springs' force left in it and their work."""
     record = {"work": float(np.dot(lin.f_int, lin.u - committed.reshape(-1)))}
     if lin.stabilisation is not None:
         x = lin.u[disc.bc.free]

@@ -7,7 +7,7 @@ DOF: K the operator at the committed state x_n (the predictor's), c the dimensio
 for all, not each DOF's own diagonal: a DOF whose stiffness the collapse took away (every Gauss point
 around it dead) is held too, where its own diagonal, 0, would leave the operator singular; the DOFs that
 keep their stiffness are barely held (k is a fraction c of a typical one). Newton converges that residual;
-the spring's force k (x - x_n) is the imbalance the step leaves (its relative norm: StepRecord.stabilising),
+the springs' force k (x - x_n) is the imbalance the step leaves (its relative norm: StepRecord.stabilising),
 and its work k |x - x_n|^2 what the stabilisation took out of the step (StepRecord.stabilising_work, against
 StepRecord.work). It is the automatic stabilisation of implicit finite-element codes for local
 instabilities (a damping force on an artificial mass, here uniform), applied only to a step's last attempt,
@@ -38,15 +38,16 @@ class Stabilisation:
         return cls(factor * float(np.mean(diagonal)), np.array(committed[free], dtype=float))
 
     def force(self, x: ndarray) -> ndarray:
-        """The spring's force (n_free,) at the free DOFs x (n_free,)."""
+        """The springs' force (n_free,) at the free DOFs x (n_free,)."""
         return self.stiffness * (x - self.origin)
 
     def work(self, x: ndarray) -> float:
-        """The work the spring's force does over the step from ``origin`` to x (n_free,)."""
+        """What the springs take out over the step from ``origin`` to x (n_free,): their force at x times the
+        step's displacement, as a damper's whose force is that of the step's end (backward Euler)."""
         return float(np.dot(self.force(x), x - self.origin))
 
     def operator(self, free: ndarray, n_dofs: int) -> sp.csr_matrix:
-        """The spring's stiffness as a (n_dofs, n_dofs) diagonal matrix on the free DOFs ``free`` (n_free,)."""
+        """The springs' stiffness as a (n_dofs, n_dofs) diagonal matrix on the free DOFs ``free`` (n_free,)."""
         diagonal = np.zeros(n_dofs)
         diagonal[free] = self.stiffness
         return sp.diags(diagonal, format="csr")
