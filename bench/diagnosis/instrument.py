@@ -15,7 +15,9 @@ with du = u_{k+1} - u_k (fixed DOFs included: the predictor's jump), K the opera
 e_g = [B_g^T w_g (P_g^{k+1} - P_g^k - A_g : dF_g)]_free the linearisation error of Gauss point g
 through the assembly, and e_load = -[f_ext(u_{k+1}) - f_ext(u_k) - K_load du]_free that of the
 follower pressure. All norms are divided by the scale max(|f_int|, |f_ext|) of iterate k+1 (the
-solver's "total" residual norm; the rough case has no constraint rows).
+solver's "total" residual norm; the rough case has no constraint rows). A stabilised attempt
+(fem.NewtonSettings.stabilisation) is recorded too, but its springs are in K and not in r: its split does
+not close.
 """
 
 from __future__ import annotations
@@ -128,7 +130,7 @@ class Recorder:
 
     # -- wrappers ------------------------------------------------------------------------------
     def _attempt(self, original):
-        def wrapped(disc, settings, state, lam, increment, last):
+        def wrapped(disc, settings, state, lam, increment, last, stabilise=False):
             self.disc = disc
             committed = getattr(disc.problem.material, "committed_F", None)
             if committed is None:  # a material without committed_F (a fem material): F of the state
@@ -137,7 +139,7 @@ class Recorder:
             self.attempts.append(attempt)
             started = time.perf_counter()
             try:
-                result = original(disc, settings, state, lam, increment, last)
+                result = original(disc, settings, state, lam, increment, last, stabilise)
             except AttemptFailed as failure:
                 attempt.outcome = f"failed: {failure}"
                 raise
