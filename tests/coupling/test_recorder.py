@@ -103,6 +103,10 @@ def test_rows_progress_and_checkpoints(tmp_path, caplog):
     assert all(len(rows) == 3 for rows in data.boundary_forces.values())
     assert data.checkpoint.step == 3 and data.checkpoint.keys[0] == "gp0"
     assert np.array_equal(data.checkpoint.committed_F, data.F[-1])
+    # Every step's work, and no stabilised step (fem.NewtonSettings.stabilisation is off).
+    work = data.column("work")
+    assert work[0] == 0.0 and np.all(np.isfinite(work)) and np.all(work[1:] != 0.0)
+    assert data.column("stabilising").tolist() == [0.0] * 4 and data.column("stabilising_work").tolist() == [0.0] * 4
     lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("step ")]
     assert len(lines) == 3 and all("ETA" in line and "split" in line for line in lines), lines
     assert lines[-1].endswith("ETA 0s")
