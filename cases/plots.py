@@ -68,19 +68,20 @@ def _save(fig, path: Path) -> Path:
 
 def _mark_kept(ax, curve: Curve, x: np.ndarray, y: np.ndarray, style: dict) -> None:
     """Hollow circles on the records of steps accepted at their best iterate after a stall, crosses on
-    those of stabilised steps (fem.NewtonSettings.stabilisation)."""
+    those of stabilised steps (fem.NewtonSettings.stabilisation), in the curve's colour (their labels
+    leave the curve's name out: with it the legend was wider than the axes and hid the y label)."""
     kept = curve.kept[: len(x)]
     if kept.any():
         ax.plot(
             x[kept], y[kept], ls="none", marker="o", ms=7, mfc="none", color=style.get("color", "k"),
-            label=f"{curve.label}: step accepted at its best iterate ({int(kept.sum())})",
+            label=f"best iterate kept ({int(kept.sum())})",
         )  # fmt: skip
     force = curve.stabilising[: len(x)]
     stabilised = force > 0
     if stabilised.any():
         ax.plot(
             x[stabilised], y[stabilised], ls="none", marker="x", ms=7, color=style.get("color", "k"),
-            label=f"{curve.label}: step stabilised ({int(stabilised.sum())}, force up to {force.max():.2g})",
+            label=f"stabilised ({int(stabilised.sum())}, force up to {force.max():.2g})",
         )  # fmt: skip
 
 

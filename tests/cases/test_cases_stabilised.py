@@ -40,4 +40,4 @@ def test_the_drained_figure_marks_the_stabilised_steps(tmp_path, monkeypatch):
     labels = []
     monkeypatch.setattr(plots, "_save", lambda fig, path: labels.extend(t.get_label() for t in fig.axes[0].lines))
     plots.fig3_drained([curve], "test", tmp_path / "fig3.png")
-    assert "FEM x DEM: step stabilised (2, force up to 0.2)" in labels
+    assert "stabilised (2, force up to 0.2)" in labels
