@@ -66,7 +66,7 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _mark_kept(ax, curve: Curve, x: np.ndarray, y: np.ndarray, style: dict) -> None:
+def _mark_steps(ax, curve: Curve, x: np.ndarray, y: np.ndarray, style: dict) -> None:
     """Hollow circles on the records of steps accepted at their best iterate after a stall, crosses on
     those of stabilised steps (fem.NewtonSettings.stabilisation), in the curve's colour (their labels
     leave the curve's name out: with it the legend was wider than the axes and hid the y label)."""
@@ -100,7 +100,7 @@ def fig2_oedometer(curves: list[Curve], title: str, path: Path) -> Path:
         st = _style(c, i)
         a.plot(c.eps_a, c.syy / c.sigma0, label=c.label, **st)
         b.plot(c.eps_a[1:], c.k0[1:], label=c.label, **st)
-        _mark_kept(a, c, c.eps_a, c.syy / c.sigma0, st)
+        _mark_steps(a, c, c.eps_a, c.syy / c.sigma0, st)
     a.set(
         xlabel=r"vertical strain $\varepsilon_{yy}$ (-)",
         ylabel=r"$\sigma_{yy}/\sigma_0$ (-)",
@@ -122,7 +122,7 @@ def fig3_drained(curves: list[Curve], title: str, path: Path) -> Path:
         st = _style(c, i)
         a.plot(c.eps_a, c.ratio, label=c.label, **st)
         b.plot(c.eps_a, c.eps_v, label=c.label, **st)
-        _mark_kept(a, c, c.eps_a, c.ratio, st)
+        _mark_steps(a, c, c.eps_a, c.ratio, st)
     a.set(
         xlabel=r"axial strain $\varepsilon_a$ (-)",
         ylabel=r"deviatoric stress ratio $q/p'$ (-)",
@@ -142,7 +142,7 @@ def fig4_undrained(curves: list[Curve], title: str, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=SIZE_ONE, layout="constrained")
     for i, c in enumerate(curves):
         ax.plot(c.p / c.sigma0, c.q / c.sigma0, label=c.label, **_style(c, i))
-        _mark_kept(ax, c, c.p / c.sigma0, c.q / c.sigma0, _style(c, i))
+        _mark_steps(ax, c, c.p / c.sigma0, c.q / c.sigma0, _style(c, i))
     ax.set(
         xlabel=r"mean effective stress $p'/\sigma_0$ (-)",
         ylabel=r"deviatoric stress $q/\sigma_0$ (-)",

@@ -168,15 +168,17 @@ def deviation(fem: Curve, ref: Curve) -> dict:
     }
 
 
-def stabilised_steps(run) -> dict:
+def stabilised_steps(run: RunData, work: ndarray | None = None) -> dict:
     """The stabilised steps of a run (fem.NewtonSettings.stabilisation): how many, their largest relative
-    stabilising force, and the springs' work as a share of the run's work (sum of |f_int . du|); {} for a run
-    that has none (or a file before them)."""
-    force, work, total = (run.column(name) for name in ("stabilising", "stabilising_work", "work"))
+    stabilising force, and the springs' work as a share of the run's work (sum of |f_int . du| over its
+    records: run.h5's ``work``, or ``work`` (n_records,) when given); {} for a run that has none (or a file
+    before them)."""
+    force, springs = run.column("stabilising"), run.column("stabilising_work")
+    total = run.column("work") if work is None else work
     if force is None or not np.nansum(force[1:]) > 0:
         return {}
     return {
         "stabilised": int(np.sum(force[1:] > 0)),
         "stabilising_max": float(np.nanmax(force[1:])),
-        "stabilising_work_share": float(np.nansum(work[1:]) / np.nansum(np.abs(total[1:]))),
+        "stabilising_work_share": float(np.nansum(springs[1:]) / np.nansum(np.abs(total[1:]))),
     }

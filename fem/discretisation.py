@@ -243,7 +243,7 @@ class Discretisation:
         if K_load is not None:
             K = K - K_load
         if lin.stabilisation is not None:
-            K = K + lin.stabilisation.operator(self.bc.free, K.shape[0])
+            K = lin.stabilisation.stiffen(K, self.bc.free)
         return K
 
     def correction(self, K: sp.csr_matrix, iterate: Iterate) -> tuple[ndarray, ndarray]:
@@ -300,7 +300,7 @@ class Discretisation:
         springs = None
         if stabilisation is not None:
             springs = Stabilisation.of(stabilisation, K, bc.free, committed)
-            K = K + springs.operator(bc.free, K.shape[0])
+            K = springs.stiffen(K, bc.free)
         R_free = lin.R_free + K[bc.free][:, bc.fixed] @ jump
         du, mu_new = self.solve_linear(K, R_free, lin.violation + self.C_fixed @ jump)
         step_length = 1.0  # the predictor is a full step (same arithmetic as a Newton update)

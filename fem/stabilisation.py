@@ -46,8 +46,8 @@ class Stabilisation:
         step's displacement, as a damper's whose force is that of the step's end (backward Euler)."""
         return float(np.dot(self.force(x), x - self.origin))
 
-    def operator(self, free: ndarray, n_dofs: int) -> sp.csr_matrix:
-        """The springs' stiffness as a (n_dofs, n_dofs) diagonal matrix on the free DOFs ``free`` (n_free,)."""
-        diagonal = np.zeros(n_dofs)
+    def stiffen(self, operator: sp.spmatrix, free: ndarray) -> sp.csr_matrix:
+        """The operator (n_dofs, n_dofs) with the springs' stiffness added on the free DOFs ``free`` (n_free,)."""
+        diagonal = np.zeros(operator.shape[0])
         diagonal[free] = self.stiffness
-        return sp.diags(diagonal, format="csr")
+        return (operator + sp.diags(diagonal)).tocsr()

@@ -21,6 +21,7 @@ import numpy as np
 
 from cases.build import make_mesh
 from cases.figures import run_case_of
+from cases.results import stabilised_steps
 from coupling.runfile import read_run
 from fem.assembly import Assembler
 
@@ -57,10 +58,11 @@ def main(argv: list[str]) -> int:
     print(" step   lam      stabilising  springs' work  step work")
     for k in sorted(shown):
         print(f"{k:5d}  {lam[k]:.4f}  {force[k]:11.3g}  {springs[k]:13.3g}  {work[k]:9.3g}")
-    total = np.abs(work[1:]).sum()
+    numbers = stabilised_steps(run, work)
     print(
-        f"{int((force > 0).sum())} stabilised step(s); the springs' work {springs.sum():.4g} against the run's "
-        f"{total:.4g} (sum of |f_int . du| over {len(work) - 1} steps): {100 * springs.sum() / total:.2f} %"
+        f"{numbers.get('stabilised', 0)} stabilised step(s); the springs' work {springs.sum():.4g} against the "
+        f"run's {np.abs(work[1:]).sum():.4g} (sum of |f_int . du| over {len(work) - 1} steps): "
+        f"{100 * numbers.get('stabilising_work_share', 0.0):.2f} %"
     )
     return 0
 
