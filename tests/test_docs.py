@@ -62,7 +62,7 @@ def broken_links(pages: list[Path], root: Path = ROOT) -> list[str]:
 
 def test_link_finder_sees_links_and_images_and_skips_urls_anchors_and_code():
     text = (
-        "See [the guide](docs/user-guide/README.md#install) and ![fig](a/b.png \"Fig\").\n"
+        'See [the guide](docs/user-guide/README.md#install) and ![fig](a/b.png "Fig").\n'
         "[web](https://example.org) [here](#top) `[not](code.md)`\n```\n[nor](fenced.md)\n```\n"
     )
     assert relative_targets(text) == ["docs/user-guide/README.md", "a/b.png"]
