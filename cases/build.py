@@ -32,6 +32,7 @@ logger = logging.getLogger(__name__)
 def make_mesh(case: CaseConfig):
     """The case's mesh (a rectangle, or a gmsh file whose physical groups name the sets)."""
     from fem import mesh as fem_mesh
+    from fem import mesh_files
     from fem.errors import FemError
 
     m = case.mesh
@@ -44,7 +45,7 @@ def make_mesh(case: CaseConfig):
             path = candidate if candidate.exists() else path
         if not path.is_file():
             raise CaseError(f"mesh.file = {m.file!r}: no such file")
-        return fem_mesh.read(path)
+        return mesh_files.read(path)
     except FemError as exc:
         raise CaseError(f"mesh: {exc}") from exc
 

@@ -165,11 +165,26 @@ def area_check(curves: list[Curve], title: str, path: Path) -> Path:
 # Gauss-point maps
 # ----------------------------------------------------------------------------------------------
 def gauss_cells(mesh, u: np.ndarray) -> np.ndarray:
-    """One quadrilateral per Gauss point on the deformed mesh (n_gp, 4, 2): the element cut into
-    gauss_order x gauss_order sub-cells in reference coordinates, in the Gauss-point numbering."""
-    from fem.elements import gauss_rule_quad, shape_functions
+    """One quadrilateral per Gauss point on the deformed mesh (n_gp, 4, 2), in the Gauss-point numbering: a
+    quadrilateral element cut into gauss_order x gauss_order sub-cells in reference coordinates; a triangle
+    whole (one point) or cut through its centroid and mid-sides into one cell per corner (three points)."""
+    from fem.elements import TRIANGLES, shape_functions
 
-    order = mesh.gauss_order
+    if mesh.element_type in TRIANGLES:
+        cells_ref = _triangle_cells(mesh.n_gauss_per_element)
+    else:
+        cells_ref = _quadrilateral_cells(mesh.gauss_order)
+    n_cells = len(cells_ref)
+    N, _ = shape_functions(mesh.element_type, np.asarray(cells_ref).reshape(-1, 2))
+    x = (mesh.nodes + u)[mesh.elements]  # (e, a, 2)
+    cells = np.einsum("pa,eai->epi", N, x).reshape(mesh.n_elements, n_cells, 4, 2)
+    return cells.reshape(-1, 4, 2)
+
+
+def _quadrilateral_cells(order: int) -> list:
+    """Reference sub-cells (4 corners each) of the Gauss points of an order x order rule, in its numbering."""
+    from fem.elements import gauss_rule_quad
+
     gp, _ = gauss_rule_quad(order)
     edges = np.linspace(-1.0, 1.0, order + 1)
     cells_ref = []
@@ -177,18 +192,24 @@ def gauss_cells(mesh, u: np.ndarray) -> np.ndarray:
         i = min(int(np.searchsorted(edges, xi)) - 1, order - 1)
         j = min(int(np.searchsorted(edges, eta)) - 1, order - 1)
         cells_ref.append(
-            [
-                (edges[i], edges[j]),
-                (edges[i + 1], edges[j]),
-                (edges[i + 1], edges[j + 1]),
-                (edges[i], edges[j + 1]),
-            ]
+            [(edges[i], edges[j]), (edges[i + 1], edges[j]), (edges[i + 1], edges[j + 1]), (edges[i], edges[j + 1])]
         )
-    pts = np.asarray(cells_ref).reshape(-1, 2)
-    N, _ = shape_functions(mesh.element_type, pts)
-    x = (mesh.nodes + u)[mesh.elements]  # (e, a, 2)
-    cells = np.einsum("pa,eai->epi", N, x).reshape(mesh.n_elements, len(gp), 4, 2)
-    return cells.reshape(-1, 4, 2)
+    return cells_ref
+
+
+def _triangle_cells(n_points: int) -> list:
+    """Reference sub-cells of a triangle's Gauss points: the triangle itself (one point, a repeated corner) or,
+    for the three-point rule (points near corners 0, 1, 2), corner, next mid-side, centroid, previous mid-side."""
+    corners = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    if n_points == 1:
+        return [[*corners, corners[2]]]
+    if n_points != 3:
+        raise ValueError(f"field maps draw triangles with 1 or 3 Gauss points, got {n_points}")
+    centre = corners.mean(axis=0)
+    return [
+        [corners[a], 0.5 * (corners[a] + corners[(a + 1) % 3]), centre, 0.5 * (corners[a] + corners[a - 1])]
+        for a in range(3)
+    ]
 
 
 def field_maps(

@@ -18,7 +18,7 @@ BOUNDARY_KINDS = ("fix", "platen", "pressure", "isochoric", "periodic")
 RECT_SETS = ("left", "right", "bottom", "top", "bottom-left", "bottom-right", "top-left", "top-right")
 # The outward normal component of the rectangle's named sides: where a pressure acts.
 NORMAL_COMPONENT = {"left": "x", "right": "x", "bottom": "y", "top": "y"}
-ELEMENTS = ("Q8", "Q9", "Q4")
+ELEMENTS = ("Q8", "Q9", "Q4", "T6", "T3")
 TANGENTS = ("forward", "central", "modified", "lagged", "secant", "elastic")
 POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")

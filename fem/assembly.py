@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy import ndarray
 
-from .elements import edge_shape_functions, gauss_legendre_1d, gauss_rule_quad, shape_functions
+from .elements import edge_shape_functions, exact_rule, gauss_legendre_1d, shape_functions
 from .mesh import Mesh
 
 IDENTITY = np.eye(2)
@@ -116,9 +116,9 @@ class Assembler:
         fe = np.einsum("qa,eqi,eq->eai", self.mesh.reference.N, be, self.weights)
         return np.bincount(self.element_dofs.ravel(), weights=fe.ravel(), minlength=self.n_dofs)
 
-    def current_area(self, u: ndarray, order: int = 6) -> float:
-        """Area of the current configuration, by an order x order rule (exact for these polynomials)."""
-        points, weights = gauss_rule_quad(order)
+    def current_area(self, u: ndarray) -> float:
+        """Area of the current configuration, by a rule exact for these polynomials."""
+        points, weights = exact_rule(self.mesh.element_type)
         _, dN = shape_functions(self.mesh.element_type, points)
         x = (self.mesh.nodes + u)[self.mesh.elements]
         return float(np.einsum("eq,q->", det2(np.einsum("eai,qaj->eqij", x, dN)), weights))

@@ -1,50 +1,45 @@
-"""Meshes: a frozen dataclass of plain arrays, structured rectangles, and any 2D mesh meshio reads.
+"""Meshes: a frozen dataclass of plain arrays and structured rectangles (files: ``fem.mesh_files``).
 
 Gauss points are numbered element-major: global Gauss point g = e * n_gauss_per_element + q, with q the
-eta-major index of the tensor-product rule (see ``fem.elements.gauss_rule_quad``).
+index of the element's rule (``fem.elements.gauss_rule``: eta-major for quadrilaterals).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 from numpy import ndarray
 
 from .elements import (
+    CORNERS,
     DEFAULT_GAUSS_ORDER,
     NODES_PER_EDGE,
     NODES_PER_ELEMENT,
+    REFERENCE_NODES,
     ReferenceElement,
     check_element_type,
+    shape_functions,
 )
 from .errors import MeshError, unknown_name
-
-logger = logging.getLogger(__name__)
-
-MESHIO_QUADS = {"quad": "Q4", "quad8": "Q8", "quad9": "Q9"}
-MESHIO_LINES = {"line": 2, "line3": 3}
-IGNORED_CELLS = {"vertex"}
 
 
 @dataclass(frozen=True)
 class Mesh:
-    """A 2D mesh of one quadrilateral type.
+    """A 2D mesh of one element type.
 
     Attributes:
         nodes: (n_nodes, 2) reference coordinates X.
         elements: (n_elements, n_nodes_per_element) node indices, order as in ``fem.elements``.
-        element_type: "Q4" | "Q8" | "Q9".
+        element_type: "Q4" | "Q8" | "Q9" | "T3" | "T6".
         node_sets: named node sets, each an int array (n_set_nodes,).
-        edge_sets: named boundary edges, each (n_edges, 2) for Q4 or (n_edges, 3) for Q8/Q9,
+        edge_sets: named boundary edges, each (n_edges, 2) for Q4/T3 or (n_edges, 3) for Q8/Q9/T6,
             ordered (start, end, middle) with the body on the left (counter-clockwise).
-        gauss_order: Gauss points per direction; None takes the element's default (Q4: 2, Q8: 2, Q9: 3).
+        gauss_order: a quadrilateral's Gauss points per direction, a triangle's degree of exactness (1, 2, 4);
+            None takes the element's default (Q4: 2, Q8: 2, Q9: 3, T3: 1, T6: 2).
     """
 
     nodes: ndarray
@@ -104,7 +99,7 @@ class Mesh:
 
     @property
     def n_gauss_per_element(self) -> int:
-        return self.gauss_order**2
+        return len(self.reference.weights)
 
     @property
     def n_gauss_points(self) -> int:
@@ -160,9 +155,9 @@ class Mesh:
         """Raise MeshError naming inverted or degenerate elements (det J <= 0 at a Gauss point or node)."""
         if self.n_elements == 0:
             raise MeshError("a mesh needs at least one element, got 0")
-        from .elements import REFERENCE_NODES, shape_functions
-
-        points = np.vstack([self.reference.points, REFERENCE_NODES[self.element_type][:4] * 0.999])
+        corners = REFERENCE_NODES[self.element_type][: CORNERS[self.element_type]]
+        centre = corners.mean(axis=0)
+        points = np.vstack([self.reference.points, centre + 0.999 * (corners - centre)])
         _, dN = shape_functions(self.element_type, points)
         X = self.nodes[self.elements]  # (e, a, I)
         J = np.einsum("eaI,qaj->eqIj", X, dN)
@@ -183,6 +178,18 @@ def gauss_points(mesh: Mesh) -> ndarray:
     return np.einsum("qa,eaI->eqI", mesh.reference.N, X).reshape(-1, 2)
 
 
+# Grid offsets (di, dj) of each element's nodes in one cell of the structured grid, per element type: one
+# quadrilateral a cell, or two triangles sharing the cell's diagonal from (0, 0) to its upper right.
+_QUADRATIC = [(0, 0), (2, 0), (2, 2), (0, 2), (1, 0), (2, 1), (1, 2), (0, 1), (1, 1)]
+_CELL_OFFSETS = {
+    "Q4": [[(0, 0), (1, 0), (1, 1), (0, 1)]],
+    "Q8": [_QUADRATIC[:8]],
+    "Q9": [_QUADRATIC],
+    "T3": [[(0, 0), (1, 0), (1, 1)], [(0, 0), (1, 1), (0, 1)]],
+    "T6": [[(0, 0), (2, 0), (2, 2), (1, 0), (2, 1), (1, 1)], [(0, 0), (2, 2), (0, 2), (1, 1), (1, 2), (0, 1)]],
+}
+
+
 def rectangle(
     width: float,
     height: float,
@@ -192,7 +199,8 @@ def rectangle(
     origin: tuple[float, float] = (0.0, 0.0),
     gauss_order: int | None = None,
 ) -> Mesh:
-    """A structured nx x ny mesh of [x0, x0 + width] x [y0, y0 + height].
+    """A structured nx x ny mesh of [x0, x0 + width] x [y0, y0 + height]; triangles (T3, T6) cut each cell
+    along its diagonal from the lower left, two triangles a cell.
 
     Node and edge sets: "left", "right", "bottom", "top" (corners belong to both adjacent sides); node
     sets of one node: "bottom-left", "bottom-right", "top-left", "top-right" (to pin a rigid-body mode).
@@ -204,7 +212,7 @@ def rectangle(
     for name, value in (("width", width), ("height", height)):
         if not np.isfinite(value) or value <= 0:
             raise MeshError(f"{name} must be finite and > 0, got {value!r}")
-    quadratic = element != "Q4"
+    quadratic = NODES_PER_EDGE[element] == 3
     m = 2 if quadratic else 1
     gx, gy = m * nx + 1, m * ny + 1
     xs = origin[0] + np.linspace(0.0, width, gx)
@@ -213,12 +221,10 @@ def rectangle(
     coords = np.column_stack([np.tile(xs, gy), np.repeat(ys, gx)])
     i0 = m * np.arange(nx)[None, :].repeat(ny, 0).ravel()
     j0 = m * np.arange(ny)[:, None].repeat(nx, 1).ravel()
-    if quadratic:
-        offsets = [(0, 0), (2, 0), (2, 2), (0, 2), (1, 0), (2, 1), (1, 2), (0, 1), (1, 1)]
-    else:
-        offsets = [(0, 0), (1, 0), (1, 1), (0, 1)]
-    offsets = offsets[: NODES_PER_ELEMENT[element]]
-    elements = np.column_stack([grid[j0 + dj, i0 + di] for di, dj in offsets])
+    elements = np.stack(
+        [np.column_stack([grid[j0 + dj, i0 + di] for di, dj in offsets]) for offsets in _CELL_OFFSETS[element]],
+        axis=1,
+    ).reshape(-1, NODES_PER_ELEMENT[element])
 
     used = np.unique(elements)
     renumber = np.full(gx * gy, -1, dtype=np.int64)
@@ -261,112 +267,3 @@ def _rectangle_sets(grid: ndarray, renumber: ndarray, quadratic: bool) -> tuple[
     node_sets.update({name: renumber[[node]] for name, node in corners.items()})
     edge_sets = {name: renumber[edges] for name, (_, edges) in sides.items()}
     return node_sets, edge_sets
-
-
-def _orient_edges(nodes: ndarray, elements: ndarray, edges: ndarray) -> ndarray:
-    """Flip edges (n_edges, 2|3) so that the element owning each edge lies on its left."""
-    if len(edges) == 0:
-        return edges
-    n_el, n_en = elements.shape
-    incidence = sp.csr_matrix(
-        (np.ones(elements.size), (np.repeat(np.arange(n_el), n_en), elements.ravel())),
-        shape=(n_el, len(nodes)),
-    ).T.tocsr()  # (n_nodes, n_el)
-    both = incidence[edges[:, 0]].multiply(incidence[edges[:, 1]]).tocsr()
-    has_owner = np.diff(both.indptr) > 0
-    if not has_owner.all():
-        bad = np.flatnonzero(~has_owner)[:10].tolist()
-        raise MeshError(f"boundary edges {bad} do not belong to any element of the mesh")
-    owner = np.asarray(both.argmax(axis=1)).ravel()
-    centroid = nodes[elements[owner]].mean(axis=1)
-    start, end = nodes[edges[:, 0]], nodes[edges[:, 1]]
-    tangent = end - start
-    outward = np.column_stack([tangent[:, 1], -tangent[:, 0]])  # right of the direction start -> end
-    flip = np.einsum("ni,ni->n", outward, 0.5 * (start + end) - centroid) < 0
-    oriented = edges.copy()
-    oriented[flip, 0], oriented[flip, 1] = edges[flip, 1], edges[flip, 0]
-    return oriented
-
-
-def _physical_sets(raw, renumber: ndarray, element: str, path) -> tuple[dict[str, ndarray], dict[str, list]]:
-    """gmsh physical groups of a meshio mesh: node sets (n,) and lists of edge blocks (n_edges, 2|3) by
-    name, in the numbering ``renumber`` of the used nodes."""
-    physical = raw.cell_data.get("gmsh:physical")
-    names = {int(tag): (name, int(dim)) for name, (tag, dim) in raw.field_data.items()} if raw.field_data else {}
-    node_sets: dict[str, ndarray] = {}
-    edge_sets: dict[str, list] = {}
-    n_edge_nodes = NODES_PER_EDGE[element]
-    for index, block in enumerate(raw.cells):
-        if physical is None or block.type not in (*MESHIO_LINES, "vertex"):
-            continue
-        tags = np.asarray(physical[index]).ravel()
-        for tag in np.unique(tags):
-            name = names.get(int(tag), (f"physical_{int(tag)}", 0))[0]
-            members = renumber[block.data[tags == tag]]
-            if np.any(members < 0):
-                raise MeshError(f"{path}: physical group {name!r} uses nodes outside the {element} elements")
-            if block.type == "vertex":
-                node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
-                continue
-            if members.shape[1] != n_edge_nodes:
-                raise MeshError(
-                    f"{path}: physical group {name!r} has {block.type} edges ({members.shape[1]} nodes) "
-                    f"but {element} elements need {n_edge_nodes}-node edges"
-                )
-            edge_sets.setdefault(name, []).append(members)
-            node_sets[name] = np.union1d(node_sets.get(name, []), members.ravel()).astype(np.int64)
-    return node_sets, edge_sets
-
-
-def read(path: str | Path, element: str | None = None, gauss_order: int | None = None) -> Mesh:
-    """Read any 2D quadrilateral mesh meshio reads (gmsh .msh included).
-
-    gmsh physical groups become named sets: 1D groups give edge sets and the node sets of their nodes,
-    0D groups give node sets. Nodes not used by any element are dropped (and sets renumbered).
-
-    Args:
-        element: "Q4" | "Q8" | "Q9" to pick one cell block when the file holds several quad types.
-    """
-    import meshio
-
-    try:
-        raw = meshio.read(path)
-    except (meshio.ReadError, UnicodeDecodeError, ValueError) as error:
-        raise MeshError(f"meshio cannot read {path}: {type(error).__name__}: {error}") from error
-    if raw.points.shape[1] == 3 and np.any(raw.points[:, 2] != 0.0):
-        raise MeshError(f"{path}: the mesh is not plane (non-zero z coordinates); expected a 2D mesh")
-    points = raw.points[:, :2]
-    kinds = {block.type for block in raw.cells}
-    unsupported = kinds - set(MESHIO_QUADS) - set(MESHIO_LINES) - IGNORED_CELLS
-    if unsupported:
-        raise MeshError(
-            f"{path}: unsupported cell types {sorted(unsupported)}; supported: "
-            f"{sorted(MESHIO_QUADS)} (elements), {sorted(MESHIO_LINES)} (boundary edges), vertex"
-        )
-    quads = sorted({MESHIO_QUADS[k] for k in kinds if k in MESHIO_QUADS})
-    if element is None:
-        if len(quads) != 1:
-            raise MeshError(f"{path}: expected one quadrilateral type, found {quads}; pass element=")
-        element = quads[0]
-    check_element_type(element)
-    meshio_type = {v: k for k, v in MESHIO_QUADS.items()}[element]
-    if element not in quads:
-        raise MeshError(f"{path}: no {meshio_type} cells; the file has {sorted(kinds)}")
-    elements = np.vstack([b.data for b in raw.cells if b.type == meshio_type])
-    used = np.unique(elements)
-    renumber = np.full(len(points), -1, dtype=np.int64)
-    renumber[used] = np.arange(used.size)
-    nodes = points[used]
-    elements = renumber[elements]
-
-    node_sets, edge_sets = _physical_sets(raw, renumber, element, path)
-    oriented = {name: _orient_edges(nodes, elements, np.vstack(parts)) for name, parts in edge_sets.items()}
-    logger.info(
-        "read %s: %d %s elements, %d nodes, sets %s",
-        path,
-        len(elements),
-        element,
-        len(nodes),
-        sorted(node_sets),
-    )
-    return Mesh(nodes, elements, element, node_sets, oriented, gauss_order)

@@ -12,7 +12,7 @@ from .errors import SettingsError
 
 logger = logging.getLogger(__name__)
 
-MESHIO_CELL = {"Q4": "quad", "Q8": "quad8", "Q9": "quad9"}
+MESHIO_CELL = {"Q4": "quad", "Q8": "quad8", "Q9": "quad9", "T3": "triangle", "T6": "triangle6"}
 CELL_MODES = ("element", "gauss")
 
 
@@ -30,7 +30,7 @@ def write_xdmf(
 ) -> Path:
     """Write one time step per entry of ``times`` (e.g. the load factors).
 
-    nodes (n_nodes, 2), elements (n_elements, n_per_element) of ``element_type`` ("Q4", "Q8", "Q9");
+    nodes (n_nodes, 2), elements (n_elements, n_per_element) of ``element_type`` ("Q4", "Q8", "Q9", "T3", "T6");
     u (n_t, n_nodes, 2): point data "displacement" (n_nodes, 3) with z = 0 (ready for Warp By Vector).
     gauss_fields: name -> (n_t, n_gp, 2, 2) tensors or (n_t, n_gp) scalars at the Gauss points
     (element-major, n_gp a multiple of n_elements). Tensors are written as ParaView tensors (9 values,

@@ -68,7 +68,7 @@ def _bad(inputs: Path, out: Path) -> list[tuple[list[str], str]]:
         ([*run, "--set", 'solver.line_search_rule="armijo"'], "line_search_rule"),
         ([*run, "--set", "solver.stepping.cut_factor=2"], "cut_factor"),
         ([*run, "--set", 'pool.kind="cloud"'], "pool.kind"),
-        ([*run, "--set", 'mesh.element="T3"'], "mesh.element"),
+        ([*run, "--set", 'mesh.element="T4"'], "mesh.element"),
         ([*run, "--set", "mesh.nx=0"], "mesh.nx"),
         ([*run, "--set", 'mesh.file="/nonexistent.msh"'], "no such file"),
         ([*run, "--set", f'mesh.file="{i}/mesh-utf8.msh"'], "meshio cannot read"),

@@ -84,7 +84,7 @@ BAD = [
     (["loading.n_steps=2.5"], "expected int"),
     (["rev.n_discs=-5"], "RevSpec.n_discs = -5"),
     (["tangent.kind=broyden"], "tangent.kind = 'broyden'"),
-    (["mesh.element=T3"], "mesh.element = 'T3'"),
+    (["mesh.element=T4"], "mesh.element = 'T4'"),
     (["loading.axial_strain=0.9"], "loading.axial_strain = 0.9"),
     (["noequals"], "expected KEY=VALUE"),
     (["solver.max_iterations=0"], "[solver] max_iterations must be an integer >= 1"),

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import meshio
 import numpy as np
 import pytest
 
-from fem.elements import REFERENCE_NODES, shape_functions
-from fem.errors import MeshError
-from fem.mesh import Mesh, gauss_points, read, rectangle
+from fem.elements import REFERENCE_NODES, TRIANGLES, gauss_rule, shape_functions
+from fem.errors import MeshError, SettingsError
+from fem.mesh import Mesh, gauss_points, rectangle
+from fem.mesh_files import read
 
-ELEMENTS = ("Q4", "Q8", "Q9")
+ELEMENTS = ("Q4", "Q8", "Q9", "T3", "T6")
 
 
 @pytest.mark.parametrize("element", ELEMENTS)
@@ -33,7 +35,8 @@ CORNERS = {"bottom-left": (1.0, -1.0), "bottom-right": (3.0, -1.0), "top-left": 
 @pytest.mark.parametrize("element", ELEMENTS)
 def test_rectangle_sets_area_and_gauss_points(element):
     mesh = rectangle(2.0, 1.0, 4, 3, element, origin=(1.0, -1.0))
-    assert mesh.n_gauss_points == 12 * mesh.n_gauss_per_element
+    assert mesh.n_elements == (24 if element in TRIANGLES else 12)
+    assert mesh.n_gauss_points == mesh.n_elements * mesh.n_gauss_per_element
     assert sorted(mesh.node_sets) == sorted(["bottom", "left", "right", "top", *CORNERS])
     for name, expected in CORNERS.items():
         np.testing.assert_allclose(mesh.nodes[mesh.node_sets[name]], [expected])
@@ -53,6 +56,21 @@ def test_gauss_order_is_configurable():
     assert rectangle(1, 1, 2, 2, "Q8").n_gauss_per_element == 4  # the paper's 2x2
     assert rectangle(1, 1, 2, 2, "Q9").n_gauss_per_element == 9
     assert rectangle(1, 1, 2, 2, "Q8", gauss_order=3).n_gauss_points == 36
+    assert rectangle(1, 1, 2, 2, "T3").n_gauss_per_element == 1
+    assert rectangle(1, 1, 2, 2, "T6").n_gauss_per_element == 3
+    assert rectangle(1, 1, 2, 2, "T6", gauss_order=4).n_gauss_points == 8 * 6
+    with pytest.raises(SettingsError, match=r"a triangle's integration order must be one of \(1, 2, 4\), got 3"):
+        rectangle(1, 1, 2, 2, "T6", gauss_order=3)
+
+
+@pytest.mark.parametrize("degree", [1, 2, 4])
+def test_triangle_rules_integrate_their_degree_exactly(degree):
+    # The integral of xi^a eta^b over the reference triangle is a! b! / (a + b + 2)!.
+    points, weights = gauss_rule("T6", degree)
+    for a in range(degree + 1):
+        for b in range(degree + 1 - a):
+            exact = math.factorial(a) * math.factorial(b) / math.factorial(a + b + 2)
+            assert weights @ (points[:, 0] ** a * points[:, 1] ** b) == pytest.approx(exact, rel=1e-12)
 
 
 def test_inverted_and_degenerate_elements_are_named():
@@ -112,11 +130,18 @@ def test_gmsh_round_trip_with_physical_groups(tmp_path):
 
 
 def test_unsupported_cells_and_mixed_files(tmp_path):
-    triangles = meshio.Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float), [("triangle", np.array([[0, 1, 2]]))])
-    path = tmp_path / "tri.msh"
-    meshio.write(path, triangles, file_format="gmsh22", binary=False)
-    with pytest.raises(MeshError, match=r"unsupported cell types \['triangle'\]"):
+    cubic = np.column_stack([np.random.default_rng(0).uniform(size=(10, 2)), np.zeros(10)])
+    path = tmp_path / "cubic.msh"
+    meshio.write(path, meshio.Mesh(cubic, [("triangle10", np.arange(10)[None])]), file_format="gmsh22", binary=False)
+    with pytest.raises(MeshError, match=r"unsupported cell types \['triangle10'\]"):
         read(path)
+    plane = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    mixed = meshio.Mesh(plane, [("triangle", np.array([[0, 1, 2]])), ("quad", np.array([[0, 1, 3, 2]]))])
+    path = tmp_path / "mixed.vtu"
+    meshio.write(path, mixed)
+    with pytest.raises(MeshError, match=r"expected one element type, found \['Q4', 'T3'\]"):
+        read(path)
+    assert read(path, element="T3").n_elements == 1
     q8 = rectangle(1, 1, 1, 1, "Q8")
     path = tmp_path / "q8.vtu"
     meshio.write(path, meshio.Mesh(np.column_stack([q8.nodes, np.zeros(q8.n_nodes)]), [("quad8", q8.elements)]))

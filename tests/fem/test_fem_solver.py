@@ -28,7 +28,7 @@ def asymptotic_ratios(residuals) -> list[float]:
     return [np.log(b) / np.log(a) for a, b in pairwise(r) if a < 1e-3 and b > 1e-12]
 
 
-@pytest.mark.parametrize("element", ["Q4", "Q8", "Q9"])
+@pytest.mark.parametrize("element", ["Q4", "Q8", "Q9", "T3", "T6"])
 @pytest.mark.parametrize("material", [NeoHookean(MU, LAM), SaintVenantKirchhoff(E=1.0, nu=0.3)])
 def test_patch_test_on_distorted_mesh(element, material):
     mesh = distorted_rectangle(element)
@@ -84,9 +84,10 @@ def test_uniaxial_stretch_with_sliding_boundaries():
     np.testing.assert_allclose(result.history[-1].boundary_forces["right"], [P_xx * 1.0, 0.0], atol=1e-10)
 
 
-def test_follower_pressure_matches_closed_form():
+@pytest.mark.parametrize("element", ["Q8", "T3", "T6"])
+def test_follower_pressure_matches_closed_form(element):
     """Pressure p on the right side of a block sliding on left and bottom: sigma_xx = -p (current area)."""
-    mesh = rectangle(1.0, 1.0, 3, 3, "Q8")
+    mesh = rectangle(1.0, 1.0, 3, 3, element)
     p = 0.4
     conditions = [Dirichlet("left", 0), Dirichlet("bottom", 1), Pressure("right", increment=p)]
     result = solve(Problem(mesh, NeoHookean(MU, LAM), conditions), Stepping(n_steps=4), TIGHT)
