@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
+import subprocess
 
 import meshio
 import numpy as np
 import pytest
 
+from fem.assembly import Assembler
 from fem.elements import REFERENCE_NODES, TRIANGLES, gauss_rule, shape_functions
 from fem.errors import MeshError, SettingsError
 from fem.mesh import Mesh, gauss_points, rectangle
@@ -154,3 +157,53 @@ def test_mesh_is_a_frozen_value():
     mesh = rectangle(1, 1, 2, 2, "Q4")
     with pytest.raises(dataclasses.FrozenInstanceError):
         mesh.element_type = "Q8"
+
+
+FOOTING_GEO = """// half a strip footing on a layer, refined under the footing (gmsh)
+Point(1) = {0, 0, 0, 0.08}; Point(2) = {0.6, 0, 0, 0.08}; Point(3) = {0.6, 0.4, 0, 0.08};
+Point(4) = {0.05, 0.4, 0, 0.015}; Point(5) = {0, 0.4, 0, 0.015};
+Line(1) = {1, 2}; Line(2) = {2, 3}; Line(3) = {3, 4}; Line(4) = {4, 5}; Line(5) = {5, 1};
+Curve Loop(1) = {1, 2, 3, 4, 5}; Plane Surface(1) = {1};
+Physical Curve("bottom") = {1}; Physical Curve("right") = {2}; Physical Curve("surface") = {3};
+Physical Curve("footing") = {4}; Physical Curve("axis") = {5}; Physical Surface("soil") = {1};
+Mesh.ElementOrder = 2; Mesh.SecondOrderLinear = 1;
+"""
+
+
+@pytest.mark.skipif(shutil.which("gmsh") is None, reason="gmsh is not installed (Debian package gmsh)")
+def test_a_gmsh_t6_mesh_reads_with_its_physical_groups_as_sets(tmp_path):
+    (tmp_path / "footing.geo").write_text(FOOTING_GEO)
+    subprocess.run(
+        ["gmsh", "-2", "-format", "msh22", "footing.geo", "-o", "footing.msh"],
+        cwd=tmp_path,
+        check=True,
+        capture_output=True,
+    )
+    mesh = read(tmp_path / "footing.msh")
+    assert mesh.element_type == "T6" and mesh.n_gauss_per_element == 3
+    assert sorted(mesh.edge_sets) == ["axis", "bottom", "footing", "right", "surface"]
+    assert all(edges.shape[1] == 3 for edges in mesh.edge_sets.values())
+    np.testing.assert_allclose(mesh.nodes[mesh.node_sets["footing"], 1], 0.4)
+    assert mesh.nodes[mesh.node_sets["footing"], 0].max() == pytest.approx(0.05)
+    # Refined under the footing: its edges are shorter than the far side's.
+    length = {
+        n: np.linalg.norm(np.diff(mesh.nodes[e[:, :2]], axis=1), axis=-1).mean() for n, e in mesh.edge_sets.items()
+    }
+    assert length["footing"] < 0.5 * length["right"]
+    assert Assembler(mesh).reference_area == pytest.approx(0.24, rel=1e-12)
+
+
+def test_a_t6_mesh_round_trips_through_a_gmsh_file(tmp_path):
+    mesh = rectangle(2.0, 1.0, 3, 2, "T6")
+    written = meshio.Mesh(
+        np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)]),
+        [("triangle6", mesh.elements), ("line3", mesh.edge_sets["top"][:, [1, 0, 2]])],
+        cell_data={"gmsh:physical": [np.full(mesh.n_elements, 1), np.full(3, 11)],
+                   "gmsh:geometrical": [np.full(mesh.n_elements, 1), np.full(3, 11)]},
+        field_data={"body": np.array([1, 2]), "top": np.array([11, 1])},
+    )  # fmt: skip
+    meshio.write(tmp_path / "t6.msh", written, file_format="gmsh22", binary=False)
+    back = read(tmp_path / "t6.msh")
+    assert back.element_type == "T6"
+    np.testing.assert_array_equal(back.elements, mesh.elements)
+    np.testing.assert_array_equal(back.edge_sets["top"], mesh.edge_sets["top"])  # oriented counter-clockwise again
