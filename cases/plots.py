@@ -246,6 +246,21 @@ class FieldPanel:
     void_base: np.ndarray | None = None
 
 
+#: Colour maps of signed changes, centred on 0.
+DIVERGING = ("coolwarm",)
+
+
+def colour_limits(values: list[np.ndarray], cmap: str) -> tuple[float, float]:
+    """One colour scale over the panels' values: their range, or for a diverging map a range centred on 0
+    (white is no change, and a change of either sign gets a colour of the same strength)."""
+    lo = min(float(np.nanmin(v)) for v in values)
+    hi = max(float(np.nanmax(v)) for v in values)
+    if cmap in DIVERGING:
+        hi = max(abs(lo), abs(hi))
+        lo = -hi
+    return lo, hi
+
+
 def field_grid(panels: list[FieldPanel], title: str, path: Path) -> Path:
     """Shear strain (and void ratio when every panel has one) per panel, one column each; one colour scale
     per row across the panels (so that two meshes or two steps compare at a glance)."""
@@ -259,8 +274,7 @@ def field_grid(panels: list[FieldPanel], title: str, path: Path) -> Path:
         layout="constrained", squeeze=False,
     )  # fmt: skip
     for r, (label, values, cmap) in enumerate(rows):
-        lo = min(float(np.nanmin(v)) for v in values)
-        hi = max(float(np.nanmax(v)) for v in values)
+        lo, hi = colour_limits(values, cmap)
         for k, panel in enumerate(panels):
             ax = axes[r, k]
             cells = gauss_cells(panel.mesh, panel.u)

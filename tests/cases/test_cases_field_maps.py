@@ -1,5 +1,5 @@
-"""Triangle meshes in the cases layer: a case may ask for T3/T6 rectangles, and the field maps draw one cell
-per Gauss point of a triangle as they do for a quadrilateral."""
+"""Field maps and triangle meshes in the cases layer: a case may ask for T3/T6 rectangles, the field maps draw
+one cell per Gauss point of a triangle as they do for a quadrilateral, and a map of a change is centred on 0."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 from cases.build import make_mesh
 from cases.config import CaseError, load_case
-from cases.plots import gauss_cells
+from cases.plots import colour_limits, gauss_cells
 from fem.mesh import gauss_points, rectangle
 
 
@@ -40,3 +40,10 @@ def test_a_case_may_mesh_its_rectangle_with_triangles():
     assert mesh.element_type == "T6" and mesh.n_gauss_per_element == 3
     with pytest.raises(CaseError, match=r"mesh\.element = 'T4': expected one of Q8, Q9, Q4, T6, T3"):
         load_case("biaxial-drained-rough", overrides=["mesh.element=T4"])
+
+
+def test_the_maps_of_a_change_are_centred_on_zero():
+    dilating = [np.array([0.01, 0.03]), np.array([0.02, 0.05])]
+    assert colour_limits(dilating, "coolwarm") == (-0.05, 0.05)
+    assert colour_limits([np.array([-0.2, 0.1])], "coolwarm") == (-0.2, 0.2)
+    assert colour_limits(dilating, "viridis") == (0.01, 0.05)  # a state, not a change: its own range
