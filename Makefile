@@ -10,7 +10,7 @@ PYTEST := $(PYTHON) -m pytest
 export OMP_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: help deps test test-slow run figures bench bench-peer study batch lint clean
+.PHONY: help deps test test-slow run figures bench bench-peer study batch meshes lint clean
 
 help:
 	@echo "make run        run the default case and print where its figures are"
@@ -21,6 +21,7 @@ help:
 	@echo "make study      what accuracy costs in time: the sweep of bench/study.py (STUDY_ARGS=--quick)"
 	@echo "make bench-peer ours side by side with YADE's own FEMxDEM (escript); PEER_ARGS=\"--discs 100 --strain 0.003\" is quick"
 	@echo "make batch      run cases/paper.table with yade-batch (ports kept on loopback)"
+	@echo "make meshes     regenerate the shipped gmsh meshes (cases/meshes/*.msh) from their .geo files"
 	@echo "make lint       ruff, from a project-local tools venv"
 	@echo "make deps       install the Debian packages that are missing (apt-get only if needed)"
 
@@ -68,6 +69,15 @@ bench-peer: deps
 
 batch: deps
 	$(PYTHON) -m cases batch cases/paper.table --out runs/batch --jobs 1 --job-threads 1
+
+# Not part of `make test`: the shipped .msh files let a user run without gmsh; this installs gmsh when
+# missing and writes every cases/meshes/NAME.msh from NAME.geo (gmsh's 2.2 format, which meshio reads).
+MESH_GEOS := $(wildcard cases/meshes/*.geo)
+meshes:
+	@command -v gmsh >/dev/null || { echo "make meshes: installing gmsh"; \
+	  $(SUDO) apt-get update -q && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends gmsh; }
+	@for g in $(MESH_GEOS); do gmsh -2 -format msh22 "$$g" -o "$${g%.geo}.msh" >/dev/null && echo "make meshes: $${g%.geo}.msh"; done
 
 $(TOOLS_VENV)/bin/ruff:
 	$(PYTHON) -m venv $(TOOLS_VENV)
