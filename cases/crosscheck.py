@@ -14,7 +14,8 @@ positive, F stays diagonal):
 Writes ``crosscheck-PATH.png`` (stress components and coordination against eps, both engines),
 ``crosscheck-PATH.csv`` (every record), ``crosscheck-PATH.md`` (the table of differences) and the
 force chains of both final states (``chains-PATH-yade.png``, ``chains-PATH-native.png``: the native state
-exported into YADE and drawn by ``yade_rev.inspection``) into ``--out``.
+exported into YADE and drawn by ``yade_rev.inspection``) into ``--out``, with the run's ``provenance.json``;
+``python3 -m cases.validation cross-checks`` makes docs/validation/cross-checks.md of it.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from cases.errors import CaseError
+from cases.provenance import Provenance
 
 log = logging.getLogger(__name__)
 
@@ -167,6 +169,7 @@ def compare(
     stem.with_suffix(".md").write_text(_table(path, n_discs, coulomb, tracks, summary))
     plot(stem.with_suffix(".png"), path, n_discs, tracks)
     force_chains(yade_rev, native, tracks, out / f"chains-{path}")
+    Provenance.now().write(out)
     return dict(summary, tracks=tracks)
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from cases import direct, plots
 from cases.config import CaseConfig, load_case
 from cases.figures import curves_of, field_maps, read_folder_run, run_case_of
+from cases.provenance import Provenance, header
 from cases.results import Curve, deviation, stabilised_steps
 from cases.runner import run_case, with_workers
 from coupling.runfile import RunData
@@ -86,10 +87,12 @@ class Entry:
         )
 
 
-def _entry(name: str, folder: Path, run: RunData | None) -> Entry:
+def entry(name: str, folder: Path, run: RunData | None = None) -> Entry:
+    """The report's entry of the paper case ``name`` from its finished run folder (``run``: its run.h5, if read)."""
     # Titles and captions from each run's own resolved case (a reused run may have had overrides).
     label, curve_label = PAPER_CASES[name]
     case = run_case_of(folder)
+    run = run if run is not None else read_folder_run(folder)
     return Entry(name, label, folder, case, curves_of(folder, case, curve_label, run), run_numbers(folder, run), run)
 
 
@@ -206,13 +209,13 @@ def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None
         logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
         run = read_folder_run(folder)
     _add_twin(folder, cache_dir)
-    return _entry(name, folder, run)
+    return entry(name, folder, run)
 
 
 def _add_twin(folder: Path, cache_dir: Path | None) -> None:
     """The relaxed twin (cases.direct.TWIN_FILE) of a homogeneous run whose REVs relax after every step: its
     direct DEM at the run's own settings, relaxed before every record, one record per load step. A run that
-    does not relax (the shipped cases since session 6) loads as its direct DEM does: that one is its twin."""
+    does not relax (the shipped cases) loads as its direct DEM does: that one is its twin."""
     ran = run_case_of(folder)
     relaxes = ran.rev_spec.quasi_static.relaxes
     if not (ran.homogeneous and relaxes) or ran.direct.path == "none" or (folder / direct.TWIN_FILE).is_file():
@@ -290,12 +293,15 @@ def _ending(e: Entry) -> str:
 
 
 def write_report(out: Path, entries: dict[str, Entry], fig: dict[str, Path]) -> Path:
-    """REPORT.md: the table, the figures with their captions, how each run ended."""
+    """REPORT.md and its provenance.json: the table, the figures with their captions, how each run ended."""
+    made = Provenance.now()
+    made.write(out)
     lines = [
         "# FEM x DEM: the paper's tests",
         "",
-        "Made by `make figures` (`python3 -m cases figures --out runs/paper`). Stresses are normalised",
-        "by sigma0; compression positive; q/p' with p' = -(s1+s2)/2, q = |s1-s2|.",
+        header(f"python3 -m cases figures --out {out}", ("the run folders beside this report", made)),
+        "",
+        "Stresses are normalised by sigma0; compression positive; q/p' with p' = -(s1+s2)/2, q = |s1-s2|.",
         "",
         *table_rows(entries),
         "",
