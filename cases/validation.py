@@ -218,9 +218,8 @@ def summary_row(case, n: dict) -> list[str]:
     """The localising page's table: one row for the run."""
     mesh = f"{case.mesh.nx}x{case.mesh.ny} {case.mesh.element}"
     asked = case.loading.axial_strain
-    stabilised = (
-        f"{n['stabilised']} ({100 * n['stabilising_work_share']:.2g} % of the work)" if n["stabilised"] else "0"
-    )
+    share = 100 * n["stabilising_work_share"]
+    stabilised = f"{n['stabilised']} (springs: {share:.3g} % of the work)" if n["stabilised"] else "0"
     return [
         "| mesh | status | axial strain reached | steps | wall time of the steps (s) | REV runs (+shared) "
         "| Newton per step (median, max) | best iterate kept | stabilised steps | peak q/p' (at eps_a) |",
@@ -257,7 +256,8 @@ def localising(source: Path, docs: Path = DOCS, machine: str | None = None) -> P
         "The full 1 x 2 specimen of `cases/biaxial-drained-localising.toml`: rough platens at both ends, lateral",
         "pressure sigma0 on both sides, a different 100-disc sample at every Gauss point. Shear strain gathers",
         "into bands through the centre, dilating; without a regularised continuum their width follows the",
-        "mesh. `python3 -m cases.validation localising --from RUN_FOLDER` shows a run of your own here.",
+        "mesh (the case file's mesh is 4x8 Q8, `--preset medium` 3x6, `--preset coarse` 2x4). `python3 -m",
+        "cases.validation localising --from RUN_FOLDER` shows a run of your own here.",
         "",
         *summary_row(case, numbers),
         "",
