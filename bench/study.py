@@ -1,6 +1,7 @@
 """What accuracy costs in time: one knob at a time around the defaults, a small grid, a Pareto front.
 
     /usr/bin/python3 -m bench.study [--quick] [--only KNOB ...] [--out DIR] [--workers N]
+    /usr/bin/python3 -m bench.study page --from DIR [--docs DIR] [--machine TEXT]
 
 Every point of the sweep is a real run of the shipped drained biaxial case (lubricated platens: a
 homogeneous test, so its own direct DEM is its exact twin) through the CLI
@@ -17,14 +18,15 @@ Errors, each on the stress ratio q/p' (compression positive):
 Outputs in ``--out`` (default runs/study): ``study.csv`` (one row per run: every knob, wall time,
 REV runs, DEM steps, Newton iterations, the errors), ``study-front.png`` (error vs wall time, one
 panel per knob, the Pareto front over all runs marked), ``study-cost.png`` (cost vs REV size and vs
-number of Gauss points on log axes with fitted exponents) and ``STUDY.md`` (the table and the front).
-Finished runs are reused (their folders stay), so an interrupted study continues where it stopped.
+number of Gauss points on log axes with fitted exponents), ``STUDY.md`` (the table and the front) and
+``provenance.json`` (commit, date, machine). Finished runs are reused (their folders stay), so an
+interrupted study continues where it stopped. ``python3 -m bench.study page --from DIR`` writes
+docs/validation/study.md and its figures from DIR/study.csv.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import logging
 import subprocess
@@ -36,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from cases.config import relaxation_overrides
+from cases.provenance import Provenance
 from cases.schema import toml_value
 from yade_rev.spec import QuasiStatic
 
@@ -325,6 +328,11 @@ def plan(extent: Extent, only: tuple[str, ...]) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["page"]:  # docs/validation/study.md from a study's folder
+        from bench.study_figures import page_main
+
+        return page_main(argv[1:], pareto, fit_exponent)
     parser = argparse.ArgumentParser(prog="python3 -m bench.study", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a few minutes: 100 discs, two steps, two knobs")
     parser.add_argument(
@@ -360,14 +368,12 @@ def main(argv: list[str] | None = None) -> int:
             row["physics_error"], time.perf_counter() - t0, elapsed,
         )  # fmt: skip
     against_finest_mesh(rows)
-    csv_path = write_csv(args.out / "study.csv", rows)
-    from bench.study_figures import cost_figure, front_figure, write_markdown
+    from bench.study_figures import write_csv, write_outputs
 
-    front = front_figure(args.out / "study-front.png", rows, pareto)
-    cost = cost_figure(args.out / "study-cost.png", rows, fit_exponent)
-    md = write_markdown(args.out / "STUDY.md", rows, pareto, fit_exponent, extent.name)
+    written = [write_csv(args.out / "study.csv", rows), Provenance.now().write(args.out)]
+    written += write_outputs(args.out, rows, pareto, fit_exponent, extent.name)
     print(f"study: {len(rows)} runs in {time.perf_counter() - started:.0f} s")
-    for path in (csv_path, front, cost, md):
+    for path in written:
         print(f"study: wrote {path}")
     return 0
 
@@ -381,17 +387,6 @@ def knob_values(extent: Extent, point: dict) -> dict:
             if knob.key == key:
                 values[knob.name] = raw.strip('"')
     return values
-
-
-def write_csv(path: Path, rows: list[dict]) -> Path:
-    names: list[str] = []
-    for row in rows:
-        names.extend(k for k in row if k not in names)
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=names)
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
 
 
 if __name__ == "__main__":

@@ -1,7 +1,13 @@
-"""Figures and the markdown summary of ``bench.study`` (error vs wall time, cost vs size)."""
+"""The outputs of ``bench.study``: its CSV, figures (error vs wall time, cost vs size) and markdown table,
+in its own folder (STUDY.md) or as docs/validation/study.md (``python3 -m bench.study page --from DIR``,
+from DIR/study.csv alone: a rerun of the page replaces its table and redraws its figures)."""
 
 from __future__ import annotations
 
+import argparse
+import csv
+import shutil
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -9,6 +15,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+
+from cases.provenance import Provenance, header
+from cases.validation import DOCS, shown, write_page
+
+TEXT_COLUMNS = ("knob", "value", "relaxation", "tangent", "status", "folder")
+FIGURES = ("study-front.png", "study-cost.png")
 
 
 def _array(rows: list[dict], name: str) -> np.ndarray:
@@ -79,17 +91,23 @@ def _points(row: dict) -> float:
     return 4.0 * float(row["value"]) ** 2 if row["knob"] == "rough_mesh" else float(row["value"])
 
 
-def write_markdown(path: Path, rows: list[dict], pareto, fit_exponent, extent: str) -> Path:
-    """STUDY.md: every run, the Pareto front and the cost exponents, from the study's own numbers."""
+def write_markdown(
+    path: Path, rows: list[dict], pareto, fit_exponent, title: str, made: str, figures: str = ""
+) -> Path:
+    """STUDY.md or the study's page: every run, the Pareto front and the cost exponents, from the study's
+    numbers; ``made`` the header line, ``figures`` the figures' folder relative to the page."""
     wall = _array(rows, "wall_time")
     error = np.fmax(_array(rows, "physics_error"), _array(rows, "coupling_error"))
     front = pareto(np.column_stack([wall, error]))
     lines = [
-        f"# Accuracy versus cost ({extent} extent)",
+        f"# {title}",
         "",
-        "Made by `python3 -m bench.study" + (" --quick" if extent == "quick" else "") + "`. Errors are max relative",
-        "deviations of q/p' up to the reference's peak: against the run's own direct DEM (coupling) and against",
-        "a slow-limit direct DEM of the same sample (physics: what rate and relaxation cost).",
+        made,
+        "",
+        "One knob at a time around the defaults on a 1x1 Q8 lubricated biaxial test, a grid of REV size x loading",
+        "rate, cost against the number of Gauss points, and the rough platen on n x n meshes. Errors are max",
+        "relative deviations of q/p' up to the reference's peak: against the run's own direct DEM (coupling) and",
+        "against a slow-limit direct DEM of the same sample (physics: what rate and relaxation cost).",
         "",
         "| knob | value | status | wall (s) | direct (s) | ratio | REV runs | DEM steps | Newton | coupling err | "
         "physics err | peak err | front |",
@@ -126,6 +144,76 @@ def write_markdown(path: Path, rows: list[dict], pareto, fit_exponent, extent: s
             x = np.array([_points(r) for r in mine])
             y = _array(mine, "wall_time") / np.maximum(_array(mine, "steps"), 1)
             lines += ["", f"Wall time per load step grows as ({label})^{fit_exponent(x, y):.2f}."]
-    lines += ["", "![error vs wall time](study-front.png)", "", "![cost vs size](study-cost.png)", ""]
-    path.write_text("\n".join(lines))
+    lines += ["", f"![error vs wall time]({figures}study-front.png)", "", f"![cost vs size]({figures}study-cost.png)"]
+    return write_page(path, lines)
+
+
+def write_csv(path: Path, rows: list[dict]) -> Path:
+    """study.csv: one row per run, every column any row has."""
+    names: list[str] = []
+    for row in rows:
+        names.extend(k for k in row if k not in names)
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=names)
+        writer.writeheader()
+        writer.writerows(rows)
     return path
+
+
+def _number(text: str):
+    if text == "":
+        return float("nan")
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def read_csv(path: Path) -> list[dict]:
+    """The rows of a study.csv, numbers as numbers (the knob's value as written)."""
+    with open(path, newline="") as handle:
+        return [{k: v if k in TEXT_COLUMNS else _number(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def write_outputs(out: Path, rows: list[dict], pareto, fit_exponent, extent: str) -> list[Path]:
+    """The study's figures and STUDY.md in its own folder ``out``."""
+    made = header(f"python3 -m bench.study --out {shown(out)}", (shown(out), Provenance.read(out, [])))
+    return [
+        front_figure(out / FIGURES[0], rows, pareto),
+        cost_figure(out / FIGURES[1], rows, fit_exponent),
+        write_markdown(out / "STUDY.md", rows, pareto, fit_exponent, f"Accuracy versus cost ({extent} extent)", made),
+    ]
+
+
+def page(source: Path, pareto, fit_exponent, docs: Path = DOCS, machine: str | None = None) -> Path:
+    """docs/validation/study.md and study/ (the CSV, both figures redrawn) from SOURCE/study.csv."""
+    table = Path(source) / "study.csv"
+    if not table.is_file():
+        raise FileNotFoundError(f"{source}: no study.csv; expected the --out folder of `python3 -m bench.study`")
+    rows = read_csv(table)
+    made = Provenance.read(source, [table], machine)
+    folder = docs / "study"
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / table.name).exists() or not (folder / table.name).samefile(table):
+        shutil.copyfile(table, folder / table.name)
+    made.write(folder)
+    front_figure(folder / FIGURES[0], rows, pareto)
+    cost_figure(folder / FIGURES[1], rows, fit_exponent)
+    line = header(f"python3 -m bench.study page --from {shown(source)}", (shown(source), made))
+    return write_markdown(docs / "study.md", rows, pareto, fit_exponent, "What accuracy costs in time", line, "study/")
+
+
+def page_main(argv: list[str], pareto, fit_exponent) -> int:
+    """``python3 -m bench.study page --from DIR [--docs DIR] [--machine TEXT]``."""
+    parser = argparse.ArgumentParser(prog="python3 -m bench.study page", description="docs/validation/study.md")
+    parser.add_argument("--from", dest="source", type=Path, required=True, help="a study's --out folder")
+    parser.add_argument("--docs", type=Path, default=DOCS)
+    parser.add_argument("--machine", help="the machine of results stored without a provenance.json")
+    args = parser.parse_args(argv)
+    try:
+        path = page(args.source, pareto, fit_exponent, args.docs, args.machine)
+    except FileNotFoundError as error:
+        print(f"study: error: {error}", file=sys.stderr)
+        return 2
+    print(f"study: wrote {shown(path)}")
+    return 0
