@@ -210,7 +210,7 @@ ROWS = (
     ("process_wall", "whole process incl. start-up (s)", "{:.0f}"),
     ("cpu_time", "CPU time of the process tree (s)", "{:.0f}"),
 )
-#: Issue 15's acceptance: peer time / our time to 2 % axial strain, at equal or better accuracy.
+#: The targets: peer time / our time to 2 % axial strain, at equal or better accuracy.
 TARGETS = {"lubricated": 10.0, "rough": 3.0}
 
 
@@ -311,7 +311,7 @@ def _splits(sides: dict[str, Side]) -> list[str]:
 
 
 def ours_allocator(runs: dict) -> str:
-    """What our runs' REV workers ran on, as the record says (records before the seventeenth session: not said)."""
+    """What our runs' REV workers ran on, as the record says (older records do not say)."""
     return runs["settings"].get("ours_allocator", "not recorded")
 
 
@@ -344,7 +344,7 @@ def write(out: Path, runs: dict) -> str:
         lines += [f"## {case} platens", "", *case_table(case, peer, ours, direct), ""]
         verdicts += _verdict(case, peer, ours)
         splits += _splits(sides)
-    lines += ["## Acceptance (issue 15)", "", *verdicts, "", "## Where the time goes", "", *splits, ""]
+    lines += ["## Acceptance", "", *verdicts, "", "## Where the time goes", "", *splits, ""]
     text = "\n".join(lines)
     (Path(out) / "bench-peer.md").write_text(text)
     (Path(out) / "bench-peer.json").write_text(json.dumps(numbers, indent=1, default=float))

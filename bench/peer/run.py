@@ -7,7 +7,8 @@ Our side three ways: its defaults, the peer's loading rate (1e5 DEM steps per un
 and the peer's tangent (YADE's contact stiffness: our tangent kind "elastic"). The reference is a slow
 direct DEM of the same sample (10x slower than our default rate). Each side runs in its own child process
 (bench/peer/measure.py: wall time, peak memory of its process tree); the table (bench/peer/report.py) is
-printed and written to OUT/bench-peer.md with the raw numbers in OUT/bench-peer.json.
+printed and written to OUT/bench-peer.md with the raw numbers in OUT/bench-peer.json and the run's
+OUT/provenance.json; ``python3 -m bench.peer.page --from OUT`` makes docs/validation/peer.md of it.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 from bench.peer import adapter, report
 from bench.peer.measure import run_child
 from cases.config import relaxation_overrides
+from cases.provenance import Provenance
 from yade_rev import allocator
 from yade_rev.spec import QuasiStatic
 
@@ -31,12 +33,12 @@ PYTHON = "/usr/bin/python3"
 CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-rough"}
 # Our side's settings; "peer-rate": the peer's shear2D applies an increment in max(1e5 max|dE|, 2) steps
 # and never relaxes; "peer-rate-relaxed": that loading rate followed by a relaxation; "relaxed": our rate
-# followed by yade_rev's default relaxation (the shipped cases do not relax since session 6: cases/base.toml);
+# followed by yade_rev's default relaxation (the shipped cases do not relax: cases/base.toml);
 # "fixed-steps": the load steps the peer takes (1e-3, cut only when they fail; the rough case otherwise
 # sizes them by its worst point, solver.stepping.target_dF); "elastic": the peer's tangent is
 # utils.getStressAndTangent, the contact stiffness. "peer-rate-unsettled": the peer's rate without the rough
 # case file's settling of drifting REVs (pool.settle_drift, set for our rate: at the peer's, the states are further
-# from rest and drift more; bench/peer/README.md).
+# from rest and drift more).
 PEER_RATE = ["rev.quasi_static.steps_per_strain=1e5", "rev.quasi_static.min_steps=2"]
 PEER_LOADING = [*PEER_RATE, *relaxation_overrides(QuasiStatic().loading_only())]
 RELAXED = list(relaxation_overrides(QuasiStatic()))
@@ -48,7 +50,7 @@ VARIANTS = {
     "relaxed": RELAXED,
     "fixed-steps": ["solver.stepping.target_dF=1.0"],
     "elastic": ['tangent.kind="elastic"'],
-    # The rough case file's step chord off (its effect at the bench's steps, bench/peer/README.md).
+    # The rough case file's step chord off (its effect at the bench's steps: docs/validation/peer.md).
     "no-chord": ["tangent.step_chord=false"],
     "peer-rate-no-chord": [*PEER_LOADING, "tangent.step_chord=false"],
 }
@@ -260,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         end = " (killed at the timeout)" if child["timed_out"] else ""
         print(f"  {name}: {child['wall_time']:.0f} s, load average {load:.1f}{end}", flush=True)
         record.write_text(json.dumps(runs, indent=1, default=str))  # a killed benchmark keeps what ran
+    Provenance.now().write(s.out)
     text = report.write(s.out, runs)
     print(text)
     return 0
