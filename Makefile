@@ -10,13 +10,14 @@ PYTEST := $(PYTHON) -m pytest
 export OMP_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: help deps test test-slow run figures bench bench-peer study batch lint clean
+.PHONY: help deps test test-slow run figures validation bench bench-peer study batch lint clean
 
 help:
 	@echo "make run        run the default case and print where its figures are"
 	@echo "make test       install missing Debian packages, then run the fast test suite"
 	@echo "make test-slow  the fast suite plus the long checks"
-	@echo "make figures    reproduce the paper's figures at the paper's sizes, with a report"
+	@echo "make figures    reproduce the paper's figures at the paper's sizes, with a report (runs/paper)"
+	@echo "make validation rewrite docs/validation/ from the results in runs/ (make figures, study, bench-peer)"
 	@echo "make bench      run the benchmarks in bench/ (they print measured ratios)"
 	@echo "make study      what accuracy costs in time: the sweep of bench/study.py (STUDY_ARGS=--quick)"
 	@echo "make bench-peer ours side by side with YADE's own FEMxDEM (escript); PEER_ARGS=\"--discs 100 --strain 0.003\" is quick"
@@ -49,12 +50,29 @@ run: deps
 # FIGURES_ARGS="--preset quick" gives a fast check of the whole chain at small sizes.
 figures: deps
 	$(PYTHON) -m cases figures --out runs/paper $(FIGURES_ARGS)
-	@echo "make figures: report in runs/paper/REPORT.md"
+	@echo "make figures: report in runs/paper/REPORT.md; make validation writes docs/validation/paper.md from it"
+
+# The validation pages from the folders the tools write; a page whose folder is missing is kept as it is.
+PAPER_RUNS ?= runs/paper
+CROSSCHECK_RUNS ?= runs/crosscheck
+LOCALISING_RUN ?= runs/localising
+STUDY_RUNS ?= runs/study
+PEER_RUNS ?= runs/bench-peer
+# $(call page,FILES THAT MUST EXIST,PAGE,COMMAND)
+page = @if ls $(1) >/dev/null 2>&1; then $(3); else echo "make validation: no $(1): docs/validation/$(2) kept"; fi
+
+validation: deps
+	$(call page,$(PAPER_RUNS)/REPORT.md,paper.md,$(PYTHON) -m cases.validation paper --from $(PAPER_RUNS))
+	$(call page,$(PAPER_RUNS)/REPORT.md $(CROSSCHECK_RUNS)/provenance.json,cross-checks.md,\
+	  $(PYTHON) -m cases.validation cross-checks --from $(PAPER_RUNS) --native $(CROSSCHECK_RUNS))
+	$(call page,$(LOCALISING_RUN)/config.toml,localising.md,$(PYTHON) -m cases.validation localising --from $(LOCALISING_RUN))
+	$(call page,$(STUDY_RUNS)/study.csv,study.md,$(PYTHON) -m bench.study page --from $(STUDY_RUNS))
+	$(call page,$(PEER_RUNS)/bench-peer.md,peer.md,PYTHONPATH=$(CURDIR) $(PYTHON) -m bench.peer.page --from $(PEER_RUNS))
 
 bench: deps
 	@for b in bench/bench_*.py; do echo "== $$b"; PYTHONPATH=$(CURDIR) $(PYTHON) $$b || exit 1; done
 
-# STUDY_ARGS="--quick" (a few minutes), "--only n_discs delta", "--out DIR".
+# STUDY_ARGS="--quick" (a few minutes), "--only n_discs delta", "--out DIR"; make validation writes its page.
 study: deps
 	$(PYTHON) -m bench.study $(STUDY_ARGS)
 
