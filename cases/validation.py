@@ -21,10 +21,11 @@ import sys
 from pathlib import Path
 
 from cases.errors import CaseError
+from cases.figures import CONFIG, curves_of, read_folder_run, run_case_of
 from cases.provenance import ROOT, Provenance, header
+from cases.report import PAPER_CASES, run_numbers
 
 DOCS = ROOT / "docs" / "validation"
-PAPER_CASES = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 NUMBERS = "numbers.json"
 
 
@@ -190,9 +191,6 @@ def cross_checks(source: Path, native: Path, docs: Path = DOCS, machine: str | N
 def run_summary(folder: Path) -> dict:
     """The numbers the localising page shows, from a run folder's run.h5 (or its numbers.json when the run
     file is not kept)."""
-    from cases.figures import curves_of, read_folder_run, run_case_of
-    from cases.report import run_numbers
-
     folder = Path(folder)
     run = read_folder_run(folder)
     if run is None:
@@ -232,8 +230,6 @@ def summary_row(case, n: dict) -> list[str]:
 
 def localising(source: Path, docs: Path = DOCS, machine: str | None = None) -> Path:
     """docs/validation/localising.md and localising/ (curves, fields, settings, numbers) from a run folder."""
-    from cases.figures import CONFIG, run_case_of
-
     source = Path(source)
     case = run_case_of(source)
     numbers = run_summary(source)

@@ -108,7 +108,7 @@ def test_one_peer_step_on_our_packing(tmp_path, cache_dir):
 def test_the_benchmark_end_to_end(tmp_path, cache_dir):
     """`python3 -m bench.peer` on one small step: the slow direct DEM, the peer and our default, the table;
     on a sample other than seed 0, then summarised over samples by `bench.peer.seeds`.
-    (The benchmark crashed at its first line for a whole session after a refactor; this keeps it honest.)"""
+    (A refactor once broke the benchmark at its first line unnoticed; this keeps it honest.)"""
     out = tmp_path / "bench"
     argv = ["--discs", "50", "--strain", "0.001", "--cases", "lubricated", "--variants", "default", "--seed", "1"]
     done = project_python(
