@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from cases import report, validation
+from cases import crosscheck, report, validation
 from cases.config import load_case
 from cases.provenance import FILE, Provenance, header, this_machine
 from cases.runner import run_case
@@ -64,8 +64,9 @@ def test_the_localising_page_from_a_run_folder_is_replaced_not_extended(tiny_run
     assert len(_headers(again)) == 1 and "commit abc1234" in _headers(again)[0]
 
 
-def test_the_paper_and_cross_check_pages_from_a_report(tiny_run, tmp_path):
-    """A REPORT.md written by cases.report from the tiny run (one case), then its two pages, twice."""
+def test_the_paper_and_cross_check_pages_from_a_report(tiny_run, tmp_path, cache_dir):
+    """A REPORT.md written by cases.report from the tiny run (one case) and a real `cases crosscheck` folder
+    (50 discs, two records), then their two pages, twice."""
     out = tmp_path / "paper"
     out.mkdir()
     name = "biaxial-drained-lubricated"
@@ -75,9 +76,8 @@ def test_the_paper_and_cross_check_pages_from_a_report(tiny_run, tmp_path):
     source = report.write_report(out, {name: report.entry(name, out / name)}, figures).parent
     assert (out / FILE).is_file() and len(_headers(out / "REPORT.md")) == 1
     native = tmp_path / "native"
-    native.mkdir()
-    title = "# Cross-check YADE vs native DEM: shear, 100 discs"
-    (native / "crosscheck-shear.md").write_text(title + "\n\n| eps |\n|---|\n")
+    crosscheck.compare("shear", n_discs=50, strain=2e-4, n_records=2, out=native, cache_dir=cache_dir)
+    assert (native / FILE).is_file()
     docs = tmp_path / "docs"
     for _ in range(2):
         page = validation.paper(source, docs)
@@ -89,7 +89,9 @@ def test_the_paper_and_cross_check_pages_from_a_report(tiny_run, tmp_path):
     assert text.count("| drained, lubricated | peak q/p'") == 1
     assert "](paper/fig3-drained.png)" in text and (docs / "paper" / "fig3-drained.png").is_file()
     assert (docs / "paper" / f"{name}.config.toml").is_file()
-    assert checks.read_text().count("### shear, 100 discs") == 1
+    assert checks.read_text().count("### shear, 50 discs") == 1
+    assert "](cross-checks/crosscheck-shear.png)" in checks.read_text()
+    assert (docs / "cross-checks" / "crosscheck-shear.png").is_file()
     assert validation.table_lines(checks.read_text().splitlines())[2].startswith("| drained, lubricated | peak")
 
 
