@@ -205,6 +205,7 @@ def run_summary(folder: Path) -> dict:
     return {
         **{k: numbers.get(k) for k in keys},
         "stabilised": numbers.get("stabilised", 0),
+        "stabilising_max": numbers.get("stabilising_max", 0.0),
         "stabilising_work_share": numbers.get("stabilising_work_share", 0.0),
         "eps_reached": float(fem.eps_a[-1]),
         "peak": peak,
