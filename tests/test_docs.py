@@ -15,7 +15,7 @@ import pytest
 
 from cases.build import prepare
 from cases.config import config_text, load_case
-from fem import mesh as fem_mesh
+from fem import mesh_files
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "docs" / "user-guide" / "examples"
@@ -82,7 +82,7 @@ def test_every_relative_link_and_image_resolves():
 
 
 def test_example_mesh_reads_with_its_sets_and_cell_type():
-    mesh = fem_mesh.read(MSH)
+    mesh = mesh_files.read(MSH)
     assert mesh.element_type == "Q8"
     assert (mesh.n_elements, mesh.n_nodes, mesh.n_gauss_points) == (ELEMENTS, NODES, 4 * ELEMENTS)
     assert {name: len(nodes) for name, nodes in mesh.node_sets.items()} == SETS
@@ -109,7 +109,7 @@ def test_example_case_loads_validates_and_its_config_loads_back(tmp_path, monkey
 
 
 def _counts(path: Path) -> tuple[int, int]:
-    mesh = fem_mesh.read(path)
+    mesh = mesh_files.read(path)
     return mesh.n_nodes, mesh.n_elements
 
 
@@ -118,6 +118,6 @@ def test_example_mesh_is_what_its_geo_gives(tmp_path):
     out = tmp_path / "block.msh"
     subprocess.run(["gmsh", "-2", "-format", "msh22", str(GEO), "-o", str(out)], check=True, capture_output=True)
     assert _counts(out) == _counts(MSH) == (NODES, ELEMENTS)
-    fresh, shipped = fem_mesh.read(out), fem_mesh.read(MSH)
+    fresh, shipped = mesh_files.read(out), mesh_files.read(MSH)
     assert fresh.nodes == pytest.approx(shipped.nodes, abs=1e-12)
     assert {k: len(v) for k, v in fresh.node_sets.items()} == {k: len(v) for k, v in shipped.node_sets.items()}

@@ -21,8 +21,8 @@ Line(4) = {4, 1};  // left
 Curve Loop(1) = {1, 2, 3, 4};
 Plane Surface(1) = {1};
 
-// A structured grid of quadrilaterals: transfinite lines and surface, recombined (no triangles:
-// fem reads quadrilaterals only).
+// A structured grid of quadrilaterals: transfinite lines and surface, recombined (no stray triangles:
+// a mesh holds one element type).
 Transfinite Curve{1, 3} = nx + 1;
 Transfinite Curve{2, 4} = ny + 1;
 Transfinite Surface{1};
