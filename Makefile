@@ -69,6 +69,11 @@ bench-peer: deps
 batch: deps
 	$(PYTHON) -m cases batch cases/paper.table --out runs/batch --jobs 1 --job-threads 1
 
+# docs/reference/settings.md from the settings' dataclasses (their field docstrings); a test fails when it is stale.
+.PHONY: reference
+reference:
+	$(PYTHON) -m cases.reference
+
 $(TOOLS_VENV)/bin/ruff:
 	$(PYTHON) -m venv $(TOOLS_VENV)
 	$(TOOLS_VENV)/bin/pip install -q ruff==$(RUFF_VERSION)

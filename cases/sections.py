@@ -35,11 +35,18 @@ class MeshConfig:
     """A structured rectangle (the paper's 4 Q8 elements by default) or a gmsh file."""
 
     width: float = 1.0
+    """[length units of the case] The rectangle's extent in x (the REV's sizes do not depend on it)."""
     height: float = 1.0
+    """[length units of the case] The rectangle's extent in y, H0: the platen moves by axial_strain * H0."""
     nx: int = 2
+    """[elements] Elements of the rectangle along x."""
     ny: int = 2
+    """[elements] Elements of the rectangle along y."""
     element: str = "Q8"
+    """The rectangle's element: Q8 (serendipity, 2 x 2 Gauss points), Q9 (Lagrange, 3 x 3) or Q4 (2 x 2)."""
     file: str | None = None
+    """A gmsh .msh file instead of the rectangle (a relative path: next to the case file, else from the
+    working folder): its physical groups name the boundary sets; width, height, nx, ny, element unused."""
 
     def __post_init__(self) -> None:
         for name in ("width", "height", "nx", "ny"):
@@ -53,11 +60,22 @@ class BoundaryConfig:
     (periodic may carry isochoric or pressure: what sets the stretch of the periodic pair)."""
 
     set: str
+    """The node/edge set the condition acts on: left, right, bottom, top or a corner (bottom-left, ...) of the
+    rectangle, or a physical group of the mesh file."""
     fix: str | None = None
+    """Components held at 0: "x", "y" (sliding) or "xy" (blocked)."""
     platen: str | None = None
+    """The loaded component ("x" or "y"): u = -loading.axial_strain * H0 * lambda, lambda the load factor
+    from 0 to 1. Exactly one platen per case."""
     pressure: float | None = None
+    """[x rev.sigma0] A follower pressure on the set (its outward normal); with periodic, the mean stress
+    that acts on both sides of the pair."""
     isochoric: str | None = None
+    """The component ("x" or "y", normal to the platen's) moved so that the specimen's area stays A0 (the
+    undrained test); with periodic, the pair is stretched apart instead."""
     periodic: str | None = None
+    """The opposite set: u(set) - u(periodic) = 0 at equal coordinate along the side (periodic sides),
+    plus the stretch that isochoric or pressure sets."""
 
     def __post_init__(self) -> None:
         given = [k for k in BOUNDARY_KINDS if getattr(self, k) is not None]
@@ -98,7 +116,10 @@ class LoadingConfig:
     """The loading programme: platen displacement -axial_strain * H0 reached in n_steps."""
 
     axial_strain: float = 0.03
+    """[-] The platen's final displacement over H0 (compression positive), in (0, 0.5)."""
     n_steps: int = 30
+    """[steps] Load steps the solver aims at (equal milestones of the load factor; cut and grown steps
+    come on top, see [solver.stepping])."""
 
     def __post_init__(self) -> None:
         if not 0 < self.axial_strain < 0.5:
@@ -111,13 +132,17 @@ class TangentConfig:
     """The DEM material's tangent (coupling.DemMaterial's tangent, delta) and its |dF| guard."""
 
     kind: str = "forward"
+    """How the REVs' tangent is measured: forward or central differences of F, modified (forward at a step's
+    first tangent only), lagged (a forward tangent reused over the next steps), secant (forward once, then
+    Broyden-updated from every REV run), elastic (the contact stiffness, no extra run)."""
     delta: float | None = None
-    # The largest |dF| entry one Newton iterate may ask of a Gauss point (coupling.DemMaterial's
-    # max_increment; None: its default): beyond it the iterate is refused before any REV run.
+    """[- (entry of F)] The perturbation of F of the finite-difference tangents; unset: coupling's default."""
     max_dF: float | None = None
-    # "secant" only: after each step the held tangent is updated once more by the step's chord (coupling.DemMaterial's
-    # step_chord), so that the next step's predictor uses the last step's response.
+    """[- (entry of F)] The largest |dF| entry one Newton iterate may ask of a Gauss point (coupling.DemMaterial's
+    max_increment; unset: its default): beyond it the iterate is refused before any REV run."""
     step_chord: bool = False
+    """"secant" only: after each step the held tangent is updated once more by the step's chord (coupling.DemMaterial's
+    step_chord), so that the next step's predictor uses the last step's response."""
 
     def __post_init__(self) -> None:
         _one_of(self.kind, TANGENTS, "tangent.kind")
@@ -134,14 +159,22 @@ class PoolConfig:
     """Where the Gauss points' REVs run (coupling.make_pool)."""
 
     kind: str = "process"
+    """process (worker processes on this machine), inprocess (in the driver, for tests) or mpi (the ranks of an
+    mpiexec launch)."""
     workers: int | None = None
+    """[processes] Worker processes (mpi: must equal the launch's ranks - 1); unset: one per core (process),
+    one (inprocess), the launch's ranks - 1 (mpi)."""
     dedupe: bool = True
+    """Gauss points of equal state and equal increment share one REV run (every point of a homogeneous test)."""
     heterogeneous_seeds: bool = False
-    # REVs that do not relax: a committed state drifting at rest by more than this fraction of its |P| runs
-    # on at its fixed F before the next step (coupling.DemMaterial's settle_drift); 0: never.
+    """Each Gauss point g starts from its own sample, seed rev.seed + g (a heterogeneous specimen), instead of
+    every point from the spec's one."""
     settle_drift: float = 0.0
-    # The most windows of min_steps a settling runs on, stopping after the first that drifts by less.
+    """[- (fraction of |P|)] REVs that do not relax: a committed state drifting at rest by more than this fraction
+    of its |P| runs on at its fixed F before the next step (coupling.DemMaterial's settle_drift); 0: never."""
     settle_windows: int = 1
+    """[windows of rev.quasi_static.min_steps] The most windows a settling runs on, stopping after the first
+    that drifts by less."""
 
     def __post_init__(self) -> None:
         _one_of(self.kind, POOLS, "pool.kind")
@@ -159,8 +192,12 @@ class OutputConfig:
     sized by the Gauss points has no fixed step per strain). Neither: the middle and last steps."""
 
     checkpoint_every: int = 5
+    """[steps] A checkpoint (the REV states and the solver's state, to resume from) every this many converged
+    steps."""
     field_steps: tuple[int, ...] = ()
+    """[steps] The recorded steps whose Gauss-point fields are mapped (0: the unloaded state)."""
     field_strains: tuple[float, ...] = ()
+    """[- (axial strain)] The axial strains whose fields are mapped, each at the converged step nearest to it."""
 
     def __post_init__(self) -> None:
         positive(self.checkpoint_every, "output.checkpoint_every")
@@ -177,13 +214,17 @@ class DirectConfig:
     """The direct-DEM reference: the same path on one REV in YADE alone."""
 
     path: str = "none"
+    """The element test run on one REV to the case's axial strain: oedometer, drained (constant lateral
+    stress), undrained (constant area), or none."""
     n_records: int = 30
-    lateral_stress: float = 1.0  # in units of rev.sigma0 (drained path)
-    # "stress": sigma_xy held at 0, as on the specimen's shear-free boundaries; "strain": F_xy = 0.
+    """[records] Stress states recorded along the path at equal strain increments, besides the consolidated one."""
+    lateral_stress: float = 1.0
+    """[x rev.sigma0] The lateral stress held on the drained path."""
     shear: str = "stress"
-    # True: relaxed before each record, the twin of a run whose REVs relax after every step (yade_rev.direct);
-    # False: loaded continuously, as the paper's direct DEM and REVs that do not relax (the shipped cases).
+    """stress: sigma_xy held at 0, as on the specimen's shear-free boundaries; strain: F_xy = 0."""
     relax: bool = False
+    """True: relaxed before each record, the twin of a run whose REVs relax after every step (yade_rev.direct);
+    False: loaded continuously, as the paper's direct DEM and REVs that do not relax (the shipped cases)."""
 
     def __post_init__(self) -> None:
         _one_of(self.path, DIRECT_PATHS, "direct.path")

@@ -103,27 +103,68 @@ class NewtonSettings:
     """
 
     residual_tolerance: float = 1e-8
+    """[-] Converged when the relative residual |r_free| / max(|f_int|, |f_ext|) is at most this."""
     energy_tolerance: float = 1e-16
+    """[-] Converged when the relative energy |du . r| / |du_0 . r_0| is at most this (not at a step's first
+    iterate)."""
     max_iterations: int = 20
+    """[iterations] Corrections an attempt may take before it fails (and the step is cut)."""
     line_search: bool = False
+    """Backtrack along each correction (evaluating stresses only) by line_search_rule."""
     line_search_tolerance: float = 0.5
+    """[-] The energy rule accepts a step length s when |du . r(u + s du)| <= this x |du . r(u)|."""
     line_search_max: int = 6
+    """[trials] The most step lengths one line search tries."""
     line_search_rule: str = "energy"
+    """energy (the tolerance above) or residual (the first s that lowers the relative residual, Armijo on |r|;
+    else the tried s of lowest residual): for a non-symmetric tangent, whose du may be no descent direction
+    of du . r."""
     divergence_factor: float = 1e4
+    """[-] An attempt fails when its residual grows beyond this multiple of its first value."""
     criterion: str = "both"
+    """Which tests converge an iterate: both, residual, energy or either."""
     predictor: str = "tangent"
+    """A step's first iterate: tangent (the committed state's tangent carries the prescribed increment into
+    the interior), dirichlet (the previous u, the increment on prescribed DOFs only) or extrapolate (the last
+    step's increment, scaled)."""
     tangent_on_demand: bool = False
+    """Evaluate the stress alone first and ask for the tangent only when the iterate is not converged (for a
+    material whose tangent costs extra runs)."""
     acceptable_residual: float | None = None
+    """[-] An attempt that fails or stalls keeps its best iterate when its relative residual is at most this
+    (converged at the noise floor); a stalled attempt above it is cut at once. Unset: never."""
     stall_iterations: int = 3
+    """[iterations] Iterates without real progress (below 0.9 x the last progress) after which an attempt has
+    stalled."""
     trust_radius: float | None = None
+    """[- (entry of F)] The largest change of an entry of F at any Gauss point one correction (or the
+    predictor) may make; a longer one is shortened. Unset: no limit."""
     refresh_below: float = 0.5
+    """[- (step length)] When the trust region shortens the predictor below this length and the material holds
+    a tangent from earlier steps, that tangent is dropped and the predictor made again with a fresh one; 0:
+    never."""
     retry_fresh_tangent: bool = True
+    """When a step's last attempt fails on a tangent held from earlier steps, try the same increment once more
+    with the material's fresh tangent."""
     floor_multiple: float | None = None
+    """[-] Converged "at the measured floor" when the residual is at most this multiple of the floor that the
+    material's stress noise makes (and the last correction was small, floor_correction). Unset: the floor is
+    recorded, never used."""
     floor_correction: float = 0.1
+    """[-] With floor_multiple: the last correction may change the unknowns by at most this fraction of their
+    change over the attempt."""
     floor_acceptance: float | None = None
+    """[-] A step's last attempt may keep its best iterate above acceptable_residual when its residual is at
+    most this multiple of its own measured floor (and at most floor_acceptance_cap). Unset: never."""
     floor_acceptance_cap: float = 0.1
+    """[-] The largest relative residual floor_acceptance keeps."""
     residual_norm: str = "total"
+    """total (one force scale for all DOFs) or per_direction (the largest of x and y, each relative to its own
+    forces: for tests whose lateral forces are a fraction of the axial ones)."""
     stabilisation: float | None = None
+    """[- (x mean |K_ii|)] When a step's last attempt fails, make it once more with springs of this stiffness
+    tying each free DOF to its committed value; their force is the imbalance left, their work recorded.
+    Unset: never."""
 
     def __post_init__(self):
         for name in ("residual_tolerance", "energy_tolerance", "divergence_factor", "line_search_tolerance"):
@@ -190,13 +231,23 @@ class Stepping:
     """
 
     n_steps: int = 10
+    """[steps] The equal milestones of the load factor (from [loading] in a case file)."""
     load_factors: tuple[float, ...] | None = None
+    """[- (load factor)] The milestones the solve visits and never steps across; unset: i / n_steps."""
     min_increment: float = 1e-4
+    """[- (load factor)] The smallest increment a cut may leave: a step failing where the next cut would go
+    below it stops the run."""
     max_increment: float | None = None
+    """[- (load factor)] The largest increment growth may reach; unset: the largest milestone spacing."""
     cut_factor: float = 0.5
+    """[-] A failed step is retried with its increment times this."""
     grow_factor: float = 1.5
+    """[-] After an easy step the increment grows by this factor."""
     easy_iterations: int = 4
+    """[iterations] A step converged in at most this many corrections (not at the noise floor) is easy."""
     target_dF: float | None = None
+    """[- (entry of F)] The largest entry of F - F_committed a step should ask of any Gauss point: the next
+    increment is scaled by the strain concentration the last step showed. Unset: no such limit."""
 
     def __post_init__(self):
         require(

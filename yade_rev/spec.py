@@ -57,11 +57,17 @@ class QuasiStatic:
     """
 
     steps_per_strain: float = 1.0e6
+    """[DEM steps per unit strain] The loading rate: an increment of strain measure s takes s x this many steps."""
     min_steps: int = 100
+    """[DEM steps] The fewest steps an increment is applied over (also the window of a drift measurement)."""
     max_steps: int = 200_000
+    """[DEM steps] The most steps an increment is applied over."""
     relax_tolerance: float = 1e-3
+    """[-] The relaxation after an increment stops once the unbalanced-force ratio is below this."""
     min_relax_steps: int = 100
+    """[DEM steps] The fewest relaxation steps after an increment."""
     max_relax_steps: int = 20_000
+    """[DEM steps] The most relaxation steps after an increment; 0 (with min_relax_steps = 0): no relaxation."""
 
     def __post_init__(self) -> None:
         _positive("QuasiStatic.steps_per_strain", self.steps_per_strain)
@@ -144,24 +150,48 @@ class RevSpec:
     """
 
     n_discs: int = 400
+    """[discs] Discs in the periodic cell (at least 4)."""
     diameter: float = 1.0e-3
+    """[length units of the case] The largest disc diameter a."""
     diameter_ratio: float = 0.5
+    """[-] The smallest diameter over the largest: diameters are uniform in [diameter_ratio * a, a]."""
     sigma0: float = 1.0e5
+    """[stress units of the case] The isotropic pressure the sample is consolidated to (2D: force per
+    length, compression positive); the unit of the case's pressures."""
     kappa: float = 1000.0
+    """[-] The contact stiffness level: normal stiffness k_n = kappa * sigma0."""
     kt_kn: float = 1.0
+    """[-] Tangential over normal contact stiffness, k_t / k_n."""
     friction: float = 0.5
+    """[-] Coulomb's coefficient of the contacts, |f_t| <= friction * f_n (effect "friction")."""
     damping_ratio: float = 1.0
+    """[-] The normal viscous force as a fraction of critical for the two-disc oscillation (effect
+    "normal_damping")."""
     density: float = 2600.0
+    """[mass per volume] The discs' density (2D masses: density * pi r^2 per unit length)."""
     effects: tuple[str, ...] = ("friction", "normal_damping")
+    """The contact effects: friction, normal_damping, rolling_resistance, cohesion (the last two exclude
+    normal_damping)."""
     rolling_stiffness: float = 0.0
+    """[-] YADE's alphaKr, the rolling stiffness (effect "rolling_resistance")."""
     rolling_friction: float = 0.0
+    """[-] YADE's etaRoll, the rolling friction (effect "rolling_resistance")."""
     cohesion: float = 0.0
+    """[stress units of the case] YADE's normalCohesion = shearCohesion; a bond holds cohesion * min(R1, R2)^2
+    (effect "cohesion")."""
     numerical_damping: float = 0.0
+    """[-] YADE's non-viscous NewtonIntegrator damping during loading, in [0, 1) (0: none)."""
     seed: int = 0
+    """The random seed of the sample's disc sizes and positions."""
     timestep_safety: float = 0.1
+    """[-] The DEM time step as a fraction of the lightest disc's critical step on one contact, in (0, 0.5]."""
     pressure_tolerance: float = 5e-3
+    """[-] The consolidation stops when every stress component is within this fraction of sigma0."""
     quasi_static: QuasiStatic = field(default_factory=QuasiStatic)
+    """How each increment of F is applied: the table [rev.quasi_static]."""
     engine: str = "yade"
+    """The DEM engine: yade, or native (the same micro model in NumPy, from YADE's prepared sample; effects
+    friction and normal_damping only, no numerical damping)."""
 
     def __post_init__(self) -> None:
         _positive("RevSpec.n_discs", self.n_discs, integer=True)
