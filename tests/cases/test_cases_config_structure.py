@@ -1,10 +1,8 @@
-"""The typed case: built once, its shared base file, the same settings as before the restructure,
-and validation without loading YADE."""
+"""The typed case: built once, its shared base file, validation without loading YADE (the resolved
+settings of the shipped cases: test_cases_resolved_settings.py)."""
 
 from __future__ import annotations
 
-import json
-import re
 import subprocess
 import sys
 import tomllib
@@ -15,102 +13,11 @@ import pytest
 from cases.config import CaseError, list_cases, load_case
 from cases.runner import material_options
 from fem.solver import NewtonSettings, Stepping
-from tests.cases.data.snapshot_before import PAPER, view
 from tests.cases.helpers import ROOT
 from yade_rev.spec import RevSpec
 
-# Written with the code before the restructure (tests/cases/data/snapshot_before.py, at 0c04481).
-BEFORE = json.loads((Path(__file__).parent / "data" / "resolved-before.json").read_text())
-
-
-def _resolved(case) -> dict:
-    """The view of snapshot_before.py, from the typed case (DemMaterial's options as the runner gives them)."""
-    m = material_options(case, 16)
-    material = {
-        "tangent": m["tangent"],
-        "delta": m["delta"],
-        "max_increment": m.get("max_increment"),  # DemMaterial's name of [tangent] max_dF
-        "pool": m["pool"],
-        "workers": m["workers"],
-        "dedupe": m["dedupe"],
-        "heterogeneous_seeds": "seeds" in m,
-    }
-    return view(case, case.rev_spec, case.newton, case.stepping, material)
-
-
-def _known(got, before):
-    """``got`` restricted to the settings that existed before (later issues add settings, such as
-    NewtonSettings.trust_radius or RevSpec.engine, whose defaults change nothing)."""
-    if isinstance(got, dict) and isinstance(before, dict):
-        return {key: _known(got[key], before[key]) for key in before if key in got}
-    return got
-
-
-#: Settings changed on purpose since the pin was written, per case/preset ("*": all): (path, new value).
-DELIBERATE = {
-    # issue 16: the secant tangent (bench/bench_homogeneous.py); issue 17: Newton for it, past the peak
-    "*": [
-        (("material", "tangent"), "secant"), (("material", "max_increment"), 0.02),
-        (("newton", "max_iterations"), 20), (("newton", "stall_iterations"), 4),
-        # issue 17 (session 6): no relaxation after an increment (cases/base.toml says why)
-        (("rev_spec", "quasi_static", "min_relax_steps"), 0), (("rev_spec", "quasi_static", "max_relax_steps"), 0),
-        # issue 17 (sessions 21-22): at most 2 line-search trials (cases/base.toml says why)
-        (("newton", "line_search_max"), 2),
-    ],
-    # issue 17: the homogeneous cases to large strain, 1e-3 axial strain per step
-    "biaxial-drained-lubricated/none": [
-        (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100),
-        (("stepping", "n_steps"), 100), (("stepping", "min_increment"), 5e-4), (("direct", "n_records"), 100),
-    ],
-    "biaxial-undrained/none": [
-        (("loading", "axial_strain"), 0.05), (("loading", "n_steps"), 50),
-        (("stepping", "n_steps"), 50), (("stepping", "min_increment"), 0.005), (("direct", "n_records"), 50),
-    ],
-    "oedometer/none": [
-        (("loading", "axial_strain"), 0.03), (("loading", "n_steps"), 30),
-        (("stepping", "n_steps"), 30), (("stepping", "min_increment"), 0.0167), (("direct", "n_records"), 30),
-    ],
-    # issue 17: the rough case's Newton and steps for its softening points, to large strain
-    "biaxial-drained-rough/none": [
-        (("loading", "axial_strain"), 0.1), (("loading", "n_steps"), 100), (("stepping", "n_steps"), 100),
-        (("stepping", "min_increment"), 2e-4), (("direct", "n_records"), 50),
-        (("output", "field_steps"), []),  # field_strains instead (not in the view)
-    ],
-    "biaxial-drained-rough/quick": [
-        (("stepping", "min_increment"), 1e-3), (("output", "field_steps"), []),
-    ],
-}  # fmt: skip
-
-
-def _expected(key: str) -> dict:
-    expected = json.loads(json.dumps(BEFORE[key]))
-    for path, value in DELIBERATE["*"] + DELIBERATE.get(key, []):
-        table = expected
-        for part in path[:-1]:
-            table = table[part]
-        assert path[-1] in table, (key, path)
-        table[path[-1]] = value
-    # The title is made of some of them.
-    title = re.sub(r"\d+ steps", f"{expected['loading']['n_steps']} steps", expected["title"])
-    title = title.replace("tangent=forward", f"tangent={expected['material']['tangent']}")
-    # The REV settings that differ from yade_rev's defaults end the title (no relaxation, session 6).
-    expected["title"] = title + ", max_relax_steps=0,min_relax_steps=0"
-    return expected
-
-
-@pytest.mark.parametrize("key", sorted(BEFORE))
-def test_shipped_cases_resolve_to_the_settings_of_before(key):
-    """Every typed setting (and its type: 1000 is not 1000.0 in the REV's cache key) as before, but for
-    the changes made on purpose (DELIBERATE)."""
-    name, preset = key.split("/")
-    expected = _expected(key)
-    got = _known(_resolved(load_case(name, preset=None if preset == "none" else preset)), expected)
-    assert json.dumps(got, sort_keys=True) == json.dumps(expected, sort_keys=True)
-
-
-def test_the_pin_can_fail():
-    got = _resolved(load_case("oedometer", overrides=["solver.stepping.min_increment=0.04"]))
-    assert json.dumps(got, sort_keys=True) != json.dumps(BEFORE["oedometer/none"], sort_keys=True)
+#: The four cases of the paper, which share base.toml.
+PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 
 
 def test_the_case_holds_the_built_objects_once():
