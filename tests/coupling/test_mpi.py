@@ -136,6 +136,7 @@ def complete(tmp_path_factory, cache_dir):
     return {pool: _run(pool, base / pool, cache_dir) for pool in ("inprocess", "process", "mpi")}
 
 
+@pytest.mark.mpi
 def test_mpi_equals_process_pool_bitwise_and_inprocess_pool(complete):
     mpi, process, inprocess = (_read(complete[pool] / "run.h5") for pool in ("mpi", "process", "inprocess"))
     assert mpi["status"] == "complete"
@@ -154,6 +155,7 @@ def test_mpi_equals_process_pool_bitwise_and_inprocess_pool(complete):
     print(f"REV runs: MPI 2 ranks {runs['mpi']}, in-process {runs['inprocess']}")
 
 
+@pytest.mark.mpi
 def test_run_log_has_busy_and_idle_time_of_every_rank(complete):
     lines = [line for line in (complete["mpi"] / "run.log").read_text().splitlines() if "MPI evaluate" in line]
     with h5py.File(complete["mpi"] / "run.h5") as h5:
@@ -165,6 +167,7 @@ def test_run_log_has_busy_and_idle_time_of_every_rank(complete):
         assert all(float(value) >= 0 for entry in busy_idle for value in entry.split(":")[1].split("/")), line
 
 
+@pytest.mark.mpi
 def test_records_of_worker_ranks_and_processes_reach_the_run_log(complete):
     for pool in ("mpi", "process"):
         text = (complete[pool] / "run.log").read_text()
@@ -172,6 +175,7 @@ def test_records_of_worker_ranks_and_processes_reach_the_run_log(complete):
             assert f"yade_rev.rev: worker {worker}: loaded the prepared REV" in text, f"{pool}: worker {worker}"
 
 
+@pytest.mark.mpi
 def test_killed_rank_stops_the_run_naming_it_and_checkpoints_resume_across_pools(complete, tmp_path, cache_dir):
     """MPI, a rank killed -> resumed under the process pool, its driver killed -> resumed under MPI to the end
     (a process-pool worker killed is replaced without stopping the run: tests/coupling/test_recovery.py)."""
@@ -199,6 +203,7 @@ def test_killed_rank_stops_the_run_naming_it_and_checkpoints_resume_across_pools
         assert_reproduced(f"{name} resumed MPI -> process -> MPI", resumed[name], reference[name])
 
 
+@pytest.mark.mpi
 def test_hung_rank_stops_the_run_after_the_timeout(tmp_path, cache_dir):
     out = tmp_path / "hung"
     process = _launch("mpi", out, cache_dir, timeout="5", grace="1", via_case=True)
