@@ -45,8 +45,8 @@ SKIN = 0.2
 #: Native steps per REV step. Gear's predictor-corrector takes the viscous force from its predicted
 #: velocities, and critically damped contacts (beta = 1) limit its step: at YADE's dt a 100-disc sample
 #: blew up within 300 steps, at dt / 2 a 64-disc one still grew slowly under loading (unbalanced 1e-2
-#: after relaxing, 2 in a FEM run), at dt / 4 both relax to 4e-5 (the scan in
-#: tests/native/diagnose_stability.py). Step counts of the REV interface (n_steps, relaxation) stay in
+#: after relaxing, 2 in a FEM run), at dt / 4 both relax to 4e-5 (a scan of dt and beta on YADE's prepared
+#: samples). Step counts of the REV interface (n_steps, relaxation) stay in
 #: REV steps of ``spec.timestep``: the same physical time as YADE's.
 SUBSTEPS = 4
 
