@@ -1,4 +1,4 @@
-"""Bad input of every entry point (issue 12): one line naming the field and what is expected, exit status
+"""Bad input of every entry point: one line naming the field and what is expected, exit status
 2, and no file changed or created (a snapshot of the tree before and after). In-process through
 cases.cli.main; nothing here reaches YADE."""
 

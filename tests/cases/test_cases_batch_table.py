@@ -1,4 +1,4 @@
-"""A batch table is run as it was validated, final newline or not (issue 12).
+"""A batch table is run as it was validated, final newline or not.
 
 yade's TableParamReader drops every line's last character, taking it for the newline: a table whose
 last line has none ran ``rev.n_discs = 10`` where it said (and was validated with) 100.

@@ -10,7 +10,7 @@ from tests.cases.helpers import ROOT
 PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 
 
-#: Shipped beyond the paper: the heterogeneous specimen that localises (issue 17, item 5).
+#: Shipped beyond the paper: the heterogeneous specimen that localises.
 BEYOND = ("biaxial-drained-localising",)
 
 

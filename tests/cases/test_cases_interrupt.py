@@ -1,5 +1,5 @@
 """Ctrl-C (SIGINT) or SIGTERM stops a run after its current step, saved with a checkpoint and one line;
-``--resume`` then finishes it as an uninterrupted run would (issue 12). Real runs of the quick lubricated
+``--resume`` then finishes it as an uninterrupted run would. Real runs of the quick lubricated
 case (one Q8 element, 100 discs, 6 steps) without their direct DEM."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """One run per folder, resumes checked before anything is loaded or written, no silent loss of a
-checkpointed run (issue 12). YADE-free: the run files are written with coupling.runfile."""
+checkpointed run. YADE-free: the run files are written with coupling.runfile."""
 
 from __future__ import annotations
 

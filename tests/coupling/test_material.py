@@ -287,7 +287,7 @@ def test_per_point_seeds_give_a_heterogeneous_field(small_spec, rev_cache, compr
 
 def test_drift_floor_reports_the_committed_states_drift_over_min_steps(small_spec, rev_cache, compression):
     """Without relaxation, drift_floor makes each trial's stress noise |P(min_steps at dF = 0) - P_committed|
-    of its committed state (bench/diagnosis section 10): bitwise the REV driven directly, one run more per
+    of its committed state: bitwise the REV driven directly, one run more per
     committed state; without drift_floor the noise of a protocol that does not relax is 0."""
     import dataclasses
 

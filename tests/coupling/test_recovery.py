@@ -1,4 +1,4 @@
-"""Worker faults (issue 12): a worker killed mid-iteration is replaced and the run's results are those of
+"""Worker faults: a worker killed mid-iteration is replaced and the run's results are those of
 an uninterrupted run; a REV's own failure reaches fem as a failed evaluation (a step cut), not an abort.
 Real worker processes and YADE, a 64-disc REV, one Q8 element (4 Gauss points, 2 workers), 2 steps; the
 faults are injected through coupling.pools.FAULT_ENV."""

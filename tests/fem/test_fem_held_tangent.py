@@ -18,7 +18,7 @@ STRAIN, STEPS = 0.04, 4  # 1e-2 of axial strain per step
 # A trust region 3x the step's strain: the true tangent's predictor stays inside it, the stale one's leaves it.
 SETTINGS = NewtonSettings(residual_tolerance=1e-10, criterion="residual", max_iterations=30, trust_radius=0.03)
 STALE_MU = -0.5  # the stale tangent's shear modulus: not elliptic, as the held secant tangent was where
-# the lubricated test's Gauss points split apart (bench/diagnosis/README.md, section 12)
+# the lubricated test's Gauss points split apart past its peak
 
 
 def _stale_tangent(F: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Convergence that knows the material's noise (issue 17, item 1): the assembled noise floor, an iterate
+"""Convergence that knows the material's noise: the assembled noise floor, an iterate
 converged at its measured floor, and a stalled attempt that may keep its best iterate only near the floor."""
 
 from __future__ import annotations

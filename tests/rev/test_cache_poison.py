@@ -1,5 +1,5 @@
 """A REV cache entry whose checksum and signature are valid but whose payload YADE cannot restore is
-rebuilt once, not used by every run (issue 12: the cache stayed poisoned)."""
+rebuilt once, not used by every run."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""REV states never run code: signed bytes, classes on an allow-list, the spec's engine list (issue 12).
+"""REV states never run code: signed bytes, classes on an allow-list, the spec's engine list.
 
 The planted states are built the way an attacker would: a real scene with a PyRunner (or a label that
 is Python) saved through RevState and signed with the local key, so only the restore's checks stand
