@@ -1,4 +1,4 @@
-"""Hard cases stay stable (issue 17): a rough platen past its peak, a load step too large for the REVs,
+"""Hard cases stay stable: a rough platen past its peak, a load step too large for the REVs,
 a dense sample sheared undrained (strong dilatancy), an absurd increment asked of a REV.
 
 One Q8 element (4 Gauss points) of 64-disc REVs on the in-process pool, the rough-platen quarter: u_x = 0
@@ -19,6 +19,15 @@ from fem.boundary import Dirichlet, IsochoricSide, Periodic, Pressure
 from fem.errors import ConvergenceError, MaterialFailure
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, Stepping, solve
+from tests.coupling.tolerances import (
+    BEFORE_ROUGH_COMPLETED_RATIO,
+    BEFORE_ROUGH_RATIO,
+    BEFORE_UNDRAINED_RATIO,
+    FORWARD_NOISY_DELTA_RUNS,
+    NOISY_DELTA_RUNS,
+    ROUGH_RUNS,
+    UNDRAINED_RUNS,
+)
 
 #: The rough-platen case's Newton settings (cases/base.toml and biaxial-drained-rough.toml).
 ROUGH = NewtonSettings(
@@ -80,8 +89,8 @@ def test_the_rough_platen_goes_past_its_peak_to_two_percent(small_spec, rough_sh
     assert result.state.load_factor == 1.0 and _finite(result)
     ratio = [abs(f.P[:, 1, 1].mean() / f.P[:, 0, 0].mean()) for f in result.fields]
     assert int(np.argmax(ratio)) < len(ratio) - 1, "the stress ratio peaks before the end"
-    assert runs < 500, runs  # measured 260 REV runs (2026-12-16)
-    # Every step records the floor its REVs' measured noise makes: far below the tolerance (issue 17, item 1).
+    assert runs < ROUGH_RUNS, runs
+    # Every step records the floor its REVs' measured noise makes: far below the tolerance.
     floors = np.array([record.floor for record in result.history])
     assert np.all(floors > 0) and floors.max() < ROUGH.residual_tolerance, floors
 
@@ -89,7 +98,7 @@ def test_the_rough_platen_goes_past_its_peak_to_two_percent(small_spec, rough_sh
 def test_revs_that_do_not_relax_measure_their_drift_as_the_floor_of_every_step(small_spec, rev_cache):
     """The shipped rough protocol (no relaxation, drift_floor, floor_acceptance = 3) to 1 %: without
     relaxation the REVs measure no noise, so every step's floor is the committed states' drift over
-    min_steps (bench/diagnosis section 10), > 0 at every step, and each distinct committed state costs
+    min_steps, > 0 at every step, and each distinct committed state costs
     one drift run per step."""
     spec = dataclasses.replace(small_spec, quasi_static=small_spec.quasi_static.loading_only())
     settings = dataclasses.replace(ROUGH, floor_acceptance=3.0)
@@ -113,11 +122,9 @@ def test_revs_that_do_not_relax_measure_their_drift_as_the_floor_of_every_step(s
 @pytest.mark.slow
 def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, rev_cache, rough_shipped):
     """Without the secant tangent, trust region, residual line search and step sizing the same run either
-    stops short of 2 % or pays far more REV runs: it completed at 1604 runs against 260 (2026-12-16); on
-    2026-12-17 it stopped at its step 15 (lam 0.84, cut below min_increment; which change of the REVs or of
-    fem made it stop was not traced), after more runs than the shipped settings' whole run; on 2026-12-23,
-    another machine, it completed at 1340 runs. Asserted against the shipped settings' runs in the same session
-    (a count does not carry from one machine to another, as for the undrained pair below)."""
+    stops short of 2 % or pays far more REV runs (tolerances.BEFORE_ROUGH_RATIO says what was measured).
+    Asserted against the shipped settings' runs in the same session: a count does not carry from one machine
+    to another."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160)
     with DemMaterial(
         small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="forward", max_increment=5e-3
@@ -129,8 +136,8 @@ def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, 
             completed = False
         runs = material.stats.total.runs
     _, shipped_runs = rough_shipped
-    assert runs > 1.5 * shipped_runs, (runs, shipped_runs)  # measured 260 for the shipped settings' whole run
-    assert not completed or runs > 3 * shipped_runs, (completed, runs, shipped_runs)
+    assert runs > BEFORE_ROUGH_RATIO * shipped_runs, (runs, shipped_runs)
+    assert not completed or runs > BEFORE_ROUGH_COMPLETED_RATIO * shipped_runs, (completed, runs, shipped_runs)
 
 
 def test_a_load_step_too_large_for_the_revs_is_cut_and_recovered(small_spec, rev_cache):
@@ -150,22 +157,22 @@ def test_companion_without_cuts_the_large_step_stops_cleanly(small_spec, rev_cac
 
 
 def test_a_tangent_measured_at_a_noise_sized_delta_is_repaired_by_the_secant_updates(small_spec, rev_cache):
-    """delta = 1e-9: the first (forward) tangent is relaxation noise (bench/diagnosis: the non-smooth part of
-    dP is 10-15 % at 1e-6 and grows below); Broyden's updates from the iterates replace it, and the rough
-    platen still reaches 2 % past its peak (measured 224 REV runs, against 260 at delta = 1e-4)."""
+    """delta = 1e-9: the first (forward) tangent is relaxation noise (the non-smooth part of dP is 10-15 % at
+    1e-6 and grows below); Broyden's updates from the iterates replace it, and the rough platen still reaches
+    2 % past its peak, at about the runs of delta = 1e-4 (tolerances.NOISY_DELTA_RUNS)."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
     result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "secant", max_increment=2e-2, delta=1e-9)
     assert result.state.load_factor == 1.0 and _finite(result)
-    assert runs < 500, runs
+    assert runs < NOISY_DELTA_RUNS, runs
 
 
 @pytest.mark.slow
 def test_companion_the_forward_tangent_at_a_noise_sized_delta_pays_seven_times_the_runs(small_spec, rev_cache):
-    """The forward tangent measured at every iterate with delta = 1e-9 gets there too, at 1556 REV runs."""
+    """The forward tangent measured at every iterate with delta = 1e-9 gets there too, at far more REV runs."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160, target_dF=2.5e-3)
     result, runs = _solve(small_spec, rev_cache, ROUGH, stepping, "forward", max_increment=2e-2, delta=1e-9)
     assert result.state.load_factor == 1.0
-    assert runs > 1000, runs
+    assert runs > FORWARD_NOISY_DELTA_RUNS, runs
 
 
 @pytest.fixture(scope="module")
@@ -184,7 +191,7 @@ def test_a_dense_sample_sheared_undrained_dilates_strongly_and_completes(small_s
     assert mean[-1] > 1.5, mean  # p' / sigma0 at 3 %: strong dilatancy
     areas = [np.linalg.det(f.F).mean() for f in result.fields]
     assert max(abs(a - 1.0) for a in areas) < 1e-6, areas
-    assert runs < 105, runs  # measured 69 REV runs (the four points share their runs)
+    assert runs < UNDRAINED_RUNS, runs
 
 
 def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache):
@@ -202,15 +209,13 @@ def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache
 
 def test_companion_the_settings_of_before_pay_far_more_runs_undrained(small_spec, rev_cache, undrained_shipped):
     """The same undrained element with the forward tangent, the du . r line search, stall after 2 iterates and
-    no trust region: it completes too, at more REV runs than the shipped settings in the same session
-    (measured 140 against 69 on one machine, 101 against 71 on another, the same commit: the 64-disc
-    sample's trajectory is bitwise the same from run to run on one machine, not from machine to machine,
-    so the ratio is asserted, not a count)."""
+    no trust region: it completes too, at more REV runs than the shipped settings in the same session (a
+    ratio, not a count: tolerances.BEFORE_UNDRAINED_RATIO)."""
     stepping = Stepping(n_steps=10, min_increment=1 / 80)
     result, runs = _solve(small_spec, rev_cache, BEFORE, stepping, "forward", strain=0.03, case=_undrained)
     assert result.state.load_factor == 1.0
     _, shipped_runs = undrained_shipped
-    assert runs > 1.25 * shipped_runs, (runs, shipped_runs)
+    assert runs > BEFORE_UNDRAINED_RATIO * shipped_runs, (runs, shipped_runs)
 
 
 @pytest.mark.slow

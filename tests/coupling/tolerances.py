@@ -1,7 +1,12 @@
-"""Tolerances of the coupling tests, each with the reason for its size.
+"""Tolerances of the coupling tests, each with the reason for its size, and the bounds on REV-run counts.
 
 A tolerance here is the largest difference a correct implementation can show; a logic error (an index
 order, a wrong state, a lost commit) shows as 1e-3 of the scale or more, far beyond each of them.
+
+A count of REV runs is bitwise reproducible on one machine but not from one machine to another (YADE's
+round-off alternatives take the 64-disc sample on another trajectory), so each bound below is the measured
+count with room for that spread, and a comparison of two settings is asserted as a ratio measured in the
+same session, not as two counts.
 """
 
 from __future__ import annotations
@@ -35,3 +40,31 @@ RELAXATION_DRIFT = 1e-2
 #: Mean sigma_xx of a one-element drained step against the lateral pressure it carries, relative: the
 #: force balance holds to Newton's relative residual (1e-3 in test_run.py), not exactly.
 LATERAL_PRESSURE = 1e-2
+
+# ---- REV runs of tests/coupling/test_stability.py (one Q8 element, 4 Gauss points, 64 discs) ----------------
+
+#: The rough-platen element to 2 % with the shipped settings: measured 260 runs (one machine); twice that
+#: for the spread between machines. The settings of before paid 1340-1604 for the same run.
+ROUGH_RUNS = 500
+
+#: The same with the first tangent measured at delta = 1e-9 (relaxation noise) and repaired by the secant
+#: updates: measured 224 runs (one machine); bound as ROUGH_RUNS.
+NOISY_DELTA_RUNS = 500
+
+#: The forward tangent at delta = 1e-9, measured at every iterate (a slow check): measured 1556 runs; it must
+#: pay at least this many, about 7x the secant's.
+FORWARD_NOISY_DELTA_RUNS = 1000
+
+#: The dense undrained element to 3 % with the shipped settings: measured 69 and 71 runs on two machines
+#: (the four points share their runs); 1.5x the larger.
+UNDRAINED_RUNS = 105
+
+#: The rough element with the settings of before against the shipped settings' runs, same session: measured
+#: 1604 / 260 = 6.2 (completed) on one machine, 1340 completed on another, and a stop at its step 15 after
+#: more runs than the shipped whole run once. At least this ratio; a completed run at least the next.
+BEFORE_ROUGH_RATIO = 1.5
+BEFORE_ROUGH_COMPLETED_RATIO = 3.0
+
+#: The undrained element with the settings of before against the shipped settings' runs, same session:
+#: measured 140 / 69 = 2.0 and 101 / 71 = 1.42 on two machines, the same commit.
+BEFORE_UNDRAINED_RATIO = 1.25
