@@ -97,6 +97,11 @@ meshes:
 	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends gmsh; }
 	@for g in $(MESH_GEOS); do gmsh -2 -format msh22 "$$g" -o "$${g%.geo}.msh" >/dev/null && echo "make meshes: $${g%.geo}.msh"; done
 
+# docs/reference/settings.md from the settings' dataclasses (their field docstrings); a test fails when it is stale.
+.PHONY: reference
+reference:
+	$(PYTHON) -m cases.reference
+
 $(TOOLS_VENV)/bin/ruff:
 	$(PYTHON) -m venv $(TOOLS_VENV)
 	$(TOOLS_VENV)/bin/pip install -q ruff==$(RUFF_VERSION)
