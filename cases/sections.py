@@ -43,7 +43,8 @@ class MeshConfig:
     ny: int = 2
     """[elements] Elements of the rectangle along y."""
     element: str = "Q8"
-    """The rectangle's element: Q8 (serendipity, 2 x 2 Gauss points), Q9 (Lagrange, 3 x 3) or Q4 (2 x 2)."""
+    """The rectangle's element: Q8 (serendipity, 2 x 2 Gauss points), Q9 (Lagrange, 3 x 3), Q4 (2 x 2), or
+    each cell cut into two triangles: T6 (three points each) or T3 (one)."""
     file: str | None = None
     """A gmsh .msh file instead of the rectangle (a relative path: next to the case file, else from the
     working folder): its physical groups name the boundary sets; width, height, nx, ny, element unused."""
