@@ -1,7 +1,7 @@
 """The MPI pool (mpi4py + Open MPI): rank 0 runs the FEM, ranks 1..K-1 own the Gauss points.
 
 Every rank starts the same program (``mpiexec -n K python3 -m cases run CASE --pool mpi``) and calls
-:func:`start` first: on ranks 1..K-1 it serves protocol messages (coupling.pools.serve on a
+:func:`start` first: on ranks 1..K-1 it serves protocol messages (coupling.exchange.serve on a
 GaussPointStore) until Shutdown and returns False; on rank 0 it returns True, and
 ``MpiPool`` (``make_pool("mpi")``) talks to the others. Worker w is rank w + 1 and owns the Gauss
 points ``owner_of`` gives it, as in a ProcessPool of K - 1 workers: same messages, same stores, so
@@ -34,7 +34,7 @@ import time
 import numpy as np
 
 from coupling.errors import CouplingError, ProtocolError, WorkerError
-from coupling.pools import _Exchanging, delivered, raise_failures, serve
+from coupling.exchange import Exchanging, delivered, raise_failures, serve
 from coupling.protocol import Ack, EvaluateReply, Shutdown
 from yade_rev import allocator
 
@@ -154,7 +154,7 @@ class _Link:
             self._drain()
 
 
-class _Session:
+class _World:
     """This process's place in the MPI world (one per process, as MPI itself)."""
 
     def __init__(self, timeout: float | None):
@@ -172,44 +172,44 @@ class _Session:
         self.lost: set[int] = set()
 
 
-_session: _Session | None = None
+_world: _World | None = None
 
 
 def start(timeout: float | None = None) -> bool:
     """Join the MPI world; call it first thing on every rank. On rank 0: True (run the FEM, then make the
     pool with ``make_pool("mpi")``); on ranks 1..K-1: serve Gauss points until rank 0 shuts the pool,
     then False. A worker that loses rank 0 aborts the whole job (MPI_Abort)."""
-    global _session
-    if _session is None:
-        _session = _Session(timeout)
-        if _session.rank == 0:
+    global _world
+    if _world is None:
+        _world = _World(timeout)
+        if _world.rank == 0:
             atexit.register(_release_at_exit)
             if threading.current_thread() is threading.main_thread():
                 signal.signal(signal.SIGTERM, _on_sigterm)
-    session = _session
-    if session.rank == 0:
-        if session.size < 2:
+    world = _world
+    if world.rank == 0:
+        if world.size < 2:
             raise CouplingError("the MPI pool needs at least 2 ranks (mpiexec -n K, K >= 2), got 1")
         return True
     os.environ["OMP_NUM_THREADS"] = "1"  # one YADE thread per rank, before YADE is first imported
-    worker = session.rank - 1
-    log.info("MPI rank %d (pid %d) serves as worker %d of %d", session.rank, os.getpid(), worker, session.size - 1)
+    worker = world.rank - 1
+    log.info("MPI rank %d (pid %d) serves as worker %d of %d", world.rank, os.getpid(), worker, world.size - 1)
     if allocator.requested() == "jemalloc" and not os.environ.get("LD_PRELOAD") and allocator.jemalloc_library():
         log.warning(
             "MPI rank %d runs on the system allocator, whose churned heap slows a long run's DEM steps: launch "
-            "with mpiexec -x LD_PRELOAD=%s (yade_rev.allocator)", session.rank, allocator.jemalloc_library(),
+            "with mpiexec -x LD_PRELOAD=%s (yade_rev.allocator)", world.rank, allocator.jemalloc_library(),
         )  # fmt: skip
     try:
-        serve(worker, _RankConnection(session.link))
+        serve(worker, _RankConnection(world.link))
     except BaseException as error:  # lost rank 0, or an MPI error: never leave the job hanging
-        log.error("MPI rank %d: %s; aborting the MPI job", session.rank, error)
-        session.link.comm.Abort(1)
-    session.link.stop()
+        log.error("MPI rank %d: %s; aborting the MPI job", world.rank, error)
+        world.link.comm.Abort(1)
+    world.link.stop()
     return False
 
 
 class _RankConnection:
-    """A worker rank's line to rank 0, as a send/recv object for coupling.pools.serve."""
+    """A worker rank's line to rank 0, as a send/recv object for coupling.exchange.serve."""
 
     def __init__(self, link: _Link):
         self._link = link
@@ -226,7 +226,7 @@ class _RankConnection:
         self._link.complete([self._link.send(reply, 0, TAG_REPLY)], [0], self._lost)
 
 
-class MpiPool(_Exchanging):
+class MpiPool(Exchanging):
     """Worker ranks 1..K-1 of this mpiexec launch (this process is rank 0); one pool per launch.
 
     n_workers: if given, must equal K - 1. Logs each evaluate's wall time and every rank's busy
@@ -236,29 +236,29 @@ class MpiPool(_Exchanging):
     kind = "mpi"
 
     def __init__(self, n_workers: int | None = None, threads: int = 1, timeout: float | None = None):
-        if (_session is None or _session.rank != 0) and not start(timeout):
+        if (_world is None or _world.rank != 0) and not start(timeout):
             raise CouplingError(
-                f"MPI rank {_session.rank} served as a worker: only rank 0 makes an MpiPool "
+                f"MPI rank {_world.rank} served as a worker: only rank 0 makes an MpiPool "
                 "(call coupling.mpi.start() first on every rank)"
             )
-        session = _session
-        if session.pool is not None or session.released:
+        world = _world
+        if world.pool is not None or world.released:
             raise CouplingError("this MPI launch already made its pool (one MpiPool per mpiexec launch)")
         if threads != 1:
             raise CouplingError(f"MPI workers run one YADE thread per rank, got threads={threads}")
-        if n_workers is not None and n_workers != session.size - 1:
+        if n_workers is not None and n_workers != world.size - 1:
             raise CouplingError(
-                f"pool.workers = {n_workers} but mpiexec started {session.size} ranks ({session.size - 1} workers)"
+                f"pool.workers = {n_workers} but mpiexec started {world.size} ranks ({world.size - 1} workers)"
             )
-        self._session, self._link = session, session.link
-        self.n_workers = session.size - 1
+        self._world, self._link = world, world.link
+        self.n_workers = world.size - 1
         self.busy = np.zeros(self.n_workers)
         self.idle = np.zeros(self.n_workers)
         self.evaluations = 0
-        session.pool = self
+        world.pool = self
 
     def _lost(self, rank: int, silence: float) -> None:
-        self._session.lost.add(rank)
+        self._world.lost.add(rank)
         raise WorkerError(
             rank - 1,
             f"MPI rank {rank} silent for {silence:.0f} s (heartbeat every {self._link.heartbeat:g} s, "
@@ -268,7 +268,7 @@ class MpiPool(_Exchanging):
     def _exchange(self, messages: list) -> list:
         if len(messages) != self.n_workers:
             raise ProtocolError(f"{len(messages)} messages for {self.n_workers} MPI workers")
-        if self._session.released:
+        if self._world.released:
             raise CouplingError("the MPI pool is closed: its worker ranks were shut down")
         ranks = [worker + 1 for worker, message in enumerate(messages) if message is not None]
         requests = [self._link.send(messages[rank - 1], rank, TAG_REQUEST) for rank in ranks]
@@ -286,7 +286,7 @@ class MpiPool(_Exchanging):
 
     def evaluate(self, messages):
         started = time.perf_counter()
-        replies = self._exchange(messages)
+        replies = self._call("evaluate", messages)
         wall = time.perf_counter() - started
         busy = np.array([reply.stats.wall_time if isinstance(reply, EvaluateReply) else 0.0 for reply in replies])
         idle = np.maximum(wall - busy, 0.0)
@@ -306,36 +306,36 @@ class MpiPool(_Exchanging):
 
     def close(self) -> None:
         """Shut the worker ranks down (they leave their serve loop); the launch then ends."""
-        session = self._session
-        if session.released:
+        world = self._world
+        if world.released:
             return
         log.info(
             "MPI pool: %d evaluations; busy/idle s by rank %s",
             self.evaluations,
             " ".join(f"{w + 1}:{b:.1f}/{i:.1f}" for w, (b, i) in enumerate(zip(self.busy, self.idle, strict=True))),
         )
-        _release(session)
+        _release(world)
 
 
-def _release(session: _Session) -> None:
+def _release(world: _World) -> None:
     """Send Shutdown to every live worker rank and wait (bounded) for its Ack."""
-    session.released = True
-    live = [rank for rank in range(1, session.size) if rank not in session.lost]
-    link = session.link
+    world.released = True
+    live = [rank for rank in range(1, world.size) if rank not in world.lost]
+    link = world.link
 
     def lost(rank: int, silence: float) -> None:
-        session.lost.add(rank)
+        world.lost.add(rank)
         raise WorkerError(rank - 1, f"MPI rank {rank} did not acknowledge Shutdown ({silence:.0f} s silent)")
 
     try:
         requests = [link.send(Shutdown(), rank, TAG_REQUEST) for rank in live]
         # After a lost rank the job is aborted anyway: no waiting for ranks still busy with a call.
-        pending = set() if session.lost else set(live)
+        pending = set() if world.lost else set(live)
         while pending:
             source, reply = link.receive(TAG_REPLY, pending, lost)
             if isinstance(reply, Ack):
                 pending.discard(source)
-        if not session.lost:
+        if not world.lost:
             link.complete(requests, live, lost)
     except WorkerError as error:
         log.error("%s", error)
@@ -345,12 +345,12 @@ def _release(session: _Session) -> None:
 def _release_at_exit() -> None:
     """Rank 0 leaving: release the workers if no pool did (an error before or during the run); end the
     job if a rank was lost."""
-    session = _session
-    if session is None:
+    world = _world
+    if world is None:
         return
-    if not session.released:
-        _release(session)
-    if session.lost:
+    if not world.released:
+        _release(world)
+    if world.lost:
         # Leave without MPI_Finalize (it would wait for the lost rank): mpiexec then ends the job, non-zero.
         logging.shutdown()
         sys.stdout.flush()
@@ -362,11 +362,11 @@ def _on_sigterm(signum, frame) -> None:
     """Rank 0 told to stop (mpiexec stopping the job after a rank died, or a scheduler): raise in the
     main thread, so the run writes its failure (and keeps its checkpoint), naming the silent rank."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process at once
-    session = _session
-    silent = {rank: session.link.silence(rank) for rank in range(1, session.size)}
-    lost = [rank for rank, silence in silent.items() if silence > 3 * session.link.heartbeat]
+    world = _world
+    silent = {rank: world.link.silence(rank) for rank in range(1, world.size)}
+    lost = [rank for rank, silence in silent.items() if silence > 3 * world.link.heartbeat]
     if lost:
-        session.lost.update(lost)
+        world.lost.update(lost)
         raise WorkerError(
             lost[0] - 1,
             f"MPI rank {lost[0]} silent for {silent[lost[0]]:.0f} s and mpiexec stops the job (SIGTERM): the rank died",

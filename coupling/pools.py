@@ -12,37 +12,25 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
 import subprocess
 import sys
-import traceback
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
-from coupling.errors import CouplingSettingsError, ProtocolError, WorkerDied, WorkerError
-from coupling.faults import FAULT_ENV, injected_fault
-from coupling.protocol import (
-    MAX_LOG_RECORDS,
-    Ack,
-    Commit,
-    Evaluate,
-    EvaluateReply,
-    ExportStates,
-    Failure,
-    Logged,
-    Revert,
-    Setup,
-    Shutdown,
-    StatesReply,
-    check_version,
-)
+from coupling.errors import CouplingSettingsError, WorkerDied
+from coupling.exchange import Exchanging, delivered, handle, raise_failures, serve
+from coupling.faults import FAULT_ENV
+from coupling.protocol import Evaluate, EvaluateReply, Setup, Shutdown, StatesReply
 from coupling.store import GaussPointStore
 from yade_rev import allocator
 
 log = logging.getLogger(__name__)
+
+# serve: the loop a worker process runs (coupling.worker starts it on its pipes).
+__all__ = ["PARENT_ENV", "InProcessPool", "Pool", "ProcessPool", "make_pool", "owner_of", "serve"]
 
 
 def owner_of(gauss_points: np.ndarray, n_workers: int) -> np.ndarray:
@@ -63,63 +51,7 @@ class Pool(Protocol):
     def close(self) -> None: ...
 
 
-def handle(store: GaussPointStore, message):
-    """Carry out one message on a store and return the reply (shared by every pool)."""
-    check_version(message)
-    if isinstance(message, Evaluate):
-        return store.evaluate(message)
-    if isinstance(message, Setup):
-        store.setup(message)
-    elif isinstance(message, Commit):
-        store.commit()
-    elif isinstance(message, Revert):
-        store.revert()
-    elif isinstance(message, ExportStates):
-        return store.export_states()
-    else:
-        raise ProtocolError(f"unknown message {type(message).__name__}")
-    return Ack(store.worker)
-
-
-def raise_failures(replies: list) -> None:
-    """Raise WorkerError for the first Failure among ``replies`` (with the worker's traceback); a REV's
-    own failure first (WorkerError.material: the driver turns it into a failed evaluation)."""
-    failures = sorted((reply for reply in replies if isinstance(reply, Failure)), key=lambda f: not f.material)
-    if failures:
-        first = failures[0]
-        raise WorkerError(
-            first.worker, f"{first.error}\n--- worker traceback ---\n{first.traceback}", material=first.material
-        )
-
-
-class _Exchanging:
-    """The Pool methods in terms of one primitive, ``_exchange``: a message (or None) per worker
-    in, their replies out, in worker order."""
-
-    n_workers: int
-
-    def _exchange(self, messages: list) -> list:
-        raise NotImplementedError
-
-    def setup(self, messages: list[Setup]) -> None:
-        # The first worker prepares (or loads) the shared sample alone, so the others find it cached.
-        self._exchange([messages[0]] + [None] * (self.n_workers - 1))
-        self._exchange([None, *messages[1:]])
-
-    def evaluate(self, messages: list[Evaluate | None]) -> list[EvaluateReply | None]:
-        return self._exchange(messages)
-
-    def commit(self) -> None:
-        self._exchange([Commit()] * self.n_workers)
-
-    def revert(self) -> None:
-        self._exchange([Revert()] * self.n_workers)
-
-    def export_states(self) -> list[StatesReply]:
-        return self._exchange([ExportStates()] * self.n_workers)
-
-
-class InProcessPool(_Exchanging):
+class InProcessPool(Exchanging):
     """Workers as plain objects in this process, one after the other (tests and debugging)."""
 
     kind = "inprocess"
@@ -137,89 +69,12 @@ class InProcessPool(_Exchanging):
         self._stores = []
 
 
-def _fault(worker: int) -> tuple[str, int] | None:
-    """This worker's injected fault (action, evaluate count), read when it starts (coupling.faults)."""
-    return injected_fault(str(worker))
-
-
-class _LogCollector(logging.Handler):
-    """Keeps a worker's log records (INFO and above) until its next reply takes them along (serve)."""
-
-    def __init__(self):
-        super().__init__(logging.INFO)
-        self.records: list[tuple[int, str, str]] = []
-        self.dropped = 0
-
-    def emit(self, record: logging.LogRecord) -> None:
-        if len(self.records) >= MAX_LOG_RECORDS:  # counted, not kept: a flood stays out of memory too
-            self.dropped += 1
-            return
-        message = record.getMessage()
-        if record.exc_info:
-            message += "\n" + logging.Formatter().formatException(record.exc_info)
-        self.records.append((record.levelno, record.name, message))
-
-    def take(self, reply):
-        """``reply`` in a Logged envelope with the records kept since the last one (as is when none)."""
-        if not self.records:
-            return reply
-        envelope = Logged(reply, tuple(self.records), dropped=self.dropped)
-        self.records, self.dropped = [], 0
-        return envelope
-
-
-def delivered(worker: int, reply):
-    """``reply`` out of its Logged envelope, once its worker's records are logged on this side under their
-    own logger names, prefixed by the worker (so they reach the run log, coupling.run)."""
-    if not isinstance(reply, Logged):
-        return reply
-    for level, name, message in reply.records:
-        logging.getLogger(name).log(level, "worker %d: %s", worker, message)
-    if reply.dropped:
-        log.warning("worker %d: %d more log records of one call not forwarded", worker, reply.dropped)
-    return reply.reply
-
-
-def serve(worker: int, connection) -> None:
-    """A worker's loop: a store, and one reply for every pickled message until Shutdown. The records this
-    process logs at INFO and above travel with the replies (delivered)."""
-    from yade_rev.errors import RevError
-
-    collector = _LogCollector()
-    root = logging.getLogger()
-    root.addHandler(collector)
-    if root.getEffectiveLevel() > logging.INFO:
-        root.setLevel(logging.INFO)
-    store = GaussPointStore(worker)
-    fault, evaluations = _fault(worker), 0
-    while True:
-        try:
-            message = connection.recv()
-        except EOFError:
-            return
-        if isinstance(message, Shutdown):
-            connection.send(Ack(worker))
-            return
-        try:
-            if isinstance(message, Evaluate):
-                evaluations += 1
-                if fault is not None and fault[1] == evaluations:
-                    if fault[0] == "kill":
-                        os.kill(os.getpid(), signal.SIGKILL)
-                    raise RevError(f"fault injected by {FAULT_ENV} at evaluation {evaluations}")
-            reply = handle(store, message)
-        except Exception as error:  # the FEM side raises it, with the worker's traceback
-            text = f"{type(error).__name__}: {error}"
-            reply = Failure(worker, text, traceback.format_exc(), material=isinstance(error, RevError))
-        connection.send(collector.take(reply))
-
-
 #: The coordinator's pid, given to each worker process, to catch a parent that died before the worker
 #: asked to be signalled at its death (coupling.worker).
 PARENT_ENV = "COUPLING_PARENT_PID"
 
 
-class ProcessPool(_Exchanging):
+class ProcessPool(Exchanging):
     """Local worker processes, each a fresh ``python3 -m coupling.worker`` with one YADE thread.
 
     Workers are plain subprocesses talking over a pair of pipes (not multiprocessing's spawn,

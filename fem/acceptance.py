@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 from numpy import ndarray
 
-from .newton import Iterate, Outcome, floor_limit
+from .iterates import Iterate, Outcome, floor_limit
 
 #: A residual is progress when below this fraction of the last progress (FloorAcceptance's stall test).
 STALL_PROGRESS = 0.9

@@ -10,20 +10,18 @@ there when NewtonSettings.floor_multiple asks for it (``at_measured_floor``).
 
 from __future__ import annotations
 
-import enum
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy import ndarray
 
+from .acceptance import AcceptancePolicy
 from .errors import AttemptFailed
+from .iterates import Iterate, Outcome, floor_limit
 from .settings import NewtonSettings
-
-if TYPE_CHECKING:
-    from .acceptance import AcceptancePolicy
 
 logger = logging.getLogger(__name__)
 
@@ -31,33 +29,6 @@ logger = logging.getLogger(__name__)
 #: on a Neo-Hookean rough compression to 30 % bottoms out at 3.7-4.2 eps sqrt(n) for 42 to 1666 DOFs; at
 #: small loads the floor is higher, the stress itself cancelling to round-off, F - F^-T).
 ROUND_OFF_FACTOR = 4.0
-
-
-class Outcome(enum.Enum):
-    """What the convergence test and the acceptance policy say of an iterate or an attempt."""
-
-    CONVERGED = "converged"
-    CONTINUE = "continue"
-    DIVERGED = "diverged"
-    STALLED = "stalled"
-    ACCEPTED_AT_FLOOR = "accepted at the noise floor"
-    MEASURED_FLOOR = "converged at the measured floor"
-
-
-@dataclass
-class Iterate:
-    """One iterate: unknowns x (n,), multipliers (n_c,), residual vector r (n,) including the constraint
-    forces, its relative residual, whether the constraints hold, whether the caller's ``data`` (opaque
-    to Newton: the material's response) already holds a tangent."""
-
-    x: ndarray
-    multipliers: ndarray
-    r: ndarray
-    residual: float
-    constraints_ok: bool
-    has_tangent: bool
-    data: Any = None
-    floor: float = 0.0  # the relative residual the material's measured noise alone makes (0: none measured)
 
 
 @dataclass(frozen=True)
@@ -93,15 +64,6 @@ class NewtonResult:
 def round_off_floor(n_unknowns: int) -> float:
     """A lower bound of the relative residual that double precision reaches with n_unknowns unknowns."""
     return ROUND_OFF_FACTOR * float(np.finfo(float).eps) * float(np.sqrt(max(n_unknowns, 1)))
-
-
-def floor_limit(floor_multiple: float | None, cap: float | None, floor: float) -> float:
-    """The residual an iterate of measured floor ``floor`` may be accepted at: floor_multiple x floor,
-    capped by ``cap`` (acceptable_residual) when set; 0 without floor_multiple."""
-    if floor_multiple is None:
-        return 0.0
-    limit = floor_multiple * floor
-    return limit if cap is None else min(limit, cap)
 
 
 def at_measured_floor(settings: NewtonSettings, iterate: Iterate, correction: float, change: float) -> bool:

@@ -59,8 +59,8 @@ def test_without_a_replaceable_pool_a_dead_worker_stops_the_run(small_spec, rev_
 
 
 def test_the_fault_variable_is_read_per_worker():
-    from coupling.pools import _fault
+    from coupling.exchange import worker_fault
 
     with pytest.MonkeyPatch.context() as monkeypatch:
         monkeypatch.setenv(FAULT_ENV, "0:raise@3, 1:kill@2,bogus")
-        assert _fault(0) == ("raise", 3) and _fault(1) == ("kill", 2) and _fault(2) is None
+        assert worker_fault(0) == ("raise", 3) and worker_fault(1) == ("kill", 2) and worker_fault(2) is None

@@ -6,7 +6,8 @@ import logging
 
 import numpy as np
 
-from coupling.pools import ProcessPool, _LogCollector, delivered
+from coupling.exchange import LogCollector, delivered
+from coupling.pools import ProcessPool
 from coupling.protocol import MAX_LOG_RECORDS, Ack, Evaluate, EvaluateReply, Setup
 
 
@@ -29,7 +30,7 @@ def test_records_of_a_worker_process_are_logged_with_its_replies(rev_cache, smal
 
 
 def test_a_flood_of_records_is_bounded_and_counted(caplog):
-    collector = _LogCollector()
+    collector = LogCollector()
     source = logging.getLogger("tests.flood")
     source.addHandler(collector)
     source.propagate = False
