@@ -18,8 +18,9 @@ from numpy import ndarray
 from .assembly import Assembler, det2, pressure_force, pressure_stiffness, traction_force, traction_stiffness
 from .boundary import CompiledConditions, compile_conditions
 from .errors import AttemptFailed, MaterialError, MaterialFailure, SettingsError
+from .iterates import Evaluation, Iterate, Linearisation
 from .mesh import gauss_points
-from .newton import Iterate, NewtonSystem
+from .newton import NewtonSystem
 from .problem import Problem
 from .protocol import forget_tangent
 from .settings import RESIDUAL_NORMS
@@ -70,32 +71,19 @@ def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
     return float(np.clip(bound.min(), 0.0, 1.0)) if bound.size else 1.0
 
 
-@dataclass
-class Evaluation:
-    """The material's response at one iterate: F, P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) or None, and the
-    noise of P (n_gp, 2, 2) when the material measures it (Material.stress_noise), else None."""
-
-    F: ndarray
-    P: ndarray
-    A: ndarray | None
-    noise: ndarray | None = None
-
-
-@dataclass
-class Linearisation:
-    """What the tangent and the correction of an iterate need (``Iterate.data``).
-
-    u: (n_dofs,) the displacement; R_free: (n_free,) f_int - f_ext on the free DOFs (no constraint
-    forces; with a stabilised attempt's force); violation: (n_constraints,) C u - d(lam); f_int: (n_dofs,).
-    """
+@dataclass(frozen=True)
+class Prediction:
+    """The tangent predictor's result: the moved displacement u (n_dofs,) and multipliers mu, the predictor's
+    iterate (the converged state at the new load factor), its operator and response du (n_free,) to the
+    prescribed jump, the step length taken along it, and a stabilised attempt's springs (else None)."""
 
     u: ndarray
-    lam: float
-    evaluation: Evaluation
-    f_int: ndarray
-    R_free: ndarray
-    violation: ndarray
-    stabilisation: Stabilisation | None = None  # its force is in R_free, its stiffness in the operator
+    mu: ndarray
+    iterate: Iterate
+    operator: sp.csr_matrix
+    response: ndarray
+    step_length: float
+    springs: Stabilisation | None
 
 
 class Discretisation:
@@ -260,39 +248,37 @@ class Discretisation:
         trust_radius: float | None = None,
         refresh_below: float = 0.0,
         stabilisation: float | None = None,
-    ) -> tuple[ndarray, ndarray, float, Stabilisation | None]:
+    ) -> Prediction:
         """The tangent predictor: the converged state u (n_dofs,) moved by the linearised response to the
-        prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs; returns u, mu, the relative
-        residual of the converged state at lam (the predictor's iterate) and, with a ``stabilisation``
-        factor, the springs made from the operator there, which the response includes (None without).
-        With ``trust_radius`` the response of the free DOFs is shortened so that no entry of F - F(u) exceeds
-        it where the jump alone does not; a held tangent whose response is shortened below ``refresh_below``
-        is dropped and the predictor computed again (NewtonSettings.refresh_below)."""
+        prescribed increment ``jump`` (n_fixed,) of the Dirichlet DOFs, from the predictor's iterate (the
+        converged state at lam); with a ``stabilisation`` factor, the springs made from the operator there,
+        which the response includes. With ``trust_radius`` the response of the free DOFs is shortened so
+        that no entry of F - F(u) exceeds it where the jump alone does not; a held tangent whose response is
+        shortened below ``refresh_below`` is dropped and the predictor computed again
+        (NewtonSettings.refresh_below)."""
         bc = self.bc
-        committed = u
         moved = u.copy()
         moved[bc.fixed] += jump
-        response = (committed, moved, mu, lam, jump, trust_radius, stabilisation)
-        iterate, du, mu_new, step_length, springs = self._linear_response(*response)
-        if step_length < refresh_below and forget_tangent(self.problem.material):
+        response = (u, moved, mu, lam, jump, trust_radius, stabilisation)
+        prediction = self._linear_response(*response)
+        if prediction.step_length < refresh_below and forget_tangent(self.problem.material):
             # A tangent the material held from earlier steps predicts a response beyond the trust region:
             # measured past the peak of the lubricated test, such a held secant tangent (not elliptic)
             # split the 16 equal Gauss points apart and the attempt stalled; the material's fresh one did not.
             logger.info(
                 "lam=%.6g: the held tangent's predictor left the trust region (step length %.3g): predicting "
-                "again with the material's fresh tangent", lam, step_length,
+                "again with the material's fresh tangent", lam, prediction.step_length,
             )  # fmt: skip
-            iterate, du, mu_new, step_length, springs = self._linear_response(*response)
-        moved[bc.free] += step_length * du
-        return moved, mu + step_length * (mu_new - mu), iterate.residual, springs
+            prediction = self._linear_response(*response)
+        return prediction
 
     def _linear_response(
         self, committed: ndarray, moved: ndarray, mu: ndarray, lam: float, jump: ndarray, trust_radius, stabilisation
-    ) -> tuple[Iterate, ndarray, ndarray, float, Stabilisation | None]:
-        """The predictor's iterate at the ``committed`` displacement (n_dofs,), the linearised response du of
-        the free DOFs (n_free,) and multipliers to the ``jump`` (n_fixed,), its step length (1 without
-        a ``trust_radius``; the limit measured from ``committed`` to ``moved``, which has the jump), and the
-        springs of a ``stabilisation`` factor (in the response; None without)."""
+    ) -> Prediction:
+        """The prediction from the ``committed`` displacement (n_dofs,) along the linearised response of the
+        free DOFs and multipliers to the ``jump`` (n_fixed,), its step length 1 without a ``trust_radius``
+        (the limit measured from ``committed`` to ``moved``, which has the jump), with the springs of a
+        ``stabilisation`` factor (in the response) or None."""
         bc = self.bc
         iterate = self.residual(committed, mu, lam, tangent=True)
         lin: Linearisation = iterate.data
@@ -306,7 +292,9 @@ class Discretisation:
         step_length = 1.0  # the predictor is a full step (same arithmetic as a Newton update)
         if trust_radius is not None:
             step_length = self._limit(moved, du, trust_radius, origin=committed)
-        return iterate, du, mu_new, step_length, springs
+        u = moved.copy()
+        u[bc.free] += step_length * du
+        return Prediction(u, mu + step_length * (mu_new - mu), iterate, K, du, step_length, springs)
 
     def system(
         self,

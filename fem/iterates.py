@@ -1,8 +1,9 @@
-"""What Newton and an acceptance policy both speak of: an iterate, the outcome of a test, the floor limit.
+"""What Newton, an acceptance policy and an observer all speak of: an iterate, the outcome of a test, the
+floor limit, and what an iterate of the discretisation carries (``Iterate.data``: a ``Linearisation``).
 
-A leaf module (it imports nothing of fem): ``fem.newton`` (the iterations) and ``fem.acceptance`` (what a
-stalled attempt may keep) both build on it, and ``fem.newton`` takes its acceptance policy from
-``fem.acceptance``, never the other way round.
+A leaf module (of fem it imports only ``fem.stabilisation``): ``fem.newton`` (the iterations),
+``fem.acceptance`` (what a stalled attempt may keep) and ``fem.observer`` (the events of a solve) build on
+it; ``fem.newton`` takes its acceptance policy from ``fem.acceptance``, never the other way round.
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ from typing import Any
 
 from numpy import ndarray
 
-__all__ = ["Iterate", "Outcome", "floor_limit"]
+from .stabilisation import Stabilisation
+
+__all__ = ["Evaluation", "Iterate", "Linearisation", "Outcome", "floor_limit"]
 
 
 class Outcome(enum.Enum):
@@ -50,3 +53,31 @@ def floor_limit(floor_multiple: float | None, cap: float | None, floor: float) -
         return 0.0
     limit = floor_multiple * floor
     return limit if cap is None else min(limit, cap)
+
+
+@dataclass
+class Evaluation:
+    """The material's response at one iterate: F, P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) or None, and the
+    noise of P (n_gp, 2, 2) when the material measures it (Material.stress_noise), else None."""
+
+    F: ndarray
+    P: ndarray
+    A: ndarray | None
+    noise: ndarray | None = None
+
+
+@dataclass
+class Linearisation:
+    """What the tangent and the correction of an iterate need (``Iterate.data``).
+
+    u: (n_dofs,) the displacement; R_free: (n_free,) f_int - f_ext on the free DOFs (no constraint
+    forces; with a stabilised attempt's force); violation: (n_constraints,) C u - d(lam); f_int: (n_dofs,).
+    """
+
+    u: ndarray
+    lam: float
+    evaluation: Evaluation
+    f_int: ndarray
+    R_free: ndarray
+    violation: ndarray
+    stabilisation: Stabilisation | None = None  # its force is in R_free, its stiffness in the operator

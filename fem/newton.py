@@ -21,6 +21,7 @@ from numpy import ndarray
 from .acceptance import AcceptancePolicy
 from .errors import AttemptFailed
 from .iterates import Iterate, Outcome, floor_limit
+from .observer import NULL_OBSERVER, IterateEvaluated, LinearSolve, LineSearchTrial, Observer, StepLength, relative_to
 from .settings import NewtonSettings
 
 logger = logging.getLogger(__name__)
@@ -135,19 +136,22 @@ def newton(
     residuals: tuple[float, ...] = (),
     energies: tuple[float, ...] = (),
     label: str = "",
+    observer: Observer = NULL_OBSERVER,
 ) -> NewtonResult:
     """Newton's iterations from x, mu; raises AttemptFailed (outcome DIVERGED, STALLED or None).
 
     ``first`` iterates (a predictor's) came before, with norms ``residuals``, ``energies``; iterate
     numbers count them. ``tangent`` replaces system.tangent. With an ``acceptance`` policy, a failed or
-    stalled attempt falls back on the policy's candidate (outcome ACCEPTED_AT_FLOOR).
+    stalled attempt falls back on the policy's candidate (outcome ACCEPTED_AT_FLOOR). ``observer`` is told
+    of every iterate, linear solve, line-search trial and step length (fem.observer).
     """
     history = _History(first, list(residuals), list(energies))
+    steps = (system, settings, x, mu, history)
     if acceptance is None:
-        return _iterate(system, settings, x, mu, history, None, tangent or system.tangent, label)
+        return _iterate(*steps, None, tangent or system.tangent, label, observer)
     acceptance.reset()
     try:
-        return _iterate(system, settings, x, mu, history, acceptance, tangent or system.tangent, label)
+        return _iterate(*steps, acceptance, tangent or system.tangent, label, observer)
     except AttemptFailed as failure:
         chosen = acceptance.fallback()
         if chosen is None:
@@ -178,6 +182,7 @@ def _iterate(
     acceptance: AcceptancePolicy | None,
     tangent: Callable[[Iterate], Any],
     label: str,
+    observer: Observer,
 ) -> NewtonResult:
     """The iterations of one attempt (see ``newton``)."""
     residuals, energies, first = history.residuals, history.energies, history.first
@@ -185,6 +190,7 @@ def _iterate(
     start, correction = x, np.inf
     for k in range(first, settings.max_iterations + first + 1):
         iterate = system.residual(x, mu, not settings.tangent_on_demand)
+        observer.notify(IterateEvaluated(k, iterate))
         residual = iterate.residual
         if k > first and _converged_at_floor(settings, iterate, correction, start, label):
             residuals.append(residual)
@@ -196,7 +202,9 @@ def _iterate(
             residuals.append(residual)
             energies.append(1.0 if k == first else float("nan"))
             return NewtonResult(Outcome.CONVERGED, iterate, k, residuals, energies)
-        dx, mu_new = system.correction(tangent(iterate), iterate)
+        operator = tangent(iterate)
+        dx, mu_new = system.correction(operator, iterate)
+        observer.notify(LinearSolve(k, operator, dx, mu_new, iterate))
         energy_abs = abs(float(dx @ iterate.r))
         if k == first:
             history.first_energy, history.first_residual = energy_abs, residual
@@ -218,8 +226,9 @@ def _iterate(
                 f"diverged: residual {residual:.3e} > {settings.divergence_factor:g} x {history.first_residual:.3e}",
                 Outcome.DIVERGED,
             )
-        step_length = _step_length(system, settings, iterate, dx, mu_new, f"{label} iterate {k}")
+        step_length = _step_length(system, settings, iterate, dx, mu_new, f"{label} iterate {k}", observer, k)
         correction = step_length * float(np.linalg.norm(dx))
+        observer.notify(StepLength(k, step_length, correction))
         x = x + step_length * dx
         mu = mu + step_length * (mu_new - mu)
     raise AttemptFailed(
@@ -255,10 +264,17 @@ def _warn_converged_by_energy(
 
 
 def _step_length(
-    system: NewtonSystem, settings: NewtonSettings, iterate: Iterate, dx: ndarray, mu_new: ndarray, where: str
+    system: NewtonSystem,
+    settings: NewtonSettings,
+    iterate: Iterate,
+    dx: ndarray,
+    mu_new: ndarray,
+    where: str,
+    observer: Observer = NULL_OBSERVER,
+    k: int = 0,
 ) -> float:
-    """The length of the correction dx from ``iterate``: the trust region's limit (AttemptFailed when it
-    allows no step), then the line search of ``settings`` from there."""
+    """The length of the correction dx from iterate k: the trust region's limit (AttemptFailed when it
+    allows no step), then the line search of ``settings`` from there (its trials told to ``observer``)."""
     x, mu = iterate.x, iterate.multipliers
     step_length = 1.0 if system.step_limit is None else system.step_limit(x, dx)
     if step_length <= 0.0:
@@ -266,9 +282,13 @@ def _step_length(
     if step_length < 1.0:
         logger.debug("  %s: correction shortened to %.3g by the trust region", where, step_length)
     if settings.line_search and settings.line_search_rule == "residual":
-        return residual_line_search(system, settings, x, mu, dx, mu_new, iterate.residual, step_length)
+        return residual_line_search(
+            system, settings, x, mu, dx, mu_new, iterate.residual, step_length, observer=observer, k=k
+        )
     if settings.line_search:
-        return line_search(system, settings, x, mu, dx, mu_new, float(dx @ iterate.r), step_length)
+        return line_search(
+            system, settings, x, mu, dx, mu_new, float(dx @ iterate.r), step_length, observer=observer, k=k
+        )
     return step_length
 
 
@@ -285,16 +305,23 @@ def residual_line_search(
     mu_new: ndarray,
     residual: float,
     s: float = 1.0,
+    *,
+    observer: Observer = NULL_OBSERVER,
+    k: int = 0,
 ) -> float:
     """Step length along dx by the relative residual itself (NewtonSettings.line_search_rule "residual"):
     the first s from ``s`` on, halving, with |r(s)| <= (1 - ARMIJO s) ``residual``; else the tested s of
-    lowest residual (an unusable trial counts as infinite)."""
+    lowest residual (an unusable trial counts as infinite). Each trial is told to ``observer`` (iterate k)."""
     best_s, best = s, np.inf
     for _ in range(settings.line_search_max):
         try:
             trial = system.residual(x + s * dx, mu + s * (mu_new - mu), False).residual
         except AttemptFailed:
             trial = np.inf
+        if np.isfinite(trial):
+            observer.notify(LineSearchTrial(k, s, relative_to(trial, residual), trial))
+        else:
+            observer.notify(_refused(k, s))
         if trial <= (1.0 - ARMIJO * s) * residual:
             return s
         if trial < best:
@@ -312,18 +339,28 @@ def line_search(
     mu_new: ndarray,
     g0: float,
     s: float = 1.0,
+    *,
+    observer: Observer = NULL_OBSERVER,
+    k: int = 0,
 ) -> float:
     """Step length along dx from g(s) = dx . r(x + s dx) with stress-only evaluations, starting from s
-    (an unusable trial halves s)."""
+    (an unusable trial halves s). Each trial is told to ``observer`` (iterate k)."""
     for _ in range(settings.line_search_max):
         try:
             trial = system.residual(x + s * dx, mu + s * (mu_new - mu), False)
         except AttemptFailed:
+            observer.notify(_refused(k, s))
             s *= 0.5
             continue
         g = float(dx @ trial.r)
+        observer.notify(LineSearchTrial(k, s, relative_to(g, g0), trial.residual))
         if abs(g) <= settings.line_search_tolerance * abs(g0):
             return s
         ratio = g0 / (g0 - g) if g0 != g else 0.5
         s = s * ratio if 0.1 < ratio < 1.0 else 0.5 * s
     return s
+
+
+def _refused(k: int, s: float) -> LineSearchTrial:
+    """A line-search trial the material refused (an unusable iterate)."""
+    return LineSearchTrial(k, s, float("nan"), float("nan"))

@@ -16,9 +16,19 @@ import numpy as np
 
 from .acceptance import FloorAcceptance
 from .assembly import cauchy_from
-from .discretisation import Discretisation
+from .discretisation import Discretisation, Prediction
 from .errors import AttemptFailed, ConvergenceError, EquilibriumError, SettingsError
 from .newton import NewtonResult, Outcome, newton
+from .observer import (
+    NULL_OBSERVER,
+    AttemptEnded,
+    AttemptStarted,
+    Cut,
+    IterateEvaluated,
+    LinearSolve,
+    Observer,
+    StepLength,
+)
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
 from .protocol import forget_tangent, holds_earlier_tangent
 from .settings import NewtonSettings, Stepping
@@ -50,12 +60,14 @@ def solve(
     start: SolverState | None = None,
     on_step: Callable[[StepRecord, StepFields], None] | None = None,
     keep_fields: bool = True,
+    observer: Observer | None = None,
 ) -> SolveResult:
     """Solve the problem through the milestones of ``stepping``.
 
     material.commit() is called once per converged step, material.revert() after every failed attempt.
     ``start`` continues from a checkpointed SolverState exactly as if uninterrupted (the material must be
-    in its matching committed state); history then holds only the new steps.
+    in its matching committed state); history then holds only the new steps. ``observer`` is told of
+    every attempt, iterate, linear solve, line-search trial and cut (fem.observer); it changes nothing.
 
     Raises:
         ConvergenceError: a step failed with the smallest increment; carries the last converged state.
@@ -64,13 +76,14 @@ def solve(
     stepping = Stepping() if stepping is None else stepping
     newton = NewtonSettings() if newton is None else newton
     disc = Discretisation(problem, newton.residual_norm)
+    observer = NULL_OBSERVER if observer is None else observer
     state, imbalance = _initial_state(disc, stepping, start)
     history: list[StepRecord] = []
     fields: list[StepFields] = []
     while state.milestone < len(stepping.milestones):
         started = time.perf_counter()
         evaluations_before = disc.evaluations
-        result, step = _converge_step(disc, stepping, newton, state, history)
+        result, step = _converge_step(disc, stepping, newton, state, history, observer)
         problem.material.commit()
         state, record, step_fields = _converged_step(disc, stepping, state, result, step)
         record.wall_time = time.perf_counter() - started
@@ -142,51 +155,103 @@ class _Step:
 
 
 def _converge_step(
-    disc: Discretisation, stepping: Stepping, settings: NewtonSettings, state: SolverState, history: list
+    disc: Discretisation,
+    stepping: Stepping,
+    settings: NewtonSettings,
+    state: SolverState,
+    history: list,
+    observer: Observer = NULL_OBSERVER,
 ) -> tuple[NewtonResult, _Step]:
     """Attempt the next step, cutting the increment after every failure down to min_increment."""
     target = stepping.milestones[state.milestone]
-    size, cuts, stabilise = state.increment, 0, False
+    size, cuts, stabilise, kind = state.increment, 0, False, "first"
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
         last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
         try:
-            result = _attempt(disc, settings, state, lam, increment, last, stabilise)
+            result = _watched_attempt(disc, settings, state, lam, increment, last, stabilise, observer, kind)
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
-            earlier = holds_earlier_tangent(disc.problem.material)
-            forget_tangent(disc.problem.material)
-            disc.problem.material.revert()
-            if last and earlier and settings.retry_fresh_tangent:
-                # The run would stop: the same increment once more with the material's fresh tangent
-                # (measured at paper size on the rough case: a held secant tangent failed there where a
-                # resume, which starts from the fresh one, converged in 2 iterates and carried on). An
-                # attempt that already ran on the fresh one (after a cut, in a branched run, or after its
-                # predictor's refresh) would only fail again bit for bit: the localising 3x6 mesh's last step did.
+            kind = _remedy(disc, settings, state, lam, failure, last, stabilise)
+            stabilise = stabilise or kind == "stabilised"
+            if kind == "cut":
+                cuts += 1
+                size = abs(increment) * stepping.cut_factor
                 logger.warning(
-                    "step %d to lam=%.6g failed (%s) with the tangent held from earlier steps; trying it again "
-                    "with the material's fresh tangent", state.step + 1, lam, failure,
+                    "step %d to lam=%.6g failed (%s); cutting the increment to %.3e",
+                    state.step + 1, lam, failure, size,
                 )  # fmt: skip
-                continue
-            if last and settings.stabilisation is not None and not stabilise:
-                logger.warning(
-                    "step %d to lam=%.6g failed (%s); trying it again stabilised (springs of %g x the operator's "
-                    "mean diagonal at the committed state)", state.step + 1, lam, failure, settings.stabilisation,
-                )  # fmt: skip
-                stabilise = True
-                continue
-            cuts += 1
-            size = abs(increment) * stepping.cut_factor
-            logger.warning(
-                "step %d to lam=%.6g failed (%s); cutting the increment to %.3e", state.step + 1, lam, failure, size
-            )
-            if last:
-                raise ConvergenceError(
-                    f"step {state.step + 1} from lam={state.load_factor:.6g} failed with increment "
-                    f"{abs(increment):.3e} (next {size:.3e} < min_increment {stepping.min_increment:g}): {failure}",
-                    last_state=state.copy(),
-                    history=history,
-                ) from None
+                if last:
+                    raise ConvergenceError(
+                        f"step {state.step + 1} from lam={state.load_factor:.6g} failed with increment "
+                        f"{abs(increment):.3e} (next {size:.3e} < min_increment {stepping.min_increment:g}): "
+                        f"{failure}",
+                        last_state=state.copy(),
+                        history=history,
+                    ) from None
+            following = size if kind == "cut" else abs(increment)
+            observer.notify(Cut(state.step + 1, float(lam), float(increment), kind, float(following), str(failure)))
+
+
+def _watched_attempt(
+    disc: Discretisation,
+    settings: NewtonSettings,
+    state: SolverState,
+    lam: float,
+    increment: float,
+    last: bool,
+    stabilise: bool,
+    observer: Observer,
+    kind: str,
+) -> NewtonResult:
+    """``_attempt``, its start and end told to ``observer`` (``kind``: what started it, fem.observer)."""
+    step = state.step + 1
+    observer.notify(AttemptStarted(step, float(lam), float(increment), state.displacement, kind))
+    started = time.perf_counter()
+    try:
+        result = _attempt(disc, settings, state, lam, increment, last, stabilise, observer)
+    except AttemptFailed as failure:
+        wall = time.perf_counter() - started
+        observer.notify(AttemptEnded(step, float(lam), False, failure.outcome, None, str(failure), wall))
+        raise
+    wall = time.perf_counter() - started
+    observer.notify(AttemptEnded(step, float(lam), True, result.outcome, result.iterations, "", wall))
+    return result
+
+
+def _remedy(
+    disc: Discretisation,
+    settings: NewtonSettings,
+    state: SolverState,
+    lam: float,
+    failure: AttemptFailed,
+    last: bool,
+    stabilise: bool,
+) -> str:
+    """After a failed attempt (the material reverted): "fresh tangent" or "stabilised" (the same increment
+    again), or "cut" (a smaller one, or the end of the run when the attempt was the ``last``)."""
+    material = disc.problem.material
+    earlier = holds_earlier_tangent(material)
+    forget_tangent(material)
+    material.revert()
+    if last and earlier and settings.retry_fresh_tangent:
+        # The run would stop: the same increment once more with the material's fresh tangent
+        # (measured at paper size on the rough case: a held secant tangent failed there where a
+        # resume, which starts from the fresh one, converged in 2 iterates and carried on). An
+        # attempt that already ran on the fresh one (after a cut, in a branched run, or after its
+        # predictor's refresh) would only fail again bit for bit: the localising 3x6 mesh's last step did.
+        logger.warning(
+            "step %d to lam=%.6g failed (%s) with the tangent held from earlier steps; trying it again "
+            "with the material's fresh tangent", state.step + 1, lam, failure,
+        )  # fmt: skip
+        return "fresh tangent"
+    if last and settings.stabilisation is not None and not stabilise:
+        logger.warning(
+            "step %d to lam=%.6g failed (%s); trying it again stabilised (springs of %g x the operator's "
+            "mean diagonal at the committed state)", state.step + 1, lam, failure, settings.stabilisation,
+        )  # fmt: skip
+        return "stabilised"
+    return "cut"
 
 
 def _attempt(
@@ -197,6 +262,7 @@ def _attempt(
     increment: float,
     last: bool,
     stabilise: bool = False,
+    observer: Observer = NULL_OBSERVER,
 ) -> NewtonResult:
     """One Newton attempt from the converged ``state`` to load factor lam (predictor, then Newton); ``last``:
     no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to;
@@ -216,7 +282,8 @@ def _attempt(
     if np.any(jump != 0.0):
         # The predictor's iterate (the unchanged state) is not a candidate: Newton's norms start after it.
         predicted = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below, factor)
-        u, mu, residual, springs = predicted
+        _tell_prediction(observer, predicted)
+        u, mu, residual, springs = predicted.u, predicted.mu, predicted.iterate.residual, predicted.springs
         first, residuals, energies = 1, (residual,), (0.0,)
         logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
     acceptance = None
@@ -233,7 +300,17 @@ def _attempt(
     return newton(
         system, settings, u[bc.free], mu,
         acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",
+        observer=observer,
     )  # fmt: skip
+
+
+def _tell_prediction(observer: Observer, predicted: Prediction) -> None:
+    """The tangent predictor as iterate 0 of its attempt: its evaluation, linear solve and step length."""
+    iterate = predicted.iterate
+    observer.notify(IterateEvaluated(0, iterate, predictor=True))
+    observer.notify(LinearSolve(0, predicted.operator, predicted.response, predicted.mu, iterate))
+    norm = predicted.step_length * float(np.linalg.norm(predicted.response))
+    observer.notify(StepLength(0, predicted.step_length, norm))
 
 
 def _stabilised_record(disc: Discretisation, lin, committed: np.ndarray) -> dict[str, float]:
