@@ -1,4 +1,4 @@
-"""``python3 -m cases``: list, run, plot, compare, figures, batch and crosscheck.
+"""``python3 -m cases``: list, run, plot, compare, figures, batch, crosscheck, inspect and branch.
 
 Bad input (unknown case or key, wrong type, inconsistent boundary conditions, a mesh file without
 the named sets, an unusable output folder) prints one line ``cases: error: ...`` and exits with
@@ -14,7 +14,7 @@ import logging
 import sys
 from pathlib import Path
 
-from cases import crosscheck
+from cases import crosscheck, inspect_cli
 from cases.config import POOLS
 from cases.errors import CaseError
 from coupling.errors import CouplingError
@@ -116,6 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_figures(sub)
     _add_batch(sub)
     crosscheck.add_parser(sub)
+    inspect_cli.add_parsers(sub)
     return p
 
 
@@ -226,5 +227,9 @@ def _dispatch(args) -> int:
         s = crosscheck.compare(args.path, n_discs=args.discs, strain=args.strain, n_records=args.records,
                                out=args.out, coulomb=args.coulomb)  # fmt: skip
         print(f"largest stress difference {s['max_rel_stress']:.3%} of |sigma|; figures and table in {args.out}")
+        return 0
+    if args.command in ("inspect", "branch"):
+        lines = inspect_cli.inspect(args) if args.command == "inspect" else inspect_cli.branch(args)
+        print("\n".join(lines))
         return 0
     raise AssertionError(args.command)
