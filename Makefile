@@ -17,7 +17,7 @@ help:
 	@echo "make test       install missing Debian packages, then run the fast test suite"
 	@echo "make test-slow  the fast suite plus the long checks"
 	@echo "make figures    reproduce the paper's figures at the paper's sizes, with a report"
-	@echo "make bench      run the benchmarks in bench/ (they print measured ratios)"
+	@echo "make bench      list the benchmarks in bench/ and run them (BENCH=NAME: one, BENCH=list: none)"
 	@echo "make study      what accuracy costs in time: the sweep of bench/study.py (STUDY_ARGS=--quick)"
 	@echo "make bench-peer ours side by side with YADE's own FEMxDEM (escript); PEER_ARGS=\"--discs 100 --strain 0.003\" is quick"
 	@echo "make batch      run cases/paper.table with yade-batch (ports kept on loopback)"
@@ -51,8 +51,18 @@ figures: deps
 	$(PYTHON) -m cases figures --out runs/paper $(FIGURES_ARGS)
 	@echo "make figures: report in runs/paper/REPORT.md"
 
+# The benchmarks, one line each (each file's first docstring line), then all of them run; BENCH=NAME
+# (e.g. BENCH=tangent for bench/bench_tangent.py) runs that one alone, BENCH=list none.
+BENCHES := $(patsubst bench/bench_%.py,%,$(sort $(wildcard bench/bench_*.py)))
 bench: deps
-	@for b in bench/bench_*.py; do echo "== $$b"; PYTHONPATH=$(CURDIR) $(PYTHON) $$b || exit 1; done
+	@echo "make bench: the benchmarks in bench/ (BENCH=NAME runs one, BENCH=list only lists them):"
+	@for b in $(BENCHES); do \
+	  printf '  %-14s %s\n' "$$b" "$$($(PYTHON) -c 'import ast, sys; print((ast.get_docstring(ast.parse(open(sys.argv[1]).read())) or "").split(chr(10))[0])' bench/bench_$$b.py)"; \
+	done
+	@[ "$(BENCH)" = list ] || for b in $(if $(BENCH),$(BENCH),$(BENCHES)); do \
+	  [ -f bench/bench_$$b.py ] || { echo "make bench: no benchmark $$b (bench/bench_$$b.py); the list is above"; exit 2; }; \
+	  echo "== bench/bench_$$b.py"; PYTHONPATH=$(CURDIR) $(PYTHON) bench/bench_$$b.py || exit 1; \
+	done
 
 # STUDY_ARGS="--quick" (a few minutes), "--only n_discs delta", "--out DIR".
 study: deps
