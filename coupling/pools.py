@@ -5,7 +5,9 @@ there. A call sends each worker the ids and increments of its points and waits f
 all workers compute at the same time. Every REV run starts from a restored state (or from the
 same state still live in one of the worker's YADE scenes, bitwise the same: yade_rev.live), so the
 results do not depend on which worker ran what: 1 and N workers give bitwise-equal results.
-The MPI pool (coupling.mpi, ranks 1..K-1 as workers) is imported only when asked for.
+The MPI pool (coupling.mpi, ranks 1..K-1 as workers) is imported only when asked for (importing mpi4py
+initialises MPI). Every pool builds on coupling.exchange (the Pool methods over one exchange, a worker's
+loop, the timing of each call: ``pool.timing = callback``).
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ class EquilibriumError(FemError):
 class AttemptFailed(FemError):
     """One Newton attempt of a load step failed: an unusable iterate (an inverted Gauss point, a failed or
     non-finite material evaluation, a singular tangent), divergence, a stall or no convergence. The solver
-    reverts the material and cuts the increment. ``outcome`` names the reason (a ``fem.newton.Outcome``)
+    reverts the material and cuts the increment. ``outcome`` names the reason (a ``fem.iterates.Outcome``)
     when Newton's convergence test gave it, None for an unusable iterate."""
 
     def __init__(self, message: str, outcome: Any = None):

@@ -46,7 +46,7 @@ class NewtonSettings:
     line_search_rule: "energy" (default) accepts s when |g(s)| <= line_search_tolerance |g(0)| for
     g(s) = du . r(u + s du); "residual" accepts the first s whose relative residual is below
     (1 - 1e-4 s) times the iterate's (Armijo on |r|), halving s otherwise, and falls back on the tested s of
-    lowest residual (never an untested one). Measured on the rough-platen case (bench/diagnosis): with a
+    lowest residual (never an untested one). Measured on the rough-platen case: with a
     non-symmetric DEM tangent du is often no descent direction of du . r, so the energy rule refused steps
     that cut the residual by 15-44 % and returned an untested s = 1/64 (the 1 %-per-iterate crawl).
     acceptable_residual: for materials whose stress is noisy on the scale of Newton's last corrections
@@ -63,22 +63,21 @@ class NewtonSettings:
     that stays within it (a trust region around the iterate; line search then starts from that length),
     instead of a far iterate being refused by the material and the step cut. It bounds each correction,
     not F - F_committed: measured on the rough-platen case, a bound on the total increment pinned every
-    correction at a length of 1e-16 once the predictor had put one Gauss point on it (bench/diagnosis,
-    replay of the quick case's step 39). None (default): no limit.
+    correction at a length of 1e-16 once the predictor had put one Gauss point on it (the quick case's
+    step 39, its iterates watched). None (default): no limit.
     refresh_below: when the trust region shortens the tangent predictor to a step length below this and
     the material held its tangent from earlier steps (``forget_tangent``, fem.protocol), that tangent is
     dropped and the predictor computed again with the material's fresh one (logged). Default 0.5 (a held
     tangent predicting at least twice the trust radius): measured past the peak of the lubricated test, a
     held secant tangent that had lost ellipticity split its 16 equal Gauss points apart (step length 0.45),
     and the cut steps that followed cost 59 % of the run's REV runs; on the rough quick case, refreshing
-    at the step lengths 0.7-0.9 seen there cost 16 % more REV runs (bench/diagnosis/README.md, section 12).
-    0: never.
+    at the step lengths 0.7-0.9 seen there cost 16 % more REV runs. 0: never.
     retry_fresh_tangent: when the last attempt of a step (the one after which the run would stop) fails and
     the material held its tangent from earlier steps, the same increment is tried once more with the
     material's fresh tangent (logged). An attempt that ran on the fresh one already (after a cut, or after
     its predictor's refresh) is not: it would fail again bit for bit. Default True: measured at paper size
     on the rough case, such an attempt failed at 6.82 % where a resume of the run, which starts from the
-    fresh tangent, converged in 2 iterates and carried on (bench/diagnosis/README.md, section 12).
+    fresh tangent, converged in 2 iterates and carried on.
     floor_multiple: convergence that knows the material's noise (a material with ``stress_noise``, such as
     the DEM REV: how much each relaxed P still moved at the end of its relaxation). The noise is assembled
     like the residual into a floor (Iterate.floor); an iterate after at least one correction is converged
@@ -91,8 +90,8 @@ class NewtonSettings:
     and <= floor_acceptance_cap (the guard against keeping garbage): for a material whose stress moves by
     itself by more than the tolerance (a DEM REV collapsing past its peak), where no correction and no cut
     can balance the step. Only the last attempt: applied to every attempt it kept imbalance that cuts would
-    have removed, step after step, and the paper-size rough run stopped earlier (5.41 % against 6.19 %;
-    bench/diagnosis section 10). None (default): acceptable_residual alone decides.
+    have removed, step after step, and the paper-size rough run stopped earlier (5.41 % against 6.19 %).
+    None (default): acceptable_residual alone decides.
     stabilisation: when the last attempt of a step (the run would stop) fails, it is made once more (logged)
     on the residual plus a stabilising force: springs of one stiffness, stabilisation x the mean |K_ii|,
     that tie each free DOF to its committed value (K the operator at the committed state; fem.stabilisation).
