@@ -123,6 +123,12 @@ class _History:
     first_energy: float = 0.0
     first_residual: float = 0.0
 
+    def relative_energy(self, k: int, energy: float, residual: float) -> float:
+        """Iterate k's energy |dx . r| over the attempt's first (recorded, with its residual, at k = first)."""
+        if k == self.first:
+            self.first_energy, self.first_residual = energy, residual
+        return energy / self.first_energy if self.first_energy > 0 else 0.0
+
 
 def newton(
     system: NewtonSystem,
@@ -205,10 +211,7 @@ def _iterate(
         operator = tangent(iterate)
         dx, mu_new = system.correction(operator, iterate)
         observer.notify(LinearSolve(k, operator, dx, mu_new, iterate))
-        energy_abs = abs(float(dx @ iterate.r))
-        if k == first:
-            history.first_energy, history.first_residual = energy_abs, residual
-        energy = energy_abs / history.first_energy if history.first_energy > 0 else 0.0
+        energy = history.relative_energy(k, abs(float(dx @ iterate.r)), residual)
         residuals.append(residual)
         energies.append(energy)
         logger.debug("  %s iterate %d: residual %.3e energy %.3e", label, k, residual, energy)
