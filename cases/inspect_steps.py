@@ -49,7 +49,12 @@ def show_steps(folder: Path, options: argparse.Namespace) -> list[str]:
     them (same stretch of the loading, nothing inherited) and just after them."""
     run = read(folder)
     n = run.n_records - 1
-    column = {name: run.column(name) for name in ("load_factor", "iterations", "cuts", "rev_runs", "dem_steps")}
+
+    def filled(name: str) -> np.ndarray:  # 0 in every row of a column the file lacks
+        values = run.column(name)
+        return np.zeros(n + 1) if values is None else np.nan_to_num(np.asarray(values, dtype=float))
+
+    column = {name: filled(name) for name in ("load_factor", "iterations", "cuts", "rev_runs", "dem_steps")}
     residual, wall = run.column("residual"), run.column("wall_time")
     lines = [
         f"{folder}: {n} committed step(s), status {run.status}" + (f": {run.message}" if run.message else ""),
