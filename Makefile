@@ -17,7 +17,7 @@ help:
 	@echo "make test       install missing Debian packages, then run the fast test suite"
 	@echo "make test-slow  the fast suite plus the long checks"
 	@echo "make figures    reproduce the paper's figures at the paper's sizes, with a report"
-	@echo "make bench      list the benchmarks in bench/ and run them (BENCH=NAME: one, BENCH=list: none)"
+	@echo "make bench      run the benchmarks in bench/ (they print measured ratios)"
 	@echo "make study      what accuracy costs in time: the sweep of bench/study.py (STUDY_ARGS=--quick)"
 	@echo "make bench-peer ours side by side with YADE's own FEMxDEM (escript); PEER_ARGS=\"--discs 100 --strain 0.003\" is quick"
 	@echo "make batch      run cases/paper.table with yade-batch (ports kept on loopback)"
