@@ -70,8 +70,18 @@ validation: deps
 	$(call page,$(STUDY_RUNS)/study.csv,study.md,$(PYTHON) -m bench.study page --from $(STUDY_RUNS))
 	$(call page,$(PEER_RUNS)/bench-peer.md,peer.md,PYTHONPATH=$(CURDIR) $(PYTHON) -m bench.peer.page --from $(PEER_RUNS))
 
+# The benchmarks, one line each (each file's first docstring line), then all of them run; BENCH=NAME
+# (e.g. BENCH=tangent for bench/bench_tangent.py) runs that one alone, BENCH=list none.
+BENCHES := $(patsubst bench/bench_%.py,%,$(sort $(wildcard bench/bench_*.py)))
 bench: deps
-	@for b in bench/bench_*.py; do echo "== $$b"; PYTHONPATH=$(CURDIR) $(PYTHON) $$b || exit 1; done
+	@echo "make bench: the benchmarks in bench/ (BENCH=NAME runs one, BENCH=list only lists them):"
+	@for b in $(BENCHES); do \
+	  printf '  %-14s %s\n' "$$b" "$$($(PYTHON) -c 'import ast, sys; print((ast.get_docstring(ast.parse(open(sys.argv[1]).read())) or "").split(chr(10))[0])' bench/bench_$$b.py)"; \
+	done
+	@[ "$(BENCH)" = list ] || for b in $(if $(BENCH),$(BENCH),$(BENCHES)); do \
+	  [ -f bench/bench_$$b.py ] || { echo "make bench: no benchmark $$b (bench/bench_$$b.py); the list is above"; exit 2; }; \
+	  echo "== bench/bench_$$b.py"; PYTHONPATH=$(CURDIR) $(PYTHON) bench/bench_$$b.py || exit 1; \
+	done
 
 # STUDY_ARGS="--quick" (a few minutes), "--only n_discs delta", "--out DIR"; make validation writes its page.
 study: deps
