@@ -346,22 +346,35 @@ def line_search(
     observer: Observer = NULL_OBSERVER,
     k: int = 0,
 ) -> float:
-    """Step length along dx from g(s) = dx . r(x + s dx) with stress-only evaluations, starting from s
-    (an unusable trial halves s). Each trial is told to ``observer`` (iterate k)."""
+    """Step length along dx from g(s) = dx . r(x + s dx) with stress-only evaluations, starting from s, the
+    longest step allowed (the trust region's limit, or the full step): the first s with |g(s)| <=
+    line_search_tolerance |g0|, by secant steps towards the root of g. A root beyond the longest step (a
+    tangent too stiff) takes the longest step; an unusable trial halves s and bounds the steps after it. If
+    no trial is accepted, the tested s of smallest |g| (the start when none could be tested, as the residual
+    rule). Each trial is told to ``observer`` (iterate k)."""
+    longest, best_s, best = s, s, np.inf
     for _ in range(settings.line_search_max):
         try:
             trial = system.residual(x + s * dx, mu + s * (mu_new - mu), False)
         except AttemptFailed:
             observer.notify(_refused(k, s))
             s *= 0.5
+            longest = s
             continue
         g = float(dx @ trial.r)
         observer.notify(LineSearchTrial(k, s, relative_to(g, g0), trial.residual))
         if abs(g) <= settings.line_search_tolerance * abs(g0):
             return s
-        ratio = g0 / (g0 - g) if g0 != g else 0.5
-        s = s * ratio if 0.1 < ratio < 1.0 else 0.5 * s
-    return s
+        if abs(g) < best:
+            best_s, best = s, abs(g)
+        ratio = g0 / (g0 - g) if g0 != g else 0.5  # the secant's root, in units of s
+        if ratio > 1.0:  # g kept its sign and shrank: the root lies beyond s
+            if s >= longest:
+                return s
+            s = min(s * ratio, longest)
+        else:
+            s = s * ratio if ratio > 0.1 else 0.5 * s
+    return best_s
 
 
 def _refused(k: int, s: float) -> LineSearchTrial:

@@ -1,4 +1,5 @@
-"""check_tangent on exact and wrong tangents; XDMF export read back; clear errors on bad solver input."""
+"""check_tangent on exact and wrong tangents; XDMF export read back; the recorded mean Cauchy stress under shear;
+clear errors on bad solver input."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import pytest
 
 from fem import check_tangent
 from fem.boundary import Dirichlet, Pressure, Tie
+from fem.discretisation import Discretisation
 from fem.errors import BoundaryError, MaterialError, SettingsError
 from fem.materials import NeoHookean, Prestressed, SaintVenantKirchhoff
 from fem.mesh import rectangle
@@ -138,3 +140,15 @@ def test_settings_name_the_bad_value():
         Stepping(cut_factor=1.5)
     with pytest.raises(SettingsError, match=r"initial_stress must have shape \(2, 2\), got \(3,\)"):
         Problem(_block(), NeoHookean(1, 1), (), initial_stress=np.zeros(3))
+
+
+def test_the_recorded_mean_cauchy_stress_is_p_f_transposed_over_j_under_shear():
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    disc = Discretisation(Problem(mesh, NeoHookean(1.0, 2.0), (Dirichlet("bottom", 1), Dirichlet("left", 0))))
+    n_gp = mesh.n_gauss_points
+    F = np.broadcast_to(np.array([[1.05, 0.2], [-0.03, 0.97]]), (n_gp, 2, 2))
+    sigma = np.array([[-1.0, 0.3], [0.3, -0.6]])
+    # P = J sigma F^-T for a symmetric sigma: P is not symmetric, and P F (the wrong product) is not J sigma.
+    P = np.linalg.det(F)[:, None, None] * sigma @ np.linalg.inv(F).transpose(0, 2, 1)
+    np.testing.assert_allclose(disc.mean_cauchy(F, P), sigma, rtol=1e-13, atol=1e-13)
+    assert not np.allclose(np.einsum("giJ,gJj->ij", P, F) / n_gp / np.linalg.det(F[0]), sigma)
