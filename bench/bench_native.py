@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from yade_rev import RevSpec, make_rev, scene
+from yade_rev import RevSpec, make_rev, omega, scene
 from yade_rev.factory import yade_reference_sample
 from yade_rev.native import NativeDem
 from yade_rev.native.rev import SUBSTEPS, contact_model
@@ -24,7 +24,7 @@ from yade_rev.native.rev import SUBSTEPS, contact_model
 
 def yade_steps_per_second(rev, steps: int, L: np.ndarray) -> float:
     rev.restore(rev.reference)
-    O = scene.omega()
+    O = omega()
     scene.set_velgrad(L)
     O.step()
     t0 = time.perf_counter()

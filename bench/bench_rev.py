@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from yade_rev import Rev, RevSpec, RevState, scene
+from yade_rev import Rev, RevSpec, RevState, omega
 
 
 def median_time(fn, repeat: int = 5) -> float:
@@ -39,7 +39,7 @@ def bench(n: int) -> None:
         f"{rep.pressure / rev.spec.sigma0:.4f}, isotropy error {rep.isotropy_error:.1e}, "
         f"unbalanced {rep.unbalanced:.1e}, state {ref.nbytes / 1e3:.0f} kB"
     )
-    O = scene.omega()
+    O = omega()
     rev.restore(ref)
     steps = 2000 if n <= 400 else 500
     O.step()

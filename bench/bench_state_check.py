@@ -20,12 +20,12 @@ import time
 
 import numpy as np
 
-from yade_rev import Rev, RevSpec, RevState, live, scene
+from yade_rev import Rev, RevSpec, RevState, live, omega, scene
 
 
 def full_walk() -> set[str]:
     """Every class of every body and contact, in Python (what LIVE_SAMPLE avoids)."""
-    O = scene.omega()
+    O = omega()
     found = set()
     for b in O.bodies:
         found.update(type(x).__name__ for x in (b.shape, b.state, b.material, b.bound))
@@ -39,7 +39,7 @@ def bench(n: int, repeat: int = 30) -> None:
     rev = Rev(RevSpec(n_discs=n))
     _, state = rev.advance(rev.reference, np.array([[0.0, 1e-4], [0.0, -1e-4]]))
     data = state.to_bytes()
-    O = scene.omega()
+    O = omega()
     cases = {
         "stringToScene (old restore)": lambda: O.stringToScene(state.payload),
         "class_inventory (bytes)": lambda: scene.class_inventory(state.payload),

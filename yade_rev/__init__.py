@@ -21,7 +21,7 @@ the full restore, because a run ends (and a save starts) by erasing the potentia
 scene never holds.
 """
 
-from yade_rev._finder import YADE_PATH, YadeNotFoundError, limit_blas_threads, set_threads, yade, yade_threads
+from yade_rev._finder import YADE_PATH, YadeNotFoundError, limit_blas_threads, omega, set_threads, yade, yade_threads
 from yade_rev.errors import (
     DeformationError,
     PackingError,
@@ -63,6 +63,7 @@ __all__ = [
     "first_piola",
     "limit_blas_threads",
     "make_rev",
+    "omega",
     "set_threads",
     "yade",
     "yade_threads",

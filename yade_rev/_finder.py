@@ -17,6 +17,7 @@ import os
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 from yade_rev.errors import ThreadsError, YadeNotFoundError
 
@@ -123,11 +124,16 @@ def yade() -> ModuleType:
     limit_blas_threads(threads)
     if YADE_PATH is not None and str(YADE_PATH) not in sys.path:
         sys.path.insert(0, str(YADE_PATH))
-    import yade as yade_module
+    import yade as yade_module  # here, not at the top: loading YADE is slow and starts OpenMP
 
     return yade_module
 
 
+def omega() -> Any:
+    """YADE's ``Omega``: the process's one simulation and its live scene (YADE is imported on first use)."""
+    return yade().Omega()
+
+
 def yade_threads() -> int:
     """Number of threads the loaded YADE uses."""
-    return int(yade().Omega().numThreads)
+    return int(omega().numThreads)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from yade_rev import live, scene
+from yade_rev._finder import omega
 from yade_rev.errors import SpecError
 from yade_rev.rev import Rev, relax_live
 from yade_rev.spec import QuasiStatic
@@ -145,7 +146,7 @@ def run_path(
     t0 = time.perf_counter()
     rev.restore(rev.reference)
     live.scenes().changing()  # this scene now runs the path: no REV state is live in it any more
-    O = scene.omega()
+    O = omega()
     dt = O.dt
     d_eps = axial_strain / n_records
     n = max(2, qs.n_steps(np.diag([1.0, 1.0 - d_eps])))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from yade_rev import scene
-from yade_rev._finder import yade
+from yade_rev._finder import omega, yade
 from yade_rev.errors import StateError
 from yade_rev.native.sample import Sample
 from yade_rev.spec import RevSpec
@@ -20,7 +20,7 @@ from yade_rev.spec import RevSpec
 
 def sample_from_scene() -> Sample:
     """The live YADE scene as a native :class:`Sample` (contacts in canonical order i < j)."""
-    O = scene.omega()
+    O = omega()
     h = scene.from_matrix3(O.cell.hSize)
     L_prev = scene.from_matrix3(O.cell.prevVelGrad)
     rows = [
@@ -87,7 +87,7 @@ def scene_from_sample(spec: RevSpec, sample: Sample) -> None:
     """
     y = yade()
     scene.reset()
-    O = scene.omega()
+    O = omega()
     O.periodic = True
     h3 = np.diag([1.0, 1.0, spec.cell_depth])
     h3[:2, :2] = sample.h

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from yade_rev import scene
+from yade_rev._finder import omega
 
 #: A disc with fewer force-carrying contacts than this is a rattler.
 RATTLER_CONTACTS = 2
@@ -42,7 +43,7 @@ class Contacts:
 
 def discs() -> tuple[np.ndarray, np.ndarray]:
     """Centres (n, 2) wrapped into the cell, radii (n,)."""
-    O = scene.omega()
+    O = omega()
     pos = np.array([[b.state.pos[0], b.state.pos[1]] for b in O.bodies])
     radii = np.array([b.shape.radius for b in O.bodies])
     h = hsize()
@@ -51,11 +52,11 @@ def discs() -> tuple[np.ndarray, np.ndarray]:
 
 
 def hsize() -> np.ndarray:
-    return scene.from_matrix3(scene.omega().cell.hSize)
+    return scene.from_matrix3(omega().cell.hSize)
 
 
 def contacts() -> Contacts:
-    O = scene.omega()
+    O = omega()
     h3 = np.array([[O.cell.hSize[i, j] for j in range(3)] for i in range(3)])
     rows = []
     for i in O.interactions:
@@ -102,7 +103,7 @@ def void_ratio() -> float:
 
 def contacts_per_disc(c: Contacts | None = None) -> np.ndarray:
     c = contacts() if c is None else c
-    counts = np.zeros(len(scene.omega().bodies), dtype=int)
+    counts = np.zeros(len(omega().bodies), dtype=int)
     ids = c.ids[_loaded(c)]
     np.add.at(counts, ids.ravel(), 1)
     return counts

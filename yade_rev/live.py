@@ -41,7 +41,7 @@ import os
 import weakref
 from dataclasses import dataclass
 
-from yade_rev import scene
+from yade_rev._finder import omega
 from yade_rev.errors import SpecError
 
 log = logging.getLogger(__name__)
@@ -62,14 +62,14 @@ class _Slot:
 
 def fingerprint() -> tuple:
     """What changes when the current scene is stepped or replaced: iteration, time, bodies, contacts, cell."""
-    O = scene.omega()
+    O = omega()
     cell = O.cell if O.periodic else None
     return (O.iter, O.time, len(O.bodies), len(O.interactions), None if cell is None else tuple(cell.hSize))
 
 
 def drop_potential_contacts() -> None:
     """Erase the contacts a save leaves out (so that the live scene equals its restored copy, bitwise)."""
-    scene.omega().interactions.eraseNonReal()
+    omega().interactions.eraseNonReal()
 
 
 def capacity_from_env() -> int:
@@ -100,7 +100,7 @@ class LiveScenes:
         self.reused = 0  # restores skipped (a statistic for benchmarks and tests)
 
     def _current(self) -> _Slot:
-        scene_id = scene.omega().thisScene
+        scene_id = omega().thisScene
         slot = self._slots.get(scene_id)
         if slot is None:
             slot = self._slots[scene_id] = _Slot(scene_id)
@@ -109,7 +109,7 @@ class LiveScenes:
     def _switch(self, scene_id: int) -> bool:
         """Make scene ``scene_id`` current; False (and every record forgotten) when it is gone: an
         ``O.reset()`` behind this module's back keeps only scene 0 (:func:`yade_rev.scene.reset` tells it)."""
-        O = scene.omega()
+        O = omega()
         O.switchToScene(scene_id)
         if O.thisScene == scene_id:
             return True
@@ -125,7 +125,7 @@ class LiveScenes:
         """Make the scene holding ``state`` current, when one still does; False otherwise."""
         if self.capacity == 0:
             return False
-        O = scene.omega()
+        O = omega()
         for slot in list(self._slots.values()):
             if slot.holds is not None and slot.holds() is state:
                 previous = O.thisScene
@@ -148,7 +148,7 @@ class LiveScenes:
         if self.capacity <= 1:
             self._current().holds = None
             return
-        O = scene.omega()
+        O = omega()
         current = self._current()
         free = [s for s in self._slots.values() if s.holds is None or s.holds() is None]
         if current in free:  # the scene in use stays in use: its memory is warm in the caches

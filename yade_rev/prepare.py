@@ -19,6 +19,7 @@ import time
 import numpy as np
 
 from yade_rev import scene
+from yade_rev._finder import omega
 from yade_rev.errors import RelaxationError
 from yade_rev.spec import RevSpec
 
@@ -45,7 +46,7 @@ def servo(
     The strain per step is ``gain * (target - sigma) / k_n`` (the packing's modulus is of order k_n),
     clipped to MAX_STRAIN_PER_STEP; symmetric (no spin).
     """
-    O = scene.omega()
+    O = omega()
     dt = O.dt
     steps = 0
     unb = np.inf
@@ -78,7 +79,7 @@ def prepare(spec: RevSpec, *, max_steps: int = 400_000) -> dict:
     """Build and consolidate ``spec``'s sample in the live scene; return the report fields."""
     t0 = time.perf_counter()
     scene.build_scene(spec, friction=0.0, damping=COMPACTION_DAMPING)
-    O = scene.omega()
+    O = omega()
     target = -spec.sigma0 * np.eye(2)
     tol = spec.pressure_tolerance
     n1, _ = scene_servo_stage(spec, target, tol, 1e-2, max_steps)

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.linalg import fractional_matrix_power
 
 from yade_rev import inspection, live, prepare, scene
+from yade_rev._finder import omega
 from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.relaxation import Relaxation
 from yade_rev.relaxation import relax as relax_sample
@@ -166,7 +167,7 @@ class Rev(RevBase):
         """Snapshot the live scene (first dropping its potential contacts, which a save leaves out, so that
         the live scene stays bitwise the state: :mod:`yade_rev.live`)."""
         live.drop_potential_contacts()
-        O = scene.omega()
+        O = omega()
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
         state = RevState(
@@ -207,7 +208,7 @@ class Rev(RevBase):
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise DeformationError(f"n_steps = {n!r}: expected a positive int")
         n = int(n)
-        O = scene.omega()
+        O = omega()
         live.scenes().changing()
         L = velocity_gradient(dF_rel, n, O.dt)
         step = O.step

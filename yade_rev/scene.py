@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from yade_rev._finder import yade
+from yade_rev import live
+from yade_rev._finder import omega, yade
 from yade_rev.errors import PackingError, StateError, UnsafeStateError
 from yade_rev.spec import RevSpec
 
@@ -58,10 +59,6 @@ _label_code: dict[str, Any] = {}
 
 #: Packing fraction of the random (non-overlapping) initial cloud.
 INITIAL_PACKING_FRACTION = 0.40
-
-
-def omega() -> Any:
-    return yade().Omega()
 
 
 def to_matrix3(a: np.ndarray) -> Any:
@@ -220,8 +217,6 @@ def no_code() -> Iterator[None]:
 
 def reset() -> None:
     """``O.reset()``, which also deletes every scene but scene 0: :mod:`yade_rev.live` forgets its records."""
-    from yade_rev import live
-
     omega().reset()
     live.scenes().forget_all()
 

@@ -22,12 +22,12 @@ def export_packing(spec, folder: Path, cache_dir: Path | None = None) -> dict:
     ``cauchy``: the reference's 2D Cauchy stress (2, 2); ``n_discs``; ``iteration``: YADE's step counter.
     """
     import yade_rev
-    from yade_rev import scene
+    from yade_rev import omega
 
     rev = yade_rev.Rev(spec, cache_dir=cache_dir)
     state = rev.reference
     rev.restore(state)
-    O = scene.omega()
+    O = omega()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / PACKING_FILE

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from yade_rev import RevSpec, scene, yade
+from yade_rev import RevSpec, omega, scene, yade
 
 R = 5e-4
 
@@ -15,7 +15,7 @@ R = 5e-4
 def two_discs(spec: RevSpec, overlap: float, *, fixed: bool):
     """Two equal discs on x, overlapping by ``overlap``, in a plain (non-periodic) scene."""
     y = yade()
-    O = scene.omega()
+    O = omega()
     O.reset()
     mat = scene.make_material(spec, R, spec.mu)
     O.materials.append(mat)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tests.rev.helpers import INCREMENTS
-from yade_rev import Rev, SpecError, live, scene
+from yade_rev import Rev, SpecError, live, omega
 
 
 def _chain(rev: Rev) -> tuple[list[np.ndarray], float]:
@@ -48,7 +48,7 @@ def test_without_dropping_potential_contacts_the_live_run_differs(loading_rev, c
 def test_a_scene_changed_behind_the_record_is_restored(loading_rev, capacity):
     scenes = capacity(16)
     _, state = loading_rev.advance(loading_rev.reference, INCREMENTS[0])
-    scene.omega().step()  # someone else steps the live scene
+    omega().step()  # someone else steps the live scene
     expected, _ = loading_rev.advance(loading_rev.reference, INCREMENTS[0])  # the same state, run afresh
     again, _ = loading_rev.advance(state, INCREMENTS[1], keep_state=False)
     assert scenes.reused == 0

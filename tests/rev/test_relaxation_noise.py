@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from yade_rev import QuasiStatic, scene
+from yade_rev import QuasiStatic, omega, scene
 from yade_rev.relaxation import NOISE_EVERY, NOISE_SAMPLES, RELAX_CHECK_EVERY, relax, stress_noise
 
 
@@ -46,7 +46,7 @@ def test_reading_the_stress_changes_nothing_in_the_trajectory(rev100, dF_shear):
     rev100.restore(rev100.reference)
     bare = rev100.deform(dF_shear, quasi_static=qs, relax=False)
     for _ in range(100):
-        scene.omega().step()
+        omega().step()
     assert bare.relax_steps == 0 and np.array_equal(bare.stress_noise, np.zeros((2, 2)))
     assert np.array_equal(scene.cauchy_stress(), read.cauchy)
     assert read.relax_steps == 100

@@ -15,6 +15,7 @@ from yade_rev import (
     RevSpec,
     RevState,
     StateError,
+    omega,
     scene,
     yade,
     yade_threads,
@@ -36,7 +37,7 @@ def test_consolidated_pressure_isotropy_and_kappa(rev100, spec100):
     assert 3.5 < rep.coordination < 4.5
     assert rep.unbalanced < 1e-3
     rev100.restore(rev100.reference)
-    kns = {i.phys.kn for i in scene.omega().interactions if i.isReal}
+    kns = {i.phys.kn for i in omega().interactions if i.isReal}
     assert kns == {spec100.kappa * s0}
     np.testing.assert_array_equal(rev100.reference.F, np.eye(2))
     np.testing.assert_allclose(rev100.reference.P, rev100.reference.cauchy)
@@ -44,7 +45,7 @@ def test_consolidated_pressure_isotropy_and_kappa(rev100, spec100):
 
 def test_stress_is_get_stress_times_lz_and_the_contact_sum(rev100):
     rev100.restore(rev100.reference)
-    raw = scene.from_matrix3(yade().utils.getStress()) * scene.omega().cell.hSize[2, 2]
+    raw = scene.from_matrix3(yade().utils.getStress()) * omega().cell.hSize[2, 2]
     c = rev100.contacts()
     love = c.stress(scene.cell_area())
     np.testing.assert_allclose(love, raw, rtol=0, atol=1e-12 * np.abs(raw).max())
@@ -54,7 +55,7 @@ def test_stress_is_get_stress_times_lz_and_the_contact_sum(rev100):
 def test_engine_list_of_the_prepared_sample(rev100):
     rev100.restore(rev100.reference)
     assert rev100.engine_names() == engine_names(engines_for(rev100.spec))
-    newton = scene.omega().engines[-1]
+    newton = omega().engines[-1]
     assert tuple(newton.gravity) == (0, 0, 0) and newton.damping == 0.0
 
 
@@ -206,14 +207,14 @@ def test_cache_is_reused(rev100, cache_dir, spec100):
 # -- bad input -----------------------------------------------------------------------------------
 def test_increment_that_inverts_the_cell_is_refused_before_any_step(rev100):
     rev100.restore(rev100.reference)
-    it = scene.omega().iter
+    it = omega().iter
     with pytest.raises(DeformationError, match=r"det F = .*expected det F > 0"):
         rev100.deform(np.array([[-1.0, 0.0], [0.0, 0.0]]))
     with pytest.raises(DeformationError, match=r"expected a \(2, 2\) array"):
         rev100.deform(np.zeros(3))
     with pytest.raises(DeformationError, match="finite"):
         rev100.deform(np.array([[np.nan, 0], [0, 0]]))
-    assert scene.omega().iter == it
+    assert omega().iter == it
 
 
 def test_corrupt_foreign_and_mismatched_states(rev100, tmp_path):
@@ -278,6 +279,6 @@ def test_rolling_resistance_sample_prepares_with_exact_kn(cache_dir):
     rev = Rev(spec, cache_dir=cache_dir)
     assert rev.report.pressure == pytest.approx(spec.sigma0, rel=1e-2) and rev.report.isotropy_error < 0.02
     rev.restore(rev.reference)
-    kn = np.array([i.phys.kn for i in scene.omega().interactions if i.isReal])
+    kn = np.array([i.phys.kn for i in omega().interactions if i.isReal])
     np.testing.assert_allclose(kn, spec.k_n, rtol=1e-12)  # young = k_n / R per disc
     assert "Law2_ScGeom6D_CohFrictPhys_CohesionMoment" in rev.engine_names()

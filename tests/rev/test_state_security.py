@@ -14,7 +14,7 @@ import stat
 import numpy as np
 import pytest
 
-from yade_rev import KNOWN_EFFECTS, RevSpec, RevState, SpecError, StateError, scene, yade
+from yade_rev import KNOWN_EFFECTS, RevSpec, RevState, SpecError, StateError, omega, scene, yade
 from yade_rev.errors import UnsafeStateError, UntrustedStateError
 from yade_rev.scene import ALLOWED_CLASSES, engine_names, engines_for
 from yade_rev.state import MAGIC, MAGIC_V1, key_path
@@ -26,7 +26,7 @@ FEW = 30  # loading steps of the short runs
 def _planted(rev, edit) -> RevState:
     """The reference scene changed by ``edit(O)``, saved and signed as yade_rev saves every state."""
     rev.restore(rev.reference)
-    edit(scene.omega())
+    edit(omega())
     return RevState.from_bytes(rev.save().to_bytes())
 
 
@@ -39,7 +39,7 @@ def _pyrunner(marker) -> callable:
 
 def _runs_on_plain_yade(state: RevState, marker) -> bool:
     """Control: plain stringToScene and a few steps (what yade_rev did before) create the marker."""
-    O = scene.omega()
+    O = omega()
     O.stringToScene(state.payload)
     for _ in range(3):
         O.step()
@@ -73,7 +73,7 @@ def test_a_planted_pyrunner_never_runs(rev100, tmp_path):
     with pytest.raises(UnsafeStateError, match="PyRunner"):
         rev100.restore(trusted)
     assert not marker.exists()
-    assert len(scene.omega().bodies) == 0  # nothing of the refused state stayed live
+    assert len(omega().bodies) == 0  # nothing of the refused state stayed live
 
 
 def test_the_engine_list_is_the_specs_whatever_the_file_holds(rev100, tmp_path, monkeypatch):
@@ -94,7 +94,7 @@ def test_no_dem_step_runs_python(rev100, tmp_path):
     """A PyRunner put into the live scene by hand is stopped by the guard on the steps."""
     marker = tmp_path / "pyrunner-ran"
     rev100.restore(rev100.reference)
-    _pyrunner(marker)(scene.omega())
+    _pyrunner(marker)(omega())
     with pytest.raises(UnsafeStateError, match="tried to run Python"):
         rev100.deform(DF, n_steps=FEW)
     assert not marker.exists()
@@ -123,7 +123,7 @@ def test_restores_are_bitwise_as_with_the_files_engine_list(rev100):
     """Before this check, restore was a bare stringToScene keeping the file's engines: same P."""
     _, state = rev100.advance(rev100.reference, DF)
     for start in (rev100.reference, state):
-        scene.omega().stringToScene(start.payload)
+        omega().stringToScene(start.payload)
         before = rev100.deform(-DF, n_steps=FEW)
         after, _ = rev100.advance(start, -DF, n_steps=FEW, keep_state=False)
         assert np.array_equal(before.P, after.P) and before.total_steps == after.total_steps
@@ -175,7 +175,7 @@ def test_a_payload_yade_cannot_read_is_a_state_error(rev100):
     with pytest.raises(StateError, match="YADE cannot read the scene"):
         rev100.restore(half)
     rev100.restore(ref)
-    assert len(scene.omega().bodies) == rev100.spec.n_discs
+    assert len(omega().bodies) == rev100.spec.n_discs
 
 
 def test_checkpoint_blobs_reaching_a_worker_are_checked(rev100, cache_dir):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import yade_rev
-from yade_rev.scene import omega
+from yade_rev import omega
 
 VOIGT_2D = {0: (0, 0), 1: (1, 1), 5: (0, 1)}  # YADE's Voigt order xx, yy, zz, yz, zx, xy
 
