@@ -47,7 +47,17 @@ def test_import_graph_points_one_way(package):
 
 
 #: The native DEM (issue 14) never imports YADE nor a yade_rev module that does: only these.
-NATIVE_ALLOWED = {"yade_rev.native", "yade_rev.spec", "yade_rev.errors", "yade_rev.state", "yade_rev.relaxation"}
+NATIVE_ALLOWED = {
+    "yade_rev.native",
+    "yade_rev.spec",
+    "yade_rev.errors",
+    "yade_rev.state",
+    "yade_rev.signing",
+    "yade_rev.files",
+    "yade_rev.cache",
+    "yade_rev.engine_base",
+    "yade_rev.relaxation",
+}
 
 
 def test_native_dem_imports_no_yade():

@@ -10,6 +10,7 @@ import numpy as np
 
 from yade_rev import scene
 from yade_rev._finder import omega
+from yade_rev.files import atomic_write
 
 #: A disc with fewer force-carrying contacts than this is a rattler.
 RATTLER_CONTACTS = 2
@@ -135,14 +136,13 @@ def fabric_tensor() -> np.ndarray:
 
 def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float | None = None) -> Path:
     """PNG of the REV with force chains as lines of width proportional to the normal force (paper Fig. 1)."""
+    # matplotlib here, not at the top: it is slow to import and only this figure needs it.
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection, PatchCollection
     from matplotlib.patches import Circle, Polygon
-
-    from yade_rev.state import atomic_write
 
     centres, radii = discs()
     c = contacts()

@@ -28,18 +28,13 @@ from scipy.linalg import fractional_matrix_power
 
 from yade_rev import inspection, live, prepare, scene
 from yade_rev._finder import omega
+from yade_rev.cache import load_cache_entry, save_cache_entry
+from yade_rev.engine_base import RevBase
 from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.relaxation import Relaxation
 from yade_rev.relaxation import relax as relax_sample
 from yade_rev.spec import QuasiStatic, RevSpec
-from yade_rev.state import (
-    DeformResult,
-    PreparationReport,
-    RevBase,
-    RevState,
-    load_cache_entry,
-    save_cache_entry,
-)
+from yade_rev.state import DeformResult, PreparationReport, RevState
 
 log = logging.getLogger(__name__)
 

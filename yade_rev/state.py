@@ -1,11 +1,11 @@
 """Value objects crossing yade_rev's boundary: :class:`RevState`, :class:`DeformResult`,
 :class:`PreparationReport`. Plain arrays and small dataclasses, picklable.
 
-A state's bytes are signed: an HMAC-SHA256 under this user's key (``state.key`` in ``$FEMXDEM_CACHE`` or
-``~/.cache/femxdem``, 32 random bytes made 0600 on first use) follows the sha256. The sha256 tells damage
-apart; the HMAC tells a state this user wrote from one made elsewhere, which :meth:`RevState.from_bytes`
-refuses unless ``trust=True`` (the CLI's ``--trust-states``). Trust only skips the signature: every restore
-still checks the classes and rebuilds the engine list (:mod:`yade_rev.scene`).
+A state's bytes are signed: an HMAC-SHA256 under this user's key (:mod:`yade_rev.signing`) follows the
+sha256. The sha256 tells damage apart; the HMAC tells a state this user wrote from one made elsewhere,
+which :meth:`RevState.from_bytes` refuses unless ``trust=True`` (the CLI's ``--trust-states``). Trust only
+skips the signature: every restore still checks the classes and rebuilds the engine list
+(:mod:`yade_rev.restore_gate`).
 """
 
 from __future__ import annotations
@@ -14,81 +14,24 @@ import dataclasses
 import hashlib
 import hmac
 import json
-import logging
 import os
 import struct
-import tempfile
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from yade_rev import signing
 from yade_rev.errors import StateError, UntrustedStateError
-
-log = logging.getLogger(__name__)
+from yade_rev.files import atomic_write
 
 MAGIC_V1 = b"YADE_REV_STATE\x00\x01"  # unsigned: sha256 only (before states were signed)
 MAGIC = b"YADE_REV_STATE\x00\x02"  # sha256, then HMAC-SHA256 under the user's key
 _LEN = struct.Struct("<QQ")  # metadata length, payload length
 _DIGEST = 32  # sha256
 _SIGNATURE = 32  # HMAC-SHA256
-ENV_KEY_DIR = "FEMXDEM_CACHE"
-KEY_NAME = "state.key"
-_KEY_BYTES = 32
-_KEYS: dict[Path, bytes] = {}
 TRUST_HINT = "if you trust where it comes from, pass --trust-states (trust=True)"
-
-
-def key_path() -> Path:
-    """Where this user's state-signing key lives: ``$FEMXDEM_CACHE/state.key`` or ``~/.cache/femxdem/state.key``."""
-    env = os.environ.get(ENV_KEY_DIR)
-    return (Path(env) if env else Path.home() / ".cache" / "femxdem") / KEY_NAME
-
-
-def signing_key() -> bytes:
-    """This user's key (created 0600 on first use; read once per process and path)."""
-    path = key_path()
-    if path not in _KEYS:
-        _KEYS[path] = _read_or_create_key(path)
-    return _KEYS[path]
-
-
-def _read_or_create_key(path: Path) -> bytes:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if not path.exists():
-            # Written in full under a temporary name, then linked: a concurrent process sees no half key,
-            # and of two racing creators the first link wins and both use its key.
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-            try:
-                os.fchmod(fd, 0o600)
-                with os.fdopen(fd, "wb") as fh:
-                    fh.write(os.urandom(_KEY_BYTES))
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                os.link(tmp, path)
-            except FileExistsError:
-                pass
-            finally:
-                Path(tmp).unlink(missing_ok=True)
-        key = path.read_bytes()
-        mode = path.stat().st_mode & 0o777
-    except OSError as exc:
-        raise StateError(
-            f"{path}: cannot create or read the state-signing key ({exc}): expected a writable folder "
-            f"(set ${ENV_KEY_DIR} to one)"
-        ) from exc
-    if len(key) != _KEY_BYTES:
-        raise StateError(f"{path}: state-signing key of {len(key)} bytes, expected {_KEY_BYTES} (delete it to renew)")
-    if mode & 0o077:
-        log.warning("%s: the state-signing key is readable by others (mode %o): expected 600", path, mode)
-    return key
-
-
-def _signature(body: bytes) -> bytes:
-    return hmac.new(signing_key(), body, hashlib.sha256).digest()
 
 
 def _frozen_array(a: Any) -> np.ndarray:
@@ -97,22 +40,6 @@ def _frozen_array(a: Any) -> np.ndarray:
         raise StateError(f"expected a (2, 2) tensor, got shape {arr.shape}")
     arr.setflags(write=False)
     return arr
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename: never half written."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,7 +97,7 @@ class RevState:
             sort_keys=True,
         ).encode()
         body = MAGIC + _LEN.pack(len(meta), len(self.payload)) + meta + self.payload
-        return body + hashlib.sha256(body).digest() + _signature(body)
+        return body + hashlib.sha256(body).digest() + signing.signature(body)
 
     @classmethod
     def from_bytes(cls, data: bytes, *, source: str = "bytes", trust: bool = False) -> RevState:
@@ -200,9 +127,10 @@ class RevState:
                     f"{source}: unsigned state (written before states were signed, or by another tool), "
                     f"refused: {TRUST_HINT}"
                 )
-            if not hmac.compare_digest(signature, _signature(body)):
+            if not hmac.compare_digest(signature, signing.signature(body)):
                 raise UntrustedStateError(
-                    f"{source}: state signed with another key than this user's ({key_path()}), refused: {TRUST_HINT}"
+                    f"{source}: state signed with another key than this user's ({signing.key_path()}), "
+                    f"refused: {TRUST_HINT}"
                 )
         try:
             meta = json.loads(body[head : head + n_meta])
@@ -296,105 +224,3 @@ class PreparationReport:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PreparationReport:
         return cls(**data)
-
-
-def load_cache_entry(state_path: Path, spec_key: str) -> tuple[RevState, PreparationReport] | None:
-    """The prepared reference cached at ``state_path`` (and its report beside it, ``.json``) for the spec
-    ``spec_key``, or None when there is none or it is unusable (logged: the caller prepares it again)."""
-    state_path = Path(state_path)
-    report_path = state_path.with_suffix(".json")
-    if not (state_path.is_file() and report_path.is_file()):
-        return None
-    try:
-        state = RevState.load(state_path)
-        meta = json.loads(report_path.read_text())
-        if state.spec_key != spec_key or meta.get("key") != spec_key:
-            raise StateError(f"{state_path}: cached state of another spec")
-        return state, PreparationReport.from_dict(dict(meta["report"], from_cache=True))
-    except (StateError, ValueError, KeyError, TypeError) as exc:
-        log.warning("ignoring the unusable cache entry %s (%s): preparing it again", state_path, exc)
-        return None
-
-
-def save_cache_entry(state_path: Path, spec, state: RevState, report: PreparationReport) -> None:
-    """Write a prepared reference and its report: the state first, then the report that validates the
-    entry (a crash leaves no usable half)."""
-    state.save(state_path)
-    payload = {"key": spec.key(), "spec": spec.to_dict(), "report": report.to_dict()}
-    atomic_write(Path(state_path).with_suffix(".json"), json.dumps(payload, indent=1).encode())
-
-
-class RevBase:
-    """What every REV engine shares (yade_rev.Rev, yade_rev.native.NativeRev): its prepared reference sample
-    and report, made (or loaded from the cache) on first access by the engine's ``_make_reference`` (it sets
-    ``_reference``, ``_report``); ``advance`` and ``run_at_rest`` as the engine's restore, deform and save."""
-
-    _reference: RevState | None = None
-    _report: PreparationReport | None = None
-    #: The engine's cache file name prefix (``cache_dir / f"{prefix}-{spec key}.state"``).
-    CACHE_PREFIX = "rev"
-
-    @property
-    def cache_path(self) -> Path:
-        """The cache entry of this REV's prepared reference."""
-        return self.cache_dir / f"{self.CACHE_PREFIX}-{self.spec.key()}.state"
-
-    def _make_reference(self) -> None:
-        raise NotImplementedError
-
-    @property
-    def reference(self) -> RevState:
-        """The consolidated sample (F = I, P ~ -sigma0 I)."""
-        if self._reference is None:
-            self._make_reference()
-        return self._reference
-
-    @property
-    def report(self) -> PreparationReport:
-        """How the reference sample was prepared (or that it came from the cache)."""
-        if self._report is None:
-            self._make_reference()
-        return self._report
-
-    def advance(
-        self,
-        state: RevState,
-        dF: np.ndarray,
-        *,
-        keep_state: bool = True,
-        n_steps: int | None = None,
-        quasi_static=None,
-    ) -> tuple[DeformResult, RevState | None]:
-        """Restore ``state``, apply ``F_new = state.F + dF``, relax; the result and the new state (or None).
-
-        Always restoring first gives bitwise reproducible results. ``n_steps`` overrides the quasi-static
-        step count (tangent perturbations reuse the main run's n).
-        """
-        t0 = time.perf_counter()
-        restore_time = self.restore(state)
-        result = self.deform(dF, n_steps=n_steps, quasi_static=quasi_static)
-        new_state, save_time = None, 0.0
-        if keep_state:
-            t_save = time.perf_counter()
-            new_state = self.save()
-            save_time = time.perf_counter() - t_save
-        result = dataclasses.replace(
-            result, wall_time=time.perf_counter() - t0, restore_time=restore_time, save_time=save_time
-        )
-        return result, new_state
-
-    def run_at_rest(self, n_steps: int, go_on, max_windows: int) -> list[DeformResult]:
-        """The live state run on at dF = 0 for windows of ``n_steps`` while ``go_on(the window's DeformResult)``,
-        at most ``max_windows``; their results. Between two, the live state becomes what its save and restore make
-        (``_between_windows``): bitwise ``advance(keep_state=True)`` window after window (pending.run_on)."""
-        results: list[DeformResult] = []
-        while len(results) < max_windows:
-            if results:
-                self._between_windows()
-            results.append(self.deform(np.zeros((2, 2)), n_steps=n_steps))
-            if not go_on(results[-1]):
-                break
-        return results
-
-    def _between_windows(self) -> None:  # a save and a restore, unless the engine knows a cheaper way
-        self.restore(self.save())

@@ -17,7 +17,8 @@ import pytest
 from yade_rev import KNOWN_EFFECTS, RevSpec, RevState, SpecError, StateError, omega, scene, yade
 from yade_rev.errors import UnsafeStateError, UntrustedStateError
 from yade_rev.scene import ALLOWED_CLASSES, engine_names, engines_for
-from yade_rev.state import MAGIC, MAGIC_V1, key_path
+from yade_rev.signing import key_path
+from yade_rev.state import MAGIC, MAGIC_V1
 
 DF = np.array([[-1e-4, 2e-4], [0.0, -3e-4]])
 FEW = 30  # loading steps of the short runs

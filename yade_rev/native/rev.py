@@ -23,20 +23,15 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import fractional_matrix_power
 
+from yade_rev.cache import load_cache_entry, save_cache_entry
+from yade_rev.engine_base import RevBase
 from yade_rev.errors import DeformationError, StateError
 from yade_rev.native.engine import ContactModel, NativeDem
 from yade_rev.native.sample import Sample
 from yade_rev.relaxation import Relaxation
 from yade_rev.relaxation import relax as relax_sample
 from yade_rev.spec import QuasiStatic, RevSpec
-from yade_rev.state import (
-    DeformResult,
-    PreparationReport,
-    RevBase,
-    RevState,
-    load_cache_entry,
-    save_cache_entry,
-)
+from yade_rev.state import DeformResult, PreparationReport, RevState
 
 log = logging.getLogger(__name__)
 
