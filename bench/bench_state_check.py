@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from yade_rev import Rev, RevSpec, RevState, live, omega, scene
+from yade_rev import Rev, RevSpec, RevState, live, omega, restore_gate, scene
 
 
 def full_walk() -> set[str]:
@@ -42,9 +42,9 @@ def bench(n: int, repeat: int = 30) -> None:
     O = omega()
     cases = {
         "stringToScene (old restore)": lambda: O.stringToScene(state.payload),
-        "class_inventory (bytes)": lambda: scene.class_inventory(state.payload),
+        "class_inventory (bytes)": lambda: restore_gate.class_inventory(state.payload),
         "engines = engines_for(spec)": lambda: setattr(O, "engines", scene.engines_for(rev.spec)),
-        f"live_classes (sample {scene.LIVE_SAMPLE})": scene.live_classes,
+        f"live_classes (sample {restore_gate.LIVE_SAMPLE})": restore_gate.live_classes,
         "full walk, all bodies + contacts": full_walk,
         "Rev.restore (all checks)": lambda: rev.restore(state),
         "RevState.from_bytes (HMAC)": lambda: RevState.from_bytes(data),

@@ -11,7 +11,7 @@ therefore signed with this user's key (HMAC-SHA256, ``state.key`` in ``$FEMXDEM_
 ``~/.cache/femxdem``, made 0600 on first use); :meth:`RevState.from_bytes` and :meth:`RevState.load`
 refuse an unsigned or foreign state (:class:`UntrustedStateError`) unless ``trust=True``
 (``--trust-states``). Every :meth:`Rev.restore`, trusted or not, refuses a scene naming a class off
-``scene.ALLOWED_CLASSES`` or running Python (:class:`UnsafeStateError`) and replaces the engine list by
+``restore_gate.ALLOWED_CLASSES`` or running Python (:class:`UnsafeStateError`) and replaces the engine list by
 the spec's (bitwise the same trajectory); no DEM step of a REV may run Python. Cost: 1-2 ms on an
 18-24 ms restore of 400 discs (``bench/bench_state_check.py``).
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from yade_rev import live, scene
+from yade_rev import live, restore_gate
 from yade_rev.rev import Rev
 from yade_rev.state import DeformResult, RevState
 
@@ -92,7 +92,7 @@ def run_on(rev, state: RevState | PendingState, *, n_steps: int, go_on, max_wind
     if not isinstance(state, PendingState):
         rev.restore(state)
     elif live.scenes().switch_to(state):
-        scene.replace_engines(rev.spec)  # what a restore of its saved state does
+        restore_gate.replace_engines(rev.spec)  # what a restore of its saved state does
     else:
         result, _ = rev.advance(
             state.origin, state.dF, keep_state=False, n_steps=state.n_steps, quasi_static=state.quasi_static

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import fractional_matrix_power
 
-from yade_rev import inspection, live, prepare, scene
+from yade_rev import inspection, live, prepare, restore_gate, scene
 from yade_rev._finder import omega
 from yade_rev.cache import load_cache_entry, save_cache_entry
 from yade_rev.engine_base import RevBase
@@ -140,7 +140,7 @@ class Rev(RevBase):
     def restore(self, state: RevState) -> float:
         """Make ``state`` the live scene with this spec's engine list; returns the time it took (s).
 
-        The scene's classes are checked and its engines replaced (:func:`yade_rev.scene.restore_payload`):
+        The scene's classes are checked and its engines replaced (:func:`yade_rev.restore_gate.restore_payload`):
         an UnsafeStateError names what a REV state may not hold."""
         if not isinstance(state, RevState):
             raise StateError(f"expected a RevState, got {type(state).__name__}")
@@ -151,10 +151,10 @@ class Rev(RevBase):
         t0 = time.perf_counter()
         live_scenes = live.scenes()
         if live_scenes.switch_to(state):  # still live in a scene of this process: bitwise the restore
-            scene.replace_engines(self.spec)
+            restore_gate.replace_engines(self.spec)
         else:
             live_scenes.claim()
-            scene.restore_payload(state.payload, self.spec, source=f"state of spec {state.spec_key}")
+            restore_gate.restore_payload(state.payload, self.spec, source=f"state of spec {state.spec_key}")
             live_scenes.remember(state)
         return time.perf_counter() - t0
 
@@ -177,7 +177,7 @@ class Rev(RevBase):
         return state
 
     # -- imposed deformation ---------------------------------------------------------------------------
-    @scene.no_code()  # no DEM step of a REV runs Python (YADE-NOTES, "Saved states are code")
+    @restore_gate.no_code()  # no DEM step of a REV runs Python (YADE-NOTES, "Saved states are code")
     def deform(
         self,
         dF: np.ndarray,
@@ -235,7 +235,7 @@ class Rev(RevBase):
     def _between_windows(self) -> None:
         """A fresh engine list, what a restore of the live scene's save gives it (yade_rev.live), without the
         save (7-8 ms at 400 discs, four times a window of 2 DEM steps; bench/bench_settling.py)."""
-        scene.replace_engines(self.spec)
+        restore_gate.replace_engines(self.spec)
 
     # -- the live scene --------------------------------------------------------------------------------
     def deformation_gradient(self) -> np.ndarray:

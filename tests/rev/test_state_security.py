@@ -14,9 +14,10 @@ import stat
 import numpy as np
 import pytest
 
-from yade_rev import KNOWN_EFFECTS, RevSpec, RevState, SpecError, StateError, omega, scene, yade
+from yade_rev import KNOWN_EFFECTS, RevSpec, RevState, SpecError, StateError, omega, restore_gate, scene, yade
 from yade_rev.errors import UnsafeStateError, UntrustedStateError
-from yade_rev.scene import ALLOWED_CLASSES, engine_names, engines_for
+from yade_rev.restore_gate import ALLOWED_CLASSES
+from yade_rev.scene import engine_names, engines_for
 from yade_rev.signing import key_path
 from yade_rev.state import MAGIC, MAGIC_V1
 
@@ -65,7 +66,7 @@ def test_every_spec_builds_only_allowed_classes():
 def test_a_planted_pyrunner_never_runs(rev100, tmp_path):
     marker = tmp_path / "pyrunner-ran"
     state = _planted(rev100, _pyrunner(marker))
-    assert "PyRunner" in scene.class_inventory(state.payload)
+    assert "PyRunner" in restore_gate.class_inventory(state.payload)
     assert _runs_on_plain_yade(state, marker)
     with pytest.raises(UnsafeStateError, match=r"\['PyRunner'\], classes off the allow-list"):
         rev100.advance(state, DF, n_steps=FEW)
@@ -82,7 +83,7 @@ def test_the_engine_list_is_the_specs_whatever_the_file_holds(rev100, tmp_path, 
     trajectory is bitwise the reference's."""
     marker = tmp_path / "pyrunner-ran"
     state = _planted(rev100, _pyrunner(marker))
-    monkeypatch.setattr(scene, "ALLOWED_CLASSES", ALLOWED_CLASSES | {"PyRunner", "PeriodicEngine"})
+    monkeypatch.setattr(restore_gate, "ALLOWED_CLASSES", ALLOWED_CLASSES | {"PyRunner", "PeriodicEngine"})
     rev100.restore(state)
     assert rev100.engine_names() == engine_names(engines_for(rev100.spec))
     planted, _ = rev100.advance(state, DF, n_steps=FEW, keep_state=False)
