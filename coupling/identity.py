@@ -1,6 +1,6 @@
 """Which Gauss points hold the same REV state: the driver's mirror of the workers' state keys.
 
-A worker names a state by its history (coupling.store.state_key of the sample and of every increment
+A worker names a state by its history (coupling.keys.state_key of the sample and of every increment
 committed since), so two points whose keys are equal hold bitwise-identical states, and two points with
 equal keys and equal increments must get bitwise-equal answers. Within one worker the store's dedupe
 guarantees it (one run); across workers it holds only as long as YADE repeats a run bitwise, which it
@@ -17,7 +17,7 @@ import dataclasses
 
 import numpy as np
 
-from coupling.store import state_key
+from coupling.keys import state_key
 
 #: Increments of one state closer than this (largest entry) are one increment (StateIdentity.snap): about
 #: 1e-9, five orders below the smallest increments Newton asks for and far below the REV's noise, but

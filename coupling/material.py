@@ -68,7 +68,7 @@ class DemMaterial:
     settle_drift: > 0 (a spec without relaxation), a committed state whose drift exceeds this fraction of its
     largest |P| entry runs on at its fixed F (the drift run's end becomes the committed state) before the
     step's trials start from it: a collapsing REV does part of its collapse at rest instead of in Newton's
-    residual (coupling.store.GaussPointStore._settled). 0 (default): never. settle_windows: a settling runs on
+    residual (coupling.settling.Settling.settle). 0 (default): never. settle_windows: a settling runs on
     for up to this many windows of min_steps, while the last window still drifted by more than that (1: one).
     step_chord: with tangent "secant", each commit makes one more Broyden update of the held tangent, by the
     step's chord: from the step's start (its zero-increment trial, the settled state's P, else the committed P)

@@ -33,9 +33,10 @@ class Setup:
     point and the state bytes by key, when resuming from a checkpoint (then seeds are ignored);
     trust: accept states not signed by this user's key (the CLI's --trust-states; the scene checks of
     yade_rev still apply); drift_floor: a spec without relaxation reports as each trial's stress noise its
-    committed state's drift (coupling.store.GaussPointStore.drift); settle_drift: > 0, a committed state
-    drifting by more than this fraction of its |P| is replaced by its drift run's end (GaussPointStore._settled),
-    run on for up to settle_windows windows of min_steps while the last one drifted by as much.
+    committed state's drift (coupling.settling.Settling.drift); settle_drift: > 0, a committed state
+    drifting by more than this fraction of its |P| is replaced by its drift run's end
+    (coupling.settling.Settling.settle), run on for up to settle_windows windows of min_steps while the last
+    one drifted by as much.
     """
 
     gauss_points: tuple[int, ...]
@@ -72,7 +73,7 @@ class Evaluate:
 @dataclass
 class CallStats:
     """What a call cost: REV runs done and saved, DEM steps, and where the wall time went (s); settled: the
-    committed states that ran on at rest because they drifted (coupling.store.GaussPointStore._settled)."""
+    committed states that ran on at rest because they drifted (coupling.settling.Settling.settle)."""
 
     runs: int = 0
     saved_runs: int = 0

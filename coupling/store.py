@@ -10,7 +10,6 @@ evaluated again within a step (a repeated Newton iterate, a line search) is not 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import logging
 import time
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from coupling.errors import ProtocolError
+from coupling.keys import state_key
 from coupling.protocol import (
     CallStats,
     Evaluate,
@@ -26,23 +26,11 @@ from coupling.protocol import (
     StatesReply,
     check_version,
 )
+from coupling.settling import Settling, rest_steps
+from yade_rev import RevSpec, RevState, make_rev, set_threads
 from yade_rev import pending as pending_runs
 
 log = logging.getLogger(__name__)
-
-
-def state_key(*parts: bytes | str) -> str:
-    """A short stable digest naming a state by what produced it."""
-    digest = hashlib.blake2b(digest_size=16)
-    for part in parts:
-        digest.update(part.encode() if isinstance(part, str) else part)
-        digest.update(b"\x00")
-    return digest.hexdigest()
-
-
-def _rest_steps(rev) -> int:
-    """The DEM steps of a run at dF = 0 (min_steps): a drift window, and a zero increment's offsets."""
-    return rev.spec.quasi_static.n_steps(np.eye(2))
 
 
 @dataclass
@@ -71,26 +59,17 @@ class GaussPointStore:
         # A committed state's void ratio and stress noise (2, 2), known when a run of this store produced it
         # (for the trials of a zero increment, which run nothing).
         self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
-        self.drift_floor = False
-        self.settle_drift = 0.0
-        self.settle_windows = 1
-        self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
-        self._drift_end: dict[str, tuple[object, float, np.ndarray]] = {}  # its run's end, void ratio, P (_settled)
-        self._settled_keys: set[str] = set()  # committed states made by settling: not settled again
+        self.settling = Settling(self._states, self._committed_reading, self._rev_for, self._account)
         self._at_commit = CallStats()  # the saves (or runs) that commit made, reported by the next call
 
     # -- set-up ---------------------------------------------------------------------------------
     def setup(self, message: Setup) -> None:
         """Create (or, when resuming, load) the committed state of every owned Gauss point."""
         check_version(message)
-        from yade_rev import RevSpec, RevState, set_threads
-
         set_threads(message.threads)
-        self.drift_floor = bool(message.drift_floor)
-        self.settle_drift = float(message.settle_drift)
-        self.settle_windows = int(message.settle_windows)
-        # With settling, a drift run's end waits unsaved too (_settled) beside each point's pending trial.
-        pending_runs.reserve(len(message.gauss_points) * (2 if self.settle_drift > 0 else 1))
+        self.settling.configure(message.drift_floor, message.settle_drift, message.settle_windows)
+        # With settling, a drift run's end waits unsaved too (Settling.settle) beside each point's pending trial.
+        pending_runs.reserve(len(message.gauss_points) * (2 if self.settling.settle_drift > 0 else 1))
         spec = RevSpec.from_dict(message.spec)
         seeds = message.seeds if message.seeds is not None else (spec.seed,) * len(message.gauss_points)
         if len(seeds) != len(message.gauss_points):
@@ -117,8 +96,6 @@ class GaussPointStore:
             self._committed[gp] = key
 
     def _rev(self, spec, cache_dir=None):
-        from yade_rev import make_rev
-
         key = spec.key()
         if key not in self._revs:
             self._revs[key] = make_rev(spec, cache_dir=cache_dir)  # Rev, or NativeRev for engine "native"
@@ -147,7 +124,7 @@ class GaussPointStore:
         void_ratio = np.empty(n_points)
         noise = np.empty((n_points, 2, 2))
         for row, (gp, increment) in enumerate(zip(message.gauss_points, message.increments, strict=True)):
-            committed_key = self._settled(gp, self._committed_key(gp), stats)
+            committed_key = self._committed[gp] = self.settling.settle(gp, self._committed_key(gp), stats)
             increment = np.ascontiguousarray(increment, dtype=float) + 0.0  # canonical zero
             owner = b"" if message.dedupe else f"gp{gp}".encode()
             trial_key = state_key(committed_key, increment.tobytes(), owner)
@@ -195,7 +172,7 @@ class GaussPointStore:
     def _main_run(self, committed_key: str, trial_key: str, increment: np.ndarray, stats: CallStats) -> _Trial:
         committed = self._states[committed_key]
         rev = self._rev_for(committed)
-        drift = self._drift_noise(committed_key, rev, stats)
+        drift = self.settling.noise(committed_key, rev, stats)
         # Saved only if it is kept (yade_rev.pending): one trial a point and step is.
         result, state = pending_runs.advance(rev, committed, increment)
         self._account(result, stats)
@@ -205,98 +182,6 @@ class GaussPointStore:
         trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.void_ratio(), noise)
         self._trials[trial_key] = trial
         return trial
-
-    def _drift_noise(self, committed_key: str, rev, stats: CallStats) -> np.ndarray | None:
-        """With drift_floor and a spec that does not relax, the stress noise of every trial from the committed
-        state: its drift; None otherwise (a trial's noise is then its own run's)."""
-        if not self.drift_floor or rev.spec.quasi_static.relaxes:
-            return None
-        return self.drift(committed_key, stats)
-
-    def drift(self, committed_key: str, stats: CallStats) -> np.ndarray:
-        """|P - P_committed| (2, 2) after the committed state merely ran on for ``min_steps`` at dF = 0.
-
-        Without relaxation a committed state is a moving one: any increment, however small, runs at least
-        min_steps, over which its stress drifts by this much whatever the increment (by up to 11 % of |P| at
-        a collapsing point, bench/diagnosis section 10): the scale below which Newton's corrections cannot
-        balance it. One run of min_steps per committed state, measured when first asked; a settled state's is
-        the drift of its last settling window (_settled), which ended at it.
-        """
-        if committed_key not in self._drift:
-            committed = self._states[committed_key]
-            rev = self._rev_for(committed)
-            n_steps = _rest_steps(rev)
-            if self.settle_drift > 0 and committed_key not in self._settled_keys:
-                # Its end may become the committed state (_settled): left unsaved until then.
-                result, end = pending_runs.advance(rev, committed, np.zeros((2, 2)), n_steps=n_steps)
-                self._drift_end[committed_key] = (end, rev.void_ratio(), result.P)
-            else:
-                result, _ = rev.advance(committed, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
-            self._account(result, stats)
-            self._drift[committed_key] = np.abs(result.P - np.asarray(committed.P))
-        return self._drift[committed_key]
-
-    def _settled(self, gp: int, committed_key: str, stats: CallStats) -> str:
-        """``gp``'s committed key, after settling it when its state collapses by itself.
-
-        With ``settle_drift`` > 0 (a spec without relaxation), a committed state whose drift at rest (see drift)
-        exceeds settle_drift x its largest |P| entry is replaced by the end of that drift run, the state having
-        run on at a fixed F: the step's trials then start from a state that has done part of its collapse,
-        instead of Newton trying to balance a stress that moves by itself (bench/diagnosis, section 15). Once
-        per committed state and step: a cut step's retries start from the settled state as it is. With
-        settle_windows > 1 it runs on for more windows of min_steps while the last one still drifted by more
-        than that (a collapse slower than one window, section 15).
-        """
-        if self.settle_drift <= 0 or committed_key in self._settled_keys:
-            return committed_key
-        committed = self._states[committed_key]
-        if self._rev_for(committed).spec.quasi_static.relaxes:
-            return committed_key
-        drift = self.drift(committed_key, stats)
-        drift_end = self._drift_end.pop(committed_key, None)  # its live scene is free again unless settling
-        threshold = self.settle_drift * np.abs(np.asarray(committed.P)).max()
-        if drift.max() <= threshold:
-            return committed_key
-        # Over several windows the threshold decides where the settling ends: both belong to its key.
-        how = "settled" if self.settle_windows == 1 else f"settled {self.settle_windows} {self.settle_drift!r}"
-        settled_key = state_key(committed_key, how)
-        if settled_key not in self._states:
-            saved, void_ratio, windows, last_drift = self._run_on(*drift_end, drift, threshold, stats)
-            self._states[settled_key] = saved
-            # Its drift is that of the window that ended at it, already run: a drift run of its own cost one
-            # more run per settled point and step (16 of a pre-peak step's 96 at paper size, bench/diagnosis 23).
-            self._committed_reading[settled_key] = (void_ratio, last_drift)
-            self._drift[settled_key] = last_drift
-            stats.settled += 1
-            log.info(
-                "gp %d settled over %d window(s) (drift %.2e, then %.2e)", gp, windows, drift.max(), last_drift.max()
-            )
-        self._settled_keys.add(settled_key)
-        self._committed[gp] = settled_key
-        return settled_key
-
-    def _run_on(self, end, void_ratio: float, P: np.ndarray, drift: np.ndarray, threshold: float, stats: CallStats):
-        """The drift run's ``end`` (its void ratio, its P) run on at rest for up to settle_windows - 1 more
-        windows of min_steps while the window before drifted by more than ``threshold`` (|P| units), saved once
-        at the end (yade_rev.pending.run_on); returns the end's RevState, its void ratio, the windows run in all
-        (the drift run that made ``end`` is the first) and the last window's drift (2, 2)."""
-        rev = self._rev_for(end)
-        previous_P, last_drift = np.asarray(P), drift
-
-        def drifts_on(result) -> bool:
-            nonlocal previous_P, last_drift
-            last_drift, previous_P = np.abs(result.P - previous_P), result.P
-            return bool(last_drift.max() > threshold)
-
-        saved, windows, reruns, switch_time = pending_runs.run_on(
-            rev, end, n_steps=_rest_steps(rev), go_on=drifts_on, max_windows=self.settle_windows - 1
-        )
-        for result in (*reruns, *windows):
-            self._account(result, stats)
-        stats.restore_time += switch_time  # its one switch and one save: state switching, as the runs' restores
-        if windows:
-            void_ratio = rev.void_ratio()
-        return saved, void_ratio, 1 + len(windows), last_drift
 
     def _at_rest(self, committed_key: str, trial_key: str, stats: CallStats) -> _Trial:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.
@@ -316,10 +201,10 @@ class GaussPointStore:
             # Its relaxation's noise is not in the state: unknown, 0 (no floor is claimed for it).
             reading = self._committed_reading[committed_key] = (rev.void_ratio(), np.zeros((2, 2)))
         void_ratio, noise = reading
-        drift = self._drift_noise(committed_key, rev, stats)
+        drift = self.settling.noise(committed_key, rev, stats)
         noise = noise if drift is None else drift
         stats.saved_runs += 1
-        n_steps = _rest_steps(rev)
+        n_steps = rest_steps(rev)
         trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio, noise)
         self._trials[trial_key] = trial
         return trial
@@ -351,9 +236,8 @@ class GaussPointStore:
             self._committed[gp] = trial.key
             self._committed_reading[trial.key] = (trial.void_ratio, trial.noise)
         self._forget_trials()
-        # A state settled this step and committed again by a zero increment may settle again next step, as
-        # it would after a resume (which starts with no memory of settling): restarts stay bitwise.
-        self._settled_keys.clear()
+        # A state settled this step and committed again by a zero increment may settle again next step.
+        self.settling.new_step()
 
     def _kept(self, key: str, stats: CallStats):
         """The RevState under ``key``, saved now (or its run made again) if it was still pending."""
@@ -378,10 +262,9 @@ class GaussPointStore:
         alive = set(self._committed.values())
         for key in [key for key in self._states if key not in alive]:
             del self._states[key]
-        for cache in (self._committed_reading, self._drift, self._drift_end):
-            for key in [key for key in cache if key not in alive]:
-                del cache[key]
-        self._settled_keys &= alive
+        for key in [key for key in self._committed_reading if key not in alive]:
+            del self._committed_reading[key]
+        self.settling.forget(alive)
 
     def export_states(self) -> StatesReply:
         """The committed key of every owned point and each committed state's bytes, once."""

@@ -9,8 +9,8 @@ import numpy as np
 
 from coupling import DemMaterial
 from coupling.identity import StateIdentity
+from coupling.keys import state_key
 from coupling.protocol import CallStats, EvaluateReply, StatesReply
-from coupling.store import state_key
 from yade_rev import RevSpec
 
 

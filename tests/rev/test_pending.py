@@ -74,8 +74,8 @@ def _windows_by_advance(rev: Rev, state: RevState, n_steps: int, n_windows: int)
     return ends
 
 
-# The settling windows (coupling.store's _run_on) from a pending end still live, one whose scene was reused, and
-# a saved state (no live scenes).
+# The settling windows (coupling.settling's Settling._run_on) from a pending end still live, one whose scene was
+# reused, and a saved state (no live scenes).
 @pytest.mark.parametrize(
     "slots, between, reran", [(8, 2, False), (2, 20, True), (0, 0, False)], ids=["live", "reused", "saved"]
 )
