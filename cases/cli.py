@@ -151,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args) -> int:
     """``run``: one case into its folder; SIGINT or SIGTERM stops it after the current step (status 130)."""
     from cases import config
-    from cases.runner import run_case, staging_dir, with_pool, with_workers
+    from cases.run_folder import staging_dir
+    from cases.runner import run_case, with_pool, with_workers
     from coupling.errors import RunInterrupted
     from coupling.run import stop_on_signals
 

@@ -15,7 +15,8 @@ import pytest
 
 from cases.config import load_case
 from cases.errors import RunFolderError
-from cases.runner import coupling_config, run_case, run_lock, staging_dir
+from cases.run_folder import coupling_config, run_lock, staging_dir
+from cases.runner import run_case
 from coupling.runfile import Checkpoint, RunData, write_run
 
 
@@ -68,7 +69,7 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path):
         [
             sys.executable,
             "-c",
-            "import sys, time; from pathlib import Path; from cases.runner import run_lock\n"
+            "import sys, time; from pathlib import Path; from cases.run_folder import run_lock\n"
             "with run_lock(Path(sys.argv[1])):\n    print('locked', flush=True); time.sleep(60)",
             str(stage),
         ],
@@ -118,7 +119,7 @@ def test_a_setting_added_since_the_run_started_does_not_block_its_resume():
     """A run saved before a setting existed resumes when the setting holds its default (the behaviour the
     run had), and not when it holds another value."""
     from cases.config import load_case
-    from cases.runner import _default_tables, _differences, coupling_config
+    from cases.run_folder import _default_tables, _differences, coupling_config
 
     case = load_case("biaxial-drained-rough")
     current = coupling_config(case)
@@ -135,7 +136,7 @@ def test_the_seeding_of_the_gauss_points_is_part_of_a_runs_identity():
     from dataclasses import replace
 
     from cases.config import load_case
-    from cases.runner import _default_tables, _differences, coupling_config
+    from cases.run_folder import _default_tables, _differences, coupling_config
 
     case = load_case("biaxial-drained-localising", preset="quick")
     seeded = coupling_config(case)
