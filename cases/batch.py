@@ -20,6 +20,8 @@ then ``waitIfBatch``.
 
 from __future__ import annotations
 
+import ast
+import io
 import logging
 import os
 import re
@@ -30,6 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yade_rev
+from cases.config import load_case
 from cases.errors import CaseError
 
 logger = logging.getLogger(__name__)
@@ -156,11 +160,6 @@ def table_text(table: Path) -> str:
 def check_table(table: Path, *, text: str | None = None) -> list[BatchLine]:
     """Validate every line of a table as cases before yade-batch starts, reading :func:`table_text`
     (or ``text``) exactly as yade's ``TableParamReader`` does: each line without its last character."""
-    import ast
-    import io
-
-    from cases.config import load_case
-
     text = table_text(table) if text is None else text
     lines = [re.sub(r"\s*#.*", "", raw[:-1]) for raw in io.StringIO(text, newline=None).readlines()]
     usable = [(i + 1, ln.split()) for i, ln in enumerate(lines) if ln.strip()]
@@ -190,7 +189,8 @@ def check_table(table: Path, *, text: str | None = None) -> list[BatchLine]:
 
 def job_main() -> int:
     """One yade-batch job (run by the yade launcher through cases/batch_job.py)."""
-    import yade_rev
+    # Here, not at the top: the runner brings matplotlib, h5py and the coupling, which only a job needs
+    # (checking a table must stay quick).
     from cases.runner import run_case
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stdout)
@@ -202,8 +202,6 @@ def job_main() -> int:
     description = str(yade_rev.yade().Omega().tags["description"])
     params = {k: v for k, v in vars(table).items() if not k.startswith("__") and k != "__all__"}
     line = BatchLine.from_params(params, description)  # typed at once
-    from cases.config import load_case
-
     out = Path(os.environ.get(ENV_OUT, "runs/batch")) / line.description
     try:
         case = load_case(line.case, preset=line.preset, overrides=line.overrides)

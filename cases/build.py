@@ -25,15 +25,16 @@ import numpy as np
 from cases.config import CaseConfig
 from cases.errors import CaseError
 from cases.sections import COMPONENTS, check_boundaries
+from fem import boundary as fb
+from fem import mesh as fem_mesh
+from fem import solver
+from fem.errors import FemError
 
 logger = logging.getLogger(__name__)
 
 
 def make_mesh(case: CaseConfig):
     """The case's mesh (a rectangle, or a gmsh file whose physical groups name the sets)."""
-    from fem import mesh as fem_mesh
-    from fem.errors import FemError
-
     m = case.mesh
     try:
         if m.file is None:
@@ -64,8 +65,6 @@ def check_mesh_sets(case: CaseConfig, mesh) -> None:
 
 def conditions(case: CaseConfig, mesh) -> list:
     """The fem boundary conditions of a case."""
-    from fem import boundary as fb
-
     sigma0 = case.sigma0
     extent = np.ptp(mesh.nodes, axis=0)
     centre = mesh.nodes.min(axis=0) + extent / 2
@@ -110,9 +109,6 @@ def initial_stress(case: CaseConfig) -> np.ndarray:
 
 def problem(case: CaseConfig, material, mesh=None):
     """The fem Problem of a case with the given material (DemMaterial, or a verification material)."""
-    from fem import solver
-    from fem.errors import FemError
-
     mesh = mesh if mesh is not None else make_mesh(case)
     check_mesh_sets(case, mesh)
     try:
@@ -124,9 +120,6 @@ def problem(case: CaseConfig, material, mesh=None):
 def prepare(case: CaseConfig):
     """Everything that can be checked before a run folder exists: mesh, sets, conditions (the settings
     were checked when the case was loaded)."""
-    from fem import boundary as fb
-    from fem.errors import FemError
-
     mesh = make_mesh(case)
     check_mesh_sets(case, mesh)
     conds = conditions(case, mesh)

@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+import yade_rev
 from cases.config import CaseConfig
+from yade_rev import direct as yade_direct
 
 logger = logging.getLogger(__name__)
 FILE = "direct.h5"
@@ -29,9 +31,6 @@ TWIN_FILE = "direct-relaxed.h5"
 
 def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
     """Run the case's direct-DEM path; returns the arrays and the run's figures (wall time, REV runs)."""
-    import yade_rev
-    from yade_rev import direct as yade_direct
-
     spec = case.rev_spec
     t0 = time.perf_counter()
     rev = yade_rev.Rev(spec, cache_dir=cache_dir)
@@ -69,7 +68,7 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
 
 def save(data: dict, folder: Path, file: str = FILE) -> Path:
     """Write ``folder/file`` (direct.h5 by default) atomically: a temporary name, then rename."""
-    import h5py
+    import h5py  # here, not at the top: only writing the file needs it, and it is slow to import
 
     path = Path(folder) / file
     tmp = path.with_suffix(".h5.tmp")

@@ -22,6 +22,10 @@ import numpy as np
 from coupling.errors import CheckpointError, CouplingError, CouplingSettingsError, RunInterrupted
 from coupling.recorder import STOP, Checkpointable, RunRecorder, history_row, reference_record
 from coupling.runfile import RunData, read_run
+from fem import solver as fem_solver
+from fem.errors import ConvergenceError
+from fem.solver import SolverState
+from yade_rev.state import RevState
 
 log = logging.getLogger(__name__)
 RUN_FILE = "run.h5"
@@ -46,8 +50,6 @@ def open_run(problem, out_dir: Path, *, config: dict | None = None, resume: bool
     material (``problem.material``, a Checkpointable) must have been created from that checkpoint
     (:func:`material_arguments`).
     """
-    from fem.solver import SolverState
-
     if not isinstance(checkpoint_every, int) or checkpoint_every < 1:
         raise CouplingSettingsError(f"checkpoint_every must be a positive int, got {checkpoint_every!r}")
     material = problem.material
@@ -129,9 +131,6 @@ def solve_run(recorder: RunRecorder, problem, stepping, newton, start=None):
     at the last converged step (what bench/diagnosis/stuck.py examines), any other exception "failed" with
     the last periodic checkpoint; both are re-raised.
     """
-    from fem import solver as fem_solver
-    from fem.errors import ConvergenceError
-
     try:
         return fem_solver.solve(problem, stepping, newton, start=start, on_step=recorder.on_step)
     except RunInterrupted as error:
@@ -200,8 +199,6 @@ def material_arguments(path: Path, *, trust: bool = False) -> dict:
     """Keyword arguments that recreate a DemMaterial at the checkpoint of ``path`` (for resuming). Every
     state is checked here first (yade_rev.RevState.from_bytes: damage, and a signature of another user
     unless ``trust``), so a foreign checkpoint is refused before any worker starts."""
-    from yade_rev.state import RevState
-
     checkpoint = read_run(Path(path)).checkpoint
     if checkpoint is None:
         raise CheckpointError(f"{path}: the run has no checkpoint to resume from")

@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from yade_rev import export
+from yade_rev.native.rev import NativeRev
 from yade_rev.rev import Rev, default_cache_dir
 from yade_rev.spec import RevSpec
 
@@ -24,15 +26,11 @@ def make_rev(spec: RevSpec, cache_dir: Path | str | None = None, *, coulomb: str
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     if spec.engine == "yade":
         return Rev(spec, cache_dir=cache_dir)
-    from yade_rev.native.rev import NativeRev
-
     return NativeRev(spec, cache_dir, reference_source=lambda s: yade_reference_sample(s, cache_dir), coulomb=coulomb)
 
 
 def yade_reference_sample(spec: RevSpec, cache_dir: Path | str | None = None):
     """YADE's consolidated sample of ``spec`` (prepared or loaded from the cache) as a native Sample."""
-    from yade_rev import export
-
     rev = Rev(dataclasses.replace(spec, engine="yade"), cache_dir=cache_dir)
     rev.restore(rev.reference)
     return export.sample_from_scene()
