@@ -74,8 +74,8 @@ class DemMaterial:
     step's chord: from the step's start (its zero-increment trial, the settled state's P, else the committed P)
     to the committed increment and P. The next step's tangent predictor then maps a step's increment with the
     response of the last whole step, not with the slope of its last small correction: measured on the
-    paper-size rough case, the predictor's residual fell and a pre-peak step took 2 iterates instead of 3
-    (bench/diagnosis/README.md, section 23). False (default): the within-step updates only.
+    paper-size rough case, the predictor's residual fell and a pre-peak step took 2 iterates instead of 3.
+    False (default): the within-step updates only.
     """
 
     def __init__(

@@ -128,7 +128,7 @@ def solve_run(recorder: RunRecorder, problem, stepping, newton, start=None):
     """fem's solve from ``start``, recorded by ``recorder``; returns fem's SolveResult.
 
     A ConvergenceError leaves the file "stopped" (the converged steps are valid results) with a checkpoint
-    at the last converged step (what bench/diagnosis/stuck.py examines), any other exception "failed" with
+    at the last converged step (where an examination of the stuck step starts), any other exception "failed" with
     the last periodic checkpoint; both are re-raised.
     """
     try:

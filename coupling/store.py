@@ -187,7 +187,7 @@ class GaussPointStore:
         """The trial of a zero increment: the committed state itself, its stress the state's own P, no run.
 
         A zero-increment run would only add relaxation steps (measured: the stress still drifts by ~1e-3
-        sigma0 after the default relaxation, bench/diagnosis), so the FEM's committed state would not be
+        sigma0 after the default relaxation), so the FEM's committed state would not be
         in balance at its own committed displacement; it cost one run per distinct point and step (the
         tangent predictor's first iterate). Offsets from here run as many loading steps as a zero increment.
         """

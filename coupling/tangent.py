@@ -17,7 +17,7 @@ STRATEGIES = ("forward", "central", "modified", "lagged", "secant", "elastic")
 LAGGED_STEPS = 4
 #: A "secant" tangent is not updated at a Gauss point whose increment moved by less than this (largest
 #: entry) since the previous evaluation: below it the difference of two relaxed stresses measures the
-#: REV's relaxation rather than its stiffness (bench/diagnosis: a remainder of 10-15 % of dP at 1e-6).
+#: REV's relaxation rather than its stiffness (measured: a remainder of 10-15 % of dP at 1e-6).
 SECANT_MIN_STEP = 1.0e-6
 # Unit two-point tensors e_kL in the order (k, L) = (0,0), (0,1), (1,0), (1,1).
 UNIT_DIRECTIONS = np.eye(4).reshape(4, 2, 2)

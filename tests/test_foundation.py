@@ -46,7 +46,7 @@ def test_import_graph_points_one_way(package):
     assert not offenders, f"{package} may import only {sorted(ALLOWED[package])}, found {offenders}"
 
 
-#: The native DEM (issue 14) never imports YADE nor a yade_rev module that does: only these.
+#: The native DEM never imports YADE nor a yade_rev module that does: only these.
 NATIVE_ALLOWED = {
     "yade_rev.native",
     "yade_rev.spec",

@@ -5,9 +5,8 @@ bodies, states and contacts afresh, and under glibc's malloc they land, after a 
 churned heap. The DEM step then slows down: a 400-disc REV stepping at 229 us a step in a fresh process
 stepped at 458 us after 1500 restore-run-save cycles in one process, as the benchmark's workers did (their cost
 per DEM step grew from 250 to 400-460 us over a rough-platen run), while that run's late states restored into
-a fresh process stepped at 194-250 us. With jemalloc preloaded the same cycles stay at 219-300 us, with no trend
-(bench/diagnosis/heap_churn.py, logs/heap-churn-s17.log; bench/diagnosis/README.md, section 19). Results are
-bitwise the same: the allocator changes where YADE's objects live, not what it computes
+a fresh process stepped at 194-250 us. With jemalloc preloaded the same cycles stay at 219-300 us, with no trend.
+Results are bitwise the same: the allocator changes where YADE's objects live, not what it computes
 (tests/coupling/test_allocator.py; the quick rough case's run file, compared on both).
 
 A preload must be in a process's environment when it starts (loading a malloc into a running process

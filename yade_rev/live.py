@@ -2,7 +2,7 @@
 restored) does not restore it again.
 
 A restore is YADE's ``stringToScene`` of the whole scene: 7-9 ms at 400 discs, about half of the
-coupling's overhead over DEM stepping (bench/bench_coupling.py, issue 16). But the state a Gauss point
+coupling's overhead over DEM stepping (bench/bench_coupling.py). But the state a Gauss point
 commits is, most of the time, the last trial it ran, still live in the process that owns the point; and
 YADE holds several scenes at once (``O.addScene``, ``O.switchToScene`` in 0.2 us). So each saved or
 restored state is remembered with the scene that holds it, in up to ``capacity`` scenes, and a restore of
@@ -30,7 +30,7 @@ a test) makes it miss, never reuse a changed scene.
 ``$YADE_REV_LIVE_SCENES`` sets the capacity (default 1; 0 restores every time and saves every run, as
 before). A Gauss-point store raises the default to one scene per point it owns plus two
 (:func:`yade_rev.pending.reserve`): its trials stay unsaved in their scenes until one is kept, which
-halved the state switching of a rough-platen run (bench/peer/README.md, tenth session).
+halved the state switching of a rough-platen run (measured with bench/peer).
 """
 
 from __future__ import annotations

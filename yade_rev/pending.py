@@ -4,7 +4,7 @@ A Newton iterate runs every Gauss point's increment from its committed state and
 ends in, since any trial may become the committed one. But one trial a point and step is kept; the others
 are dropped when the step commits. Saving each one (YADE's ``sceneToString``, 7.9 ms at 400 discs, more in
 a loaded run) was, at the peer's loading rate, about half of the 24.5 ms of state switching per run against
-16.5 ms of DEM stepping (12.2 ms of switching with this module; bench/peer/README.md, tenth session). So
+16.5 ms of DEM stepping (12.2 ms of switching with this module, measured with bench/peer). So
 :func:`advance` leaves the run's end in its scene (yade_rev.live remembers it there) and returns a
 :class:`PendingState`; :func:`keep` makes the RevState when it is wanted: saved from that scene, bitwise
 what a save right after the run gives (nothing touched the scene since: its fingerprint says so), or, when
@@ -12,9 +12,9 @@ the scene was reused for other runs, the same run made again from the same state
 (every run starts from a restored state: yade_rev.rev). Only engines whose runs stay in a YADE scene defer
 (``Rev``, with live scenes enabled); the others save at once.
 
-A settling (coupling.store) runs a committed state on at rest, window after window: :func:`run_on` runs the
-windows in one live scene and saves only the last end (at the peer's rate, 2 DEM steps a window, the save
-between windows was the most of a window's cost: bench/peer/README.md, twenty-first session).
+A settling (coupling.settling) runs a committed state on at rest, window after window: :func:`run_on` runs the
+windows in one live scene and saves only the last end (at the peer's rate, 2 DEM steps a window, a save
+between windows was the most of a window's cost).
 """
 
 from __future__ import annotations

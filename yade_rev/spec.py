@@ -22,7 +22,7 @@ from yade_rev.errors import SpecError
 KNOWN_EFFECTS = ("friction", "normal_damping", "rolling_resistance", "cohesion")
 #: Bumped whenever the preparation procedure changes: it is part of every cache key.
 PREPARATION_VERSION = 1
-#: The DEM engines a REV may run on: YADE, or the native NumPy DEM (yade_rev.native, issue 14).
+#: The DEM engines a REV may run on: YADE, or the native NumPy DEM (yade_rev.native, a cross-check of YADE's).
 ENGINES = ("yade", "native")
 
 

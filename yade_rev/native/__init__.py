@@ -1,6 +1,6 @@
 """yade_rev.native: an independent vectorised NumPy 2D DEM of the paper's micro model (no YADE).
 
-It cross-checks the YADE REV (issue 14): the same discs, contact law and periodic cell, but its own
+It cross-checks the YADE REV: the same discs, contact law and periodic cell, but its own
 integrator (Gear's third-order predictor-corrector), its own contact bookkeeping and its own cell
 kinematics. It never imports YADE nor any module of yade_rev that does (tests/test_foundation.py):
 samples come in and go out as plain arrays (:class:`Sample`; YADE's side is ``yade_rev.export``).
