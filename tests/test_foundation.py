@@ -46,6 +46,103 @@ def test_import_graph_points_one_way(package):
     assert not offenders, f"{package} may import only {sorted(ALLOWED[package])}, found {offenders}"
 
 
+#: The packages in which no import circle may run: the library's and the benchmarks.
+CIRCLE_PACKAGES = (*PACKAGES, "bench")
+#: The most lines a library module may hold (one concept a module).
+MAX_MODULE_LINES = 400
+
+
+def _modules(package: str, root: Path) -> dict[str, Path]:
+    """Every module of ``package`` (a folder of ``root``) by its dotted name (a package by its ``__init__.py``)."""
+    found = {}
+    for path in sorted((root / package).rglob("*.py")):
+        parts = path.relative_to(root).with_suffix("").parts
+        found[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return found
+
+
+def _imported_modules(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The modules of ``modules`` that ``name`` (at ``path``) imports anywhere in its body, at module level
+    or inside a function, by an absolute or a relative import. ``from a import b`` is the module ``a.b``
+    when there is one, else ``a``; the parents a module import loads implicitly are not edges."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    targets: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            targets.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                module = ".".join([*base, *([node.module] if node.module else [])])
+            else:
+                module = node.module or ""
+            for alias in node.names:
+                submodule = f"{module}.{alias.name}"
+                targets.add(submodule if submodule in modules else module)
+    return {target for target in targets if target in modules and target != name}
+
+
+def import_circles(package: str, root: Path = ROOT) -> list[list[str]]:
+    """Every import circle among the modules of ``package``: the files of each strongly connected part of
+    its import graph that holds more than one module (Tarjan's algorithm), sorted."""
+    modules = _modules(package, root)
+    graph = {name: sorted(_imported_modules(name, path, modules)) for name, path in modules.items()}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles: list[list[str]] = []
+
+    def visit(name: str) -> None:
+        index[name] = low[name] = len(index)
+        stack.append(name)
+        for target in graph[name]:
+            if target not in index:
+                visit(target)
+                low[name] = min(low[name], low[target])
+            elif target in stack:
+                low[name] = min(low[name], index[target])
+        if low[name] == index[name]:
+            part = []
+            while not part or part[-1] != name:
+                part.append(stack.pop())
+            if len(part) > 1:
+                circles.append(sorted(str(modules[m].relative_to(root)) for m in part))
+
+    for name in graph:
+        if name not in index:
+            visit(name)
+    return sorted(circles)
+
+
+@pytest.mark.parametrize("package", CIRCLE_PACKAGES)
+def test_no_import_circle_inside_a_package(package):
+    circles = import_circles(package)
+    assert not circles, f"{package}: import circles between " + "; ".join(" <-> ".join(c) for c in circles)
+
+
+def test_the_circle_finder_finds_a_circle(tmp_path):
+    """A circle through a relative import, a function-level import and a ``from package import module``."""
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("from pkg.sub import b\n")
+    (package / "sub" / "__init__.py").write_text("")
+    (package / "sub" / "b.py").write_text("def f():\n    from . import c\n")
+    (package / "sub" / "c.py").write_text("import pkg.a\n")
+    (package / "d.py").write_text("from pkg import a\n")
+    assert import_circles("pkg", tmp_path) == [["pkg/a.py", "pkg/sub/b.py", "pkg/sub/c.py"]]
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_no_library_module_is_over_400_lines(package):
+    long = {
+        str(path.relative_to(ROOT)): n
+        for path in sorted((ROOT / package).rglob("*.py"))
+        if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES
+    }
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (one concept a module): {long}"
+
+
 #: The native DEM never imports YADE nor a yade_rev module that does: only these.
 NATIVE_ALLOWED = {
     "yade_rev.native",
