@@ -28,6 +28,7 @@ logger = logging.getLogger(__name__)
 
 
 def staging_dir(out: Path) -> Path:
+    """Where the run into ``out`` is written until it is complete: ``OUT.partial`` beside it."""
     return out.with_name(out.name + ".partial")
 
 
