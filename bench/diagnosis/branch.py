@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from cases.config import load_case
-from cases.runner import coupling_config, staging_dir
+from cases.run_folder import coupling_config, staging_dir
 from coupling.runfile import read_run, write_run
 
 

@@ -29,7 +29,7 @@ import yade_rev
 from bench.diagnosis.short_run_cost import INCREMENT, spread_states
 from cases.config import load_case
 from coupling.runfile import read_run
-from yade_rev import live, scene
+from yade_rev import live, omega, restore_gate, scene
 
 log = logging.getLogger("bench.diagnosis.heap_churn")
 ALLOCATORS = {"system": None, "jemalloc": "jemalloc", "tcmalloc": "tcmalloc_minimal"}
@@ -65,8 +65,8 @@ def churn(rev: yade_rev.Rev, cycles: int) -> None:
 
 def step_cost(spec, label: str) -> None:
     """Time 400 DEM steps at rest of the live scene (after 20), with its contact count."""
-    O = scene.omega()
-    scene.replace_engines(spec)
+    O = omega()
+    restore_gate.replace_engines(spec)
     scene.set_velgrad(np.zeros((2, 2)))
     contacts = sum(1 for i in O.interactions if i.isReal)
     for _ in range(20):

@@ -29,7 +29,7 @@ from bench.diagnosis.instrument import free_residual, per_gauss_point_forces
 from bench.diagnosis.stall import _Inert, load, read_attempts
 from cases import build
 from fem.discretisation import Discretisation
-from yade_rev import QuasiStatic, Rev, RevState, scene
+from yade_rev import QuasiStatic, Rev, RevState, omega, scene
 from yade_rev.relaxation import RELAX_CHECK_EVERY
 from yade_rev.rev import first_piola
 
@@ -61,7 +61,7 @@ def run(rev: Rev, state: RevState, dF: np.ndarray, how: Relaxation) -> tuple[np.
     rev.restore(state)
     result = rev.deform(dF, quasi_static=how.quasi_static, relax=False)
     qs = how.quasi_static
-    O = scene.omega()
+    O = omega()
     samples: list[np.ndarray] = []
     steps = 0
 

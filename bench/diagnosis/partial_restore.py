@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from yade_rev import Rev, RevSpec, live, scene
+from yade_rev import Rev, RevSpec, live, omega, restore_gate
 from yade_rev._finder import yade
 
 GEOM = ("penetrationDepth", "shearInc", "normal", "contactPoint", "refR1", "refR2")
@@ -34,7 +34,7 @@ CELL = ("trsf", "refHSize", "hSize", "prevHSize", "velGrad", "nextVelGrad", "pre
 
 def snapshot() -> dict:
     """What a run changes, read from the live scene."""
-    O = scene.omega()
+    O = omega()
     bodies = [(b.state.se3, b.state.vel, b.state.angVel, b.state.angMom) for b in O.bodies]
     contacts = [
         (
@@ -62,7 +62,7 @@ def _set(obj, name: str, value, unset: dict[str, int], prefix: str) -> None:
 
 def restore_in_place(state: dict, spec: RevSpec) -> dict[str, int]:
     """Set the live scene back to ``state`` (a :func:`snapshot`); returns the saved fields left different."""
-    O = scene.omega()
+    O = omega()
     unset: dict[str, int] = {}
     for body, (se3, vel, ang_vel, ang_mom) in zip(O.bodies, state["bodies"], strict=True):
         s = body.state
@@ -80,7 +80,7 @@ def restore_in_place(state: dict, spec: RevSpec) -> dict[str, int]:
             _set(contact.geom, name, value, unset, "geom.")
         for name, value in phys.items():
             _set(contact.phys, name, value, unset, "phys.")
-    scene.replace_engines(spec)
+    restore_gate.replace_engines(spec)
     return unset
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 import yade_rev
 from cases.config import load_case
-from yade_rev import scene
+from yade_rev import omega
 
 log = logging.getLogger("bench.diagnosis.short_run_cost")
 INCREMENT = np.array([[2.0e-4, 0.0], [0.0, -5.0e-4]])
@@ -28,7 +28,7 @@ INCREMENT = np.array([[2.0e-4, 0.0], [0.0, -5.0e-4]])
 
 def step_times(n: int) -> np.ndarray:
     """Wall time (s) of each of ``n`` O.step() calls on the live scene, (n,)."""
-    O = scene.omega()
+    O = omega()
     times = np.empty(n)
     for k in range(n):
         started = time.perf_counter()
@@ -90,8 +90,8 @@ def main(case_name: str, n_steps: int) -> None:
     log.info(
         "Rev.save: %.2f ms; %d discs, %d contacts",
         1e3 * (time.perf_counter() - started) / 5,
-        len(scene.omega().bodies),
-        len(scene.omega().interactions),
+        len(omega().bodies),
+        len(omega().interactions),
     )
 
 
