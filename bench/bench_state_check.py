@@ -20,12 +20,12 @@ import time
 
 import numpy as np
 
-from yade_rev import Rev, RevSpec, RevState, live, scene
+from yade_rev import Rev, RevSpec, RevState, live, omega, restore_gate, scene
 
 
 def full_walk() -> set[str]:
     """Every class of every body and contact, in Python (what LIVE_SAMPLE avoids)."""
-    O = scene.omega()
+    O = omega()
     found = set()
     for b in O.bodies:
         found.update(type(x).__name__ for x in (b.shape, b.state, b.material, b.bound))
@@ -39,12 +39,12 @@ def bench(n: int, repeat: int = 30) -> None:
     rev = Rev(RevSpec(n_discs=n))
     _, state = rev.advance(rev.reference, np.array([[0.0, 1e-4], [0.0, -1e-4]]))
     data = state.to_bytes()
-    O = scene.omega()
+    O = omega()
     cases = {
         "stringToScene (old restore)": lambda: O.stringToScene(state.payload),
-        "class_inventory (bytes)": lambda: scene.class_inventory(state.payload),
+        "class_inventory (bytes)": lambda: restore_gate.class_inventory(state.payload),
         "engines = engines_for(spec)": lambda: setattr(O, "engines", scene.engines_for(rev.spec)),
-        f"live_classes (sample {scene.LIVE_SAMPLE})": scene.live_classes,
+        f"live_classes (sample {restore_gate.LIVE_SAMPLE})": restore_gate.live_classes,
         "full walk, all bodies + contacts": full_walk,
         "Rev.restore (all checks)": lambda: rev.restore(state),
         "RevState.from_bytes (HMAC)": lambda: RevState.from_bytes(data),

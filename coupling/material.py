@@ -68,14 +68,14 @@ class DemMaterial:
     settle_drift: > 0 (a spec without relaxation), a committed state whose drift exceeds this fraction of its
     largest |P| entry runs on at its fixed F (the drift run's end becomes the committed state) before the
     step's trials start from it: a collapsing REV does part of its collapse at rest instead of in Newton's
-    residual (coupling.store.GaussPointStore._settled). 0 (default): never. settle_windows: a settling runs on
+    residual (coupling.settling.Settling.settle). 0 (default): never. settle_windows: a settling runs on
     for up to this many windows of min_steps, while the last window still drifted by more than that (1: one).
     step_chord: with tangent "secant", each commit makes one more Broyden update of the held tangent, by the
     step's chord: from the step's start (its zero-increment trial, the settled state's P, else the committed P)
     to the committed increment and P. The next step's tangent predictor then maps a step's increment with the
     response of the last whole step, not with the slope of its last small correction: measured on the
-    paper-size rough case, the predictor's residual fell and a pre-peak step took 2 iterates instead of 3
-    (bench/diagnosis/README.md, section 23). False (default): the within-step updates only.
+    paper-size rough case, the predictor's residual fell and a pre-peak step took 2 iterates instead of 3.
+    False (default): the within-step updates only.
     """
 
     def __init__(

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from yade_rev import scene
+from yade_rev._finder import omega
+from yade_rev.files import atomic_write
 
 #: A disc with fewer force-carrying contacts than this is a rattler.
 RATTLER_CONTACTS = 2
@@ -42,7 +44,7 @@ class Contacts:
 
 def discs() -> tuple[np.ndarray, np.ndarray]:
     """Centres (n, 2) wrapped into the cell, radii (n,)."""
-    O = scene.omega()
+    O = omega()
     pos = np.array([[b.state.pos[0], b.state.pos[1]] for b in O.bodies])
     radii = np.array([b.shape.radius for b in O.bodies])
     h = hsize()
@@ -51,11 +53,11 @@ def discs() -> tuple[np.ndarray, np.ndarray]:
 
 
 def hsize() -> np.ndarray:
-    return scene.from_matrix3(scene.omega().cell.hSize)
+    return scene.from_matrix3(omega().cell.hSize)
 
 
 def contacts() -> Contacts:
-    O = scene.omega()
+    O = omega()
     h3 = np.array([[O.cell.hSize[i, j] for j in range(3)] for i in range(3)])
     rows = []
     for i in O.interactions:
@@ -102,7 +104,7 @@ def void_ratio() -> float:
 
 def contacts_per_disc(c: Contacts | None = None) -> np.ndarray:
     c = contacts() if c is None else c
-    counts = np.zeros(len(scene.omega().bodies), dtype=int)
+    counts = np.zeros(len(omega().bodies), dtype=int)
     ids = c.ids[_loaded(c)]
     np.add.at(counts, ids.ravel(), 1)
     return counts
@@ -134,14 +136,13 @@ def fabric_tensor() -> np.ndarray:
 
 def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float | None = None) -> Path:
     """PNG of the REV with force chains as lines of width proportional to the normal force (paper Fig. 1)."""
+    # matplotlib here, not at the top: it is slow to import and only this figure needs it.
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection, PatchCollection
     from matplotlib.patches import Circle, Polygon
-
-    from yade_rev.state import atomic_write
 
     centres, radii = discs()
     c = contacts()

@@ -2,7 +2,7 @@
 restored) does not restore it again.
 
 A restore is YADE's ``stringToScene`` of the whole scene: 7-9 ms at 400 discs, about half of the
-coupling's overhead over DEM stepping (bench/bench_coupling.py, issue 16). But the state a Gauss point
+coupling's overhead over DEM stepping (bench/bench_coupling.py). But the state a Gauss point
 commits is, most of the time, the last trial it ran, still live in the process that owns the point; and
 YADE holds several scenes at once (``O.addScene``, ``O.switchToScene`` in 0.2 us). So each saved or
 restored state is remembered with the scene that holds it, in up to ``capacity`` scenes, and a restore of
@@ -30,7 +30,7 @@ a test) makes it miss, never reuse a changed scene.
 ``$YADE_REV_LIVE_SCENES`` sets the capacity (default 1; 0 restores every time and saves every run, as
 before). A Gauss-point store raises the default to one scene per point it owns plus two
 (:func:`yade_rev.pending.reserve`): its trials stay unsaved in their scenes until one is kept, which
-halved the state switching of a rough-platen run (bench/peer/README.md, tenth session).
+halved the state switching of a rough-platen run (measured with bench/peer).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import os
 import weakref
 from dataclasses import dataclass
 
-from yade_rev import scene
+from yade_rev._finder import omega
 from yade_rev.errors import SpecError
 
 log = logging.getLogger(__name__)
@@ -62,14 +62,14 @@ class _Slot:
 
 def fingerprint() -> tuple:
     """What changes when the current scene is stepped or replaced: iteration, time, bodies, contacts, cell."""
-    O = scene.omega()
+    O = omega()
     cell = O.cell if O.periodic else None
     return (O.iter, O.time, len(O.bodies), len(O.interactions), None if cell is None else tuple(cell.hSize))
 
 
 def drop_potential_contacts() -> None:
     """Erase the contacts a save leaves out (so that the live scene equals its restored copy, bitwise)."""
-    scene.omega().interactions.eraseNonReal()
+    omega().interactions.eraseNonReal()
 
 
 def capacity_from_env() -> int:
@@ -100,7 +100,7 @@ class LiveScenes:
         self.reused = 0  # restores skipped (a statistic for benchmarks and tests)
 
     def _current(self) -> _Slot:
-        scene_id = scene.omega().thisScene
+        scene_id = omega().thisScene
         slot = self._slots.get(scene_id)
         if slot is None:
             slot = self._slots[scene_id] = _Slot(scene_id)
@@ -109,7 +109,7 @@ class LiveScenes:
     def _switch(self, scene_id: int) -> bool:
         """Make scene ``scene_id`` current; False (and every record forgotten) when it is gone: an
         ``O.reset()`` behind this module's back keeps only scene 0 (:func:`yade_rev.scene.reset` tells it)."""
-        O = scene.omega()
+        O = omega()
         O.switchToScene(scene_id)
         if O.thisScene == scene_id:
             return True
@@ -125,7 +125,7 @@ class LiveScenes:
         """Make the scene holding ``state`` current, when one still does; False otherwise."""
         if self.capacity == 0:
             return False
-        O = scene.omega()
+        O = omega()
         for slot in list(self._slots.values()):
             if slot.holds is not None and slot.holds() is state:
                 previous = O.thisScene
@@ -148,7 +148,7 @@ class LiveScenes:
         if self.capacity <= 1:
             self._current().holds = None
             return
-        O = scene.omega()
+        O = omega()
         current = self._current()
         free = [s for s in self._slots.values() if s.holds is None or s.holds() is None]
         if current in free:  # the scene in use stays in use: its memory is warm in the caches

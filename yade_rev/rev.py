@@ -26,19 +26,15 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import fractional_matrix_power
 
-from yade_rev import inspection, live, prepare, scene
+from yade_rev import inspection, live, prepare, restore_gate, scene
+from yade_rev._finder import omega
+from yade_rev.cache import load_cache_entry, save_cache_entry
+from yade_rev.engine_base import RevBase
 from yade_rev.errors import DeformationError, SpecError, StateError
 from yade_rev.relaxation import Relaxation
 from yade_rev.relaxation import relax as relax_sample
 from yade_rev.spec import QuasiStatic, RevSpec
-from yade_rev.state import (
-    DeformResult,
-    PreparationReport,
-    RevBase,
-    RevState,
-    load_cache_entry,
-    save_cache_entry,
-)
+from yade_rev.state import DeformResult, PreparationReport, RevState
 
 log = logging.getLogger(__name__)
 
@@ -144,7 +140,7 @@ class Rev(RevBase):
     def restore(self, state: RevState) -> float:
         """Make ``state`` the live scene with this spec's engine list; returns the time it took (s).
 
-        The scene's classes are checked and its engines replaced (:func:`yade_rev.scene.restore_payload`):
+        The scene's classes are checked and its engines replaced (:func:`yade_rev.restore_gate.restore_payload`):
         an UnsafeStateError names what a REV state may not hold."""
         if not isinstance(state, RevState):
             raise StateError(f"expected a RevState, got {type(state).__name__}")
@@ -155,10 +151,10 @@ class Rev(RevBase):
         t0 = time.perf_counter()
         live_scenes = live.scenes()
         if live_scenes.switch_to(state):  # still live in a scene of this process: bitwise the restore
-            scene.replace_engines(self.spec)
+            restore_gate.replace_engines(self.spec)
         else:
             live_scenes.claim()
-            scene.restore_payload(state.payload, self.spec, source=f"state of spec {state.spec_key}")
+            restore_gate.restore_payload(state.payload, self.spec, source=f"state of spec {state.spec_key}")
             live_scenes.remember(state)
         return time.perf_counter() - t0
 
@@ -166,7 +162,7 @@ class Rev(RevBase):
         """Snapshot the live scene (first dropping its potential contacts, which a save leaves out, so that
         the live scene stays bitwise the state: :mod:`yade_rev.live`)."""
         live.drop_potential_contacts()
-        O = scene.omega()
+        O = omega()
         F = scene.deformation_gradient()
         sigma = scene.cauchy_stress()
         state = RevState(
@@ -181,7 +177,7 @@ class Rev(RevBase):
         return state
 
     # -- imposed deformation ---------------------------------------------------------------------------
-    @scene.no_code()  # no DEM step of a REV runs Python (YADE-NOTES, "Saved states are code")
+    @restore_gate.no_code()  # no DEM step of a REV runs Python (YADE-NOTES, "Saved states are code")
     def deform(
         self,
         dF: np.ndarray,
@@ -207,7 +203,7 @@ class Rev(RevBase):
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise DeformationError(f"n_steps = {n!r}: expected a positive int")
         n = int(n)
-        O = scene.omega()
+        O = omega()
         live.scenes().changing()
         L = velocity_gradient(dF_rel, n, O.dt)
         step = O.step
@@ -239,7 +235,7 @@ class Rev(RevBase):
     def _between_windows(self) -> None:
         """A fresh engine list, what a restore of the live scene's save gives it (yade_rev.live), without the
         save (7-8 ms at 400 discs, four times a window of 2 DEM steps; bench/bench_settling.py)."""
-        scene.replace_engines(self.spec)
+        restore_gate.replace_engines(self.spec)
 
     # -- the live scene --------------------------------------------------------------------------------
     def deformation_gradient(self) -> np.ndarray:
