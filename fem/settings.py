@@ -44,12 +44,12 @@ class NewtonSettings:
     tangent; a material that caches the stress of a repeated F pays nothing for the second call).
     line_search: backtracking with evaluate(tangent=False), at most line_search_max trials, by
     line_search_rule: "energy" (default) accepts s when |g(s)| <= line_search_tolerance |g(0)| for
-    g(s) = du . r(u + s du), by secant steps towards the root of g, never beyond the trust region's limit (a
-    root beyond it takes the limit), falling back on the tested s of smallest |g|; "residual" accepts the first s whose relative residual is below
-    (1 - 1e-4 s) times the iterate's (Armijo on |r|), halving s otherwise, and falls back on the tested s of
-    lowest residual (never an untested one). Measured on the rough-platen case: with a
-    non-symmetric DEM tangent du is often no descent direction of du . r, so the energy rule refused steps
-    that cut the residual by 15-44 % and returned an untested s = 1/64 (the 1 %-per-iterate crawl).
+    g(s) = du . r(u + s du), by secant steps towards the root of g, never beyond the trust region's limit
+    (a root beyond it takes the limit), falling back on the tested s of smallest |g|; "residual" accepts
+    the first s whose relative residual is below (1 - 1e-4 s) times the iterate's (Armijo on |r|), halving
+    s otherwise, and falls back on the tested s of lowest residual (never an untested one). Measured on the
+    rough-platen case: with a non-symmetric DEM tangent du is often no descent direction of du . r, so the
+    energy rule refused steps that cut the residual by 15-44 %; the shipped cases use "residual".
     acceptable_residual: for materials whose stress is noisy on the scale of Newton's last corrections
     (a DEM REV): when an attempt fails (max_iterations, divergence, a failed evaluation) or its residual
     has made no real progress (below STALL_PROGRESS = 0.9 times the last progress) for stall_iterations
