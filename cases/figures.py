@@ -18,11 +18,10 @@ from cases.config import CaseConfig, load_case
 from cases.direct import TWIN_FILE
 from cases.errors import CaseError
 from cases.results import Curve, direct_curve, fem_curve
+from cases.run_folder import CONFIG
 
 if TYPE_CHECKING:
     from coupling.runfile import RunData
-
-CONFIG = "config.toml"
 
 
 def run_case_of(folder: Path) -> CaseConfig:

@@ -10,13 +10,18 @@ into OUT.partial, which ``cases run ... --resume`` then continues.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import shutil
 from pathlib import Path
 
 from cases import inspect_steps
+from cases.config import config_text, load_case
 from cases.errors import CaseError, RunFolderError
 from cases.inspect_folder import View, read, run_file
 from cases.inspect_rerun import VIEWS as RERUN_VIEWS
 from cases.inspect_revs import VIEWS as REV_VIEWS
+from cases.run_folder import CONFIG, coupling_config, staging_dir
+from coupling.runfile import write_run
 
 VIEWS: dict[str, View] = {view.name: view for view in (*inspect_steps.VIEWS, *REV_VIEWS, *RERUN_VIEWS)}
 
@@ -65,13 +70,6 @@ def inspect(args: argparse.Namespace) -> list[str]:
 
 def branch(args: argparse.Namespace) -> list[str]:
     """Write the branch (see the module's docstring); the lines that say how to continue it."""
-    import dataclasses
-    import shutil
-
-    from cases.config import config_text, load_case
-    from cases.figures import CONFIG
-    from cases.runner import coupling_config, staging_dir
-    from coupling.runfile import write_run
 
     source = args.run_dir
     run_file(source)

@@ -12,12 +12,10 @@ import argparse
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from cases.errors import CaseError, RunFolderError
-
-if TYPE_CHECKING:
-    from coupling.runfile import RunData
+from coupling.errors import RunFileError
+from coupling.runfile import RunData, read_run
 
 RUN_FILE = "run.h5"
 
@@ -51,8 +49,6 @@ def run_file(folder: Path) -> Path:
 
 def read(folder: Path, *, checkpoint: bool = False) -> RunData:
     """The run of ``folder`` (its REV states only with ``checkpoint``)."""
-    from coupling.errors import RunFileError
-    from coupling.runfile import read_run
 
     try:
         return read_run(run_file(folder), checkpoint=checkpoint)
@@ -73,7 +69,8 @@ def with_checkpoint(folder: Path, view: str) -> RunData:
 
 def case_of(folder: Path):
     """The resolved case of the run folder (its config.toml), as a CaseConfig."""
-    from cases.figures import run_case_of
+
+    from cases.figures import run_case_of  # loads matplotlib: only for the views that need the case
 
     return run_case_of(folder)
 

@@ -20,9 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
+from cases import build
+from cases.build import make_mesh
 from cases.errors import CaseError
 from cases.inspect_folder import View, case_of, read, run_file, with_checkpoint
+from cases.runner import make_material, with_pool, with_workers
+from coupling.exchange import PoolCall
+from coupling.pools import owner_of
+from fem.assembly import Assembler
+from fem.errors import ConvergenceError
 from fem.observer import AttemptEnded, AttemptStarted, Cut, IterateEvaluated, LineSearchTrial, Recording, StepLength
+from fem.solver import SolverState, solve
 
 
 class _Enough(Exception):
@@ -43,10 +51,6 @@ class Rerun:
 def rerun(folder: Path, options: argparse.Namespace, steps: int, observer=None, timing=None) -> Rerun:
     """Run ``steps`` steps of the folder's case again (options.start: from the checkpoint or the start),
     with pool options.pool and options.workers when given, telling ``observer`` (fem) and ``timing`` (pool)."""
-    from cases import build
-    from cases.runner import make_material, with_pool, with_workers
-    from fem.errors import ConvergenceError
-    from fem.solver import SolverState, solve
 
     case = with_pool(with_workers(case_of(folder), options.workers), options.pool)
     if case.pool.kind == "mpi":
@@ -102,8 +106,6 @@ def show_newton(folder: Path, options: argparse.Namespace) -> list[str]:
     started it (the step's first, a cut, the fresh tangent, stabilised), each iterate's relative residual
     and largest |F - F_committed| over the Gauss points, the step length taken and the line-search trials
     (s: the measure's ratio to its value at s = 0), and how the attempt ended."""
-    from cases.build import make_mesh
-    from fem.assembly import Assembler
 
     recording = Recording()
     done = rerun(folder, options, options.steps, observer=recording)
@@ -145,7 +147,6 @@ def split_by_weight(weights: np.ndarray, n_workers: int) -> np.ndarray:
 def _recorded(folder: Path, n_workers: int) -> list[str]:
     """What run.h5 says of the split: REV runs per worker, YADE's share of the wall time, and the split a
     point's cost (its summed max|dF| per step, to which its DEM steps are proportional) would allow."""
-    from coupling.pools import owner_of
 
     run = read(folder)
     wall, yade = np.nansum(run.column("wall_time")[1:]), np.nansum(run.column("yade_time")[1:])
@@ -214,7 +215,6 @@ def show_balance(folder: Path, options: argparse.Namespace) -> list[str]:
     memory, from the start or --from checkpoint; with --pool and --workers) and times every pool call: the
     FEM process outside them, each worker's own time, REV runs and DEM steps, and the makespan of the
     evaluations against the mean worker's (what a perfect split would take)."""
-    from coupling.exchange import PoolCall
 
     lines = _recorded(folder, options.workers or 2)
     if options.rerun:

@@ -19,12 +19,13 @@ import numpy as np
 
 from cases.errors import CaseError
 from cases.inspect_folder import View, case_of, numbers, points, positive, with_checkpoint
+from cases.runner import material_options
+from coupling.tangent import DEFAULT_DELTA, UNIT_DIRECTIONS
+from yade_rev import RevState, make_rev
 
 
 def revs_of(case, n_gauss_points: int):
     """spec key -> the Rev of that sample (one per seed with pool.heterogeneous_seeds), made when first asked."""
-    from cases.runner import material_options
-    from yade_rev import make_rev
 
     seeds = material_options(case, n_gauss_points).get("seeds") or [case.rev_spec.seed]
     specs = {spec.key(): spec for spec in (dataclasses.replace(case.rev_spec, seed=seed) for seed in set(seeds))}
@@ -41,7 +42,6 @@ def revs_of(case, n_gauss_points: int):
 def forward_tangent(rev, state, P0: np.ndarray, delta: float, n_steps: int | None = None) -> np.ndarray:
     """The forward tangent dP/dF at ``state`` (4 x 4, components (0,0), (0,1), (1,0), (1,1)): 4 runs of
     ``delta`` from it against P0 (2, 2), of ``n_steps`` each (default: as many as the increment asks)."""
-    from coupling.tangent import UNIT_DIRECTIONS
 
     columns = [
         (rev.advance(state, delta * e, keep_state=False, n_steps=n_steps)[0].P - P0).reshape(4) / delta
@@ -68,7 +68,6 @@ def analyse(ts: np.ndarray, P: np.ndarray, direction: np.ndarray) -> tuple[float
 
 def _states(folder: Path, options: argparse.Namespace, view: str):
     """The case (with the chosen relaxation), the run, and (Gauss point, its committed RevState) to rerun."""
-    from yade_rev import RevState
 
     case = case_of(folder)
     relax = getattr(options, "relax", "case")
@@ -93,7 +92,6 @@ def show_stuck(folder: Path, options: argparse.Namespace) -> list[str]:
     (t < 0); min eig/max is the smallest eigenvalue of the symmetric part of the forward tangent (4 more
     runs) over its largest (negative: the point softens). --relax reruns with the case's quasi-static
     protocol, without relaxation (none) or with yade_rev's default one (relaxed)."""
-    from coupling.tangent import DEFAULT_DELTA
 
     positive(options.span, "--span")
     if options.points < 3:
@@ -138,7 +136,6 @@ def show_drift(folder: Path, options: argparse.Namespace) -> list[str]:
     itself (no run), but any other increment, however small, runs at least min_steps steps over which an
     unrelaxed state goes on moving. --tangent: also the forward tangent's largest entry (in sigma0) before
     and after the longest run, each from runs of min_steps steps against one at dF = 0."""
-    from coupling.tangent import DEFAULT_DELTA
 
     steps = numbers(options.steps, "--steps")
     case, run, states = _states(folder, options, "drift")

@@ -17,7 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from cases.build import make_mesh
 from cases.inspect_folder import View, case_of, positive, read
+from cases.results import stabilised_steps
+from fem.assembly import Assembler
+from fem.materials import SaintVenantKirchhoff
 
 
 def _flags(run, k: int) -> str:
@@ -94,8 +98,6 @@ def show_steps(folder: Path, options: argparse.Namespace) -> list[str]:
 
 def step_work(folder: Path, run) -> np.ndarray:
     """(n_records,) the work f_int . du of each record's step from the fields (0 for record 0)."""
-    from cases.build import make_mesh
-    from fem.assembly import Assembler
 
     assembler = Assembler(make_mesh(case_of(folder)))
     u, P = run.field("u"), run.field("P")
@@ -109,7 +111,6 @@ def show_work(folder: Path, options: argparse.Namespace) -> list[str]:
     """Every step's work f_int . du recomputed from the saved fields (f_int assembled from each record's P,
     du its displacement increment), checked against run.h5's own, the stabilised steps with those after
     them, and the springs' work (the energy the stabilisation held back) as a share of the run's work."""
-    from cases.results import stabilised_steps
 
     run = read(folder)
     work = step_work(folder, run)
@@ -146,9 +147,6 @@ def zero_modes(case, dead: list[int]) -> tuple[int, int]:
     """Zero eigenvalues (below 1e-10 of the largest with every point alive) of the case's stiffness with the
     Gauss points ``dead`` without stiffness and an isotropic one (lambda = mu = 1) elsewhere, the fixed and
     platen components held; and the number of free DOFs."""
-    from cases.build import make_mesh
-    from fem.assembly import Assembler
-    from fem.materials import SaintVenantKirchhoff
 
     mesh = make_mesh(case)
     assembler = Assembler(mesh)

@@ -19,10 +19,12 @@ from pathlib import Path
 
 from cases.config import CaseConfig, case_table
 from cases.errors import RunFolderError
-from cases.figures import CONFIG
 from cases.schema import table_of
 from coupling.errors import RunFileError
 from coupling.runfile import read_run
+
+#: The resolved case of a run, in its folder (the case to resume, plot or inspect it with).
+CONFIG = "config.toml"
 
 logger = logging.getLogger(__name__)
 

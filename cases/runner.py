@@ -19,10 +19,9 @@ import coupling
 from cases import build, direct
 from cases.config import CaseConfig, config_text
 from cases.errors import CaseError, RunFolderError
-from cases.figures import CONFIG, plot_run
 from cases.mechanics import shear_strain
 from cases.results import stabilised_steps
-from cases.run_folder import check_out, clear_unfinished, coupling_config, publish, run_lock, saved_config
+from cases.run_folder import CONFIG, check_out, clear_unfinished, coupling_config, publish, run_lock, saved_config
 from coupling.run import finish_run, material_arguments, open_run, solve_run
 from fem.errors import ConvergenceError
 from fem.output import write_xdmf
@@ -131,6 +130,8 @@ def _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, c
             run = _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir, trust_states=trust_states)
             _write_xdmf(stage, run)
         if plots:
+            from cases.figures import plot_run  # matplotlib: loaded when a run draws, not by every importer
+
             for path in plot_run(stage, run=run):
                 logger.info("figure %s", out / path.name)
         logger.info("run finished in %.1f s", time.perf_counter() - started)

@@ -21,9 +21,10 @@ import sys
 from pathlib import Path
 
 from cases.errors import CaseError
-from cases.figures import CONFIG, curves_of, read_folder_run, run_case_of
+from cases.figures import curves_of, read_folder_run, run_case_of
 from cases.provenance import ROOT, Provenance, header
 from cases.report import PAPER_CASES, run_numbers
+from cases.run_folder import CONFIG
 
 DOCS = ROOT / "docs" / "validation"
 NUMBERS = "numbers.json"
