@@ -59,6 +59,7 @@ YADE_FREE = (
     "cases/test_cases_stabilised.py",
     "cases/test_cases_structure.py",
     "test_docs.py",
+    "test_foundation.py",
     "test_markers.py",
     "markers_probe.py",
 )

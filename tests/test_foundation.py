@@ -211,11 +211,13 @@ def test_interpreter_is_debians():
     )
 
 
+@pytest.mark.needs_yade
 def test_all_packages_import_under_plain_python():
     probe = _run("import yade_rev, fem, coupling, cases; yade_rev.yade(); print('ok')")
     assert probe.returncode == 0 and probe.stdout.strip().endswith("ok"), probe.stderr
 
 
+@pytest.mark.needs_yade
 def test_missing_yade_names_the_fix(tmp_path):
     env = {**os.environ, "YADE_PY_PATH": str(tmp_path / "nowhere")}
     probe = _run("import yade_rev", env=env)
@@ -224,6 +226,7 @@ def test_missing_yade_names_the_fix(tmp_path):
     assert "make deps" in probe.stderr and str(tmp_path / "nowhere") in probe.stderr
 
 
+@pytest.mark.needs_yade
 def test_one_yade_thread_by_default():
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "YADE_REV_THREADS")}
     probe = _run("import yade_rev; print(yade_rev.yade().Omega().numThreads)", env=env)
@@ -231,6 +234,7 @@ def test_one_yade_thread_by_default():
     assert probe.stdout.strip().splitlines()[-1] == "1"
 
 
+@pytest.mark.needs_yade
 def test_one_yade_thread_even_after_a_library_started_openmp():
     """matplotlib.pyplot starts the OpenMP runtime with one thread per core before YADE loads (the CLI
     imports it for its figures); YADE must still get one thread (the CLI's direct DEM ran on 2 before)."""
@@ -241,6 +245,7 @@ def test_one_yade_thread_even_after_a_library_started_openmp():
     assert probe.stdout.strip().splitlines()[-1] == "1"
 
 
+@pytest.mark.needs_yade
 def test_one_blas_thread_once_yade_is_loaded():
     """numpy's OpenBLAS starts one thread per core unless told (measured: a 2 x 2 inverse took 3.8 ms on a
     busy 2-core machine against 2.4 us on one thread); loading YADE sets it to one, the companion without
@@ -257,6 +262,7 @@ def test_one_blas_thread_once_yade_is_loaded():
     assert companion.stdout.strip().splitlines()[-1] == str(os.cpu_count())
 
 
+@pytest.mark.needs_yade
 def test_yade_launcher_imports_yade_rev():
     launcher = "/usr/bin/yade"
     if not os.path.exists(launcher):
