@@ -208,11 +208,11 @@ def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None
         run_case(case, folder, resume=resume, cache_dir=cache_dir)
         logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
         run = read_folder_run(folder)
-    _add_twin(folder, cache_dir)
+    add_twin(folder, cache_dir)
     return entry(name, folder, run)
 
 
-def _add_twin(folder: Path, cache_dir: Path | None) -> None:
+def add_twin(folder: Path, cache_dir: Path | None) -> None:
     """The relaxed twin (cases.direct.TWIN_FILE) of a homogeneous run whose REVs relax after every step: its
     direct DEM at the run's own settings, relaxed before every record, one record per load step. A run that
     does not relax (the shipped cases) loads as its direct DEM does: that one is its twin."""

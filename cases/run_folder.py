@@ -71,7 +71,7 @@ def _checkpoint_step(stage: Path) -> int | None:
 def _check_resumable(stage: Path, case: CaseConfig) -> None:
     """Refuse a resume of another configuration, naming the differing settings, before anything is loaded."""
     saved = saved_config(stage)
-    differing = sorted(_differences(saved, coupling_config(case), defaults=_default_tables(case)))
+    differing = sorted(settings_differences(saved, coupling_config(case), defaults=default_tables(case)))
     if differing:
         shown = ", ".join(differing[:6]) + (f" and {len(differing) - 6} more" if len(differing) > 6 else "")
         raise RunFolderError(
@@ -87,7 +87,7 @@ def saved_config(stage: Path) -> dict:
         raise RunFolderError(f"--resume: {error}") from None
 
 
-def _differences(a, b, prefix: str = "", defaults=None) -> set[str]:
+def settings_differences(a, b, prefix: str = "", defaults=None) -> set[str]:
     """Dotted keys whose values differ between two nested tables (a: the saved one). A key the saved table
     lacks is no difference when b holds its default (``defaults``, same nesting): a setting added since the
     run started, at the value that keeps the behaviour the run had."""
@@ -99,11 +99,11 @@ def _differences(a, b, prefix: str = "", defaults=None) -> set[str]:
         if key not in a and key in defaults and b.get(key) == defaults[key]:
             continue
         missing = {} if key not in a and isinstance(b.get(key), dict) else None  # a whole section added
-        out |= _differences(a.get(key, missing), b.get(key), f"{prefix}{key}.", defaults.get(key))
+        out |= settings_differences(a.get(key, missing), b.get(key), f"{prefix}{key}.", defaults.get(key))
     return out
 
 
-def _default_tables(case: CaseConfig) -> dict:
+def default_tables(case: CaseConfig) -> dict:
     """The default values of the settings sections that have them, nested as in coupling_config."""
     return {
         "solver": {**table_of(type(case.newton)()), "stepping": table_of(type(case.stepping)(), skip=("n_steps",))},

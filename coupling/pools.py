@@ -116,6 +116,11 @@ class ProcessPool(Exchanging):
         os.close(from_worker_w)
         return _Duplex(Connection(to_worker_w, readable=False), Connection(from_worker_r, writable=False)), process
 
+    @property
+    def worker_pids(self) -> list[int]:
+        """The process ids of the workers, by worker index (to watch them: memory, allocator, lifetime)."""
+        return [process.pid for process in self._processes]
+
     def replace(self, worker: int) -> None:
         """Start a fresh process for ``worker`` (a dead one; a live one is killed): it holds no state until
         the caller sends it a Setup. It never inherits an injected fault (FAULT_ENV)."""

@@ -10,13 +10,13 @@ import sys
 
 
 def test_imports_yade_in_this_process():
-    from yade_rev._finder import yade
+    from yade_rev import yade
 
     yade()
 
 
 def test_imports_yade_in_a_child_and_ignores_the_failure():
-    code = "from yade_rev._finder import yade; yade()"
+    code = "from yade_rev import yade; yade()"
     subprocess.run([sys.executable, "-c", code], capture_output=True, check=False, timeout=120)
 
 

@@ -142,16 +142,16 @@ def test_the_report_adds_the_relaxed_twin_of_a_run_that_relaxes(runs, tmp_path):
     FEM x DEM follows it closer than the continuously loaded direct DEM (undrained: the path is kinematic,
     the twin exact). A run that does not relax (the shipped settings), or is not homogeneous, gets none."""
     from cases import direct
-    from cases.report import _add_twin
+    from cases.report import add_twin
 
     for name in ("biaxial-undrained", "biaxial-drained-rough"):
-        _add_twin(runs[name][0], None)
+        add_twin(runs[name][0], None)
         assert not (runs[name][0] / direct.TWIN_FILE).exists()
     relaxed = ["--set", "rev.quasi_static.min_relax_steps=100", "--set", "rev.quasi_static.max_relax_steps=20000"]
     out = tmp_path / "relaxed"
     proc = cli("run", "biaxial-undrained", "--out", str(out), *TINY, *relaxed)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    _add_twin(out, None)
+    add_twin(out, None)
     curves = curves_of(out)
     assert len(curves["twin"].eps_a) == 3  # the reference and one record per load step
     to_twin = deviation(curves["fem"], curves["twin"])["per_record"][1:]

@@ -119,15 +119,15 @@ def test_a_setting_added_since_the_run_started_does_not_block_its_resume():
     """A run saved before a setting existed resumes when the setting holds its default (the behaviour the
     run had), and not when it holds another value."""
     from cases.config import load_case
-    from cases.run_folder import _default_tables, _differences, coupling_config
+    from cases.run_folder import coupling_config, default_tables, settings_differences
 
     case = load_case("biaxial-drained-rough")
     current = coupling_config(case)
     saved = json.loads(json.dumps(current))
     del saved["solver"]["floor_correction"]  # written by a version without it
-    assert _differences(saved, current, defaults=_default_tables(case)) == set()
+    assert settings_differences(saved, current, defaults=default_tables(case)) == set()
     current["solver"]["floor_correction"] = 0.5
-    assert _differences(saved, current, defaults=_default_tables(case)) == {"solver.floor_correction"}
+    assert settings_differences(saved, current, defaults=default_tables(case)) == {"solver.floor_correction"}
 
 
 def test_the_seeding_of_the_gauss_points_is_part_of_a_runs_identity():
@@ -136,14 +136,14 @@ def test_the_seeding_of_the_gauss_points_is_part_of_a_runs_identity():
     from dataclasses import replace
 
     from cases.config import load_case
-    from cases.run_folder import _default_tables, _differences, coupling_config
+    from cases.run_folder import coupling_config, default_tables, settings_differences
 
     case = load_case("biaxial-drained-localising", preset="quick")
     seeded = coupling_config(case)
     assert seeded["pool"] == {"heterogeneous_seeds": True}
     shared = replace(case, pool=replace(case.pool, heterogeneous_seeds=False, workers=2, kind="inprocess"))
-    assert _differences(seeded, coupling_config(shared)) == {"pool.heterogeneous_seeds"}
+    assert settings_differences(seeded, coupling_config(shared)) == {"pool.heterogeneous_seeds"}
     old = json.loads(json.dumps(seeded))
     del old["pool"]
-    assert _differences(old, coupling_config(shared), defaults=_default_tables(case)) == set()
-    assert _differences(old, seeded, defaults=_default_tables(case)) == {"pool.heterogeneous_seeds"}
+    assert settings_differences(old, coupling_config(shared), defaults=default_tables(case)) == set()
+    assert settings_differences(old, seeded, defaults=default_tables(case)) == {"pool.heterogeneous_seeds"}

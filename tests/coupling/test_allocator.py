@@ -18,7 +18,7 @@ needs_jemalloc = pytest.mark.skipif(
 
 def _worker_allocator_and_outputs(spec, cache, F):
     with DemMaterial(spec, 2, pool="process", workers=1, cache_dir=cache) as material:
-        used = allocator.in_use(material.pool._processes[0].pid)
+        used = allocator.in_use(material.pool.worker_pids[0])
         P, A = material.evaluate(F)
         material.commit()
         P2, _ = material.evaluate(F + (F - np.eye(2)))

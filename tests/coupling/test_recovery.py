@@ -12,7 +12,7 @@ from coupling.errors import WorkerError
 from coupling.pools import FAULT_ENV
 from fem.solver import Stepping, solve
 from tests.coupling.reproduce import assert_reproduced
-from tests.coupling.test_run import NEWTON, _drained
+from tests.coupling.test_run import NEWTON, drained_problem
 
 
 def _run(spec, cache, monkeypatch, fault: str | None):
@@ -21,7 +21,7 @@ def _run(spec, cache, monkeypatch, fault: str | None):
     else:
         monkeypatch.setenv(FAULT_ENV, fault)
     with DemMaterial(spec, 4, pool="process", workers=2, cache_dir=cache) as material:
-        result = solve(_drained(material, spec.sigma0), Stepping(n_steps=2, min_increment=0.1), NEWTON)
+        result = solve(drained_problem(material, spec.sigma0), Stepping(n_steps=2, min_increment=0.1), NEWTON)
         return result, material._recovery.replacements, material.stats.total.runs
 
 
@@ -55,7 +55,7 @@ def test_without_a_replaceable_pool_a_dead_worker_stops_the_run(small_spec, rev_
     with DemMaterial(small_spec, 4, pool="process", workers=2, cache_dir=rev_cache) as material:
         material._recovery.enabled = False
         with pytest.raises(WorkerError, match="worker 1: died"):
-            solve(_drained(material, small_spec.sigma0), Stepping(n_steps=2, min_increment=0.1), NEWTON)
+            solve(drained_problem(material, small_spec.sigma0), Stepping(n_steps=2, min_increment=0.1), NEWTON)
 
 
 def test_the_fault_variable_is_read_per_worker():

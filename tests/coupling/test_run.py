@@ -25,7 +25,7 @@ NEWTON = NewtonSettings(
 )
 
 
-def _drained(material, sigma0, strain=0.002):
+def drained_problem(material, sigma0, strain=0.002):
     """Upper-left quarter of a drained biaxial test on one Q8 element (symmetry right and bottom)."""
     mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
     conditions = (
@@ -40,7 +40,7 @@ def _drained(material, sigma0, strain=0.002):
 def test_one_element_drained_step_converges(small_spec, rev_cache):
     mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
     with DemMaterial(small_spec, mesh.n_gauss_points, pool="inprocess", cache_dir=rev_cache) as material:
-        result = solve(_drained(material, small_spec.sigma0), Stepping(n_steps=2), NEWTON)
+        result = solve(drained_problem(material, small_spec.sigma0), Stepping(n_steps=2), NEWTON)
     sigma0 = small_spec.sigma0
     for record in result.history:
         assert record.residuals[-1] <= 1e-3
@@ -71,7 +71,7 @@ def uninterrupted(small_spec, rev_cache, tmp_path_factory):
     out = tmp_path_factory.mktemp("full")
     with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
         output = run_two_scale(
-            _drained(material, small_spec.sigma0),
+            drained_problem(material, small_spec.sigma0),
             Stepping(n_steps=3),
             NEWTON,
             out,
@@ -133,7 +133,9 @@ class _WatchingMaterial:
 def test_run_file_is_rewritten_after_every_step(small_spec, rev_cache, tmp_path):
     with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
         watching = _WatchingMaterial(material, tmp_path / "run.h5")
-        run_two_scale(_drained(watching, small_spec.sigma0), Stepping(n_steps=3), NEWTON, tmp_path, checkpoint_every=5)
+        run_two_scale(
+            drained_problem(watching, small_spec.sigma0), Stepping(n_steps=3), NEWTON, tmp_path, checkpoint_every=5
+        )
     # commits of steps 2 and 3 find the records up to the step before, and the checkpoint of step 1 (taken
     # whatever K says, here 5: an early failure leaves a resumable point)
     assert watching.seen == [(2, True), (3, True)], watching.seen
@@ -144,7 +146,7 @@ def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, unin
     config = {"case": "test"}
     with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache) as material:
         run_two_scale(
-            _drained(material, small_spec.sigma0),
+            drained_problem(material, small_spec.sigma0),
             Stepping(load_factors=(1 / 3, 2 / 3)),
             NEWTON,
             tmp_path,
@@ -157,7 +159,7 @@ def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, unin
         small_spec, 4, pool="inprocess", cache_dir=rev_cache, **material_arguments(tmp_path / "run.h5")
     ) as material:
         resumed = run_two_scale(
-            _drained(material, small_spec.sigma0),
+            drained_problem(material, small_spec.sigma0),
             Stepping(n_steps=3),
             NEWTON,
             tmp_path,
@@ -182,7 +184,7 @@ def test_resume_refuses_another_configuration(small_spec, rev_cache, uninterrupt
         pytest.raises(CheckpointError, match="another configuration"),
     ):
         run_two_scale(
-            _drained(material, small_spec.sigma0),
+            drained_problem(material, small_spec.sigma0),
             Stepping(n_steps=3),
             NEWTON,
             uninterrupted.path.parent,
@@ -194,7 +196,7 @@ def test_resume_refuses_another_configuration(small_spec, rev_cache, uninterrupt
 def test_progress_line_shows_runs_and_the_split_between_workers(small_spec, rev_cache, tmp_path, caplog):
     caplog.set_level("INFO", logger="coupling.run")
     with DemMaterial(small_spec, 4, pool="process", workers=2, cache_dir=rev_cache) as material:
-        run_two_scale(_drained(material, small_spec.sigma0), Stepping(n_steps=1), NEWTON, tmp_path, config={})
+        run_two_scale(drained_problem(material, small_spec.sigma0), Stepping(n_steps=1), NEWTON, tmp_path, config={})
         split = [w.runs for w in material.stats.per_worker]
     lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("step 1 ")]
     assert len(lines) == 1, caplog.text
@@ -232,7 +234,7 @@ def test_a_secant_run_resumes_bitwise_with_its_tangent_memory(small_spec, rev_ca
             small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", step_chord=step_chord, **arguments
         ) as m:
             return run_two_scale(
-                _drained(m, small_spec.sigma0), stepping, NEWTON, out, checkpoint_every=2,
+                drained_problem(m, small_spec.sigma0), stepping, NEWTON, out, checkpoint_every=2,
                 resume="states" in arguments, config={"case": "secant"},
             )  # fmt: skip
 
@@ -281,7 +283,7 @@ def test_a_stopped_run_is_checkpointed_at_its_last_converged_step(small_spec, re
         failing = _FailingAfter(material, 2)
         with pytest.raises(ConvergenceError, match="planted failure"):
             run_two_scale(
-                _drained(failing, small_spec.sigma0), Stepping(n_steps=3), NEWTON, tmp_path, checkpoint_every=5
+                drained_problem(failing, small_spec.sigma0), Stepping(n_steps=3), NEWTON, tmp_path, checkpoint_every=5
             )
     data = read_run(tmp_path / "run.h5")
     assert data.status == "stopped" and data.n_records == 3

@@ -20,7 +20,7 @@ from coupling.pools import ProcessPool
 from coupling.protocol import Setup
 from yade_rev import RevSpec
 pool = ProcessPool(1)
-print(pool._processes[0].pid, flush=True)
+print(pool.worker_pids[0], flush=True)
 setup = Setup(gauss_points=(0,), spec=RevSpec(n_discs=400, seed=12345).to_dict(), cache_dir=sys.argv[1])
 threading.Thread(target=pool.setup, args=([setup],), daemon=True).start()
 time.sleep(600)
