@@ -20,10 +20,11 @@ from cases.errors import CaseError, RunFolderError
 from cases.inspect_folder import View, read, run_file
 from cases.inspect_rerun import VIEWS as RERUN_VIEWS
 from cases.inspect_revs import VIEWS as REV_VIEWS
+from cases.inspect_runs import VIEWS as RUNS_VIEWS
 from cases.run_folder import CONFIG, coupling_config, staging_dir
 from coupling.runfile import write_run
 
-VIEWS: dict[str, View] = {view.name: view for view in (*inspect_steps.VIEWS, *REV_VIEWS, *RERUN_VIEWS)}
+VIEWS: dict[str, View] = {view.name: view for view in (*inspect_steps.VIEWS, *REV_VIEWS, *RERUN_VIEWS, *RUNS_VIEWS)}
 
 
 def add_parsers(sub) -> None:

@@ -225,7 +225,7 @@ def show_balance(folder: Path, options: argparse.Namespace) -> list[str]:
     return lines
 
 
-def _rerun_options(parser: argparse.ArgumentParser, start: str) -> None:
+def rerun_options(parser: argparse.ArgumentParser, start: str) -> None:
     parser.add_argument(
         "--from", dest="start", choices=("checkpoint", "start"), default=start, help=f"where to rerun from ({start})"
     )
@@ -238,12 +238,12 @@ def _rerun_options(parser: argparse.ArgumentParser, start: str) -> None:
 
 def _newton_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=1, help="steps to rerun (default 1)")
-    _rerun_options(parser, "checkpoint")
+    rerun_options(parser, "checkpoint")
 
 
 def _balance_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rerun", type=int, default=0, metavar="N", help="run N steps of the case again, timed")
-    _rerun_options(parser, "start")
+    rerun_options(parser, "start")
 
 
 VIEWS = (

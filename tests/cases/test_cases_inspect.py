@@ -111,6 +111,20 @@ def test_newton_shows_every_iterate_of_the_rerun_steps(folder, inspect):
     assert sum(line.strip().startswith("done: converged") for line in lines) == 2
 
 
+def test_runs_gives_every_rev_run_of_the_rerun_steps_to_what_asked_for_it(folder, inspect):
+    code, lines, _ = inspect("runs", "--steps", "2")
+    assert code == 0 and "2 committed step(s) rerun from the start" in lines[0]
+    rows = {line[:22].strip(): line[22:].split() for line in lines[2:] if line.startswith("  ")}
+    # The rerun is the run's first two steps, bitwise: its runs, category by category, add up to run.h5's.
+    recorded = int(_run(folder).column("rev_runs")[1:3].sum())
+    assert int(rows["all"][0]) == recorded > 0
+    assert sum(int(rows[name][0]) for name in ("predictor", "iterates", "tangents on demand", "line-search trials",
+                                                 "failed attempts", "outside attempts")) == recorded  # fmt: skip
+    assert int(rows["iterates"][0]) > 0
+    n_gp = 4  # one Q8 element
+    assert float(rows["all"][1]) == pytest.approx(recorded / (n_gp * 2), abs=0.01)
+
+
 def test_balance_reads_the_split_and_times_a_rerun(folder, inspect):
     code, lines, _ = inspect("balance")
     runs = int(_run(folder).column("rev_runs")[1:].sum())
