@@ -7,7 +7,9 @@ evaluation's runs and DEM steps; the solver's observer says, right after, what t
 - predictor: the tangent predictor's evaluation at the committed state (with its tangent);
 - iterates: Newton's iterates (their stress, and their tangent unless it is asked on demand);
 - tangents on demand: the tangent of an iterate evaluated only when its correction is computed;
-- line-search trials: the stress-only trials along a correction;
+- line-search trials: the stress-only trials along a correction that the line search did not take (the
+  trial it takes is the next iterate's stress, which the material then answers from its cache: it counts
+  under iterates);
 - failed attempts: everything an attempt did that ended in a cut, a fresh-tangent retry or a stabilised
   retry (the work the step threw away);
 - outside attempts: evaluations between the attempts (the start's, a step's records).
@@ -28,7 +30,7 @@ from cases.build import make_mesh
 from cases.inspect_folder import View, case_of
 from cases.inspect_rerun import rerun, rerun_options
 from coupling.exchange import PoolCall
-from fem.observer import AttemptEnded, AttemptStarted, IterateEvaluated, LinearSolve, LineSearchTrial
+from fem.observer import AttemptEnded, AttemptStarted, IterateEvaluated, LinearSolve, LineSearchTrial, StepLength
 
 #: The categories of the ledger, in the order the view prints them.
 CATEGORIES = (
@@ -39,6 +41,8 @@ CATEGORIES = (
     "failed attempts",
     "outside attempts",
 )
+#: Where a line-search trial's runs wait until the step length taken is known (with the trial's length).
+_TRIAL = "trial"
 
 
 @dataclass
@@ -50,7 +54,7 @@ class RunLedger:
     runs: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CATEGORIES, 0))
     dem_steps: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CATEGORIES, 0))
     _pending: list[PoolCall] = field(default_factory=list)
-    _attempt: list[tuple[str, int, int]] | None = None
+    _attempt: list[tuple] | None = None
 
     def timing(self, call: PoolCall) -> None:
         if call.name == "evaluate":
@@ -65,9 +69,12 @@ class RunLedger:
         elif isinstance(event, LinearSolve):
             self._charge("tangents on demand")
         elif isinstance(event, LineSearchTrial):
-            self._charge("line-search trials")
+            self._charge((_TRIAL, event.s))
+        elif isinstance(event, StepLength):
+            self._settle_trials(event.step_length)
         elif isinstance(event, AttemptEnded):
             self._charge("iterates")  # a failed evaluation ends the attempt without an iterate
+            self._settle_trials(float("nan"))
             for category, runs, steps in self._attempt or ():
                 self._add(category if event.succeeded else "failed attempts", runs, steps)
             self._attempt = None
@@ -76,7 +83,14 @@ class RunLedger:
         """Give what is still pending (evaluations after the last attempt) to "outside attempts"."""
         self._charge("outside attempts")
 
-    def _charge(self, category: str) -> None:
+    def _settle_trials(self, taken: float) -> None:
+        """The trials of the step just taken: the one at the length taken counts as the next iterate's."""
+        for index, (category, runs, steps) in enumerate(self._attempt or ()):
+            if isinstance(category, tuple):
+                kept = "iterates" if category[1] == taken else "line-search trials"
+                self._attempt[index] = (kept, runs, steps)
+
+    def _charge(self, category) -> None:
         for call in self._pending:
             if self._attempt is None:
                 self._add("outside attempts", sum(call.runs), sum(call.dem_steps))
