@@ -102,6 +102,15 @@ def _parser() -> argparse.ArgumentParser:
         description="Draw the figures of a finished run folder into it.",
     )
     pl.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    pl.add_argument(
+        "--gauss-point",
+        type=int,
+        metavar="N",
+        help="draw only the force chains of Gauss point N's REV at the run's checkpoint (force-chains-gp-N.png)",
+    )
+    pl.add_argument(
+        "--trust-states", action="store_true", help="read REV states signed by another user (with --gauss-point)"
+    )
     cp = sub.add_parser(
         "compare",
         help="draw two or more run folders side by side",
@@ -196,6 +205,11 @@ def _dispatch(args) -> int:
         return 0
     if args.command == "run":
         return _run(args)
+    if args.command == "plot" and args.gauss_point is not None:
+        from cases.force_chains import plot_gauss_point
+
+        print(f"figure: {plot_gauss_point(args.run_dir, args.gauss_point, trust_states=args.trust_states)}")
+        return 0
     if args.command == "plot":
         from cases.figures import plot_run
 

@@ -13,13 +13,12 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 import coupling
 from cases import build, direct
 from cases.config import CaseConfig, config_text
 from cases.errors import CaseError, RunFolderError
 from cases.figures import CONFIG, plot_run
+from cases.gauss_points import GAUSS_FILE, write_gauss_xdmf
 from cases.mechanics import shear_strain
 from cases.results import stabilised_steps
 from cases.run_folder import check_out, clear_unfinished, coupling_config, publish, run_lock, saved_config
@@ -221,14 +220,14 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, 
 def _write_xdmf(stage: Path, run) -> None:
     """The ParaView time series (fem.output.write_xdmf) of ``run`` (a coupling.runfile.RunData, in memory):
     u at the nodes; per element, the Gauss-point averages of the Cauchy stress, P, F, the shear strain
-    and the void ratio."""
+    and the micro fields; and every one of them at its Gauss point in gauss.xdmf (cases.gauss_points)."""
     u, F = run.u, run.F
     if u is None or F is None:
         return
     fields = {"cauchy": run.cauchy, "P": run.P, "F": F, "shear_strain": shear_strain(F)}
-    if run.void_ratio is not None and np.ndim(run.void_ratio) == 2:
-        fields["void_ratio"] = run.void_ratio
+    fields.update(run.micro_fields())
     fields = {name: values for name, values in fields.items() if values is not None}
     times = run.column("load_factor")
     write_xdmf(stage / "fields.xdmf", run.nodes, run.elements, run.element_type, times, u, fields)
     logger.info("wrote %s (and fields.h5) for ParaView", stage / "fields.xdmf")
+    write_gauss_xdmf(stage / GAUSS_FILE, run, fields)

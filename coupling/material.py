@@ -23,7 +23,7 @@ from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, MaterialStats, Setup
 from coupling.recovery import Recovery
 from fem.errors import MaterialFailure
-from yade_rev import limit_blas_threads
+from yade_rev import limit_blas_threads, micro
 
 log = logging.getLogger(__name__)
 
@@ -126,7 +126,7 @@ class DemMaterial:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
         self._no_trial()
         self._held = HeldTangent(self.strategy, self.n_gauss_points, step_chord, tangent_memory or {})
-        self.void_ratio = np.full(self.n_gauss_points, np.nan)
+        self.micro = micro.absent(self.n_gauss_points)  # the committed states' micro measures (n_gp,) records
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
         # Identical points get identical answers across workers (coupling.identity); with dedupe only.
         known_keys = None if states is None else states[0]
@@ -138,10 +138,10 @@ class DemMaterial:
         self._setup(cache_dir, threads, states)
 
     def _no_trial(self) -> None:
-        """No trial evaluated yet: its F, P (n_gp, 2, 2), void ratios (n_gp,), noise and increments."""
+        """No trial evaluated yet: its F, P (n_gp, 2, 2), micro measures (n_gp,), noise and increments."""
         self._trial_F: np.ndarray | None = None
         self._trial_P: np.ndarray | None = None
-        self._trial_void_ratio: np.ndarray | None = None
+        self._trial_micro: np.ndarray | None = None
         self._trial_noise: np.ndarray | None = None
         self._trial_increments: np.ndarray | None = None
 
@@ -206,16 +206,16 @@ class DemMaterial:
             if not error.material:
                 raise
             raise MaterialFailure(f"a REV could not follow its increment ({error})") from error
-        P, perturbed, stiffness, void_ratio, noise = self._gather(replies, len(offsets), want_stiffness)
+        P, perturbed, stiffness, measured, noise = self._gather(replies, len(offsets), want_stiffness)
         if same is not None:
-            P, perturbed, void_ratio, noise = P[same], perturbed[same], void_ratio[same], noise[same]
+            P, perturbed, measured, noise = P[same], perturbed[same], measured[same], noise[same]
             stiffness = None if stiffness is None else stiffness[same]
         self._trial_increments = increments
         self.stats.last.wall_time = time.perf_counter() - started
         self.stats.total.add(self.stats.last)
         self.stats.evaluations += 1
         self._trial_F = F.copy()
-        self._trial_void_ratio = void_ratio
+        self._trial_micro = measured
         self._trial_noise = noise
         self._trial_P = P
         self._held.learn(increments, P)
@@ -264,12 +264,12 @@ class DemMaterial:
 
     def _gather(self, replies, n_offsets: int, want_stiffness: bool):
         """The workers' replies as P (n_gp, 2, 2), perturbed P (n_gp, m, 2, 2), stiffness (n_gp, 2, 2, 2, 2)
-        or None, void ratios (n_gp,), stress noise (n_gp, 2, 2); their cost goes to stats.last (wall time
-        excluded) and per_worker."""
+        or None, micro measures (n_gp,) (yade_rev.micro records), stress noise (n_gp, 2, 2); their cost goes to
+        stats.last (wall time excluded) and per_worker."""
         P = np.empty((self.n_gauss_points, 2, 2))
         perturbed = np.empty((self.n_gauss_points, n_offsets, 2, 2))
         stiffness = np.empty((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
-        void_ratio = np.empty(self.n_gauss_points)
+        measured = micro.absent(self.n_gauss_points)
         noise = np.zeros((self.n_gauss_points, 2, 2))
         call = CallStats()
         for worker, (points, reply) in enumerate(zip(self._points, replies, strict=True)):
@@ -277,7 +277,7 @@ class DemMaterial:
                 continue
             P[points] = reply.stress
             perturbed[points] = reply.perturbed
-            void_ratio[points] = reply.void_ratio
+            measured[points] = reply.micro
             if reply.stress_noise is not None:
                 noise[points] = reply.stress_noise
             if want_stiffness:
@@ -285,7 +285,16 @@ class DemMaterial:
             call.add(dataclasses.replace(reply.stats, wall_time=0.0))
             self.stats.per_worker[worker].add(reply.stats)
         self.stats.last = call
-        return P, perturbed, stiffness, void_ratio, noise
+        return P, perturbed, stiffness, measured, noise
+
+    @property
+    def void_ratio(self) -> np.ndarray:
+        """(n_gp,) the committed states' void ratios (NaN before the first commit)."""
+        return self.micro["void_ratio"]
+
+    @property
+    def _trial_void_ratio(self) -> np.ndarray | None:
+        return None if self._trial_micro is None else self._trial_micro["void_ratio"]
 
     def stress_noise(self) -> np.ndarray | None:
         """(n_gp, 2, 2) how much each REV's relaxed P still moved at the end of the last evaluation's
@@ -300,7 +309,7 @@ class DemMaterial:
         if self._identity is not None:
             self._identity.commit(self._trial_increments)
         self.committed_F = self._trial_F
-        self.void_ratio = self._trial_void_ratio
+        self.micro = self._trial_micro
         self._trial_F = None
         self._held.commit(self._trial_increments, self._trial_P)
 

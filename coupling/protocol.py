@@ -119,14 +119,16 @@ class EvaluateReply:
 
     stress: (n, 2, 2) first Piola-Kirchhoff P after the main run; perturbed: (n, m, 2, 2) P after
     each offset run; stiffness: (n, 2, 2, 2, 2) affine contact stiffness S after the main run, or None;
-    stress_noise: (n, 2, 2) the main run's stress noise (yade_rev.relaxation), or None (not measured).
+    stress_noise: (n, 2, 2) the main run's stress noise (yade_rev.relaxation), or None (not measured);
+    micro: (n,) each main run's end's micro measures, records of yade_rev.micro.MICRO_DTYPE (void ratio,
+    coordination, fabric, rotation, sliding fraction: one record a trial, 64 bytes).
     """
 
     worker: int
     stress: np.ndarray
     perturbed: np.ndarray
     stiffness: np.ndarray | None
-    void_ratio: np.ndarray
+    micro: np.ndarray
     stats: CallStats = field(default_factory=CallStats)
     stress_noise: np.ndarray | None = None
     version: int = PROTOCOL_VERSION

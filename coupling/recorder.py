@@ -22,7 +22,7 @@ import numpy as np
 from coupling.errors import RunInterrupted
 from coupling.faults import injected_fault
 from coupling.protocol import CallStats
-from coupling.runfile import Checkpoint, RunData, write_run
+from coupling.runfile import Checkpoint, RunData, material_fields, write_run
 
 # Progress lines are the run's log: one logger for the whole run (coupling.run), wherever they are made.
 log = logging.getLogger("coupling.run")
@@ -158,7 +158,7 @@ class RunRecorder:
                 "F": fields.F,
                 "P": fields.P,
                 "cauchy": fields.cauchy,
-                "void_ratio": self.material.void_ratio,
+                **material_fields(self.material),
             },
         )
         self._log_progress(record, delta, worker_runs, wall, now)

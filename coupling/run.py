@@ -21,7 +21,7 @@ import numpy as np
 
 from coupling.errors import CheckpointError, CouplingError, CouplingSettingsError, RunInterrupted
 from coupling.recorder import STOP, Checkpointable, RunRecorder, history_row, reference_record
-from coupling.runfile import RunData, read_run
+from coupling.runfile import RunData, material_fields, read_run
 from fem import solver as fem_solver
 from fem.errors import ConvergenceError
 from fem.solver import SolverState
@@ -84,7 +84,7 @@ def _reference_data(problem, config: dict) -> RunData:
             "F": np.tile(np.eye(2), (n_gp, 1, 1)),
             "P": np.tile(initial, (n_gp, 1, 1)),
             "cauchy": np.tile(initial, (n_gp, 1, 1)),
-            "void_ratio": material.void_ratio,
+            **material_fields(material),
         },
     )
     return data

@@ -20,7 +20,10 @@ file in the same folder, then a rename) after every converged step and at the en
   ``mean_cauchy`` (n, 2, 2) (row 0: the initial stress), ``worker_runs`` (n, n_workers; a run resumed with
   more workers has zeros in the columns its earlier rows lacked), and
   ``boundary_forces/<set>`` (n, 2) (from row 1: the reference state has no solve);
-- ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp);
+- ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp), and
+  the other micro measures of each committed REV state (yade_rev.micro, docs/user-guide/outputs.md):
+  ``coordination``, ``fabric_anisotropy``, ``fabric_direction``, ``rotation``, ``sliding_fraction`` (n, n_gp),
+  ``fabric`` (n, n_gp, 2, 2) (absent in files before them; row 0, the reference, is NaN);
 - ``checkpoint/`` (optional): the last checkpoint: attribute ``step``, ``solver/`` (fem's SolverState as
   arrays), ``committed_F`` (n_gp, 2, 2), ``gauss_points`` (n_gp,) and ``keys`` (n_gp,) (each point's
   committed REV state key), ``states/<key>`` (each distinct committed state's bytes), ``material/`` (the
@@ -43,11 +46,13 @@ import h5py
 import numpy as np
 
 from coupling.errors import RunFileError
+from yade_rev import micro
 
 FORMAT = 2
 READABLE_FORMATS = (1, 2)
 STATUSES = ("running", "complete", "stopped", "interrupted", "failed")
-FIELDS = ("u", "F", "P", "cauchy", "void_ratio")
+MICRO_FIELDS = tuple(micro.FIELDS)
+FIELDS = ("u", "F", "P", "cauchy", *MICRO_FIELDS)
 
 
 @dataclass
@@ -95,7 +100,7 @@ class RunData:
 
     def append(self, row: dict, forces: dict[str, np.ndarray], fields: dict[str, np.ndarray]) -> None:
         """Add one record: history ``row`` (name -> scalar or array), boundary ``forces`` (set -> (2,)),
-        Gauss-point and nodal ``fields`` (name -> array, see the module docstring). A column the run's
+        Gauss-point and nodal ``fields`` (name -> array, see the module docstring). A column or field the run's
         earlier records lack (a run resumed from an older file) gets NaN (False) in them."""
         before = self.n_records
         for name, value in row.items():
@@ -108,7 +113,10 @@ class RunData:
         for name, value in forces.items():
             self.boundary_forces.setdefault(name, []).append(np.asarray(value, dtype=float))
         for name, value in fields.items():
-            self.fields.setdefault(name, []).append(np.asarray(value, dtype=float))
+            value = np.asarray(value, dtype=float)
+            if name not in self.fields and before:  # a micro field an older file lacks: NaN in its records
+                self.fields[name] = [np.full_like(value, np.nan)] * before
+            self.fields.setdefault(name, []).append(value)
 
     def truncate(self, n_records: int) -> None:
         """Keep the first ``n_records`` records (resuming drops what came after the checkpoint).
@@ -154,6 +162,21 @@ class RunData:
     def void_ratio(self) -> np.ndarray | None:
         """(n_records, n_gp) REV void ratios."""
         return self.field("void_ratio")
+
+    def micro_fields(self) -> dict[str, np.ndarray]:
+        """The micro fields the file holds (MICRO_FIELDS), name -> (n_records, n_gp) or (n_records, n_gp, 2, 2);
+        a field an older file lacks is left out."""
+        stacked = {name: self.field(name) for name in MICRO_FIELDS}
+        return {name: values for name, values in stacked.items() if values is not None}
+
+
+def material_fields(material) -> dict[str, np.ndarray]:
+    """The micro fields (MICRO_FIELDS) of a material's committed states, for a record: its ``micro`` records
+    (yade_rev.micro) when it has them, else its ``void_ratio`` (n_gp,) alone."""
+    records = getattr(material, "micro", None)
+    if records is None:
+        return {"void_ratio": material.void_ratio}
+    return micro.fields(records)
 
 
 def _stacked(values: list | None) -> np.ndarray | None:

@@ -30,7 +30,7 @@ def rest_steps(rev) -> int:
 class Settling:
     """The drift and settling policy of one Gauss-point store's committed states.
 
-    ``states`` (key -> state) and ``readings`` (key -> (void ratio, stress noise (2, 2))) are the store's
+    ``states`` (key -> state) and ``readings`` (key -> (micro measures, stress noise (2, 2))) are the store's
     own tables, shared: a settled state and its reading are written there. ``rev_for(state)`` is the REV
     handle of a state, ``account(result, stats)`` counts a run in a reply's statistics.
     """
@@ -44,7 +44,7 @@ class Settling:
         self.settle_drift = 0.0
         self.settle_windows = 1
         self._drift: dict[str, np.ndarray] = {}  # a committed state's drift (see drift), once measured
-        self._drift_end: dict[str, tuple[object, float, np.ndarray]] = {}  # its run's end, void ratio, P (settle)
+        self._drift_end: dict[str, tuple[object, np.void, np.ndarray]] = {}  # its run's end, micro measures, P (settle)
         self._settled_keys: set[str] = set()  # committed states made by settling: not settled again
 
     def configure(self, drift_floor: bool, settle_drift: float, settle_windows: int) -> None:
@@ -73,7 +73,7 @@ class Settling:
             if self.settle_drift > 0 and committed_key not in self._settled_keys:
                 # Its end may become the committed state (settle): left unsaved until then.
                 result, end = pending_runs.advance(rev, committed, np.zeros((2, 2)), n_steps=n_steps)
-                self._drift_end[committed_key] = (end, rev.void_ratio(), result.P)
+                self._drift_end[committed_key] = (end, rev.micro(), result.P)
             else:
                 result, _ = rev.advance(committed, np.zeros((2, 2)), keep_state=False, n_steps=n_steps)
             self._account(result, stats)
@@ -103,11 +103,11 @@ class Settling:
         how = "settled" if self.settle_windows == 1 else f"settled {self.settle_windows} {self.settle_drift!r}"
         settled_key = state_key(committed_key, how)
         if settled_key not in self._states:
-            saved, void_ratio, windows, last_drift = self._run_on(*drift_end, drift, threshold, stats)
+            saved, measured, windows, last_drift = self._run_on(*drift_end, drift, threshold, stats)
             self._states[settled_key] = saved
             # Its drift is that of the window that ended at it, already run: a drift run of its own would cost
             # one more run per settled point and step, a sixth of a step's runs before the peak.
-            self._readings[settled_key] = (void_ratio, last_drift)
+            self._readings[settled_key] = (measured, last_drift)
             self._drift[settled_key] = last_drift
             stats.settled += 1
             log.info(
@@ -116,11 +116,12 @@ class Settling:
         self._settled_keys.add(settled_key)
         return settled_key
 
-    def _run_on(self, end, void_ratio: float, P: np.ndarray, drift: np.ndarray, threshold: float, stats: CallStats):
-        """The drift run's ``end`` (its void ratio, its P) run on at rest for up to settle_windows - 1 more
-        windows of min_steps while the window before drifted by more than ``threshold`` (|P| units), saved once
-        at the end (yade_rev.pending.run_on); returns the end's RevState, its void ratio, the windows run in all
-        (the drift run that made ``end`` is the first) and the last window's drift (2, 2)."""
+    def _run_on(self, end, measured, P: np.ndarray, drift: np.ndarray, threshold: float, stats: CallStats):
+        """The drift run's ``end`` (its micro measures, yade_rev.micro, and its P) run on at rest for up to
+        settle_windows - 1 more windows of min_steps while the window before drifted by more than ``threshold``
+        (|P| units), saved once at the end (yade_rev.pending.run_on); returns the end's RevState, its micro
+        measures, the windows run in all (the drift run that made ``end`` is the first) and the last window's
+        drift (2, 2)."""
         rev = self._rev_for(end)
         previous_P, last_drift = np.asarray(P), drift
 
@@ -136,8 +137,8 @@ class Settling:
             self._account(result, stats)
         stats.restore_time += switch_time  # its one switch and one save: state switching, as the runs' restores
         if windows:
-            void_ratio = rev.void_ratio()
-        return saved, void_ratio, 1 + len(windows), last_drift
+            measured = rev.micro()
+        return saved, measured, 1 + len(windows), last_drift
 
     def new_step(self) -> None:
         """A step was committed: a state settled in it may settle again, as it would after a resume (which

@@ -27,7 +27,7 @@ from coupling.protocol import (
     check_version,
 )
 from coupling.settling import Settling, rest_steps
-from yade_rev import RevSpec, RevState, make_rev, set_threads
+from yade_rev import RevSpec, RevState, make_rev, micro, set_threads
 from yade_rev import pending as pending_runs
 
 log = logging.getLogger(__name__)
@@ -40,7 +40,7 @@ class _Trial:
     key: str
     stress: np.ndarray
     n_steps: int
-    void_ratio: float
+    micro: np.void  # the run's end's micro measures (yade_rev.micro)
     noise: np.ndarray  # (2, 2) the stress noise of the main run (yade_rev.relaxation)
     perturbed: dict[bytes, np.ndarray] = field(default_factory=dict)
     stiffness: np.ndarray | None = None
@@ -56,9 +56,9 @@ class GaussPointStore:
         self._committed: dict[int, str] = {}
         self._trial_of: dict[int, str] = {}
         self._trials: dict[str, _Trial] = {}
-        # A committed state's void ratio and stress noise (2, 2), known when a run of this store produced it
-        # (for the trials of a zero increment, which run nothing).
-        self._committed_reading: dict[str, tuple[float, np.ndarray]] = {}
+        # A committed state's micro measures (yade_rev.micro) and stress noise (2, 2), known when a run of this
+        # store produced it (for the trials of a zero increment, which run nothing).
+        self._committed_reading: dict[str, tuple[np.void, np.ndarray]] = {}
         self.settling = Settling(self._states, self._committed_reading, self._rev_for, self._account)
         self._at_commit = CallStats()  # the saves (or runs) that commit made, reported by the next call
 
@@ -89,11 +89,21 @@ class GaussPointStore:
                 self._states[key] = RevState.from_bytes(blob, trust=message.trust)
             for gp in message.gauss_points:
                 self._committed[gp] = message.keys[gp]
+            self._load_references()
             return
         for gp, rev in zip(message.gauss_points, revs, strict=True):
             key = state_key("reference", rev.spec.key())
             self._states.setdefault(key, rev.reference)
             self._committed[gp] = key
+
+    def _load_references(self) -> None:
+        """Resuming: each sample's reference from its cache entry, the orientations its discs' rotations are
+        measured from (yade_rev.micro); without an entry they read NaN rather than prepare the sample again."""
+        for rev in self._revs.values():
+            if rev.cache_path.is_file():
+                _ = rev.reference
+            else:
+                log.warning("no cached reference %s: the mean rotation of its points reads NaN", rev.cache_path)
 
     def _rev(self, spec, cache_dir=None):
         key = spec.key()
@@ -121,7 +131,7 @@ class GaussPointStore:
         stress = np.empty((n_points, 2, 2))
         perturbed = np.empty((n_points, n_offsets, 2, 2))
         stiffness = np.empty((n_points, 2, 2, 2, 2)) if message.stiffness else None
-        void_ratio = np.empty(n_points)
+        micro_records = micro.absent(n_points)
         noise = np.empty((n_points, 2, 2))
         for row, (gp, increment) in enumerate(zip(message.gauss_points, message.increments, strict=True)):
             committed_key = self._committed[gp] = self.settling.settle(gp, self._committed_key(gp), stats)
@@ -147,11 +157,11 @@ class GaussPointStore:
                     trial.stiffness = self._stiffness(trial, stats)
                 stiffness[row] = trial.stiffness
             stress[row] = trial.stress
-            void_ratio[row] = trial.void_ratio
+            micro_records[row] = trial.micro
             noise[row] = trial.noise
             self._trial_of[gp] = trial_key
         stats.wall_time = time.perf_counter() - started
-        return EvaluateReply(self.worker, stress, perturbed, stiffness, void_ratio, stats, noise)
+        return EvaluateReply(self.worker, stress, perturbed, stiffness, micro_records, stats, noise)
 
     def _committed_key(self, gp: int) -> str:
         try:
@@ -179,7 +189,8 @@ class GaussPointStore:
         self._states[trial_key] = state
         # dem_steps counts the n loading steps plus the one that completes the deferred velGrad.
         noise = result.stress_noise if drift is None else drift
-        trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.void_ratio(), noise)
+        # Measured while the run's end is live (no restore): 2-3 ms at 100 discs, docs/user-guide/outputs.md.
+        trial = _Trial(trial_key, result.P, result.dem_steps - 1, rev.micro(), noise)
         self._trials[trial_key] = trial
         return trial
 
@@ -199,13 +210,13 @@ class GaussPointStore:
             rev.restore(committed)
             stats.restore_time += time.perf_counter() - started
             # Its relaxation's noise is not in the state: unknown, 0 (no floor is claimed for it).
-            reading = self._committed_reading[committed_key] = (rev.void_ratio(), np.zeros((2, 2)))
-        void_ratio, noise = reading
+            reading = self._committed_reading[committed_key] = (rev.micro(), np.zeros((2, 2)))
+        measured, noise = reading
         drift = self.settling.noise(committed_key, rev, stats)
         noise = noise if drift is None else drift
         stats.saved_runs += 1
         n_steps = rest_steps(rev)
-        trial = _Trial(committed_key, np.array(committed.P), n_steps, void_ratio, noise)
+        trial = _Trial(committed_key, np.array(committed.P), n_steps, measured, noise)
         self._trials[trial_key] = trial
         return trial
 
@@ -234,7 +245,7 @@ class GaussPointStore:
             trial = self._trials[trial_key]  # its key is the committed one for a zero increment
             self._kept(trial.key, self._at_commit)
             self._committed[gp] = trial.key
-            self._committed_reading[trial.key] = (trial.void_ratio, trial.noise)
+            self._committed_reading[trial.key] = (trial.micro, trial.noise)
         self._forget_trials()
         # A state settled this step and committed again by a zero increment may settle again next step.
         self.settling.new_step()

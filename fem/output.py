@@ -1,4 +1,5 @@
-"""XDMF/HDF5 time series for ParaView through meshio, from plain arrays."""
+"""XDMF/HDF5 time series for ParaView through meshio, from plain arrays: a mesh (:func:`write_xdmf`) or a point
+cloud (:func:`write_point_xdmf`)."""
 
 from __future__ import annotations
 
@@ -68,6 +69,55 @@ def write_xdmf(
     return path
 
 
+def write_point_xdmf(
+    path: str | Path,
+    points: np.ndarray,
+    times: np.ndarray,
+    displacement: np.ndarray,
+    point_fields: dict[str, np.ndarray] | None = None,
+    *,
+    unit_zz: tuple[str, ...] = ("F",),
+) -> Path:
+    """Write a time series of a point cloud, one vertex cell a point (e.g. the Gauss points, ParaView's
+    *Point Gaussian* representation), one time step per entry of ``times``.
+
+    points (n_p, 2) reference positions; displacement (n_t, n_p, 2): point data "displacement" (z = 0), so that
+    *Warp By Vector* puts each point where it is at that time; point_fields: name -> (n_t, n_p) scalars or
+    (n_t, n_p, 2, 2) tensors, written as in :func:`write_xdmf` (9 values, zz = 1 for ``unit_zz``).
+    The heavy data go to ``path`` with the suffix .h5, beside it.
+    """
+    import meshio
+
+    points, times = np.asarray(points, float), np.asarray(times, float)
+    n_p, n_t = len(points), len(times)
+    displacement = np.asarray(displacement, float)
+    if points.shape != (n_p, 2) or displacement.shape != (n_t, n_p, 2):
+        raise SettingsError(f"points {points.shape} and displacement {displacement.shape}: expected (n_p, 2), "
+                            f"({n_t}, n_p, 2)")  # fmt: skip
+    data = {"displacement": np.concatenate([displacement, np.zeros((n_t, n_p, 1))], axis=2)}
+    for name, values in (point_fields or {}).items():
+        values = np.asarray(values, dtype=float)
+        if values.shape not in ((n_t, n_p), (n_t, n_p, 2, 2)):
+            raise SettingsError(f"point_fields[{name!r}] has shape {values.shape}, expected ({n_t}, {n_p})[, 2, 2]")
+        data[name] = _paraview_tensor(values, name in unit_zz) if values.ndim == 4 else values
+    path = Path(path).resolve()
+    cells = [("vertex", np.arange(n_p).reshape(-1, 1))]
+    with contextlib.chdir(path.parent), meshio.xdmf.TimeSeriesWriter(path.name) as writer:
+        writer.write_points_cells(np.column_stack([points, np.zeros(n_p)]), cells)
+        for k, time in enumerate(times):
+            writer.write_data(float(time), point_data={name: values[k] for name, values in data.items()})
+    logger.info("wrote %d steps of %d points to %s", n_t, n_p, path)
+    return path
+
+
+def _paraview_tensor(values: np.ndarray, unit_zz: bool) -> np.ndarray:
+    """2D tensors (..., 2, 2) as ParaView's 9 values (..., 9): row-major 3x3, zz = 1 if ``unit_zz`` else 0."""
+    full = np.zeros((*values.shape[:-2], 3, 3))
+    full[..., :2, :2] = values
+    full[..., 2, 2] = 1.0 if unit_zz else 0.0
+    return full.reshape(*values.shape[:-2], 9)
+
+
 def _cell_data(n_elements: int, name: str, values, n_t: int, mode: str, unit_zz: bool) -> dict[str, np.ndarray]:
     """Cell fields name -> (n_t, n_elements, 9 or 1 values) of one Gauss-point series (n_t, n_gp[, 2, 2])."""
     values = np.asarray(values, dtype=float)
@@ -86,10 +136,7 @@ def _cell_data(n_elements: int, name: str, values, n_t: int, mode: str, unit_zz:
         )
     n_q = n_gp // n_elements
     if tensor:
-        full = np.zeros((n_t, n_elements, n_q, 3, 3))
-        full[..., :2, :2] = values.reshape(n_t, n_elements, n_q, 2, 2)
-        full[..., 2, 2] = 1.0 if unit_zz else 0.0
-        per_point = full.reshape(n_t, n_elements, n_q, 9)
+        per_point = _paraview_tensor(values.reshape(n_t, n_elements, n_q, 2, 2), unit_zz)
     else:
         per_point = values.reshape(n_t, n_elements, n_q)
     if mode == "element":

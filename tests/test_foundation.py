@@ -154,6 +154,7 @@ NATIVE_ALLOWED = {
     "yade_rev.cache",
     "yade_rev.engine_base",
     "yade_rev.relaxation",
+    "yade_rev.micro",
 }
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from yade_rev import scene
+from yade_rev import micro, scene
 from yade_rev._finder import omega
 from yade_rev.files import atomic_write
 
@@ -134,8 +134,42 @@ def fabric_tensor() -> np.ndarray:
     return np.einsum("ci,cj->ij", n, n) / len(n)
 
 
-def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float | None = None) -> Path:
-    """PNG of the REV with force chains as lines of width proportional to the normal force (paper Fig. 1)."""
+def rotation_angles() -> np.ndarray:
+    """(n,) each disc's orientation angle about z (rad, in [-pi, pi)), from its orientation quaternion.
+
+    YADE keeps no accumulated angle: ``state.ori`` is the orientation (discs with blockedDOFs 'zXY' turn
+    about z only), so a disc that turned by more than half a turn reads modulo a turn."""
+    angles = []
+    for b in omega().bodies:
+        axis, angle = b.state.ori.toAxisAngle()
+        angles.append(angle if axis[2] >= 0 else -angle)
+    return micro.wrapped(np.array(angles, dtype=float))
+
+
+def micro_measures(mu: float, reference_angles: np.ndarray | None) -> np.void:
+    """The live scene's micro measures (a yade_rev.micro.MICRO_DTYPE record); the rotation is measured from
+    ``reference_angles`` (n,) (rotation_angles() of the reference state), NaN without them."""
+    c = contacts()
+    rotation = np.nan
+    if reference_angles is not None:
+        rotation = float(np.mean(micro.wrapped(rotation_angles() - reference_angles)))
+    return micro.measures(
+        void_ratio=void_ratio(),
+        n_discs=len(omega().bodies),
+        normal=c.normal,
+        force=c.force,
+        normal_force=c.normal_force,
+        shear_force=np.linalg.norm(c.shear_force, axis=1),
+        mu=mu,
+        rotation=rotation,
+    )
+
+
+def plot_force_chains(
+    path: Path, *, periodic_images: bool = True, sigma0: float | None = None, heading: str | None = None
+) -> Path:
+    """PNG of the REV with force chains as lines of width proportional to the normal force (paper Fig. 1);
+    ``heading`` is a first title line (e.g. which Gauss point, which step)."""
     # matplotlib here, not at the top: it is slow to import and only this figure needs it.
     import matplotlib
 
@@ -180,6 +214,8 @@ def plot_force_chains(path: Path, *, periodic_images: bool = True, sigma0: float
     title = f"{len(radii)} discs, {len(c)} contacts; line width ~ normal force (max {fmax:.3g})"
     if sigma0:
         title += f"\nmax force / (sigma0 a) = {fmax / (sigma0 * 2 * radii.max()):.2f}"
+    if heading:
+        title = f"{heading}\n{title}"
     ax.set_title(title, fontsize=9)
     ax.set_xticks([])
     ax.set_yticks([])

@@ -114,6 +114,7 @@ class Rev(RevBase):
                 log.warning("the cached REV %s does not restore (%s): preparing it again", self.cache_path, error)
             else:
                 self._reference, self._report = cached
+                self._reference_angles = inspection.rotation_angles()  # the live scene is the reference here
                 log.info("loaded the prepared REV %s from %s", self.spec.key(), self.cache_path)
                 return
         info = prepare.prepare(self.spec)
@@ -135,6 +136,7 @@ class Rev(RevBase):
         )
         save_cache_entry(self.cache_path, self.spec, state, report)
         self._reference, self._report = state, report
+        self._reference_angles = inspection.rotation_angles()
 
     # -- state switching -----------------------------------------------------------------------------
     def restore(self, state: RevState) -> float:
@@ -264,6 +266,11 @@ class Rev(RevBase):
 
     def fabric_tensor(self) -> np.ndarray:
         return inspection.fabric_tensor()
+
+    def micro(self) -> np.void:
+        """The live scene's micro measures (yade_rev.micro), its rotation from the reference state's
+        orientations (NaN until this process made or loaded the reference)."""
+        return inspection.micro_measures(self.spec.mu, getattr(self, "_reference_angles", None))
 
     def contacts(self) -> inspection.Contacts:
         return inspection.contacts()

@@ -11,7 +11,7 @@ from coupling import DemMaterial
 from coupling.identity import StateIdentity
 from coupling.keys import state_key
 from coupling.protocol import CallStats, EvaluateReply, StatesReply
-from yade_rev import RevSpec
+from yade_rev import RevSpec, micro
 
 
 class _TwoWorkers:
@@ -32,8 +32,9 @@ class _TwoWorkers:
             scale = 1.0 + worker * self.offset
             P = -scale * (np.eye(2) + message.increments)
             perturbed = -scale * (np.eye(2) + message.increments[:, None] + message.offsets[None])
-            n = len(message.gauss_points)
-            replies.append(EvaluateReply(worker, P, perturbed, None, np.full(n, 0.2 + worker), CallStats()))
+            measured = micro.absent(len(message.gauss_points))
+            measured["void_ratio"] = 0.2 + worker
+            replies.append(EvaluateReply(worker, P, perturbed, None, measured, CallStats()))
         return replies
 
     def commit(self):

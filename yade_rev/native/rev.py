@@ -26,6 +26,7 @@ from scipy.linalg import fractional_matrix_power
 from yade_rev.cache import load_cache_entry, save_cache_entry
 from yade_rev.engine_base import RevBase
 from yade_rev.errors import DeformationError, StateError
+from yade_rev.micro import measures
 from yade_rev.native.engine import ContactModel, NativeDem
 from yade_rev.native.sample import Sample
 from yade_rev.relaxation import Relaxation
@@ -264,6 +265,27 @@ class NativeRev(RevBase):
         c = self._live().forces
         n = c.n[c.touching]
         return np.einsum("ci,cj->ij", n, n) / max(len(n), 1)
+
+    def micro(self) -> np.void:
+        """The live sample's micro measures (yade_rev.micro), as ``yade_rev.Rev.micro``; its rotation is the
+        discs' accumulated angle since the reference (not wrapped to a half turn: the native sample keeps it), NaN
+        until this process made or loaded the reference."""
+        theta0 = getattr(self, "_reference_theta", None)
+        if theta0 is None and self._reference is not None:  # NaN until made or loaded: no import of it here
+            theta0 = self._reference_theta = Sample.from_bytes(self._reference.payload).theta
+        dem = self._live()
+        c = dem.forces
+        t = c.touching
+        return measures(
+            void_ratio=self.void_ratio(),
+            n_discs=len(dem.radius),
+            normal=c.n[t],
+            force=c.vector[t],
+            normal_force=c.fn[t],
+            shear_force=np.abs(c.ft[t]),
+            mu=self.model.mu,
+            rotation=np.nan if theta0 is None else float(np.mean(dem.theta - theta0)),
+        )
 
     def affine_stiffness(self) -> np.ndarray:
         """Affine contact stiffness S (2, 2, 2, 2), as ``yade_rev.inspection.affine_stiffness``."""
