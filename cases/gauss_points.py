@@ -17,6 +17,7 @@ import numpy as np
 from cases.errors import CaseError
 from fem.elements import TRIANGLE_RULES, TRIANGLES, ReferenceElement
 from fem.output import write_point_xdmf
+from yade_rev import micro
 
 logger = logging.getLogger(__name__)
 
@@ -45,6 +46,22 @@ def gauss_positions(nodes: np.ndarray, elements: np.ndarray, element_type: str, 
     X = np.einsum("qa,eaI->eqI", N, np.asarray(nodes, float)[elements]).reshape(-1, 2)
     displacement = np.einsum("qa,teaI->teqI", N, np.asarray(u, float)[:, elements]).reshape(len(u), -1, 2)
     return X, displacement
+
+
+def element_fields(fields: dict[str, np.ndarray], n_elements: int) -> dict[str, np.ndarray]:
+    """``fields`` (name -> (n_t, n_gp[, 2, 2])) for fields.xdmf's element averages: the fabric's anisotropy and
+    direction become those of each element's mean fabric, repeated at its Gauss points (so that their average
+    is that), since a mean of angles or of principal differences is not the mean tensor's."""
+    if "fabric" not in fields:
+        return fields
+    fabric = np.asarray(fields["fabric"])
+    n_t, n_gp = fabric.shape[:2]
+    mean = fabric.reshape(n_t, n_elements, n_gp // n_elements, 2, 2).mean(axis=2, keepdims=True)
+    repeated = np.broadcast_to(mean, (n_t, n_elements, n_gp // n_elements, 2, 2)).reshape(n_t, n_gp, 2, 2)
+    return fields | {
+        "fabric_anisotropy": micro.fabric_anisotropy(repeated),
+        "fabric_direction": micro.fabric_direction(repeated),
+    }
 
 
 def write_gauss_xdmf(path: Path, run, fields: dict[str, np.ndarray]) -> Path:

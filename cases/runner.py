@@ -18,7 +18,7 @@ from cases import build, direct
 from cases.config import CaseConfig, config_text
 from cases.errors import CaseError, RunFolderError
 from cases.figures import CONFIG, plot_run
-from cases.gauss_points import GAUSS_FILE, write_gauss_xdmf
+from cases.gauss_points import GAUSS_FILE, element_fields, write_gauss_xdmf
 from cases.mechanics import shear_strain
 from cases.results import stabilised_steps
 from cases.run_folder import check_out, clear_unfinished, coupling_config, publish, run_lock, saved_config
@@ -228,6 +228,7 @@ def _write_xdmf(stage: Path, run) -> None:
     fields.update(run.micro_fields())
     fields = {name: values for name, values in fields.items() if values is not None}
     times = run.column("load_factor")
-    write_xdmf(stage / "fields.xdmf", run.nodes, run.elements, run.element_type, times, u, fields)
+    averaged = element_fields(fields, len(run.elements))
+    write_xdmf(stage / "fields.xdmf", run.nodes, run.elements, run.element_type, times, u, averaged)
     logger.info("wrote %s (and fields.h5) for ParaView", stage / "fields.xdmf")
     write_gauss_xdmf(stage / GAUSS_FILE, run, fields)

@@ -41,8 +41,9 @@ class Checkpointable(Protocol):
     """What a material offers to be recorded and checkpointed by a RunRecorder.
 
     n_gauss_points: number of Gauss points; committed_F: (n_gp, 2, 2) F of each committed state;
-    void_ratio: (n_gp,) void ratio of each committed state; stats: cumulative cost with ``total``
-    (a CallStats) and ``per_worker`` (one CallStats per worker, their number fixed for the run);
+    void_ratio: (n_gp,) void ratio of each committed state (a material with ``micro``, (n_gp,) records of
+    yade_rev.micro, records all the micro fields instead: coupling.runfile.material_fields); stats: cumulative
+    cost with ``total`` (a CallStats) and ``per_worker`` (one CallStats per worker, their number fixed for the run);
     export_states(): each point's committed state key and every distinct committed state's bytes;
     tangent_memory(): what else the material carries from one step to the next, as named arrays.
     """

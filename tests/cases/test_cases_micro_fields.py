@@ -70,9 +70,15 @@ def test_fields_xdmf_has_the_micro_fields_as_element_averages(folder):
     run = read_run(folder / "run.h5", checkpoint=False)
     _, cells, _, cell_data, n_steps = _last_step(folder / "fields.xdmf")
     assert n_steps == 3 and cells[0].type == "quad8"
-    for name in SCALARS:
+    for name in ("void_ratio", "coordination", "rotation", "sliding_fraction"):
         np.testing.assert_allclose(cell_data[name][0], [run.field(name)[-1].mean()], rtol=1e-12)
-    assert cell_data["fabric"][0].shape == (1, 9)
+    mean_fabric = run.field("fabric")[-1].mean(axis=0)
+    np.testing.assert_allclose(cell_data["fabric"][0].reshape(3, 3)[:2, :2], mean_fabric, rtol=1e-12)
+    # The element's anisotropy and direction are its mean fabric's, not means of the points' values.
+    values, vectors = np.linalg.eigh(mean_fabric)
+    assert cell_data["fabric_anisotropy"][0][0] == pytest.approx(2 * (values[1] - values[0]), rel=1e-10)
+    direction = np.radians(cell_data["fabric_direction"][0][0])
+    assert abs(np.array([np.cos(direction), np.sin(direction)]) @ vectors[:, 1]) == pytest.approx(1.0, rel=1e-10)
 
 
 def test_gauss_xdmf_has_every_micro_field_at_the_gauss_points(folder):
