@@ -119,3 +119,20 @@ def test_plot_refuses_a_bad_gauss_point_and_a_run_without_states(folder, capsys,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "holds no checkpoint with REV states" in err[0]
     assert not list(bare.glob("*.png"))
+
+
+def test_an_older_run_file_without_the_micro_fields_reads_them_as_absent(folder, tmp_path):
+    old = tmp_path / "run.h5"
+    old.write_bytes((folder / "run.h5").read_bytes())
+    with h5py.File(old, "a") as h5:
+        for name in MICRO_FIELDS:
+            if name != "void_ratio":
+                del h5[f"fields/{name}"]
+    run = read_run(old)
+    assert set(run.micro_fields()) == {"void_ratio"} and run.field("coordination") is None
+    # Resumed from it, the records it lacks read NaN: every field keeps one row per record.
+    new = read_run(folder / "run.h5", checkpoint=False)
+    last = {name: values[-1] for name, values in new.micro_fields().items()}
+    run.append({"step": 3}, {}, {"u": new.u[-1], **last})
+    assert run.field("coordination").shape == (4, new.F.shape[1])
+    assert np.all(np.isnan(run.field("coordination")[:3])) and np.array_equal(run.field("fabric")[3], last["fabric"])
