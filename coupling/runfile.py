@@ -172,11 +172,13 @@ class RunData:
 
 def material_fields(material) -> dict[str, np.ndarray]:
     """The micro fields (MICRO_FIELDS) of a material's committed states, for a record: its ``micro`` records
-    (yade_rev.micro) when it has them, else its ``void_ratio`` (n_gp,) alone."""
+    (yade_rev.micro) when it has them, else its ``void_ratio`` (n_gp,) alone, else none (a material without
+    a microstructure)."""
     records = getattr(material, "micro", None)
-    if records is None:
-        return {"void_ratio": material.void_ratio}
-    return micro.fields(records)
+    if records is not None:
+        return micro.fields(records)
+    void_ratio = getattr(material, "void_ratio", None)
+    return {} if void_ratio is None else {"void_ratio": void_ratio}
 
 
 def _stacked(values: list | None) -> np.ndarray | None:
