@@ -22,7 +22,7 @@ import numpy as np
 from coupling.errors import RunInterrupted
 from coupling.faults import injected_fault
 from coupling.protocol import CallStats
-from coupling.runfile import Checkpoint, RunData, write_run
+from coupling.runfile import Checkpoint, RunData, material_fields, write_run
 
 # Progress lines are the run's log: one logger for the whole run (coupling.run), wherever they are made.
 log = logging.getLogger("coupling.run")
@@ -41,8 +41,9 @@ class Checkpointable(Protocol):
     """What a material offers to be recorded and checkpointed by a RunRecorder.
 
     n_gauss_points: number of Gauss points; committed_F: (n_gp, 2, 2) F of each committed state;
-    void_ratio: (n_gp,) void ratio of each committed state; stats: cumulative cost with ``total``
-    (a CallStats) and ``per_worker`` (one CallStats per worker, their number fixed for the run);
+    void_ratio: (n_gp,) void ratio of each committed state (a material with ``micro``, (n_gp,) records of
+    yade_rev.micro, records all the micro fields instead: coupling.runfile.material_fields); stats: cumulative
+    cost with ``total`` (a CallStats) and ``per_worker`` (one CallStats per worker, their number fixed for the run);
     export_states(): each point's committed state key and every distinct committed state's bytes;
     tangent_memory(): what else the material carries from one step to the next, as named arrays.
     """
@@ -158,7 +159,7 @@ class RunRecorder:
                 "F": fields.F,
                 "P": fields.P,
                 "cauchy": fields.cauchy,
-                "void_ratio": self.material.void_ratio,
+                **material_fields(self.material),
             },
         )
         self._log_progress(record, delta, worker_runs, wall, now)
