@@ -207,9 +207,9 @@ def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache
         assert np.all(np.isfinite(P))
 
 
-def test_companion_the_settings_of_before_pay_far_more_runs_undrained(small_spec, rev_cache, undrained_shipped):
+def test_companion_the_settings_of_before_cost_no_less_undrained(small_spec, rev_cache, undrained_shipped):
     """The same undrained element with the forward tangent, the du . r line search, stall after 2 iterates and
-    no trust region: it completes too, at more REV runs than the shipped settings in the same session (a
+    no trust region: it completes too, at no fewer REV runs than the shipped settings in the same session (a
     ratio, not a count: tolerances.BEFORE_UNDRAINED_RATIO)."""
     stepping = Stepping(n_steps=10, min_increment=1 / 80)
     result, runs = _solve(small_spec, rev_cache, BEFORE, stepping, "forward", strain=0.03, case=_undrained)

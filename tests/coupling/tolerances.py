@@ -66,5 +66,7 @@ BEFORE_ROUGH_RATIO = 1.5
 BEFORE_ROUGH_COMPLETED_RATIO = 3.0
 
 #: The undrained element with the settings of before against the shipped settings' runs, same session:
-#: measured 140 / 69 = 2.0 and 101 / 71 = 1.42 on two machines, the same commit.
-BEFORE_UNDRAINED_RATIO = 1.25
+#: measured 105 / 103 = 1.02 since the energy line search goes towards a root beyond the full step (it used
+#: to halve away from it: 171 / 103 = 1.66 here, 140 / 69 and 101 / 71 on two other machines). The shipped
+#: settings must not cost more than these; their gain is on the rough element (BEFORE_ROUGH_RATIO).
+BEFORE_UNDRAINED_RATIO = 0.9
