@@ -6,7 +6,11 @@ file in the same folder, then a rename) after every converged step and at the en
 - attributes ``format`` (2), ``config`` (JSON, sorted keys), ``status`` ("running", "complete",
   "stopped": the solver could not converge a step, the steps before it stand, or "failed": an error),
   ``message`` (the reason of "stopped" or "failed");
-- ``mesh/``: ``nodes`` (n_nodes, 2), ``elements`` (n_elements, n_per_element), attribute ``element_type``;
+- attribute ``provenance`` (JSON, optional): who made the run (code commit and version, the versions of
+  YADE, NumPy and SciPy, the command line, host and start time; one entry more per resume);
+- ``mesh/``: ``nodes`` (n_nodes, 2), ``elements`` (n_elements, n_per_element), attribute ``element_type``,
+  and (optional) ``node_sets/<set>`` (n_set_nodes,) and ``edge_sets/<set>`` (n_edges, n_per_edge): the
+  mesh whole, so that a run folder draws without its case's mesh file;
 - ``history/``: one row per record; row 0 is the reference state (F = I, the initial stress), row k the
   k-th converged step: ``step``, ``load_factor``, ``iterations``, ``residual``, ``energy`` (NaN in row 0),
   ``wall_time``, ``rev_runs``, ``saved_runs``, ``dem_steps``, ``yade_time``, ``switch_time``, ``cuts``,
@@ -19,7 +23,8 @@ file in the same folder, then a rename) after every converged step and at the en
   in files before them),
   ``mean_cauchy`` (n, 2, 2) (row 0: the initial stress), ``worker_runs`` (n, n_workers; a run resumed with
   more workers has zeros in the columns its earlier rows lacked), and
-  ``boundary_forces/<set>`` (n, 2) (from row 1: the reference state has no solve);
+  ``boundary_forces/<set>`` (n, 2), one row per record like every column (NaN in row 0: the reference
+  state has no solve; files before 2026-12-25 hold n - 1 rows from row 1, the reader puts the NaN row back);
 - ``fields/``: ``u`` (n, n_nodes, 2), ``F``, ``P``, ``cauchy`` (n, n_gp, 2, 2), ``void_ratio`` (n, n_gp);
 - ``checkpoint/`` (optional): the last checkpoint: attribute ``step``, ``solver/`` (fem's SolverState as
   arrays), ``committed_F`` (n_gp, 2, 2), ``gauss_points`` (n_gp,) and ``keys`` (n_gp,) (each point's
@@ -87,6 +92,9 @@ class RunData:
     boundary_forces: dict[str, list[np.ndarray]] = field(default_factory=dict)
     fields: dict[str, list[np.ndarray]] = field(default_factory=dict)
     checkpoint: Checkpoint | None = None
+    node_sets: dict[str, np.ndarray] = field(default_factory=dict)
+    edge_sets: dict[str, np.ndarray] = field(default_factory=dict)
+    provenance: dict = field(default_factory=dict)
 
     @property
     def n_records(self) -> int:
@@ -98,6 +106,10 @@ class RunData:
         Gauss-point and nodal ``fields`` (name -> array, see the module docstring). A column the run's
         earlier records lack (a run resumed from an older file) gets NaN (False) in them."""
         before = self.n_records
+        for name, value in forces.items():
+            rows = self.boundary_forces.setdefault(name, [])
+            rows.extend([np.full(2, np.nan)] * (before - len(rows)))  # records without a solve: NaN
+            rows.append(np.asarray(value, dtype=float))
         for name, value in row.items():
             value = np.asarray(value)
             if name not in self.history and before:
@@ -105,25 +117,21 @@ class RunData:
                     np.zeros_like(value) if value.dtype == bool else np.full_like(value, np.nan, float)
                 ] * before
             self.history.setdefault(name, []).append(value)
-        for name, value in forces.items():
-            self.boundary_forces.setdefault(name, []).append(np.asarray(value, dtype=float))
         for name, value in fields.items():
             self.fields.setdefault(name, []).append(np.asarray(value, dtype=float))
 
     def truncate(self, n_records: int) -> None:
-        """Keep the first ``n_records`` records (resuming drops what came after the checkpoint).
-
-        boundary_forces start at record 1, so they keep ``n_records - 1`` rows."""
-        for table, keep in ((self.history, n_records), (self.fields, n_records), (self.boundary_forces, n_records - 1)):
+        """Keep the first ``n_records`` records (resuming drops what came after the checkpoint)."""
+        for table in (self.history, self.fields, self.boundary_forces):
             for name in table:
-                del table[name][max(keep, 0) :]
+                del table[name][max(n_records, 0) :]
 
     def column(self, name: str) -> np.ndarray | None:
         """History column ``name`` (n_records, ...) or None."""
         return _stacked(self.history.get(name))
 
     def forces(self, name: str) -> np.ndarray | None:
-        """Boundary force of node set ``name`` (n_records - 1, 2), from the first converged step, or None."""
+        """Boundary force of node set ``name`` (n_records, 2), NaN in the reference record, or None."""
         return _stacked(self.boundary_forces.get(name))
 
     def field(self, name: str) -> np.ndarray | None:
@@ -182,9 +190,9 @@ def write_run(path: Path, data: RunData) -> None:
             h5.attrs["config"] = json.dumps(data.config, sort_keys=True)
             h5.attrs["status"] = data.status
             h5.attrs["message"] = data.message
-            mesh = h5.create_group("mesh")
-            mesh["nodes"], mesh["elements"] = data.nodes, data.elements
-            mesh.attrs["element_type"] = data.element_type
+            if data.provenance:
+                h5.attrs["provenance"] = json.dumps(data.provenance, sort_keys=True)
+            _write_mesh(h5.create_group("mesh"), data)
             history = h5.create_group("history")
             for name, values in data.history.items():
                 history[name] = _stack_rows(values)
@@ -200,9 +208,23 @@ def write_run(path: Path, data: RunData) -> None:
         with open(tmp, "rb") as handle:
             os.fsync(handle.fileno())
         os.replace(tmp, path)
+    except OSError as error:  # a full disk, a folder gone: one line naming the file, not h5py's traceback
+        tmp.unlink(missing_ok=True)
+        reason = error.strerror or " ".join(str(error).split()) or type(error).__name__
+        raise RunFileError(f"{path}: cannot write the run file ({reason})") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _write_mesh(group, data: RunData) -> None:
+    group["nodes"], group["elements"] = data.nodes, data.elements
+    group.attrs["element_type"] = data.element_type
+    for kind, sets in (("node_sets", data.node_sets), ("edge_sets", data.edge_sets)):
+        if sets:
+            named = group.create_group(kind)
+            for name, members in sets.items():
+                named[name] = np.asarray(members)
 
 
 def _write_checkpoint(group, checkpoint: Checkpoint) -> None:
@@ -245,7 +267,13 @@ def read_run(path: Path, *, checkpoint: bool = True) -> RunData:
                 if isinstance(values, h5py.Dataset):
                     data.history[name] = list(values[()])
             for name, values in h5["history/boundary_forces"].items():
-                data.boundary_forces[name] = list(values[()])
+                rows = list(values[()])
+                # Files before one row per record: their forces start at record 1.
+                data.boundary_forces[name] = [np.full(2, np.nan)] * (data.n_records - len(rows)) + rows
+            for kind in ("node_sets", "edge_sets"):
+                for name, members in h5["mesh"].get(kind, {}).items():
+                    getattr(data, kind)[name] = members[()]
+            data.provenance = json.loads(_text(h5.attrs.get("provenance", "{}")))
             for name, values in h5["fields"].items():
                 data.fields[name] = list(values[()])
             if checkpoint and "checkpoint" in h5:

@@ -100,7 +100,9 @@ def test_rows_progress_and_checkpoints(tmp_path, caplog):
     runs = data.column("rev_runs")
     assert runs[0] == 0 and runs[1:].min() > 0 and runs.sum() == output.material_stats["total"]["runs"]
     assert np.array_equal(data.column("worker_runs").sum(axis=1), runs) and data.column("worker_runs").shape == (4, 2)
-    assert all(len(rows) == 3 for rows in data.boundary_forces.values())
+    # One row per record like every column; the reference record has no solve, so no force.
+    assert data.boundary_forces and all(len(rows) == 4 for rows in data.boundary_forces.values())
+    assert all(np.isnan(data.forces(name)[0]).all() and np.isfinite(data.forces(name)[1:]).all() for name in data.boundary_forces)
     assert data.checkpoint.step == 3 and data.checkpoint.keys[0] == "gp0"
     assert np.array_equal(data.checkpoint.committed_F, data.F[-1])
     # Every step's work, and no stabilised step (fem.NewtonSettings.stabilisation is off).
@@ -123,7 +125,7 @@ def test_resume_gives_back_every_row_bitwise(tmp_path):
     for name in ("load_factor", "iterations", "residual", "mean_cauchy"):
         assert np.array_equal(resumed.column(name), full.column(name), equal_nan=True), name
     for name in full.boundary_forces:
-        assert np.array_equal(resumed.forces(name), full.forces(name)), name
+        assert np.array_equal(resumed.forces(name), full.forces(name), equal_nan=True), name
     for name in ("u", "F", "P", "cauchy"):
         assert np.array_equal(resumed.field(name), full.field(name)), name
     assert np.array_equal(read_run(tmp_path / "cut" / "run.h5").u, full.u)

@@ -170,8 +170,8 @@ def test_resume_from_checkpoint_is_bitwise_identical(small_spec, rev_cache, unin
         assert_reproduced(name, np.stack(resumed.data.fields[name]), np.stack(full.fields[name]))
     assert resumed.data.history["step"] == full.history["step"]
     for name, rows in full.boundary_forces.items():
-        assert len(resumed.data.boundary_forces[name]) == len(rows) == full.n_records - 1, name
-        assert_reproduced(f"boundary force {name}", resumed.data.forces(name), full.forces(name))
+        assert len(resumed.data.boundary_forces[name]) == len(rows) == full.n_records, name
+        assert_reproduced(f"boundary force {name}", resumed.data.forces(name)[1:], full.forces(name)[1:])
 
 
 def test_resume_refuses_another_configuration(small_spec, rev_cache, uninterrupted):
