@@ -33,19 +33,27 @@ from fem.errors import FemError
 logger = logging.getLogger(__name__)
 
 
+def mesh_file(case: CaseConfig) -> Path | None:
+    """The case's mesh file (None for the rectangle): a relative ``mesh.file`` lies next to the case file
+    (a run folder's config.toml names the copy beside it), else in the working folder."""
+    if case.mesh.file is None:
+        return None
+    path = Path(case.mesh.file)
+    if not path.is_absolute() and case.source:
+        candidate = Path(case.source).parent / path
+        path = candidate if candidate.exists() else path
+    if not path.is_file():
+        raise CaseError(f"mesh.file = {case.mesh.file!r}: no such file (relative paths start at the case file's folder)")
+    return path
+
+
 def make_mesh(case: CaseConfig):
     """The case's mesh (a rectangle, or a gmsh file whose physical groups name the sets)."""
     m = case.mesh
     try:
         if m.file is None:
             return fem_mesh.rectangle(m.width, m.height, m.nx, m.ny, element=m.element)
-        path = Path(m.file)
-        if not path.is_absolute() and case.source:
-            candidate = Path(case.source).parent / path
-            path = candidate if candidate.exists() else path
-        if not path.is_file():
-            raise CaseError(f"mesh.file = {m.file!r}: no such file")
-        return mesh_files.read(path)
+        return mesh_files.read(mesh_file(case))
     except FemError as exc:
         raise CaseError(f"mesh: {exc}") from exc
 

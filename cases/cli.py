@@ -3,7 +3,9 @@
 Bad input (unknown case or key, wrong type, inconsistent boundary conditions, a mesh file without
 the named sets, an unusable output folder) prints one line ``cases: error: ...`` and exits with
 status 2, before any run folder exists; a run that fails prints ``cases: run failed: ...`` and exits
-with status 1 (decided by the error's class: :data:`ERRORS`).
+with status 1; a run that stopped before its end (a step that could not converge; its folder is
+published with OUT/STOPPED) prints ``cases: run stopped: ...`` and exits with status 3 (decided by the
+error's class: :data:`ERRORS`); a run stopped by Ctrl-C or SIGTERM exits with status 130.
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from pathlib import Path
 
 from cases import crosscheck, inspect_cli
 from cases.config import POOLS
+from cases.sections import MATERIALS
 from cases.errors import CaseError
+from cases.run_folder import RunStopped
 from coupling.errors import CouplingError
 from fem.errors import FemError
 from yade_rev.errors import RevError
@@ -53,6 +57,13 @@ def _add_run(sub) -> None:
     r.add_argument("--resume", action="store_true", help="continue the interrupted run OUT.partial")
     r.add_argument("--direct-dem", action="store_true", help="run only the direct-DEM reference (YADE alone)")
     r.add_argument("--no-direct", action="store_true", help="skip the direct-DEM reference")
+    r.add_argument("--force", action="store_true", help="replace the finished run folder --out (refused otherwise)")
+    r.add_argument(
+        "--material",
+        choices=MATERIALS,
+        help="material.kind; elastic: fem's elastic law at the consolidated stress instead of the REVs, no "
+        "YADE: checks a mesh and its boundary conditions in a second",
+    )
     r.add_argument(
         "--trust-states",
         action="store_true",
@@ -91,8 +102,14 @@ def _add_batch(sub) -> None:
     b.add_argument("--lines", help="table lines to run, e.g. 2,4-5 (yade-batch --lines)")
 
 
+def _prog() -> str:
+    """The command's name as the user typed it: ``femxdem`` (the installed command) or ``python3 -m cases``."""
+    return "femxdem" if Path(sys.argv[0]).name == "femxdem" else "python3 -m cases"
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python3 -m cases", description=__doc__.splitlines()[0].strip("`: "))
+    description = "FEM x DEM cases: " + __doc__.splitlines()[0].split(": ", 1)[1]
+    p = argparse.ArgumentParser(prog=_prog(), description=description)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("list", help="list the shipped case files", description="List the shipped case files.")
     _add_run(sub)
@@ -126,6 +143,7 @@ def _parser() -> argparse.ArgumentParser:
 #: is status 1, its unfinished folder OUT.partial keeping its last checkpoint for --resume. Any
 #: other exception is a bug: its traceback is shown.
 ERRORS: tuple[tuple[type[BaseException], int, str], ...] = (
+    (RunStopped, 3, "run stopped"),
     (CaseError, 2, "error"),
     (FemError, 1, "run failed"),
     (CouplingError, 1, "run failed"),
@@ -138,10 +156,13 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
         return _dispatch(args)
+    except KeyboardInterrupt:  # a second Ctrl-C during a run, or one outside it: at once, one line
+        print("cases: interrupted at once (a run keeps OUT.partial with its last checkpoint)", file=sys.stderr)
+        return 130
     except Exception as exc:
         for cls, status, what in ERRORS:
             if isinstance(exc, cls):
-                name = "" if cls is CaseError else f"{type(exc).__name__}: "
+                name = "" if cls in (CaseError, RunStopped) else f"{type(exc).__name__}: "
                 # A worker's traceback stays in run.h5's message and the run log: the line gives its error.
                 text = str(exc).split("--- worker traceback ---")[0]
                 print(f"cases: {what}: {name}{' '.join(text.split())}", file=sys.stderr)
@@ -157,7 +178,8 @@ def _run(args) -> int:
     from coupling.errors import RunInterrupted
     from coupling.run import stop_on_signals
 
-    case = config.load_case(args.case, preset=args.preset, overrides=args.overrides)
+    overrides = [*args.overrides, *([f'material.kind="{args.material}"'] if args.material else [])]
+    case = config.load_case(args.case, preset=args.preset, overrides=overrides)
     case = with_pool(with_workers(case, args.workers), args.pool)
     if case.pool.kind == "mpi":
         from coupling import mpi
@@ -176,6 +198,7 @@ def _run(args) -> int:
                 direct_only=args.direct_dem,
                 with_direct=not args.no_direct,
                 trust_states=args.trust_states,
+                force=args.force,
             )
     except RunInterrupted as stopped:
         print(f"cases: {stopped} ({staging_dir(out)})", file=sys.stderr)

@@ -17,7 +17,7 @@ from cases import plots
 from cases.config import CaseConfig, load_case
 from cases.direct import TWIN_FILE
 from cases.errors import CaseError
-from cases.results import Curve, direct_curve, fem_curve
+from cases.results import Curve, direct_curve, fem_curve, run_mesh
 
 if TYPE_CHECKING:
     from coupling.runfile import RunData
@@ -101,23 +101,20 @@ def field_maps(
     folder: Path, case: CaseConfig, curve: Curve, path: Path | None = None, run: RunData | None = None
 ) -> Path:
     """The Gauss-point maps of a run (shear strain, void ratio) at its field steps (default: mid and end)."""
-    from cases.build import make_mesh
-
     run = run if run is not None else read_folder_run(folder)
     steps = list(case.output.field_steps) or [len(run.u) // 2, len(run.u) - 1]
     if case.output.field_strains:
         eps_a = np.asarray(curve.eps_a)
         steps = sorted({int(np.argmin(np.abs(eps_a - strain))) for strain in case.output.field_strains})
     path = path or Path(folder) / "fields.png"
-    return plots.field_maps(make_mesh(case), run.u, run.F, run.void_ratio, steps, curve.eps_a, case.title(), path)
+    void = run.void_ratio if run.void_ratio is not None and np.isfinite(run.void_ratio).any() else None  # elastic: none
+    return plots.field_maps(run_mesh(case, run), run.u, run.F, void, steps, curve.eps_a, case.title(), path)
 
 
 def compare_runs(folders: list[Path], out: Path, strain: float | None = None) -> list[Path]:
     """Two or more run folders side by side (``python3 -m cases compare``): their curves (with the first
     folder's direct DEM) and their Gauss-point fields at the record nearest ``strain`` (default: the
     largest axial strain every run reached), one colour scale per field; into ``out``."""
-    from cases.build import make_mesh
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
@@ -141,6 +138,6 @@ def compare_runs(folders: list[Path], out: Path, strain: float | None = None) ->
         void = None if run.void_ratio is None else run.void_ratio[step]
         base = None if run.void_ratio is None or len(run.void_ratio) < 2 else run.void_ratio[1]
         title = f"{fem.label}\n$\\varepsilon_a$ = {fem.eps_a[step]:.4f}"
-        panels.append(plots.FieldPanel(title, make_mesh(case), run.u[step], run.F[step], void, base))
+        panels.append(plots.FieldPanel(title, run_mesh(case, run), run.u[step], run.F[step], void, base))
     written.append(plots.field_grid(panels, f"Gauss-point fields at eps_a = {at:.4f}", out / "compare-fields.png"))
     return written

@@ -102,6 +102,18 @@ def direct_curve(path: Path, sigma0: float, label: str = "direct DEM") -> Curve:
     return Curve(label, eps_a, eps_v, cauchy, sigma0, extra)
 
 
+def run_mesh(case, run: RunData):
+    """The mesh a run was solved on, from its run.h5 (``mesh/`` with its sets): a run folder draws without
+    its case's mesh file. A file written before run.h5 held the sets: the case's mesh."""
+    if not run.node_sets:
+        from cases.build import make_mesh
+
+        return make_mesh(case)
+    from fem.mesh import Mesh
+
+    return Mesh(run.nodes, run.elements, run.element_type, dict(run.node_sets), dict(run.edge_sets))
+
+
 def fem_curve(case, run: RunData, label: str) -> Curve:
     """The macroscopic curve of a FEM x DEM run (``run`` from coupling.runfile.read_run).
 
@@ -109,9 +121,7 @@ def fem_curve(case, run: RunData, label: str) -> Curve:
     (integrated exactly, fem.assembly.Assembler.current_area); the stress is the Gauss-point average
     of the Cauchy stress (the history's mean_cauchy), which for the homogeneous tests is the stress.
     """
-    from cases.build import make_mesh
-
-    mesh = make_mesh(case)
+    mesh = run_mesh(case, run)
     platen = case.platen()
     comp = 0 if platen.platen == "x" else 1
     nodes = mesh.node_set(platen.set)

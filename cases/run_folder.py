@@ -3,7 +3,9 @@
 A run writes into ``OUT.partial`` and renames it to ``OUT`` once complete, so ``OUT`` is never half
 written; a run that fails or is killed leaves ``OUT.partial`` with its last checkpoint, and ``--resume``
 continues it (bitwise identical to an uninterrupted run, see coupling.run) once the saved configuration is
-found equivalent to the case's. An existing finished ``OUT`` is replaced only when the new run has completed.
+found equivalent to the case's. An existing run folder ``OUT`` is refused unless the run is asked to replace
+it (``--force``), and is then replaced only when the new run is published. A run that stopped before its
+end (a step that could not converge) is published with a ``STOPPED`` file saying where and why.
 """
 
 from __future__ import annotations
@@ -42,9 +44,29 @@ def coupling_config(case: CaseConfig) -> dict:
     return json.loads(json.dumps(table))
 
 
-def check_out(out: Path, resume: bool, case: CaseConfig) -> Path:
-    """The staging folder of ``out`` once every check passed (nothing written yet)."""
+#: The file of a published run folder whose run stopped before its end: one line, where and why.
+STOPPED = "STOPPED"
+#: The names a run writes into its folder (a copied mesh file takes another).
+RUN_FILES = frozenset({CONFIG, "run.h5", "run.log", "direct.h5", "fields.xdmf", "fields.h5", "history.csv", STOPPED})
+
+
+class RunStopped(Exception):
+    """A run that stopped before its end (a step that could not converge): its folder ``out`` is published
+    with the converged steps, their figures and ``OUT/STOPPED`` (``reason``, one line)."""
+
+    def __init__(self, out: Path, reason: str):
+        super().__init__(f"{reason}; the converged steps are in {out} ({out / STOPPED})")
+        self.out, self.reason = Path(out), reason
+
+
+def check_out(out: Path, resume: bool, case: CaseConfig, force: bool = False) -> Path:
+    """The staging folder of ``out`` once every check passed (nothing written yet); ``force``: a finished
+    run folder ``out`` may be replaced."""
     stage = staging_dir(out)
+    if force and resume:
+        raise RunFolderError("--force with --resume: a resume continues OUT.partial and replaces nothing; give one")
+    if out.exists() and (out / CONFIG).is_file() and not force and not resume:
+        raise RunFolderError(f"--out {out} holds a finished run: replace it with --force, or choose another folder")
     if resume:
         if not (stage / "run.h5").is_file():
             if (out / "run.h5").is_file():
@@ -108,6 +130,7 @@ def _default_tables(case: CaseConfig) -> dict:
         "tangent": table_of(type(case.tangent)()),
         "direct": table_of(type(case.direct)()),
         "pool": {"heterogeneous_seeds": type(case.pool)().heterogeneous_seeds},
+        "material": table_of(type(case.material)()),
     }
 
 
@@ -151,9 +174,12 @@ def clear_unfinished(stage: Path) -> None:
             shutil.rmtree(child) if child.is_dir() else child.unlink()
 
 
-def publish(stage: Path, out: Path) -> None:
+def publish(stage: Path, out: Path, stopped: str | None = None) -> None:
     """Rename the finished staging folder to ``out`` (replacing a previous finished run); its lock file goes
-    first (the lock itself is held until the run returns)."""
+    first (the lock itself is held until the run returns). ``stopped``: why the run stopped before its end,
+    written to ``OUT/STOPPED``."""
+    if stopped is not None:
+        (stage / STOPPED).write_text(stopped.rstrip() + "\n")
     (stage / LOCK).unlink(missing_ok=True)
     for leftover in stage.glob(".*.tmp"):  # a killed writer's temporary (coupling.runfile writes atomically)
         leftover.unlink(missing_ok=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import shutil
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -18,11 +19,25 @@ import numpy as np
 import coupling
 from cases import build, direct
 from cases.config import CaseConfig, config_text
+from cases.elastic import ElasticCheck
 from cases.errors import CaseError, RunFolderError
 from cases.figures import CONFIG, plot_run
 from cases.mechanics import shear_strain
+from cases.provenance import run_provenance
 from cases.results import stabilised_steps
-from cases.run_folder import check_out, clear_unfinished, coupling_config, publish, run_lock, saved_config
+from cases.run_folder import (
+    RUN_FILES,
+    STOPPED,
+    RunStopped,
+    check_out,
+    clear_unfinished,
+    coupling_config,
+    publish,
+    run_lock,
+    saved_config,
+)
+from coupling.errors import RunFileError
+from coupling.history_table import HISTORY_CSV, write_history_csv
 from coupling.run import finish_run, material_arguments, open_run, solve_run
 from fem.errors import ConvergenceError
 from fem.output import write_xdmf
@@ -32,10 +47,18 @@ LOG = "run.log"
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
+class _RunLog(logging.FileHandler):
+    """run.log's handler: a record it cannot write (a full disk) is dropped, not printed with a traceback
+    (the console has the record; the run's own write fails with one line naming its file)."""
+
+    def handleError(self, record) -> None:  # noqa: N802 (logging's name)
+        pass
+
+
 @contextlib.contextmanager
 def log_to(path: Path):
     """Send every log record of this process to ``path`` too (the run's run.log)."""
-    handler = logging.FileHandler(path, mode="a")
+    handler = _RunLog(path, mode="a")
     handler.setFormatter(logging.Formatter(LOG_FORMAT))
     handler.setLevel(logging.INFO)
     root = logging.getLogger()
@@ -89,20 +112,40 @@ def run_case(
     plots: bool = True,
     cache_dir: Path | None = None,
     trust_states: bool = False,
+    force: bool = False,
+    progress=None,
 ) -> Path:
     """Run ``case`` into ``out``; returns ``out``. Raises CaseError before anything is written.
-    trust_states: resume from checkpoint states not signed by this user (see yade_rev.signing)."""
+    trust_states: resume from checkpoint states not signed by this user (see yade_rev.signing); force:
+    replace a finished run folder ``out``; progress: called with a coupling.recorder.Progress after every
+    saved step. A run that stops before its end is published with OUT/STOPPED and raises RunStopped."""
     if not str(out).strip() or Path(out).name in ("", ".", ".."):
         raise RunFolderError(f"--out {str(out)!r}: expected the path of a folder, e.g. runs/my-test")
     out = Path(out)
+    _check_choices(case, direct_only, with_direct)
     mesh = build.prepare(case)  # every check first: nothing exists on disk yet
     _check_workers(case, mesh.n_gauss_points)
+    stage = check_out(out, resume, case, force)
+    options = (resume, direct_only, with_direct, plots, cache_dir, trust_states, progress)
+    try:
+        with run_lock(stage):
+            stopped = _run_into(case, mesh, out, stage, *options)
+    except OSError as error:  # a full disk, a folder removed under the run: one line naming the file
+        where = error.filename or stage
+        raise RunFileError(f"{where}: cannot write ({error.strerror or error}); the run stopped") from None
+    if stopped is not None:
+        raise RunStopped(out, stopped)
+    return out
+
+
+def _check_choices(case: CaseConfig, direct_only: bool, with_direct: bool) -> None:
+    """The run's options against each other and the case (before anything is read or written)."""
+    if direct_only and not with_direct:
+        raise CaseError("--direct-dem with --no-direct: the first runs only the direct DEM, the second skips it")
     if direct_only and case.direct.path == "none":
         raise CaseError(f"--direct-dem: case {case.name!r} has no direct-DEM path (direct.path = 'none')")
-    stage = check_out(out, resume, case)
-    with run_lock(stage):
-        _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, cache_dir, trust_states)
-    return out
+    if direct_only and case.material.kind != "dem":
+        raise CaseError(f"--direct-dem with material.kind = {case.material.kind!r}: the direct DEM is the REVs'")
 
 
 def _log_stabilised(run) -> None:
@@ -115,26 +158,58 @@ def _log_stabilised(run) -> None:
         )  # fmt: skip
 
 
-def _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, cache_dir, trust_states) -> None:
-    """The run itself, into ``stage``, published as ``out`` when finished (run_case holds the folder's lock)."""
-    need_direct = (direct_only or with_direct) and case.direct.path != "none"
+def _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, cache_dir, trust_states, progress):
+    """The run itself, into ``stage``, published as ``out`` when finished (run_case holds the folder's lock);
+    returns why the run stopped before its end, or None."""
+    need_direct = (direct_only or with_direct) and case.direct.path != "none" and case.material.kind == "dem"
     if not resume:
         clear_unfinished(stage)
     started = time.perf_counter()
+    stopped = None
     with log_to(stage / LOG):
         logger.info("case %s (%s) -> %s%s", case.name, case.source, out, " (resumed)" if resume else "")
-        (stage / CONFIG).write_text(config_text(case))
+        (stage / CONFIG).write_text(config_text(self_contained(case, stage)))
         if need_direct and not (resume and (stage / direct.FILE).is_file()):
             direct.save(direct.run(case, cache_dir=cache_dir), stage)
         run = None
         if not direct_only:
-            run = _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir, trust_states=trust_states)
+            run = _two_scale(case, mesh, stage, resume=resume, cache_dir=cache_dir, trust_states=trust_states,
+                             progress=progress)  # fmt: skip
+            write_history_csv(stage / HISTORY_CSV, run)
             _write_xdmf(stage, run)
+            stopped = stop_report(run)
         if plots:
             for path in plot_run(stage, run=run):
                 logger.info("figure %s", out / path.name)
+        if stopped is not None:
+            logger.warning("%s (published with %s)", stopped, STOPPED)
         logger.info("run finished in %.1f s", time.perf_counter() - started)
-    publish(stage, out)
+    publish(stage, out, stopped)
+    return stopped
+
+
+def self_contained(case: CaseConfig, stage: Path) -> CaseConfig:
+    """``case`` with its mesh file copied into the run folder ``stage`` and ``mesh.file`` naming the copy,
+    so that the folder's config.toml loads (and reruns) without the case's folder."""
+    source = build.mesh_file(case)
+    if source is None:
+        return case
+    name = source.name if source.name not in RUN_FILES else f"mesh-{source.name}"
+    if (stage / name).resolve() != source.resolve():
+        shutil.copyfile(source, stage / name)
+    return replace(case, mesh=replace(case.mesh, file=name))
+
+
+def stop_report(run) -> str | None:
+    """One line on a run that stopped before its end (run.h5 status "stopped"), or None for a complete one."""
+    if run is None or run.status == "complete":
+        return None
+    steps = run.column("step")
+    lambdas = run.column("load_factor")
+    reason = " ".join(str(run.message).split()) or run.status
+    return (
+        f"the run stopped after step {int(steps[-1])} at load factor {float(lambdas[-1]):.4g} of 1: {reason}"
+    )
 
 
 def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
@@ -163,14 +238,17 @@ def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
 def make_material(
     case: CaseConfig, n_gauss_points: int, *, cache_dir=None, resume_from: Path | None = None, trust_states=False
 ):
-    """The case's coupling.DemMaterial (restored from ``resume_from``'s checkpoint when given)."""
+    """The case's coupling.DemMaterial (restored from ``resume_from``'s checkpoint when given), or its
+    elastic check (cases.elastic, ``material.kind = "elastic"``: no YADE)."""
+    if case.material.kind == "elastic":
+        return ElasticCheck(case, n_gauss_points)
     options = material_options(case, n_gauss_points)
     if resume_from is not None:
         options.update(material_arguments(resume_from, trust=trust_states))
     return coupling.DemMaterial(case.rev_spec, n_gauss_points, cache_dir=cache_dir, **options)
 
 
-def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, trust_states: bool = False):
+def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, trust_states=False, progress=None):
     """The FEM x DEM run into ``stage/run.h5``; returns its coupling.runfile.RunData (complete or stopped)."""
     material = make_material(
         case,
@@ -189,6 +267,8 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, 
             resume=resume,
             checkpoint_every=case.output.checkpoint_every,
         )
+        _describe(recorder.data, mesh, case)
+        recorder.progress = progress
         try:
             result = solve_run(recorder, problem, case.stepping, case.newton, start)
         except ConvergenceError as error:
@@ -216,6 +296,17 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, 
         return output.data
     finally:
         material.close()
+
+
+def _describe(data, mesh, case: CaseConfig) -> None:
+    """What run.h5 holds besides the results: the mesh's sets and where the run came from (a resumed run
+    keeps its first provenance and adds one entry per resume)."""
+    data.node_sets, data.edge_sets = dict(mesh.node_sets), dict(mesh.edge_sets)
+    now = run_provenance(uses_yade=case.material.kind == "dem")
+    if data.provenance:
+        data.provenance.setdefault("resumed", []).append(now)
+    else:
+        data.provenance = now
 
 
 def _write_xdmf(stage: Path, run) -> None:

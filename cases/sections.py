@@ -22,6 +22,7 @@ ELEMENTS = ("Q8", "Q9", "Q4", "T6", "T3")
 TANGENTS = ("forward", "central", "modified", "lagged", "secant", "elastic")
 POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
+MATERIALS = ("dem", "elastic")
 SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
 
 
@@ -232,6 +233,28 @@ class DirectConfig:
         _one_of(self.shear, SHEAR_CONTROLS, "direct.shear")
         positive(self.n_records, "direct.n_records")
         positive(self.lateral_stress, "direct.lateral_stress")
+
+
+@dataclass(frozen=True)
+class MaterialConfig:
+    """The material at the Gauss points: the REVs (dem), or a check of the mesh and its boundary conditions
+    in a second (elastic: fem's Neo-Hookean law carrying the consolidated stress, no YADE, no direct DEM)."""
+
+    kind: str = "dem"
+    """dem: one YADE REV per Gauss point (the FEM x DEM); elastic: fem.materials.NeoHookean prestressed by
+    the REV's consolidated stress -rev.sigma0 I, with the moduli below."""
+    bulk_modulus: float | None = None
+    """[x rev.sigma0] The elastic check's plane bulk modulus K; unset: the Voigt estimate of a disc packing,
+    K = z phi kappa / (2 pi) with coordination z = 4 and solid fraction phi = 0.8 (cases.elastic)."""
+    shear_modulus: float | None = None
+    """[x rev.sigma0] The elastic check's shear modulus G; unset: the Voigt estimate
+    G = z phi kappa (1 + kt_kn) / (4 pi)."""
+
+    def __post_init__(self) -> None:
+        _one_of(self.kind, MATERIALS, "material.kind")
+        for name in ("bulk_modulus", "shear_modulus"):
+            if getattr(self, name) is not None:
+                positive(getattr(self, name), f"material.{name}")
 
 
 def check_boundaries(boundary: tuple[BoundaryConfig, ...], available_sets: typing.Iterable[str]) -> None:

@@ -105,6 +105,19 @@ def history_row(record, wall: float, delta: CallStats | None, worker_runs: list[
     }
 
 
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """What a progress callback (RunRecorder.progress) is given after each converged step, once it is saved:
+    the step, its load factor in [0, 1], its Newton iterations, the run's wall time so far and the
+    estimated time left (s; 0 at the end)."""
+
+    step: int
+    load_factor: float
+    iterations: int
+    elapsed: float
+    remaining: float
+
+
 def format_duration(seconds: float) -> str:
     """A short human duration: 9s, 4m05s, 2h07m; "?" when unknown."""
     if not np.isfinite(seconds):
@@ -120,7 +133,10 @@ class RunRecorder:
     data: the RunData to extend (a new run's reference record, or a resumed run's records up to its
     checkpoint); material: the Checkpointable being solved; checkpoint_every: steps between checkpoints
     (and at load factor 1); first_load_factor: the load factor the solve starts from (for the ETA).
+    progress: called with a :class:`Progress` after every saved step (None: none).
     """
+
+    progress = None
 
     def __init__(
         self,
@@ -161,7 +177,7 @@ class RunRecorder:
                 "void_ratio": self.material.void_ratio,
             },
         )
-        self._log_progress(record, delta, worker_runs, wall, now)
+        eta = self._log_progress(record, delta, worker_runs, wall, now)
         stopping = STOP.is_set()
         # Step 1 too: a run interrupted early has something to resume from.
         if (
@@ -174,6 +190,10 @@ class RunRecorder:
         write_run(self.path, self.data)
         if DRIVER_FAULT is not None and record.step == DRIVER_FAULT:
             os.kill(os.getpid(), signal.SIGKILL)  # tests: the driver killed right after a step is saved
+        if self.progress is not None:
+            self.progress(
+                Progress(int(record.step), float(record.load_factor), int(record.iterations), now - self.started, eta)
+            )
         if stopping:
             raise RunInterrupted(record.step)
 
@@ -187,7 +207,8 @@ class RunRecorder:
         self._previous_workers = [dataclasses.replace(w) for w in stats.per_worker]
         return delta, worker_runs
 
-    def _log_progress(self, record, delta: CallStats, worker_runs: list[int], wall: float, now: float) -> None:
+    def _log_progress(self, record, delta: CallStats, worker_runs: list[int], wall: float, now: float) -> float:
+        """Log the step's progress line; returns the estimated time left (s)."""
         remaining = (1.0 - record.load_factor) / max(record.load_factor - self.first_load_factor, 1e-300)
         eta = (now - self.started) * remaining if record.load_factor < 1.0 else 0.0
         floor = getattr(record, "floor", 0.0)
@@ -214,6 +235,7 @@ class RunRecorder:
             wall,
             format_duration(eta),
         )
+        return eta
 
     def checkpoint(self, step: int, solver_state) -> Checkpoint:
         """Make fem's ``solver_state`` and the material's committed states the run's checkpoint."""
