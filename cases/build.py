@@ -43,7 +43,9 @@ def mesh_file(case: CaseConfig) -> Path | None:
         candidate = Path(case.source).parent / path
         path = candidate if candidate.exists() else path
     if not path.is_file():
-        raise CaseError(f"mesh.file = {case.mesh.file!r}: no such file (relative paths start at the case file's folder)")
+        raise CaseError(
+            f"mesh.file = {case.mesh.file!r}: no such file (a relative path starts at the case file's folder)"
+        )
     return path
 
 

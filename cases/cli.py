@@ -18,9 +18,9 @@ from pathlib import Path
 
 from cases import crosscheck, inspect_cli
 from cases.config import POOLS
-from cases.sections import MATERIALS
 from cases.errors import CaseError
 from cases.run_folder import RunStopped
+from cases.sections import MATERIALS
 from coupling.errors import CouplingError
 from fem.errors import FemError
 from yade_rev.errors import RevError

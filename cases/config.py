@@ -92,7 +92,9 @@ CASES_DIR = Path(__file__).resolve().parent
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Files in cases/ that are bases of the case files, not cases.
 BASE_FILES = ("base.toml",)
-SECTIONS = tuple("name description mesh boundary loading rev tangent solver pool output direct material presets".split())
+SECTIONS = tuple(
+    "name description mesh boundary loading rev tangent solver pool output direct material presets".split()
+)
 #: Keys of [output] of which a case gives one: an override of either drops the other (the file's, its base's).
 ALTERNATIVES = {"field_steps": "field_strains", "field_strains": "field_steps"}
 #: Keys that changed their name or went away: refused with the reason (old run folders say which).
@@ -123,7 +125,7 @@ class CaseConfig:
     pool: PoolConfig
     output: OutputConfig
     direct: DirectConfig
-    material: MaterialConfig = MaterialConfig()
+    material: MaterialConfig = field(default_factory=MaterialConfig)
     source: str = field(default="", compare=False)
     preset: str | None = field(default=None, compare=False)
 

@@ -51,7 +51,7 @@ class _RunLog(logging.FileHandler):
     """run.log's handler: a record it cannot write (a full disk) is dropped, not printed with a traceback
     (the console has the record; the run's own write fails with one line naming its file)."""
 
-    def handleError(self, record) -> None:  # noqa: N802 (logging's name)
+    def handleError(self, record) -> None:
         pass
 
 
@@ -207,9 +207,7 @@ def stop_report(run) -> str | None:
     steps = run.column("step")
     lambdas = run.column("load_factor")
     reason = " ".join(str(run.message).split()) or run.status
-    return (
-        f"the run stopped after step {int(steps[-1])} at load factor {float(lambdas[-1]):.4g} of 1: {reason}"
-    )
+    return f"the run stopped after step {int(steps[-1])} at load factor {float(lambdas[-1]):.4g} of 1: {reason}"
 
 
 def material_options(case: CaseConfig, n_gauss_points: int) -> dict:

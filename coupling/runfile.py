@@ -39,6 +39,7 @@ it returns has the format-2 meaning.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from dataclasses import dataclass, field
@@ -179,42 +180,53 @@ def _stack_rows(values: list) -> np.ndarray:
 
 
 def write_run(path: Path, data: RunData) -> None:
-    """Write ``data`` (with its status, message and checkpoint) to ``path`` atomically."""
+    """Write ``data`` (with its status, message and checkpoint) to ``path`` atomically.
+
+    The file is made in memory and then written with plain file I/O: a write that fails (a full disk)
+    raises one RunFileError naming ``path`` and leaves HDF5 sound (its own I/O errors corrupt the library's
+    state, and the next file it opens crashes the process)."""
     if data.status not in STATUSES:
         raise RunFileError(f"status {data.status!r}: expected one of {STATUSES}")
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    image = io.BytesIO()
+    with h5py.File(image, "w") as h5:
+        _write_content(h5, data)
     try:
-        with h5py.File(tmp, "w") as h5:
-            h5.attrs["format"] = FORMAT
-            h5.attrs["config"] = json.dumps(data.config, sort_keys=True)
-            h5.attrs["status"] = data.status
-            h5.attrs["message"] = data.message
-            if data.provenance:
-                h5.attrs["provenance"] = json.dumps(data.provenance, sort_keys=True)
-            _write_mesh(h5.create_group("mesh"), data)
-            history = h5.create_group("history")
-            for name, values in data.history.items():
-                history[name] = _stack_rows(values)
-            forces = history.create_group("boundary_forces")
-            for name, values in data.boundary_forces.items():
-                forces[name] = np.stack(values)
-            fields = h5.create_group("fields")
-            for name, values in data.fields.items():
-                fields.create_dataset(name, data=np.stack(values), compression="gzip", compression_opts=1)
-            if data.checkpoint is not None:
-                _write_checkpoint(h5.create_group("checkpoint"), data.checkpoint)
-            h5.flush()
-        with open(tmp, "rb") as handle:
+        with open(tmp, "wb") as handle:
+            handle.write(image.getbuffer())
+            handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
-    except OSError as error:  # a full disk, a folder gone: one line naming the file, not h5py's traceback
+    except OSError as error:  # a full disk, a folder gone: one line naming the file, not a traceback
         tmp.unlink(missing_ok=True)
         reason = error.strerror or " ".join(str(error).split()) or type(error).__name__
         raise RunFileError(f"{path}: cannot write the run file ({reason})") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _write_content(h5, data: RunData) -> None:
+    """Everything of ``data`` into the open HDF5 file ``h5`` (the schema in the module docstring)."""
+    h5.attrs["format"] = FORMAT
+    h5.attrs["config"] = json.dumps(data.config, sort_keys=True)
+    h5.attrs["status"] = data.status
+    h5.attrs["message"] = data.message
+    if data.provenance:
+        h5.attrs["provenance"] = json.dumps(data.provenance, sort_keys=True)
+    _write_mesh(h5.create_group("mesh"), data)
+    history = h5.create_group("history")
+    for name, values in data.history.items():
+        history[name] = _stack_rows(values)
+    forces = history.create_group("boundary_forces")
+    for name, values in data.boundary_forces.items():
+        forces[name] = np.stack(values)
+    fields = h5.create_group("fields")
+    for name, values in data.fields.items():
+        fields.create_dataset(name, data=np.stack(values), compression="gzip", compression_opts=1)
+    if data.checkpoint is not None:
+        _write_checkpoint(h5.create_group("checkpoint"), data.checkpoint)
 
 
 def _write_mesh(group, data: RunData) -> None:

@@ -102,7 +102,10 @@ def test_rows_progress_and_checkpoints(tmp_path, caplog):
     assert np.array_equal(data.column("worker_runs").sum(axis=1), runs) and data.column("worker_runs").shape == (4, 2)
     # One row per record like every column; the reference record has no solve, so no force.
     assert data.boundary_forces and all(len(rows) == 4 for rows in data.boundary_forces.values())
-    assert all(np.isnan(data.forces(name)[0]).all() and np.isfinite(data.forces(name)[1:]).all() for name in data.boundary_forces)
+    assert all(
+        np.isnan(data.forces(name)[0]).all() and np.isfinite(data.forces(name)[1:]).all()
+        for name in data.boundary_forces
+    )
     assert data.checkpoint.step == 3 and data.checkpoint.keys[0] == "gp0"
     assert np.array_equal(data.checkpoint.committed_F, data.F[-1])
     # Every step's work, and no stabilised step (fem.NewtonSettings.stabilisation is off).
