@@ -203,6 +203,9 @@ def _run(args) -> int:
     except RunInterrupted as stopped:
         print(f"cases: {stopped} ({staging_dir(out)})", file=sys.stderr)
         return 130
+    except KeyboardInterrupt:  # the second Ctrl-C: at once, in the middle of a step
+        print(f"cases: interrupted at once: {staging_dir(out)} keeps the last checkpoint (--resume)", file=sys.stderr)
+        return 130
     print(f"run folder: {done}")
     for png in sorted(done.glob("*.png")):
         print(f"figure: {png}")
