@@ -17,6 +17,7 @@ from numpy import ndarray
 from .elements import (
     CORNERS,
     DEFAULT_GAUSS_ORDER,
+    ELEMENT_EDGES,
     NODES_PER_EDGE,
     NODES_PER_ELEMENT,
     REFERENCE_NODES,
@@ -25,6 +26,12 @@ from .elements import (
     shape_functions,
 )
 from .errors import MeshError, unknown_name
+
+#: How far (in edge lengths) a quadratic element's mid-side node may lie from the middle third of its edge's
+#: chord. The Jacobian check alone accepts a T6 mid-side node anywhere between the quarter points along the
+#: edge and up to about 0.3 of its length off it (outward; 0.2 inward), which is a misplaced node, not a
+#: curved edge: an arc of 60 degrees puts its mid-side node 0.13 of the chord off it.
+MID_SIDE_TOLERANCE = 0.15
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,7 @@ class Mesh:
         object.__setattr__(self, "edge_sets", edge_sets)
         if self.gauss_order is None:
             object.__setattr__(self, "gauss_order", DEFAULT_GAUSS_ORDER[self.element_type])
+        self._check_mid_side_nodes()
         self._check_jacobians()
 
     @property
@@ -150,6 +158,25 @@ class Mesh:
     def with_node_set(self, name: str, nodes: ndarray) -> Mesh:
         """A copy of the mesh with the node set ``name`` (node indices (n,)) added or replaced."""
         return dataclasses.replace(self, node_sets={**self.node_sets, name: np.asarray(nodes, dtype=np.int64)})
+
+    def _check_mid_side_nodes(self) -> None:
+        """Raise MeshError naming elements whose mid-side node lies off its edge: farther than
+        MID_SIDE_TOLERANCE edge lengths from the middle third of the chord between the edge's corners."""
+        edges = ELEMENT_EDGES[self.element_type]
+        if edges.shape[1] < 3 or self.n_elements == 0:
+            return
+        X = self.nodes[self.elements[:, edges]]  # (e, n_edges, 3, 2): start, end, middle
+        start, chord, middle = X[..., 0, :], X[..., 1, :] - X[..., 0, :], X[..., 2, :]
+        length2 = np.maximum(np.einsum("eki,eki->ek", chord, chord), 1e-300)
+        along = np.clip(np.einsum("eki,eki->ek", middle - start, chord) / length2, 1 / 3, 2 / 3)
+        off = np.linalg.norm(middle - start - along[..., None] * chord, axis=-1) / np.sqrt(length2)
+        bad = np.flatnonzero((off > MID_SIDE_TOLERANCE).any(axis=1))
+        if bad.size:
+            raise MeshError(
+                f"{bad.size} {self.element_type} element(s) with a mid-side node off its edge (farther than "
+                f"{MID_SIDE_TOLERANCE} of the edge's length from the middle third of its chord; largest "
+                f"{off.max():.2f}): element ids {bad[:10].tolist()}{' ...' if bad.size > 10 else ''}"
+            )
 
     def _check_jacobians(self) -> None:
         """Raise MeshError naming inverted or degenerate elements (det J <= 0 at a Gauss point or node)."""
