@@ -42,7 +42,19 @@ def _files(folder: Path) -> dict[str, bytes]:
     }
     for name, data in files.items():
         (folder / name).write_bytes(data)
+    _write_meshes(folder)
     return files
+
+
+def _write_meshes(folder: Path) -> None:
+    """Meshes a case cannot use: a T6 triangle whose mid-side node lies off its edge, tetrahedra, lines only."""
+    import meshio
+
+    t6 = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, -0.25, 0], [0.5, 0.5, 0], [0, 0.5, 0]]
+    meshio.write(folder / "t6-off-edge.msh", meshio.Mesh(t6, [("triangle6", [[0, 1, 2, 3, 4, 5]])]), "gmsh22")
+    tet = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0]]
+    meshio.write(folder / "tetra.msh", meshio.Mesh(tet, [("tetra", [[0, 1, 2, 3]])]), "gmsh22")
+    meshio.write(folder / "lines.msh", meshio.Mesh(t6[:2], [("line", [[0, 1]])]), "gmsh22")
 
 
 def _bad(inputs: Path, out: Path) -> list[tuple[list[str], str]]:
@@ -96,6 +108,15 @@ def _bad(inputs: Path, out: Path) -> list[tuple[list[str], str]]:
         (["batch", f"{i}/table-empty.table", "--out", o], "empty"),
         (["batch", f"{i}/table-key.table", "--out", o], "rev.n_dics"),
         (["plot", o], "not a run folder"),
+        ([*run, "--direct-dem", "--no-direct"], "--direct-dem with --no-direct"),
+        ([*run, "--direct-dem", "--material", "elastic"], "--direct-dem with material.kind = 'elastic'"),
+        ([*run, "--force", "--resume"], "--force with --resume"),
+        (["run", "oedometer", "--out", i, "--force"], "is not a run folder"),
+        ([*run, "--set", 'material.kind="fem"'], "material.kind = 'fem'"),
+        ([*run, "--set", "material.bulk_modulus=-1"], "material.bulk_modulus"),
+        ([*run, "--set", f'mesh.file="{i}/t6-off-edge.msh"'], "mid-side node off its edge"),
+        ([*run, "--set", f'mesh.file="{i}/tetra.msh"'], "unsupported cell types ['tetra']"),
+        ([*run, "--set", f'mesh.file="{i}/lines.msh"'], "expected one element type, found none"),
     ]
 
 
@@ -109,7 +130,7 @@ def test_at_least_forty_bad_inputs_are_covered(tmp_path):
     assert len(_bad(tmp_path, tmp_path / "out")) >= 40
 
 
-@pytest.mark.parametrize("index", range(47))
+@pytest.mark.parametrize("index", range(56))
 def test_bad_input_is_one_line_status_2_and_changes_nothing(tmp_path, capsys, index):
     inputs = tmp_path / "inputs"
     inputs.mkdir()
