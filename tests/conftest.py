@@ -52,6 +52,8 @@ YADE_FREE = (
     "cases/test_cases_config_structure.py",
     "cases/test_cases_field_maps.py",
     "cases/test_cases_honest_folders.py",
+    "cases/test_cases_install.py",
+    "cases/test_cases_python_api.py",
     "cases/test_cases_meshes.py",
     "cases/test_cases_references.py",
     "cases/test_cases_reference.py",
