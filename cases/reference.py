@@ -40,12 +40,14 @@ from cases.sections import (
     COMPONENTS,
     DIRECT_PATHS,
     ELEMENTS,
+    MATERIALS,
     POOLS,
     SHEAR_CONTROLS,
     TANGENTS,
     BoundaryConfig,
     DirectConfig,
     LoadingConfig,
+    MaterialConfig,
     MeshConfig,
     OutputConfig,
     PoolConfig,
@@ -113,6 +115,7 @@ SECTIONS = (
         "of one (`--set`, a preset) drops the other.",
     ),
     Section("[direct]", DirectConfig),
+    Section("[material]", MaterialConfig),
 )
 
 #: The values a string field (or a list's items) may take, from the constants that validate them.
@@ -131,6 +134,7 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (PoolConfig, "kind"): POOLS,
     (DirectConfig, "path"): DIRECT_PATHS,
     (DirectConfig, "shear"): SHEAR_CONTROLS,
+    (MaterialConfig, "kind"): MATERIALS,
 }
 
 _material_defaults = inspect.signature(DemMaterial).parameters

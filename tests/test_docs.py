@@ -15,6 +15,7 @@ import pytest
 
 from cases.build import prepare
 from cases.config import config_text, load_case
+from cases.runner import self_contained
 from fem import mesh_files
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -102,8 +103,9 @@ def test_example_case_loads_validates_and_its_config_loads_back(tmp_path, monkey
         assert case.rev_spec.n_discs == 100 and case.direct.path == "drained"
         folder = tmp_path / f"run-{preset}"
         folder.mkdir()
-        (folder / "config.toml").write_text(config_text(case))
-        again = load_case(folder / "config.toml")  # what `cases plot` reads back from a run folder
+        # What a run writes (the mesh file copied beside config.toml) and `cases plot` reads back.
+        (folder / "config.toml").write_text(config_text(self_contained(case, folder)))
+        again = load_case(folder / "config.toml")
         assert again == case
         prepare(again)
 
