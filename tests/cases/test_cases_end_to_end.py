@@ -102,7 +102,9 @@ def test_a_step_that_cannot_converge_stops_the_run_and_keeps_what_converged(tmp_
         *("--set", "solver.acceptable_residual=1e-12", "--no-direct"),  # no best iterate is acceptable either
     ]
     proc = cli("run", "oedometer", "--out", str(out), *TINY, *impossible)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.returncode == 3, proc.stderr[-3000:]  # published, and said: exit 3 and OUT/STOPPED
+    assert "cases: run stopped: the run stopped after step 0" in proc.stderr
+    assert "min_increment" in (out / "STOPPED").read_text()
     with h5py.File(out / "run.h5") as h5:
         assert h5.attrs["status"] == "stopped"
         assert "min_increment" in h5.attrs["message"]
