@@ -191,6 +191,7 @@ def job_main() -> int:
     """One yade-batch job (run by the yade launcher through cases/batch_job.py)."""
     # Here, not at the top: the runner brings matplotlib, h5py and the coupling, which only a job needs
     # (checking a table must stay quick).
+    from cases.run_folder import RunStopped
     from cases.runner import run_case
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stdout)
@@ -214,6 +215,10 @@ def job_main() -> int:
     except CaseError as exc:
         logger.error("batch line %s: %s", line.description, exc)
         return 2
+    except RunStopped as stopped:  # published with OUT/STOPPED: the line's status says it did not finish
+        logger.warning("batch line %s: %s", line.description, stopped)
+        utils.waitIfBatch()
+        return 3
     logger.info("batch line %s done: %s", line.description, out)
     utils.waitIfBatch()
     return 0

@@ -20,6 +20,7 @@ from cases.config import CaseConfig, load_case
 from cases.figures import curves_of, field_maps, read_folder_run, run_case_of
 from cases.provenance import Provenance, header
 from cases.results import Curve, deviation, stabilised_steps
+from cases.run_folder import RunStopped
 from cases.runner import run_case, with_workers
 from coupling.runfile import RunData
 
@@ -205,7 +206,10 @@ def _run_or_reuse(name: str, out: Path, case: CaseConfig, cache_dir: Path | None
     else:
         resume = (out / f"{name}.partial" / "run.h5").is_file()
         t0 = time.perf_counter()
-        run_case(case, folder, resume=resume, cache_dir=cache_dir)
+        try:  # a folder without a finished run (direct DEM only, say) is the report's to replace
+            run_case(case, folder, resume=resume, cache_dir=cache_dir, force=not resume)
+        except RunStopped as stopped:  # published: its converged steps are reported
+            logger.warning("%s", stopped)
         logger.info("%s done in %.0f s", name, time.perf_counter() - t0)
         run = read_folder_run(folder)
     _add_twin(folder, cache_dir)
