@@ -182,6 +182,8 @@ def _run(args) -> int:
     case = config.load_case(args.case, preset=args.preset, overrides=overrides)
     case = with_pool(with_workers(case, args.workers), args.pool)
     if case.pool.kind == "mpi":
+        if case.material.kind != "dem":  # before the ranks wait for REVs that never come
+            raise CaseError(f"--pool mpi with material.kind = {case.material.kind!r}: the elastic check has no REVs")
         from coupling import mpi
 
         if not mpi.start():

@@ -111,6 +111,7 @@ def _bad(inputs: Path, out: Path) -> list[tuple[list[str], str]]:
         ([*run, "--direct-dem", "--no-direct"], "--direct-dem with --no-direct"),
         ([*run, "--direct-dem", "--material", "elastic"], "--direct-dem with material.kind = 'elastic'"),
         ([*run, "--force", "--resume"], "--force with --resume"),
+        ([*run, "--material", "elastic", "--pool", "mpi"], "--pool mpi with material.kind = 'elastic'"),
         (["run", "oedometer", "--out", i, "--force"], "is not a run folder"),
         ([*run, "--set", 'material.kind="fem"'], "material.kind = 'fem'"),
         ([*run, "--set", "material.bulk_modulus=-1"], "material.bulk_modulus"),
@@ -130,7 +131,7 @@ def test_at_least_forty_bad_inputs_are_covered(tmp_path):
     assert len(_bad(tmp_path, tmp_path / "out")) >= 40
 
 
-@pytest.mark.parametrize("index", range(56))
+@pytest.mark.parametrize("index", range(57))
 def test_bad_input_is_one_line_status_2_and_changes_nothing(tmp_path, capsys, index):
     inputs = tmp_path / "inputs"
     inputs.mkdir()
