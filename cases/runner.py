@@ -131,8 +131,9 @@ def run_case(
         with run_lock(stage):
             stopped = _run_into(case, mesh, out, stage, *options)
     except OSError as error:  # a full disk, a folder removed under the run: one line naming the file
-        where = error.filename or stage
-        raise RunFileError(f"{where}: cannot write ({error.strerror or error}); the run stopped") from None
+        where = error.filename2 or error.filename or stage  # filename2: a copy's destination
+        reason = error.strerror or error
+        raise RunFileError(f"{where}: {reason}; the run stopped ({stage} keeps what it wrote)") from None
     if stopped is not None:
         raise RunStopped(out, stopped)
     return out
