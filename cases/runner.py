@@ -171,6 +171,7 @@ def _run_into(case, mesh, out, stage, resume, direct_only, with_direct, plots, c
         logger.info("case %s (%s) -> %s%s", case.name, case.source, out, " (resumed)" if resume else "")
         (stage / CONFIG).write_text(config_text(self_contained(case, stage)))
         if need_direct and not (resume and (stage / direct.FILE).is_file()):
+            check_room(stage / direct.FILE, 1 << 18)  # a few records of 2 x 2 tensors
             direct.save(direct.run(case, cache_dir=cache_dir), stage)
         run = None
         if not direct_only:
@@ -308,6 +309,24 @@ def _describe(data, mesh, case: CaseConfig) -> None:
         data.provenance = now
 
 
+def check_room(path: Path, nbytes: float) -> None:
+    """Refuse to write about ``nbytes`` to ``path`` when its disk has less room (with a margin): HDF5 files
+    written by other libraries (meshio's fields.h5, direct.h5) cannot fail cleanly when the disk fills up,
+    HDF5's state is left corrupt and the process crashes; run.h5 is written by plain file I/O instead."""
+    free = shutil.disk_usage(Path(path).parent).free
+    if free < 1.25 * nbytes + (1 << 18):
+        reason = f"not enough room on its disk (about {nbytes / 1e6:.1f} MB to write, {free / 1e6:.1f} MB free)"
+        raise RunFileError(f"{path}: {reason}; the run stopped ({Path(path).parent} keeps what it wrote)")
+
+
+def _series_bytes(n_t: int, n_nodes: int, n_elements: int, fields) -> float:
+    """What fields.xdmf's heavy data take: the displacements (3 per node) and, per element and record, 9 values
+    per tensor field and 1 per scalar field, in float64, and HDF5's half a kB a dataset (one per field and record)."""
+    fields = list(fields)
+    per_element = sum(9 if np.ndim(values) == 4 else 1 for values in fields)
+    return 8.0 * n_t * (3 * n_nodes + per_element * n_elements) + 512.0 * n_t * (1 + len(fields))
+
+
 def _write_xdmf(stage: Path, run) -> None:
     """The ParaView time series (fem.output.write_xdmf) of ``run`` (a coupling.runfile.RunData, in memory):
     u at the nodes; per element, the Gauss-point averages of the Cauchy stress, P, F, the shear strain
@@ -320,5 +339,6 @@ def _write_xdmf(stage: Path, run) -> None:
         fields["void_ratio"] = run.void_ratio
     fields = {name: values for name, values in fields.items() if values is not None}
     times = run.column("load_factor")
+    check_room(stage / "fields.h5", _series_bytes(len(times), len(run.nodes), len(run.elements), fields.values()))
     write_xdmf(stage / "fields.xdmf", run.nodes, run.elements, run.element_type, times, u, fields)
     logger.info("wrote %s (and fields.h5) for ParaView", stage / "fields.xdmf")

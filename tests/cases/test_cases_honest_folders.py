@@ -199,3 +199,22 @@ def test_an_interrupt_in_the_middle_of_a_step_is_one_line(tmp_path, capsys, monk
     assert main(["run", "oedometer", "--out", str(tmp_path / "k"), *ELASTIC]) == 130
     lines = _one_line(capsys.readouterr().err)
     assert lines == [f"cases: interrupted at once: {tmp_path / 'k.partial'} keeps the last checkpoint (--resume)"]
+
+
+def test_too_little_room_for_the_paraview_file_is_one_line_and_resumes(tmp_path, capsys, monkeypatch):
+    """fields.h5 (meshio's HDF5) cannot fail cleanly on a full disk: the run checks the room first, stops
+    with one line naming it, and --resume finishes the folder once there is room."""
+    real = shutil.disk_usage
+
+    def no_room(path):
+        usage = real(path)
+        return usage._replace(free=1000) if str(path).endswith(".partial") else usage
+
+    monkeypatch.setattr(cases.runner.shutil, "disk_usage", no_room)
+    out = tmp_path / "room"
+    assert main(["run", "oedometer", "--out", str(out), *ELASTIC]) == 1
+    lines = _one_line(capsys.readouterr().err)
+    assert len(lines) == 1 and "fields.h5: not enough room on its disk" in lines[0], lines
+    monkeypatch.setattr(cases.runner.shutil, "disk_usage", real)
+    assert main(["run", "oedometer", "--out", str(out), *ELASTIC, "--resume"]) == 0
+    assert (out / "fields.xdmf").is_file() and read_run(out / "run.h5", checkpoint=False).n_records == 4
