@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from coupling.errors import RunFileError
-from coupling.runfile import RunData
+from coupling.runfile import RunData, _stack_rows
 
 HISTORY_CSV = "history.csv"
 AXES = "xy"
@@ -24,8 +24,8 @@ AXES = "xy"
 def history_columns(data: RunData) -> dict[str, np.ndarray]:
     """The table's columns, by name, each (n_records,)."""
     columns: dict[str, np.ndarray] = {}
-    for name in data.history:
-        values = data.column(name)
+    for name, rows in data.history.items():
+        values = _stack_rows(rows)  # worker_runs of a run resumed with more workers: zero-padded
         if values.ndim == 1:
             columns[name] = values
         elif values.ndim == 2:
