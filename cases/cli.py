@@ -139,9 +139,11 @@ def _parser() -> argparse.ArgumentParser:
 
 #: What the CLI does with an error, by its class (the first that matches): the exit status and the
 #: one line's prefix. Bad input (a case, an override, a folder) is status 2 before any run folder
-#: exists; a run that started and failed (no convergence, a dead worker, a REV that would not relax)
-#: is status 1, its unfinished folder OUT.partial keeping its last checkpoint for --resume. Any
-#: other exception is a bug: its traceback is shown.
+#: exists; a run that started and failed (a dead worker, a REV that would not relax, a full disk)
+#: is status 1, its unfinished folder OUT.partial keeping its last checkpoint for --resume; a run that
+#: stopped before its end (a step that could not converge) is status 3, published as OUT with
+#: OUT/STOPPED. Ctrl-C or SIGTERM is status 130 (cases.cli._run). Any other exception is a bug: its
+#: traceback is shown.
 ERRORS: tuple[tuple[type[BaseException], int, str], ...] = (
     (RunStopped, 3, "run stopped"),
     (CaseError, 2, "error"),
