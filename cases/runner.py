@@ -14,6 +14,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 import coupling
 from cases import build, direct
 from cases.config import CaseConfig, config_text
