@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from fem import mesh_files
+from fem.elements import REFERENCE_NODES, gauss_rule, shape_functions
 from fem.errors import MeshError
 from fem.mesh import MID_SIDE_TOLERANCE, Mesh, rectangle
 
@@ -30,13 +31,15 @@ def test_a_mid_side_node_off_its_edge_is_refused(middle):
 
 
 def test_the_jacobian_check_alone_accepts_those_nodes():
-    """Why the check exists: without it, a node a quarter of the edge off its edge makes a valid element."""
-    mesh = Mesh.__new__(Mesh)
-    object.__setattr__(mesh, "nodes", _moved((0.5, -0.25)))
-    object.__setattr__(mesh, "elements", ONE)
-    object.__setattr__(mesh, "element_type", "T6")
-    object.__setattr__(mesh, "gauss_order", 2)
-    mesh._check_jacobians()  # no error
+    """Why the check exists: a node a quarter of the edge off its edge still makes an element whose Jacobian is
+    positive at its Gauss points and near its corners (where the Jacobian check looks)."""
+    nodes = _moved((0.5, -0.25))
+    corners = REFERENCE_NODES["T6"][:3]
+    centre = corners.mean(axis=0)
+    points = np.vstack([gauss_rule("T6", 2)[0], centre + 0.999 * (corners - centre)])
+    _, dN = shape_functions("T6", points)
+    J = np.einsum("aI,qaj->qIj", nodes, dN)
+    assert np.all(np.linalg.det(J) > 0)
 
 
 def test_curved_edges_and_the_shipped_meshes_pass():
