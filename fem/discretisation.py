@@ -1,8 +1,10 @@
 """The problem on DOFs: residual and tangent of u and the load factor, the constrained linear solve.
 
-No stepping and no Newton logic here. Unknowns of Newton: the free DOFs x = u[free] (n_free,) and the
+No stepping and no Newton logic here. Unknowns of Newton: the free unknowns x = z[free] (n_free,) and the
 Lagrange multipliers mu (n_constraints,) of ties and linear constraints; the Dirichlet DOFs of a step are
-held in the step's template displacement (``Discretisation.system``).
+held in the step's template vector (``Discretisation.system``). The unknown vector z is the displacement u
+(n_dofs,), followed with a second-gradient regularisation by the micro-gradient v, whose weak link to
+Grad u adds constraint rows and multipliers (fem.unknowns, fem.second_gradient).
 """
 
 from __future__ import annotations
@@ -19,56 +21,22 @@ from .assembly import Assembler, det2, pressure_force, pressure_stiffness, tract
 from .boundary import CompiledConditions, compile_conditions
 from .errors import AttemptFailed, MaterialError, MaterialFailure, SettingsError
 from .iterates import Evaluation, Iterate, Linearisation
+from .measures import DIRECTION_SCALE_FLOOR, largest_step, relative_residual
 from .mesh import gauss_points
 from .newton import NewtonSystem
 from .problem import Problem
 from .protocol import forget_tangent
 from .settings import RESIDUAL_NORMS
 from .stabilisation import Stabilisation
+from .unknowns import Unknowns
 
 logger = logging.getLogger(__name__)
+
+__all__ = ["DIRECTION_SCALE_FLOOR", "Discretisation", "Prediction", "largest_step", "relative_residual"]
 
 # Constraint equations are linear: after one Newton correction they hold to round-off.
 CONSTRAINT_TOLERANCE = 1e-10
 LU_PIVOT_THRESHOLD = 0.1
-
-
-#: With NewtonSettings.residual_norm "per_direction", a direction's force scale is at least this fraction
-#: of the total one: the test of a direction carrying little force (free lateral sides: forces at
-#: round-off) stays a test of equilibrium, not of round-off, and is at most 1 / DIRECTION_SCALE_FLOOR
-#: times stricter than the total's (drained biaxial tests: the lateral forces are 1/3-1/2 of the axial).
-DIRECTION_SCALE_FLOOR = 0.1
-
-
-def relative_residual(r: ndarray, f_int: ndarray, f_ext: ndarray, free_dofs: ndarray | None = None) -> float:
-    """|r| / max(|f_int|, |f_ext|): the relative residual of every test (0 for an unloaded, unstressed body).
-
-    r (n_free,) over the free DOFs, f_int and f_ext (n_dofs,) over all (dof = 2 node + component). With
-    ``free_dofs`` (n_free,), the DOF of each entry of r, the largest of that ratio over the two directions,
-    each direction's scale at least DIRECTION_SCALE_FLOOR of the total's (NewtonSettings.residual_norm)."""
-    scale = max(np.linalg.norm(f_int), np.linalg.norm(f_ext))
-    if not scale > 0:
-        return 0.0
-    if free_dofs is None:
-        return float(np.linalg.norm(r) / scale)
-    worst = 0.0
-    for component in (0, 1):
-        part = max(np.linalg.norm(f_int[component::2]), np.linalg.norm(f_ext[component::2]))
-        own = np.linalg.norm(r[free_dofs % 2 == component])
-        worst = max(worst, own / max(part, DIRECTION_SCALE_FLOOR * scale))
-    return float(worst)
-
-
-def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
-    """The largest s in [0, 1] with |offset + s slope| <= radius for every entry inside the radius
-    (offset = F - F_committed, slope = dF per unit step, both (n_gp, 2, 2): F is linear in u). Entries
-    already beyond it (a prescribed jump's, in the predictor) do not limit s; 0 means that an entry on
-    the radius would leave it at once."""
-    inside = np.abs(offset) <= radius * (1 + 1e-9)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = np.where(slope > 0, (radius - offset) / slope, np.where(slope < 0, (-radius - offset) / slope, np.inf))
-    bound = bound[inside & np.isfinite(bound)]
-    return float(np.clip(bound.min(), 0.0, 1.0)) if bound.size else 1.0
 
 
 @dataclass(frozen=True)
@@ -101,21 +69,26 @@ class Discretisation:
         self.mesh = problem.mesh
         self.assembler = Assembler(problem.mesh)
         self.bc: CompiledConditions = compile_conditions(problem.mesh, problem.conditions)
-        self.C_free = self.bc.C[:, self.bc.free].tocsr()
-        self.C_fixed = self.bc.C[:, self.bc.fixed].tocsr()
+        self.field = problem.regularisation.field(problem.mesh, self.assembler)
+        self.unknowns = Unknowns.of(self.bc, self.field)
+        # The constraint columns of the free and fixed unknowns (with a field: the weak link's rows too).
+        self.C_free = self.unknowns.C_free
+        self.C_fixed = self.unknowns.C_fixed
         self.X_gauss = gauss_points(problem.mesh) if problem.body_force is not None else None
         self.evaluations = 0
         # The DOF of each free entry, for the per-direction residual norm (None: the total norm).
         self._directions = self.bc.free if residual_norm == "per_direction" else None
 
     def relative_residual(self, r: ndarray, f_int: ndarray, f_ext: ndarray) -> float:
-        """The relative residual of free-DOF forces r in this discretisation's norm (NewtonSettings.residual_norm)."""
-        return relative_residual(r, f_int, f_ext, self._directions)
+        """The relative residual of free-DOF forces r in this discretisation's norm (NewtonSettings.residual_norm);
+        of their displacement part only (the forces on v hold with the constraints: ``Unknowns.auxiliary_hold``)."""
+        n_u = self.unknowns.n_u
+        return relative_residual(r[: self.unknowns.n_free_u], f_int[:n_u], f_ext[:n_u], self._directions)
 
     def evaluate(self, u: ndarray, tangent: bool) -> Evaluation:
-        """Material response at displacement u (n_dofs,)."""
+        """Material response at displacement u (n_dofs,) (or an unknown vector, whose u part it takes)."""
         n_gp = self.mesh.n_gauss_points
-        F = self.assembler.deformation_gradient(u.reshape(-1, 2))
+        F = self.assembler.deformation_gradient(u[: self.unknowns.n_u].reshape(-1, 2))
         J = det2(F)
         if not np.all(np.isfinite(J)) or np.any(J <= 0):
             raise AttemptFailed(f"{int(np.sum(~(J > 0)))} Gauss point(s) inverted (det F <= 0)")
@@ -151,8 +124,9 @@ class Discretisation:
         return np.abs(noise)
 
     def external_force(self, u: ndarray, lam: float) -> ndarray:
-        """External nodal forces (n_dofs,) at displacement u (n_dofs,) and load factor lam."""
-        x = self.mesh.nodes + u.reshape(-1, 2)
+        """External nodal forces (n_dofs,) at displacement u (n_dofs,) and load factor lam; over the unknowns
+        (zero on v) when u is an unknown vector."""
+        x = self.mesh.nodes + u[: self.unknowns.n_u].reshape(-1, 2)
         f_ext = np.zeros(self.assembler.n_dofs)
         for edges, pressure in self.bc.pressures:
             f_ext += pressure_force(self.mesh, edges, x, pressure.value(lam))
@@ -165,7 +139,7 @@ class Discretisation:
             f_ext += self.assembler.body_force(b)
         if self.problem.nodal_forces is not None:
             f_ext += self.problem.nodal_force_vector(lam)
-        return f_ext
+        return self.unknowns.extend(f_ext) if len(u) == self.unknowns.n else f_ext
 
     def load_stiffness(self, lam: float) -> sp.csr_matrix | None:
         """d f_ext / d u (n_dofs, n_dofs) of the follower loads (pressures, follower tractions), None without any."""
@@ -184,19 +158,19 @@ class Discretisation:
         and C u at round-off)."""
         if not len(violation):
             return True
-        bc = self.bc
-        scale = max(np.linalg.norm(bc.C @ u), np.linalg.norm(bc.constraint_rhs(lam)), np.linalg.norm(u), 1e-300)
+        layout = self.unknowns
+        scale = max(np.linalg.norm(layout.C @ u), np.linalg.norm(layout.constraint_rhs(lam)), np.linalg.norm(u), 1e-300)
         return bool(np.linalg.norm(violation) <= CONSTRAINT_TOLERANCE * scale)
 
     def residual(
         self, u: ndarray, mu: ndarray, lam: float, tangent: bool, stabilisation: Stabilisation | None = None
     ) -> Iterate:
-        """The iterate at displacement u (n_dofs,) and multipliers mu: r = (f_int - f_ext)[free] + C_f^T mu
-        (+ the stabilising force, fem.stabilisation), its relative residual and constraint check; with
-        ``tangent`` the material's tangent too."""
-        bc = self.bc
+        """The iterate at the unknowns u (n_unknowns,: the displacement, then v) and multipliers mu:
+        r = (f_int - f_ext)[free] + C_f^T mu (+ the stabilising force, fem.stabilisation), its relative
+        residual and constraint check; with ``tangent`` the material's tangent too."""
+        bc = self.unknowns
         evaluation = self.evaluate(u, tangent)
-        f_int = self.assembler.internal_force(evaluation.P)
+        f_int = self.internal_force(evaluation.P, u)
         f_ext = self.external_force(u, lam)
         R_free = (f_int - f_ext)[bc.free]
         if stabilisation is not None:
@@ -206,22 +180,30 @@ class Discretisation:
         floor = 0.0
         if evaluation.noise is not None:
             # The residual the material's noise alone makes, through the same assembly and scale.
-            spread = self.assembler.force_noise(evaluation.noise)[bc.free]
+            spread = self.assembler.force_noise(evaluation.noise)[self.bc.free]
             floor = self.relative_residual(spread, f_int, f_ext)
         return Iterate(
             x=u[bc.free],
             multipliers=mu,
             r=r,
             residual=self.relative_residual(r, f_int, f_ext),
-            constraints_ok=self.constraints_hold(u, violation, lam),
+            constraints_ok=self.constraints_hold(u, violation, lam) and bc.auxiliary_hold(r, R_free),
             has_tangent=evaluation.A is not None,
             data=Linearisation(u, lam, evaluation, f_int, R_free, violation, stabilisation),
             floor=floor,
         )
 
+    def internal_force(self, P: ndarray, u: ndarray) -> ndarray:
+        """f_int (n_unknowns,) of the stress P (n_gp, 2, 2) at the unknowns u: the nodal forces, then (with a
+        field) the double stress's forces on v."""
+        f_int = self.assembler.internal_force(P)
+        if self.field is None:
+            return f_int
+        return self.unknowns.extend(f_int, self.field.force(self.unknowns.split(u)[1]))
+
     def tangent(self, iterate: Iterate) -> sp.csr_matrix:
-        """K - K_load (+ the stabilisation's springs) (n_dofs, n_dofs) at an iterate; evaluates the material's
-        tangent there if it lacks it."""
+        """K - K_load (+ the stabilisation's springs) (n_unknowns, n_unknowns) at an iterate, with the
+        double stress's block on v; evaluates the material's tangent there if it lacks it."""
         lin: Linearisation = iterate.data
         if lin.evaluation.A is None:
             lin.evaluation = self.evaluate(lin.u, tangent=True)
@@ -230,8 +212,10 @@ class Discretisation:
         K_load = self.load_stiffness(lin.lam)
         if K_load is not None:
             K = K - K_load
+        if self.field is not None:
+            K = self.unknowns.extend_matrix(K, self.field.stiffness())
         if lin.stabilisation is not None:
-            K = lin.stabilisation.stiffen(K, self.bc.free)
+            K = lin.stabilisation.stiffen(K, self.unknowns.free)
         return K
 
     def correction(self, K: sp.csr_matrix, iterate: Iterate) -> tuple[ndarray, ndarray]:
@@ -256,7 +240,7 @@ class Discretisation:
         that no entry of F - F(u) exceeds it where the jump alone does not; a held tangent whose response is
         shortened below ``refresh_below`` is dropped and the predictor computed again
         (NewtonSettings.refresh_below)."""
-        bc = self.bc
+        bc = self.unknowns
         moved = u.copy()
         moved[bc.fixed] += jump
         response = (u, moved, mu, lam, jump, trust_radius, stabilisation)
@@ -279,7 +263,7 @@ class Discretisation:
         free DOFs and multipliers to the ``jump`` (n_fixed,), its step length 1 without a ``trust_radius``
         (the limit measured from ``committed`` to ``moved``, which has the jump), with the springs of a
         ``stabilisation`` factor (in the response) or None."""
-        bc = self.bc
+        bc = self.unknowns
         iterate = self.residual(committed, mu, lam, tangent=True)
         lin: Linearisation = iterate.data
         K = self.tangent(iterate)
@@ -306,7 +290,7 @@ class Discretisation:
         """Newton's callables at load factor lam; ``template`` (n_dofs,) holds the Dirichlet values. With
         ``trust_radius``, corrections are limited so that none changes an entry of F at any Gauss point by
         more than it (``step_limit``); with ``stabilisation``, its force and springs are in every iterate."""
-        free = self.bc.free
+        free = self.unknowns.free
 
         def displacement(x: ndarray) -> ndarray:
             u = template.copy()
@@ -329,18 +313,20 @@ class Discretisation:
     def _limit(self, u: ndarray, du_free: ndarray, radius: float, origin: ndarray | None = None) -> float:
         """largest_step of the correction du_free (n_free,) from u (n_dofs,), F measured from ``origin``'s
         (None: from u's own, a bound on the correction alone)."""
-        gradient = self.assembler.deformation_gradient
-        du = np.zeros(self.assembler.n_dofs)
-        du[self.bc.free] = du_free
-        slope = gradient(du.reshape(-1, 2)) - np.eye(2)
-        offset = (
-            np.zeros_like(slope) if origin is None else gradient(u.reshape(-1, 2)) - gradient(origin.reshape(-1, 2))
-        )
+        n_u = self.unknowns.n_u
+
+        def gradient(z: ndarray) -> ndarray:
+            return self.assembler.deformation_gradient(z[:n_u].reshape(-1, 2))
+
+        du = np.zeros(self.unknowns.n)
+        du[self.unknowns.free] = du_free
+        slope = gradient(du) - np.eye(2)
+        offset = np.zeros_like(slope) if origin is None else gradient(u) - gradient(origin)
         return largest_step(offset, slope, radius)
 
     def solve_linear(self, K: sp.csr_matrix, residual_free: ndarray, violation: ndarray) -> tuple[ndarray, ndarray]:
         """Solve [K_ff C_f^T; C_f 0] [du_f; mu] = -[R_f; c]; returns du_f and the total multipliers mu."""
-        free = self.bc.free
+        free = self.unknowns.free
         K_ff = K[free][:, free]
         n_c = self.C_free.shape[0]
         if n_c:
@@ -366,8 +352,8 @@ class Discretisation:
         return solution[: len(free)], solution[len(free) :]
 
     def boundary_forces(self, f_int: ndarray) -> dict[str, ndarray]:
-        """name -> (2,) sum of the internal nodal forces f_int (n_dofs,) over each node set."""
-        nodal = f_int.reshape(-1, 2)
+        """name -> (2,) sum of the internal nodal forces f_int (n_dofs,; or over the unknowns) over each node set."""
+        nodal = f_int[: self.unknowns.n_u].reshape(-1, 2)
         return {name: nodal[nodes].sum(axis=0) for name, nodes in self.mesh.node_sets.items()}
 
     def mean_cauchy(self, F: ndarray, P: ndarray) -> ndarray:
@@ -376,13 +362,15 @@ class Discretisation:
         return np.einsum("g,giJ,gjJ->ij", w, P, F) / np.dot(w, det2(F))
 
     def initial_imbalance(self, stress: ndarray) -> float:
-        """Relative residual of the uniform reference stress (2, 2) at u = 0, lam = 0, constraint forces removed."""
+        """Relative residual of the uniform reference stress (2, 2) at u = 0, lam = 0, constraint forces removed
+        (those of the conditions: a uniform state is the plain element's, v = 0 = Grad u and no link force)."""
         n_gp = self.mesh.n_gauss_points
         f_int = self.assembler.internal_force(np.broadcast_to(stress, (n_gp, 2, 2)))
         f_ext = self.external_force(np.zeros(self.assembler.n_dofs), 0.0)
         r = (f_int - f_ext)[self.bc.free]
-        if self.C_free.shape[0]:
-            normal = (self.C_free @ self.C_free.T).tocsc()
-            mu = np.atleast_1d(spla.spsolve(normal, -(self.C_free @ r)))
-            r = r + self.C_free.T @ mu
+        C_free = self.bc.C[:, self.bc.free].tocsr()
+        if C_free.shape[0]:
+            normal = (C_free @ C_free.T).tocsc()
+            mu = np.atleast_1d(spla.spsolve(normal, -(C_free @ r)))
+            r = r + C_free.T @ mu
         return self.relative_residual(r, f_int, f_ext)

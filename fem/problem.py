@@ -13,6 +13,7 @@ from .boundary import Condition
 from .errors import SettingsError, require
 from .mesh import Mesh
 from .protocol import Material
+from .second_gradient import Regularisation
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,8 @@ class Problem:
         nodal_forces: optional external nodal forces (dead loads): an array (n_nodes, 2) scaled by lam, or
             a callable lam -> (n_nodes, 2).
         equilibrium_tolerance: largest accepted |imbalance| / |f_int| of the prestressed reference state.
+        regularisation: the plain element ("none", the default) or the second-gradient mixed element
+            (fem.second_gradient); the material sees F from u only either way.
     """
 
     mesh: Mesh
@@ -36,9 +39,14 @@ class Problem:
     body_force: Callable[[ndarray, float], ndarray] | None = None
     equilibrium_tolerance: float = 1e-8
     nodal_forces: ndarray | Callable[[float], ndarray] | None = None
+    regularisation: Regularisation = Regularisation()
 
     def __post_init__(self):
         require(isinstance(self.mesh, Mesh), f"mesh must be a fem.mesh.Mesh, got {type(self.mesh).__name__}")
+        require(
+            isinstance(self.regularisation, Regularisation),
+            f"regularisation must be a fem.second_gradient.Regularisation, got {type(self.regularisation).__name__}",
+        )
         for name in ("evaluate", "commit", "revert"):
             require(callable(getattr(self.material, name, None)), f"material lacks the protocol method {name}()")
         object.__setattr__(self, "conditions", tuple(self.conditions))
@@ -76,6 +84,8 @@ class SolverState:
         multipliers: (n_constraints,) Lagrange multipliers of ties and linear constraints.
         previous_displacement: (n_nodes, 2) the converged state before (for the extrapolating predictor).
         previous_increment: dlam of the last converged step (0 before the first).
+        micro_gradient: (n_v,) the converged micro-gradient unknowns of a second-gradient regularisation
+            (empty without one; its multipliers are at the end of ``multipliers``).
     """
 
     displacement: ndarray
@@ -86,10 +96,13 @@ class SolverState:
     multipliers: ndarray = field(default_factory=lambda: np.zeros(0))
     previous_displacement: ndarray | None = None
     previous_increment: float = 0.0
+    micro_gradient: ndarray = field(default_factory=lambda: np.zeros(0))
 
     def to_arrays(self) -> dict[str, ndarray]:
         """Plain arrays (for HDF5 checkpoints); ``from_arrays`` inverts it exactly."""
         previous = self.displacement if self.previous_displacement is None else self.previous_displacement
+        # Only a regularised state has the key: a plain one's arrays stay what they were.
+        micro = {"micro_gradient": np.array(self.micro_gradient, dtype=float)} if len(self.micro_gradient) else {}
         return {
             "displacement": np.array(self.displacement, dtype=float),
             "load_factor": np.array(self.load_factor, dtype=float),
@@ -99,6 +112,7 @@ class SolverState:
             "multipliers": np.array(self.multipliers, dtype=float),
             "previous_displacement": np.array(previous, dtype=float),
             "previous_increment": np.array(self.previous_increment, dtype=float),
+            **micro,
         }
 
     def copy(self) -> SolverState:
@@ -121,6 +135,7 @@ class SolverState:
             if "previous_displacement" in arrays
             else None,
             previous_increment=float(np.asarray(arrays.get("previous_increment", 0.0))[()]),
+            micro_gradient=np.array(arrays.get("micro_gradient", np.zeros(0)), dtype=float),
         )
 
 

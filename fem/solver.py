@@ -105,7 +105,7 @@ def solve(
 
 def _initial_state(disc: Discretisation, stepping: Stepping, start: SolverState | None):
     """The state to step from, and the relative imbalance of a prestressed reference (None otherwise)."""
-    n_nodes, n_constraints = disc.mesh.n_nodes, disc.bc.C.shape[0]
+    n_nodes, n_constraints, n_v = disc.mesh.n_nodes, disc.unknowns.n_constraints, disc.unknowns.n_v
     problem = disc.problem
     if start is not None:
         state = start.copy()
@@ -113,12 +113,15 @@ def _initial_state(disc: Discretisation, stepping: Stepping, start: SolverState 
             raise SettingsError(f"start.displacement has shape {state.displacement.shape}, expected {(n_nodes, 2)}")
         if len(state.multipliers) != n_constraints:
             raise SettingsError(f"start.multipliers has {len(state.multipliers)} entries, expected {n_constraints}")
+        if len(state.micro_gradient) != n_v:
+            raise SettingsError(f"start.micro_gradient has {len(state.micro_gradient)} entries, expected {n_v}")
         return state, None
     largest = stepping.largest_increment
     state = SolverState(
         displacement=np.zeros((n_nodes, 2)),
         increment=min(abs(stepping.milestones[0]), largest) or largest,
         multipliers=np.zeros(n_constraints),
+        micro_gradient=np.zeros(n_v),
     )
     if problem.initial_stress is None:
         return state, None
@@ -267,12 +270,13 @@ def _attempt(
     """One Newton attempt from the converged ``state`` to load factor lam (predictor, then Newton); ``last``:
     no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to;
     ``stabilise``: with NewtonSettings.stabilisation's springs (fem.stabilisation)."""
-    bc = disc.bc
-    u = state.displacement.reshape(-1).copy()
+    bc = disc.unknowns
+    u = disc.unknowns.of_state(state)
     if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
-        u += (increment / state.previous_increment) * (u - state.previous_displacement.reshape(-1))
+        n_u = bc.n_u  # the displacement part: v follows through the link in the first correction
+        u[:n_u] += (increment / state.previous_increment) * (u[:n_u] - state.previous_displacement.reshape(-1))
     # With the tangent predictor the prescribed increment enters through the first linear solve.
-    jump = bc.prescribed(lam)[bc.fixed] - u[bc.fixed]
+    jump = bc.bc.prescribed(lam)[bc.fixed] - u[bc.fixed]
     if settings.predictor != "tangent":
         u[bc.fixed] += jump
         jump = np.zeros_like(jump)
@@ -293,7 +297,7 @@ def _attempt(
             settings.floor_acceptance if last else None, settings.floor_acceptance_cap,
         )  # fmt: skip
     if factor is not None and springs is None:  # no predictor ran: the operator at the committed state
-        committed = state.displacement.reshape(-1)
+        committed = disc.unknowns.of_state(state)
         operator = disc.tangent(disc.residual(committed, state.multipliers, lam, tangent=True))
         springs = Stabilisation.of(factor, operator, bc.free, committed)
     system = disc.system(u, lam, settings.trust_radius, springs)
@@ -318,7 +322,7 @@ def _stabilised_record(disc: Discretisation, lin, committed: np.ndarray) -> dict
     a stabilised step, the relative norm of the springs' force left in it and their work."""
     record = {"work": float(np.dot(lin.f_int, lin.u - committed.reshape(-1)))}
     if lin.stabilisation is not None:
-        x = lin.u[disc.bc.free]
+        x = lin.u[disc.unknowns.free]
         f_ext = disc.external_force(lin.u, lin.lam)
         record["stabilising"] = disc.relative_residual(lin.stabilisation.force(x), lin.f_int, f_ext)
         record["stabilising_work"] = lin.stabilisation.work(x)
@@ -356,8 +360,9 @@ def _converged_step(
         next_size = min(next_size * stepping.grow_factor, stepping.largest_increment)
     if stepping.target_dF is not None:
         next_size = _sized_by_the_gauss_points(disc, stepping, state, ev.F, step.increment, next_size)
+    displacement, micro = disc.unknowns.split(lin.u)
     new_state = SolverState(
-        displacement=lin.u.reshape(-1, 2).copy(),
+        displacement=displacement.reshape(-1, 2).copy(),
         load_factor=float(step.lam),
         step=state.step + 1,
         increment=float(next_size),
@@ -365,6 +370,7 @@ def _converged_step(
         multipliers=result.iterate.multipliers.copy(),
         previous_displacement=state.displacement.copy(),
         previous_increment=float(step.increment),
+        micro_gradient=micro.copy(),
     )
     record = StepRecord(
         step=new_state.step,
@@ -381,7 +387,7 @@ def _converged_step(
         noise_floor=result.outcome is Outcome.ACCEPTED_AT_FLOOR,
         floor=result.iterate.floor,
         floor_converged=result.outcome is Outcome.MEASURED_FLOOR,
-        **_stabilised_record(disc, lin, state.displacement),
+        **_stabilised_record(disc, lin, disc.unknowns.of_state(state)),
     )
     fields = StepFields(
         new_state.step, new_state.load_factor, ev.F, ev.P, cauchy_from(ev.F, ev.P), new_state.displacement,
