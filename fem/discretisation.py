@@ -76,6 +76,16 @@ class Discretisation:
         self.C_fixed = self.unknowns.C_fixed
         self.X_gauss = gauss_points(problem.mesh) if problem.body_force is not None else None
         self.evaluations = 0
+        # The plain pattern is structurally symmetric (even when the DEM tangent is not): minimum degree on
+        # A^T + A with preference for diagonal pivots is 3-6x faster than SuperLU's default there; the
+        # threshold still lets it pivot off the zero diagonal of the multiplier block. With the weak link's
+        # 4 multipliers per element that ordering filled 13x more than COLAMD's (a 64-element strip: 0.23 s
+        # against 0.01 s a factorisation).
+        self._ordering = (
+            {"permc_spec": "MMD_AT_PLUS_A", "options": {"SymmetricMode": True}}
+            if self.field is None
+            else {"permc_spec": "COLAMD"}
+        )
         # The DOF of each free entry, for the per-direction residual norm (None: the total norm).
         self._directions = self.bc.free if residual_norm == "per_direction" else None
 
@@ -187,7 +197,7 @@ class Discretisation:
             multipliers=mu,
             r=r,
             residual=self.relative_residual(r, f_int, f_ext),
-            constraints_ok=self.constraints_hold(u, violation, lam) and bc.auxiliary_hold(r, R_free),
+            constraints_ok=self.constraints_hold(u, violation, lam) and bc.auxiliary_hold(r, R_free, u),
             has_tangent=evaluation.A is not None,
             data=Linearisation(u, lam, evaluation, f_int, R_free, violation, stabilisation),
             floor=floor,
@@ -335,15 +345,7 @@ class Discretisation:
         else:
             system, rhs = K_ff.tocsc(), -residual_free
         try:
-            # The pattern is structurally symmetric (even when the DEM tangent is not): minimum degree on
-            # A^T + A with preference for diagonal pivots is 3-6x faster than SuperLU's default here;
-            # the threshold still lets it pivot off the zero diagonal of the multiplier block.
-            factor = spla.splu(
-                system.tocsc(),
-                permc_spec="MMD_AT_PLUS_A",
-                diag_pivot_thresh=LU_PIVOT_THRESHOLD,
-                options={"SymmetricMode": True},
-            )
+            factor = spla.splu(system.tocsc(), diag_pivot_thresh=LU_PIVOT_THRESHOLD, **self._ordering)
         except RuntimeError as error:  # SuperLU: "Factor is exactly singular"
             raise AttemptFailed(f"singular tangent: {error}") from None
         solution = np.atleast_1d(factor.solve(rhs))

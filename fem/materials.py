@@ -1,6 +1,6 @@
-"""Verification materials with exact tangents: compressible Neo-Hookean, Saint Venant-Kirchhoff, and
-a wrapper adding a uniform initial Cauchy stress. Plane strain; all stateless (commit/revert are no-ops
-for the hyperelastic ones). Arrays: F (n_gp, 2, 2), P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) = dP_iJ/dF_kL.
+"""Verification materials with exact tangents: compressible Neo-Hookean, Saint Venant-Kirchhoff, a
+wrapper adding a uniform initial Cauchy stress, and an axially softening law for localisation tests.
+Plane strain; the hyperelastic ones are stateless (commit/revert are no-ops). Arrays: F (n_gp, 2, 2), P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) = dP_iJ/dF_kL.
 """
 
 from __future__ import annotations
@@ -146,3 +146,70 @@ class Prestressed:
 
     def revert(self) -> None:
         self.material.revert()
+
+
+class AxialSoftening:
+    """A one-dimensional softening law in the axial strain e = F_00 - 1, for localisation tests.
+
+    P_00 = s(e) on loading (e above the largest committed strain kappa), s(kappa) + E (e - kappa) on
+    unloading; every other entry P_iJ = lateral (F_iJ - delta_iJ), uncoupled, so that a strip pulled
+    along x with free long sides is a bar. The backbone s: E e up to e_y = yield_stress / E, then a
+    tangent going linearly from E to ``softening`` H < 0 over the strain ``transition`` (the peak inside
+    it: s is C^1), then the straight softening branch of slope H. ``weakness`` (n_gp,), when given,
+    scales yield_stress per Gauss point (an imperfection). State: kappa (n_gp,), committed by commit().
+    """
+
+    def __init__(
+        self,
+        E: float,
+        yield_stress: float,
+        softening: float,
+        transition: float,
+        lateral: float,
+        weakness: ndarray | None = None,
+    ):
+        for name, value in (("E", E), ("yield_stress", yield_stress), ("transition", transition)):
+            _positive(name, value)
+        _positive("lateral", lateral)
+        if not np.isfinite(softening) or softening >= 0:
+            raise SettingsError(f"softening must be finite and < 0, got {softening!r}")
+        self.E, self.yield_stress, self.H = float(E), float(yield_stress), float(softening)
+        self.transition, self.lateral = float(transition), float(lateral)
+        self.weakness = None if weakness is None else np.asarray(weakness, dtype=float)
+        self.kappa: ndarray | None = None
+        self._trial: ndarray | None = None
+
+    def backbone(self, e: ndarray) -> tuple[ndarray, ndarray]:
+        """s(e) and s'(e) of the loading curve at strains e (n_gp,)."""
+        e_y = self.yield_stress / self.E * (1.0 if self.weakness is None else self.weakness)
+        E, H, d = self.E, self.H, self.transition
+        t = np.clip(e - e_y, 0.0, d)  # the strain spent in the transition
+        beyond = np.maximum(e - e_y - d, 0.0)
+        s = E * np.minimum(e, e_y) + E * t + (H - E) * t**2 / (2 * d) + H * beyond
+        slope = np.where(e <= e_y, E, np.where(e >= e_y + d, H, E + (H - E) * t / d))
+        return s, slope
+
+    def evaluate(self, F: ndarray, tangent: bool = True) -> tuple[ndarray, ndarray | None]:
+        F = _check_F(F)
+        e = F[:, 0, 0] - 1.0
+        kappa = np.zeros(len(F)) if self.kappa is None else self.kappa
+        loading = e >= kappa
+        s_e, slope_e = self.backbone(e)
+        s_k, _ = self.backbone(kappa)
+        self._trial = np.maximum(kappa, e)
+        P = self.lateral * (F - I2)
+        P[:, 0, 0] = np.where(loading, s_e, s_k + self.E * (e - kappa))
+        if not tangent:
+            return P, None
+        A = np.broadcast_to(self.lateral * IDENTITY4, (len(F), 2, 2, 2, 2)).copy()
+        A[:, 0, 0, 0, 0] = np.where(loading, slope_e, self.E)
+        return P, A
+
+    def commit(self) -> None:
+        """The last evaluation's strains become the committed history."""
+        if self._trial is not None:
+            self.kappa = self._trial.copy()
+
+    def revert(self) -> None:
+        """Back to the committed history (the trial is dropped)."""
+        self._trial = None

@@ -136,6 +136,10 @@ class MicroGradient:
         """The internal generalised forces (n_v,) of the double stress, int Sigma_iJK d(delta v_iJ)/dX_K dA."""
         return self._stiffness @ v
 
+    def force_scale(self, v: ndarray) -> float:
+        """max_n K_nn |v|: the size of the forces a v of that size makes (n_v,), for round-off tests."""
+        return float(self._stiffness.diagonal().max() * np.linalg.norm(v))
+
     def constraint(self, n_u: int) -> sp.csr_matrix:
         """The rows (4 n_el, n_u + n_v) of the weak link, one per element and component iJ:
         (1 / A_e) int_e (Grad u - v)_iJ dA, over the unknowns [u (n_u,), v (n_v,)] (u: dof 2 a + i)."""

@@ -96,11 +96,13 @@ class Unknowns:
         """u (n_u,) and v (n_v,) of an unknown vector z (n,) (views)."""
         return z[: self.n_u], z[self.n_u :]
 
-    def auxiliary_hold(self, r: ndarray, R_free: ndarray) -> bool:
-        """Whether the v equations hold: their entries of the residual r (n_free,) at round-off of the forces
-        R_free (n_free,) they balance (True without a field)."""
+    def auxiliary_hold(self, r: ndarray, R_free: ndarray, z: ndarray) -> bool:
+        """Whether the v equations hold at the unknowns z (n,): their entries of the residual r (n_free,) at
+        round-off of the forces R_free (n_free,) and constraint forces they balance, or of max K_vv |v| (a
+        uniform v has no force at all; True without a field)."""
         if self.field is None:
             return True
-        own = r[self.n_free_u :]
-        scale = max(np.linalg.norm(R_free[self.n_free_u :]), np.linalg.norm(own - R_free[self.n_free_u :]), 1e-300)
+        own, forces = r[self.n_free_u :], R_free[self.n_free_u :]
+        v = self.field.force_scale(self.split(z)[1])
+        scale = max(np.linalg.norm(forces), np.linalg.norm(own - forces), v, 1e-300)
         return bool(np.linalg.norm(own) <= LINEAR_TOLERANCE * scale or not np.any(own))
