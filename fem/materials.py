@@ -1,6 +1,7 @@
 """Verification materials with exact tangents: compressible Neo-Hookean, Saint Venant-Kirchhoff, a
 wrapper adding a uniform initial Cauchy stress, and an axially softening law for localisation tests.
-Plane strain; the hyperelastic ones are stateless (commit/revert are no-ops). Arrays: F (n_gp, 2, 2), P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) = dP_iJ/dF_kL.
+Plane strain; the hyperelastic ones are stateless (commit/revert are no-ops).
+Arrays: F (n_gp, 2, 2), P (n_gp, 2, 2), A (n_gp, 2, 2, 2, 2) = dP_iJ/dF_kL.
 """
 
 from __future__ import annotations

@@ -42,4 +42,3 @@ def largest_step(offset: ndarray, slope: ndarray, radius: float) -> float:
         bound = np.where(slope > 0, (radius - offset) / slope, np.where(slope < 0, (-radius - offset) / slope, np.inf))
     bound = bound[inside & np.isfinite(bound)]
     return float(np.clip(bound.min(), 0.0, 1.0)) if bound.size else 1.0
-

@@ -13,7 +13,7 @@ from .boundary import Condition
 from .errors import SettingsError, require
 from .mesh import Mesh
 from .protocol import Material
-from .second_gradient import Regularisation
+from .second_gradient import NO_REGULARISATION, Regularisation
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class Problem:
     body_force: Callable[[ndarray, float], ndarray] | None = None
     equilibrium_tolerance: float = 1e-8
     nodal_forces: ndarray | Callable[[float], ndarray] | None = None
-    regularisation: Regularisation = Regularisation()
+    regularisation: Regularisation = NO_REGULARISATION
 
     def __post_init__(self):
         require(isinstance(self.mesh, Mesh), f"mesh must be a fem.mesh.Mesh, got {type(self.mesh).__name__}")

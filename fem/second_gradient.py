@@ -32,7 +32,7 @@ from .elements import CORNERS, shape_functions
 from .errors import SettingsError
 from .mesh import Mesh
 
-__all__ = ["KINDS", "LINEAR_PARTNER", "MicroGradient", "Regularisation"]
+__all__ = ["KINDS", "LINEAR_PARTNER", "NO_REGULARISATION", "MicroGradient", "Regularisation"]
 
 KINDS = ("none", "second-gradient")
 # The corner element of v on each quadratic element of u (the same parametric corners).
@@ -85,6 +85,9 @@ class Regularisation:
                 f"element, one of {', '.join(LINEAR_PARTNER)}"
             )
         return MicroGradient(mesh, assembler, self.modulus)
+
+
+NO_REGULARISATION = Regularisation()
 
 
 class MicroGradient:
@@ -143,7 +146,7 @@ class MicroGradient:
     def constraint(self, n_u: int) -> sp.csr_matrix:
         """The rows (4 n_el, n_u + n_v) of the weak link, one per element and component iJ:
         (1 / A_e) int_e (Grad u - v)_iJ dA, over the unknowns [u (n_u,), v (n_v,)] (u: dof 2 a + i)."""
-        n_el, n_q, n_en, _ = self.assembler.G.shape
+        n_el, _, n_en, _ = self.assembler.G.shape
         area = self.weights.sum(axis=1)  # (n_el,)
         wu = np.einsum("eqaJ,eq->eaJ", self.assembler.G, self.weights) / area[:, None, None]
         wv = np.einsum("qc,eq->ec", self.N, self.weights) / area[:, None]
@@ -181,4 +184,3 @@ class MicroGradient:
     def link_residual(self, u: ndarray, v: ndarray) -> ndarray:
         """Grad u - v at the Gauss points, (n_gp, 2, 2) (zero where the weak link holds pointwise)."""
         return self.assembler.deformation_gradient(u.reshape(-1, 2)) - np.eye(2) - self.values(v)
-
