@@ -29,6 +29,7 @@ from fem import boundary as fb
 from fem import mesh as fem_mesh
 from fem import mesh_files, solver
 from fem.errors import FemError
+from fem.second_gradient import Regularisation
 
 logger = logging.getLogger(__name__)
 
@@ -107,12 +108,25 @@ def initial_stress(case: CaseConfig) -> np.ndarray:
     return -case.sigma0 * np.eye(2)
 
 
+def regularisation(case: CaseConfig, mesh) -> Regularisation:
+    """The fem regularisation of a case: D = modulus * sigma0 (the case gives it in units of rev.sigma0),
+    checked against the mesh's element (the second-gradient element needs a quadratic one)."""
+    r = case.regularisation
+    try:
+        out = Regularisation(r.kind, r.modulus * case.sigma0)
+        out.check(mesh)
+    except FemError as exc:
+        raise CaseError(f"regularisation: {exc}") from exc
+    return out
+
+
 def problem(case: CaseConfig, material, mesh=None):
     """The fem Problem of a case with the given material (DemMaterial, or a verification material)."""
     mesh = mesh if mesh is not None else make_mesh(case)
     check_mesh_sets(case, mesh)
+    regularised = regularisation(case, mesh)
     try:
-        return solver.Problem(mesh, material, conditions(case, mesh), initial_stress(case))
+        return solver.Problem(mesh, material, conditions(case, mesh), initial_stress(case), regularisation=regularised)
     except FemError as exc:
         raise CaseError(f"boundary conditions: {exc}") from exc
 
@@ -123,6 +137,7 @@ def prepare(case: CaseConfig):
     mesh = make_mesh(case)
     check_mesh_sets(case, mesh)
     conds = conditions(case, mesh)
+    regularisation(case, mesh)
     try:
         fb.compile_conditions(mesh, conds)
     except FemError as exc:

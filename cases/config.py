@@ -33,6 +33,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
     [output]    checkpoint_every, field_steps or field_strains (the steps whose Gauss-point fields are mapped;
                 an override of one drops the other)
     [direct]    path (oedometer | drained | undrained | none), n_records, lateral_stress, shear
+    [regularisation] kind (none | second-gradient), modulus (D in rev.sigma0 x length^2)
     [presets.X] dotted overrides, e.g. "rev.n_discs" = 100
 """
 
@@ -61,6 +62,7 @@ from cases.sections import (
     MeshConfig,
     OutputConfig,
     PoolConfig,
+    RegularisationConfig,
     TangentConfig,
     check_boundaries,
 )
@@ -90,7 +92,9 @@ CASES_DIR = Path(__file__).resolve().parent
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Files in cases/ that are bases of the case files, not cases.
 BASE_FILES = ("base.toml",)
-SECTIONS = tuple("name description mesh boundary loading rev tangent solver pool output direct presets".split())
+SECTIONS = tuple(
+    "name description mesh boundary loading rev tangent solver pool output direct regularisation presets".split()
+)
 #: Keys of [output] of which a case gives one: an override of either drops the other (the file's, its base's).
 ALTERNATIVES = {"field_steps": "field_strains", "field_strains": "field_steps"}
 #: Keys that changed their name or went away: refused with the reason (old run folders say which).
@@ -121,6 +125,7 @@ class CaseConfig:
     pool: PoolConfig
     output: OutputConfig
     direct: DirectConfig
+    regularisation: RegularisationConfig = field(default_factory=RegularisationConfig)
     source: str = field(default="", compare=False)
     preset: str | None = field(default=None, compare=False)
 
@@ -358,6 +363,7 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
         pool=build(PoolConfig, _table(data, "pool"), "pool"),
         output=build(OutputConfig, _table(data, "output"), "output"),
         direct=build(DirectConfig, _table(data, "direct"), "direct"),
+        regularisation=build(RegularisationConfig, _table(data, "regularisation"), "regularisation"),
         source=source,
         preset=preset,
     )
@@ -383,6 +389,7 @@ def case_table(case: CaseConfig) -> dict:
         "pool": table_of(case.pool),
         "output": table_of(case.output),
         "direct": table_of(case.direct),
+        "regularisation": table_of(case.regularisation),
     }
 
 

@@ -41,6 +41,7 @@ from cases.sections import (
     DIRECT_PATHS,
     ELEMENTS,
     POOLS,
+    REGULARISATIONS,
     SHEAR_CONTROLS,
     TANGENTS,
     BoundaryConfig,
@@ -49,6 +50,7 @@ from cases.sections import (
     MeshConfig,
     OutputConfig,
     PoolConfig,
+    RegularisationConfig,
     TangentConfig,
 )
 from coupling.material import DemMaterial
@@ -113,6 +115,7 @@ SECTIONS = (
         "of one (`--set`, a preset) drops the other.",
     ),
     Section("[direct]", DirectConfig),
+    Section("[regularisation]", RegularisationConfig, "[How D sets the band's width](../theory/second-gradient.md)."),
 )
 
 #: The values a string field (or a list's items) may take, from the constants that validate them.
@@ -131,6 +134,7 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (PoolConfig, "kind"): POOLS,
     (DirectConfig, "path"): DIRECT_PATHS,
     (DirectConfig, "shear"): SHEAR_CONTROLS,
+    (RegularisationConfig, "kind"): REGULARISATIONS,
 }
 
 _material_defaults = inspect.signature(DemMaterial).parameters

@@ -1,4 +1,5 @@
-"""The case format's own sections: mesh, boundary conditions, loading, tangent, pool, output, direct.
+"""The case format's own sections: mesh, boundary conditions, loading, tangent, pool, output, direct,
+regularisation.
 
 Each is a frozen dataclass checked in ``__post_init__`` (one-line :class:`CaseError`). The REV and
 solver sections are the other packages' own classes (``yade_rev.RevSpec``, ``fem.solver.NewtonSettings``
@@ -7,6 +8,7 @@ and ``Stepping``), built in :mod:`cases.config`.
 
 from __future__ import annotations
 
+import math
 import typing
 from dataclasses import dataclass
 
@@ -23,6 +25,7 @@ TANGENTS = ("forward", "central", "modified", "lagged", "secant", "elastic")
 POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
 SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
+REGULARISATIONS = ("none", "second-gradient")  # fem.second_gradient.KINDS
 
 
 def _one_of(value: str, allowed: tuple[str, ...], where: str) -> None:
@@ -232,6 +235,29 @@ class DirectConfig:
         _one_of(self.shear, SHEAR_CONTROLS, "direct.shear")
         positive(self.n_records, "direct.n_records")
         positive(self.lateral_stress, "direct.lateral_stress")
+
+
+@dataclass(frozen=True)
+class RegularisationConfig:
+    """The continuum's internal length: none (the plain element) or a local second-gradient model
+    (fem.second_gradient)."""
+
+    kind: str = "none"
+    """none: the plain element (a band past the peak follows the mesh); second-gradient: a micro-gradient on the
+    corner nodes tied weakly to Grad u, with an elastic double stress of modulus D (quadratic elements only)."""
+    modulus: float = 0.0
+    """[x rev.sigma0 x (length units of the case)^2] D / sigma0 of the second-gradient law: for a softening
+    modulus H (stress per unit strain) the internal length is l = sqrt(D / |H|), a band about 2 pi l wide.
+    Needed (> 0) by second-gradient, ignored by none."""
+
+    def __post_init__(self) -> None:
+        _one_of(self.kind, REGULARISATIONS, "regularisation.kind")
+        if not math.isfinite(self.modulus):
+            raise CaseError(f"regularisation.modulus = {self.modulus!r}: expected a finite number")
+        if self.kind == "second-gradient":
+            positive(self.modulus, "regularisation.modulus")
+        else:
+            positive(self.modulus, "regularisation.modulus", strict=False)
 
 
 def check_boundaries(boundary: tuple[BoundaryConfig, ...], available_sets: typing.Iterable[str]) -> None:

@@ -75,16 +75,18 @@ class Regularisation:
         """The one-dimensional band width 2 pi sqrt(D / |H|) (the loading zone, for |H| << the elastic modulus)."""
         return 2 * np.pi * self.internal_length(softening_modulus)
 
-    def field(self, mesh: Mesh, assembler: Assembler) -> MicroGradient | None:
-        """The micro-gradient field of this regularisation on a mesh (None with kind "none")."""
-        if not self.active:
-            return None
-        if mesh.element_type not in LINEAR_PARTNER:
+    def check(self, mesh: Mesh) -> None:
+        """Raise SettingsError unless the mesh's element can carry this regularisation (any, with "none")."""
+        if self.active and mesh.element_type not in LINEAR_PARTNER:
             raise SettingsError(
                 f"regularisation kind = {self.kind!r} on {mesh.element_type} elements: expected a quadratic "
                 f"element, one of {', '.join(LINEAR_PARTNER)}"
             )
-        return MicroGradient(mesh, assembler, self.modulus)
+
+    def field(self, mesh: Mesh, assembler: Assembler) -> MicroGradient | None:
+        """The micro-gradient field of this regularisation on a mesh (None with kind "none")."""
+        self.check(mesh)
+        return MicroGradient(mesh, assembler, self.modulus) if self.active else None
 
 
 NO_REGULARISATION = Regularisation()

@@ -218,3 +218,30 @@ def test_restart_trust_region_and_observer_with_the_regularisation():
     assert events.of(IterateEvaluated) and events.of(LinearSolve)
     with pytest.raises(SettingsError, match="micro_gradient"):
         solve(problem, Stepping(n_steps=4), start=SolverState(np.zeros((mesh.n_nodes, 2)), multipliers=np.zeros(4 * 8)))
+
+
+def test_case_section_refuses_bad_values_and_reaches_the_problem():
+    """[regularisation] of a case file: bad values refused with one line, D = modulus x sigma0 in the Problem."""
+    from cases import build
+    from cases.config import find_case, load_case
+    from cases.errors import CaseError
+
+    path = find_case("oedometer")
+    for overrides in (
+        ["regularisation.kind=gradient"],
+        ["regularisation.kind=second-gradient"],
+        ["regularisation.kind=second-gradient", "regularisation.modulus=-1e-3"],
+        ["regularisation.modulus=nan"],
+    ):
+        with pytest.raises(CaseError, match="regularisation") as error:
+            load_case(path, overrides=overrides)
+        assert "\n" not in str(error.value)
+    case = load_case(path, overrides=["regularisation.kind=second-gradient", "regularisation.modulus=2e-3"])
+    problem = build.problem(case, NeoHookean(1.0, 2.0))
+    assert problem.regularisation == Regularisation("second-gradient", 2e-3 * case.sigma0)
+    linear = load_case(
+        path, overrides=["regularisation.kind=second-gradient", "regularisation.modulus=2e-3", "mesh.element=Q4"]
+    )
+    with pytest.raises(CaseError, match=r"regularisation: .*Q4"):
+        build.problem(linear, NeoHookean(1.0, 2.0))
+    assert build.problem(load_case(path), NeoHookean(1.0, 2.0)).regularisation == Regularisation()
