@@ -14,6 +14,7 @@ with DEM REVs, whose runs dominate a step, the ratio of a whole step is far clos
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import sys
 
 import numpy as np
@@ -61,10 +62,12 @@ def _distorted(mesh, amplitude: float):
 
 def plate_widths() -> None:
     """The loading zone of the strip and of regular and distorted plates (element means of the axial strain
-    increment over the last 4 of 40 steps, binned by element column) against the 1D analytical 0.2401."""
+    increment over the last 4 of 40 steps, binned by element column) against the 1D analytical 0.2401,
+    with the multipliers alone and with the augmented link (penalty 0.1 = 5 |H|)."""
     newton = NewtonSettings(residual_tolerance=1e-9, criterion="residual", max_iterations=30)
-    for n, ny, distortion in ((32, 1, 0.0), (32, 4, 0.0), (32, 4, 0.4), (64, 8, 0.4)):
-        problem = softening_bar(n, Regularisation("second-gradient", 0.02 * 0.04**2), ny, distortion)
+    plates = ((32, 1, 0.0), (64, 1, 0.0), (32, 4, 0.0), (32, 4, 0.4), (64, 8, 0.4))
+    for (n, ny, distortion), penalty in itertools.product(plates, (0.0, 0.1)):
+        problem = softening_bar(n, Regularisation("second-gradient", 0.02 * 0.04**2, penalty), ny, distortion)
         result = solve(problem, Stepping(n_steps=40), newton)
         mesh = problem.mesh
         strain = [f.F[:, 0, 0].reshape(mesh.n_elements, -1).mean(1) for f in result.fields[-5::4]]
@@ -72,8 +75,8 @@ def plate_widths() -> None:
         mean = np.bincount(column, strain[1] - strain[0]) / np.bincount(column)
         width = band_width((np.arange(n) + 0.5) * 0.4 / n, mean)
         force = result.history[-1].boundary_forces["right"][0] / np.ptp(mesh.nodes[:, 1])
-        print(f"{n:3d} x {ny} Q8, distortion {distortion:.1f}: width {width:.4f} ({width / 0.2401 - 1:+.1%}), "
-              f"final force per unit height {force:.3e}")  # fmt: skip
+        print(f"{n:3d} x {ny} Q8, distortion {distortion:.1f}, penalty {penalty:.1f}: width {width:.4f} "
+              f"({width / 0.2401 - 1:+.1%}), final force per unit height {force:.3e}")  # fmt: skip
 
 
 def per_step(problem: Problem, stepping: Stepping, newton: NewtonSettings) -> tuple[float, int]:

@@ -109,11 +109,12 @@ def initial_stress(case: CaseConfig) -> np.ndarray:
 
 
 def regularisation(case: CaseConfig, mesh) -> Regularisation:
-    """The fem regularisation of a case: D = modulus * sigma0 (the case gives it in units of rev.sigma0),
-    checked against the mesh's element (the second-gradient element needs a quadratic one)."""
+    """The fem regularisation of a case: D = modulus * sigma0 and rho = penalty * sigma0 (the case gives them
+    in units of rev.sigma0), checked against the mesh's element (the second-gradient element needs a
+    quadratic one)."""
     r = case.regularisation
     try:
-        out = Regularisation(r.kind, r.modulus * case.sigma0)
+        out = Regularisation(r.kind, r.modulus * case.sigma0, r.penalty * case.sigma0)
         out.check(mesh)
     except FemError as exc:
         raise CaseError(f"regularisation: {exc}") from exc

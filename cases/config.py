@@ -33,7 +33,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
     [output]    checkpoint_every, field_steps or field_strains (the steps whose Gauss-point fields are mapped;
                 an override of one drops the other)
     [direct]    path (oedometer | drained | undrained | none), n_records, lateral_stress, shear
-    [regularisation] kind (none | second-gradient), modulus (D in rev.sigma0 x length^2)
+    [regularisation] kind (none | second-gradient), modulus (D in rev.sigma0 x length^2), penalty (rev.sigma0)
     [presets.X] dotted overrides, e.g. "rev.n_discs" = 100
 """
 

@@ -249,11 +249,17 @@ class RegularisationConfig:
     """[x rev.sigma0 x (length units of the case)^2] D / sigma0 of the second-gradient law: for a softening
     modulus H (stress per unit strain) the internal length is l = sqrt(D / |H|), a band about 2 pi l wide.
     Needed (> 0) by second-gradient, ignored by none."""
+    penalty: float = 0.0
+    """[x rev.sigma0] rho of the augmented link, rho/2 |Grad u - v|^2 at every Gauss point (it vanishes where
+    v = Grad u): it keeps the Gauss points of a softening element from splitting, one loading and one
+    unloading; a few times |H| suffices. 0: the multipliers alone, which tie each element's mean only."""
 
     def __post_init__(self) -> None:
         _one_of(self.kind, REGULARISATIONS, "regularisation.kind")
-        if not math.isfinite(self.modulus):
-            raise CaseError(f"regularisation.modulus = {self.modulus!r}: expected a finite number")
+        for name in ("modulus", "penalty"):
+            if not math.isfinite(getattr(self, name)):
+                raise CaseError(f"regularisation.{name} = {getattr(self, name)!r}: expected a finite number")
+        positive(self.penalty, "regularisation.penalty", strict=False)
         if self.kind == "second-gradient":
             positive(self.modulus, "regularisation.modulus")
         else:

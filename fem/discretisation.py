@@ -209,7 +209,9 @@ class Discretisation:
         f_int = self.assembler.internal_force(P)
         if self.field is None:
             return f_int
-        return self.unknowns.extend(f_int, self.field.force(self.unknowns.split(u)[1]))
+        f_int = self.unknowns.extend(f_int, self.field.force(self.unknowns.split(u)[1]))
+        K_link = self.field.penalty_stiffness(self.unknowns.n_u)
+        return f_int if K_link is None else f_int + K_link @ u
 
     def tangent(self, iterate: Iterate) -> sp.csr_matrix:
         """K - K_load (+ the stabilisation's springs) (n_unknowns, n_unknowns) at an iterate, with the
@@ -224,6 +226,8 @@ class Discretisation:
             K = K - K_load
         if self.field is not None:
             K = self.unknowns.extend_matrix(K, self.field.stiffness())
+            K_link = self.field.penalty_stiffness(self.unknowns.n_u)
+            K = K if K_link is None else (K + K_link).tocsr()
         if lin.stabilisation is not None:
             K = lin.stabilisation.stiffen(K, self.unknowns.free)
         return K
@@ -353,9 +357,14 @@ class Discretisation:
             raise AttemptFailed("singular tangent (linear solve gave NaN/inf)")
         return solution[: len(free)], solution[len(free) :]
 
-    def boundary_forces(self, f_int: ndarray) -> dict[str, ndarray]:
-        """name -> (2,) sum of the internal nodal forces f_int (n_dofs,; or over the unknowns) over each node set."""
-        nodal = f_int[: self.unknowns.n_u].reshape(-1, 2)
+    def boundary_forces(self, f_int: ndarray, mu: ndarray | None = None) -> dict[str, ndarray]:
+        """name -> (2,) sum of the internal nodal forces f_int (n_dofs,; or over the unknowns) over each node set;
+        with a micro-gradient, the link's forces on u of the multipliers mu (n_constraints,) too (the link
+        is part of the internal virtual work)."""
+        forces = f_int[: self.unknowns.n_u]
+        if mu is not None and self.field is not None:
+            forces = forces + self.unknowns.link_force(mu)
+        nodal = forces.reshape(-1, 2)
         return {name: nodal[nodes].sum(axis=0) for name, nodes in self.mesh.node_sets.items()}
 
     def mean_cauchy(self, F: ndarray, P: ndarray) -> ndarray:

@@ -12,8 +12,11 @@ and the second-gradient law is elastic and isotropic with one modulus D,
 
     Sigma_iJK = D dv_iJ / dX_K,      internal virtual work  int_0 Sigma_iJK d(delta v_iJ)/dX_K dA,
 
-a stiffness block on v that does not depend on the state. The first-gradient stress P keeps coming from
-the material, evaluated at F = I + Grad u only.
+a stiffness block on v that does not depend on the state. Optionally (``penalty`` rho > 0) the link is
+augmented by rho/2 int_0 |Grad u - v|^2 dA, pointwise at the Gauss points: zero where v = Grad u (the
+model is unchanged), it ties the Gauss points of an element to v one by one, where the multipliers tie
+only the element's mean (docs/theory/second-gradient.md: the split of softening Gauss points). The
+first-gradient stress P keeps coming from the material, evaluated at F = I + Grad u only.
 
 Micro-gradient unknowns are numbered 4 c + 2 i + J for the compact corner index c (``MicroGradient.corners``
 lists the mesh node of each) and the component v_iJ.
@@ -49,10 +52,12 @@ class Regularisation:
         modulus: D of the isotropic elastic second-gradient law, in stress x length^2 (the mesh's lengths);
             it sets the internal length l = sqrt(D / |H|) of a material softening with modulus H and the
             width of a one-dimensional band, 2 pi l. Ignored with kind "none".
+        penalty: rho of the augmented link, in stress units (0: the multipliers alone). Ignored with "none".
     """
 
     kind: str = "none"
     modulus: float = 0.0
+    penalty: float = 0.0
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -62,6 +67,10 @@ class Regularisation:
             expected = "finite and > 0" if self.kind == "second-gradient" else "finite and >= 0"
             raise SettingsError(f"regularisation modulus = {self.modulus!r}: expected {expected}")
         object.__setattr__(self, "modulus", modulus)
+        penalty = float(self.penalty) if isinstance(self.penalty, (int, float)) else float("nan")
+        if not np.isfinite(penalty) or penalty < 0:
+            raise SettingsError(f"regularisation penalty = {self.penalty!r}: expected finite and >= 0")
+        object.__setattr__(self, "penalty", penalty)
 
     @property
     def active(self) -> bool:
@@ -86,7 +95,7 @@ class Regularisation:
     def field(self, mesh: Mesh, assembler: Assembler) -> MicroGradient | None:
         """The micro-gradient field of this regularisation on a mesh (None with kind "none")."""
         self.check(mesh)
-        return MicroGradient(mesh, assembler, self.modulus) if self.active else None
+        return MicroGradient(mesh, assembler, self.modulus, self.penalty) if self.active else None
 
 
 NO_REGULARISATION = Regularisation()
@@ -102,8 +111,8 @@ class MicroGradient:
             on the element's own (quadratic) geometry; weights: (n_el, n_q) as the Assembler's.
     """
 
-    def __init__(self, mesh: Mesh, assembler: Assembler, modulus: float):
-        self.mesh, self.modulus = mesh, float(modulus)
+    def __init__(self, mesh: Mesh, assembler: Assembler, modulus: float, penalty: float = 0.0):
+        self.mesh, self.modulus, self.penalty = mesh, float(modulus), float(penalty)
         n_cn = CORNERS[mesh.element_type]
         corner_nodes = mesh.elements[:, :n_cn]
         self.corners, self.element_corners = np.unique(corner_nodes, return_inverse=True)
@@ -117,6 +126,7 @@ class MicroGradient:
         self.weights = assembler.weights
         self.assembler = assembler
         self._stiffness = self._assemble_stiffness()
+        self._penalty_stiffness: sp.csr_matrix | None = None  # built on first use (it needs n_u)
 
     @property
     def element_dofs(self) -> ndarray:
@@ -168,6 +178,35 @@ class MicroGradient:
         cols = np.concatenate([cols_u.ravel(), cols_v.ravel()])
         vals = np.concatenate([vals_u.ravel(), vals_v.ravel()])
         return sp.csr_matrix((vals, (rows, cols)), shape=(COMPONENTS * n_el, n_u + self.n_v))
+
+    def pointwise_link(self, n_u: int) -> sp.csr_matrix:
+        """The operator (4 n_gp, n_u + n_v) of Grad u - v at every Gauss point, row 4 g + 2 i + J."""
+        n_el, n_q, n_en, _ = self.assembler.G.shape
+        n_cn = self.element_corners.shape[1]
+        row = (COMPONENTS * np.arange(n_el * n_q)).reshape(n_el, n_q, 1, 1, 1)
+        i, J = np.arange(2).reshape(1, 1, 1, 2, 1), np.arange(2).reshape(1, 1, 1, 1, 2)
+        shape_u, shape_v = (n_el, n_q, n_en, 2, 2), (n_el, n_q, n_cn, 2, 2)
+        rows_u = np.broadcast_to(row + 2 * i + J, shape_u)
+        cols_u = np.broadcast_to((2 * self.mesh.elements)[:, None, :, None, None] + i, shape_u)
+        vals_u = np.broadcast_to(self.assembler.G[:, :, :, None, :], shape_u)  # dN_a/dX_J
+        rows_v = np.broadcast_to(row + 2 * i + J, shape_v)
+        cols_v = np.broadcast_to(n_u + COMPONENTS * self.element_corners[:, None, :, None, None] + 2 * i + J, shape_v)
+        vals_v = np.broadcast_to(-self.N[None, :, :, None, None], shape_v)
+        rows = np.concatenate([rows_u.ravel(), rows_v.ravel()])
+        cols = np.concatenate([cols_u.ravel(), cols_v.ravel()])
+        vals = np.concatenate([vals_u.ravel(), vals_v.ravel()])
+        return sp.csr_matrix((vals, (rows, cols)), shape=(COMPONENTS * n_el * n_q, n_u + self.n_v))
+
+    def penalty_stiffness(self, n_u: int) -> sp.csr_matrix | None:
+        """rho int_0 L^T L dA (n_u + n_v, n_u + n_v), L the pointwise link: the augmented link's constant
+        stiffness over u and v; None without a penalty."""
+        if not self.penalty:
+            return None
+        if self._penalty_stiffness is None:
+            L = self.pointwise_link(n_u)
+            weights = sp.diags(np.repeat(self.penalty * self.weights.reshape(-1), COMPONENTS))
+            self._penalty_stiffness = (L.T @ weights @ L).tocsr()
+        return self._penalty_stiffness
 
     def values(self, v: ndarray) -> ndarray:
         """v_iJ at the Gauss points, (n_gp, 2, 2), from the unknowns v (n_v,)."""

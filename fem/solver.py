@@ -378,7 +378,7 @@ def _converged_step(
         iterations=result.iterations,
         residuals=result.residuals,
         energies=result.energies,
-        boundary_forces=disc.boundary_forces(lin.f_int),
+        boundary_forces=disc.boundary_forces(lin.f_int, result.iterate.multipliers),
         mean_cauchy=disc.mean_cauchy(ev.F, ev.P),
         wall_time=0.0,
         cuts=step.cuts,

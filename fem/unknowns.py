@@ -92,6 +92,11 @@ class Unknowns:
         K_v = sp.csr_matrix((self.n_v, self.n_v)) if K_v is None else K_v
         return sp.block_diag((K_u, K_v), format="csr")
 
+    def link_force(self, mu: ndarray) -> ndarray:
+        """The forces (n_u,) on u of the weak link's multipliers, the last rows' of mu (n_constraints,)."""
+        n_plain = self.bc.C.shape[0]
+        return self.C[n_plain:, : self.n_u].T @ mu[n_plain:]
+
     def split(self, z: ndarray) -> tuple[ndarray, ndarray]:
         """u (n_u,) and v (n_v,) of an unknown vector z (n,) (views)."""
         return z[: self.n_u], z[self.n_u :]

@@ -4,6 +4,8 @@ planted sign error caught, restart, and the one-dimensional band width against i
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -64,9 +66,12 @@ def bar_band(n: int, regularisation: Regularisation = REGULARISED, min_increment
 
 
 def test_bad_settings_are_refused_with_one_line():
-    for kind, modulus in (("gradient", 1.0), ("second-gradient", 0.0), ("second-gradient", -1.0), ("none", -1.0)):
+    for kind, modulus, penalty in (
+        ("gradient", 1.0, 0.0), ("second-gradient", 0.0, 0.0), ("second-gradient", -1.0, 0.0), ("none", -1.0, 0.0),
+        ("second-gradient", 1.0, -1.0), ("second-gradient", 1.0, float("inf")),
+    ):  # fmt: skip
         with pytest.raises(SettingsError, match="regularisation") as error:
-            Regularisation(kind, modulus)
+            Regularisation(kind, modulus, penalty)
         assert "\n" not in str(error.value)
     with pytest.raises(SettingsError, match="modulus"):
         Regularisation("second-gradient", float("nan"))
@@ -113,7 +118,7 @@ def test_none_is_the_plain_element():
 def test_patch_homogeneous_field_equals_the_plain_element(element):
     mesh = distorted_rectangle(element, 3, 3)
     _, plain = _solve_stretch(Regularisation(), mesh)
-    _, regular = _solve_stretch(Regularisation("second-gradient", 0.3), mesh)
+    _, regular = _solve_stretch(Regularisation("second-gradient", 0.3, penalty=0.7), mesh)
     u_plain, u = plain.state.displacement, regular.state.displacement
     assert np.abs(u - u_plain).max() <= 1e-12 * np.abs(u_plain).max()
     F = plain.fields[-1].F[0]
@@ -174,6 +179,7 @@ class _NegativeModulus(Regularisation):
 @pytest.mark.parametrize("element", ["Q8", "T6"])
 def test_mixed_tangent_matches_finite_differences(element):
     assert _operator_error(Regularisation("second-gradient", 0.5), element) < 1e-6
+    assert _operator_error(Regularisation("second-gradient", 0.5, penalty=2.0), element) < 1e-6
 
 
 def test_planted_sign_error_in_the_stiffness_fails():
@@ -232,16 +238,61 @@ def test_case_section_refuses_bad_values_and_reaches_the_problem():
         ["regularisation.kind=second-gradient"],
         ["regularisation.kind=second-gradient", "regularisation.modulus=-1e-3"],
         ["regularisation.modulus=nan"],
+        ["regularisation.kind=second-gradient", "regularisation.modulus=1e-3", "regularisation.penalty=-1"],
     ):
         with pytest.raises(CaseError, match="regularisation") as error:
             load_case(path, overrides=overrides)
         assert "\n" not in str(error.value)
-    case = load_case(path, overrides=["regularisation.kind=second-gradient", "regularisation.modulus=2e-3"])
+    chosen = ["regularisation.kind=second-gradient", "regularisation.modulus=2e-3", "regularisation.penalty=5"]
+    case = load_case(path, overrides=chosen)
     problem = build.problem(case, NeoHookean(1.0, 2.0))
-    assert problem.regularisation == Regularisation("second-gradient", 2e-3 * case.sigma0)
+    assert problem.regularisation == Regularisation("second-gradient", 2e-3 * case.sigma0, 5 * case.sigma0)
     linear = load_case(
         path, overrides=["regularisation.kind=second-gradient", "regularisation.modulus=2e-3", "mesh.element=Q4"]
     )
     with pytest.raises(CaseError, match=r"regularisation: .*Q4"):
         build.problem(linear, NeoHookean(1.0, 2.0))
     assert build.problem(load_case(path), NeoHookean(1.0, 2.0)).regularisation == Regularisation()
+
+
+def plate_problem(n: int, rows: int, distortion: float, regularisation: Regularisation) -> Problem:
+    """The bar's law on a LENGTH x 0.1 plate of n x rows Q8 whose interior corners are moved at random by up
+    to +-distortion/2 element sizes (mid-side nodes kept in the middle: straight edges)."""
+    mesh = rectangle(LENGTH, 0.1, n, rows, "Q8")
+    sides = np.concatenate([mesh.node_sets[s] for s in ("left", "right", "bottom", "top")])
+    interior = np.setdiff1d(mesh.elements[:, :4], sides)
+    nodes = mesh.nodes.copy()
+    nodes[interior] += distortion * LENGTH / n * (np.random.default_rng(0).random((interior.size, 2)) - 0.5)
+    for middle, (a, b) in zip(range(4, 8), ((0, 1), (1, 2), (2, 3), (3, 0)), strict=True):
+        nodes[mesh.elements[:, middle]] = 0.5 * (nodes[mesh.elements[:, a]] + nodes[mesh.elements[:, b]])
+    problem = bar_problem(n, regularisation)
+    mesh = dataclasses.replace(mesh, nodes=nodes)
+    x = gauss_points(mesh)[:, 0]
+    material = AxialSoftening(E, YIELD, H, TRANSITION, LATERAL, weakness=1 - 0.02 * np.exp(-(((x - 0.2) / 0.05) ** 2)))
+    return dataclasses.replace(problem, mesh=mesh, material=material)
+
+
+def column_band(problem: Problem, n: int) -> tuple[float, float]:
+    """(band width, final force per unit height): element means of the axial strain increment over the last 4
+    of 40 steps, averaged over each of the n element columns (fem.localisation's rule on them)."""
+    result = solve(problem, Stepping(n_steps=40), NEWTON)
+    mesh = problem.mesh
+    before, after = (f.F[:, 0, 0].reshape(mesh.n_elements, -1).mean(1) for f in result.fields[-5::4])
+    column = np.floor(mesh.nodes[mesh.elements[:, :4]].mean(1)[:, 0] / (LENGTH / n)).astype(int)
+    increment = np.bincount(column, after - before) / np.bincount(column)
+    force = result.history[-1].boundary_forces["right"][0] / np.ptp(mesh.nodes[:, 1])
+    return band_width((np.arange(n) + 0.5) * LENGTH / n, increment), force
+
+
+def test_augmented_link_gives_the_loading_zone_on_distorted_plates():
+    """With the penalty (5 |H|) the Gauss points of a band's elements do not split: the strip and a distorted
+    plate of 32 elements along (19 across the band) give the analytical width within 5 % and the same force;
+    without it the distorted plate's band is the split one, over 20 % short."""
+    augmented = Regularisation("second-gradient", MODULUS, penalty=5 * abs(H))
+    strip_width, strip_force = column_band(bar_problem(32, augmented), 32)
+    plate_width, plate_force = column_band(plate_problem(32, 4, 0.4, augmented), 32)
+    exact = loading_zone()
+    assert abs(strip_width / exact - 1) < 0.05 and abs(plate_width / exact - 1) < 0.05
+    assert abs(plate_force / strip_force - 1) < 0.01
+    split_width, _ = column_band(plate_problem(32, 4, 0.4, REGULARISED), 32)
+    assert split_width / exact - 1 < -0.2
