@@ -1,7 +1,7 @@
 """Wall time per load step of the second-gradient element against the plain element on the same mesh.
 
 A plane-strain Neo-Hookean block (bottom held, top pressed down by 5 %, sides free) on Q8 meshes of
-2x4 to 16x32 elements, the same steps solved plain and regularised (D = 1e-3 mu L^2). Prints, per mesh:
+2x4 to 16x32 elements, the same steps solved plain and regularised (D = 1e-3 mu L^2, penalty mu). Prints, per mesh:
 the unknowns and constraint rows of each, the mean wall time of a step (Newton iterations included) and
 the ratio regularised / plain; then the same for a one-dimensional softening bar past its peak (the
 strip of tests/fem/test_fem_second_gradient.py, 64 elements). The material here costs next to nothing:
@@ -97,15 +97,15 @@ def main(argv: list[str]) -> None:
     quick = "--quick" in argv
     print(f"{'mesh':>8} {'plain':>28} {'second gradient':>28} {'plain s/step':>13} {'sg s/step':>10} {'ratio':>6}")
     for nx in (2, 4) if quick else (2, 4, 8, 16):
-        plain, regular = block(nx, Regularisation()), block(nx, Regularisation("second-gradient", 1e-3))
-        t_plain, _ = per_step(plain, Stepping(n_steps=STEPS), NewtonSettings())
-        t_regular, _ = per_step(regular, Stepping(n_steps=STEPS), NewtonSettings())
+        plain, regular = block(nx, Regularisation()), block(nx, Regularisation("second-gradient", 1e-3, penalty=1.0))
+        t_plain, n_plain = per_step(plain, Stepping(n_steps=STEPS), NewtonSettings())
+        t_regular, n_regular = per_step(regular, Stepping(n_steps=STEPS), NewtonSettings())
         name = f"{nx}x{2 * nx}"
         print(f"{name:>8} {sizes(plain):>28} {sizes(regular):>28} {t_plain:13.4f} {t_regular:10.4f} "
-              f"{t_regular / t_plain:6.2f}")  # fmt: skip
+              f"{t_regular / t_plain:6.2f}  (iterations {n_plain}, {n_regular})")  # fmt: skip
     newton = NewtonSettings(residual_tolerance=1e-9, criterion="residual", max_iterations=30)
     plain = softening_bar(64, Regularisation())
-    regular = softening_bar(64, Regularisation("second-gradient", 0.02 * 0.04**2))
+    regular = softening_bar(64, Regularisation("second-gradient", 0.02 * 0.04**2, penalty=0.1))
     t_plain, n_plain = per_step(plain, Stepping(n_steps=40), newton)
     t_regular, n_regular = per_step(regular, Stepping(n_steps=40), newton)
     print(f"softening bar, 64 Q8, 40 steps to 3.5 x the peak elongation: plain {t_plain:.4f} s a step "

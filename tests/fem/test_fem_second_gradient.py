@@ -296,3 +296,10 @@ def test_augmented_link_gives_the_loading_zone_on_distorted_plates():
     assert abs(plate_force / strip_force - 1) < 0.01
     split_width, _ = column_band(plate_problem(32, 4, 0.4, REGULARISED), 32)
     assert split_width / exact - 1 < -0.2
+
+
+@pytest.mark.parametrize("element", ["T6", "Q9"])
+def test_augmented_link_gives_the_loading_zone_on_the_other_quadratic_elements(element):
+    augmented = Regularisation("second-gradient", MODULUS, penalty=5 * abs(H))
+    width, _ = column_band(bar_problem(32, augmented, element), 32)
+    assert abs(width / loading_zone() - 1) < 0.05
