@@ -109,6 +109,7 @@ class MicroGradient:
         element_corners: (n_el, n_cn) compact corner index of each element's corners.
         N: (n_q, n_cn) corner functions at the Gauss points; G: (n_el, n_q, n_cn, 2) their gradients dN/dX
             on the element's own (quadratic) geometry; weights: (n_el, n_q) as the Assembler's.
+        modulus: D; penalty: rho of the augmented link (0: none).
     """
 
     def __init__(self, mesh: Mesh, assembler: Assembler, modulus: float, penalty: float = 0.0):
