@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cases.config import relaxation_overrides
+from cases.overrides import relaxation_overrides
 from cases.provenance import Provenance
 from cases.schema import toml_value
 from yade_rev.spec import QuasiStatic

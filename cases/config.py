@@ -34,6 +34,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
                 an override of one drops the other)
     [direct]    path (oedometer | drained | undrained | none), n_records, lateral_stress, shear
     [material]  kind (dem | elastic: a second's check of a mesh without YADE), bulk_modulus, shear_modulus
+    [regularisation] kind (none | second-gradient), modulus (D in rev.sigma0 x length^2), penalty (rev.sigma0)
     [presets.X] dotted overrides, e.g. "rev.n_discs" = 100
 """
 
@@ -48,7 +49,8 @@ from pathlib import Path
 from typing import Any
 
 from cases.errors import CaseError
-from cases.schema import build, check_keys, coerce, dumps, table_of, toml_value
+from cases.overrides import parse_override
+from cases.schema import build, check_keys, coerce, dumps, table_of
 from cases.sections import (
     COMPONENTS,
     DIRECT_PATHS,
@@ -63,6 +65,7 @@ from cases.sections import (
     MeshConfig,
     OutputConfig,
     PoolConfig,
+    RegularisationConfig,
     TangentConfig,
     check_boundaries,
 )
@@ -83,7 +86,6 @@ __all__ = [
     "find_case",
     "list_cases",
     "load_case",
-    "parse_override",
     "validate",
 ]
 
@@ -93,7 +95,8 @@ SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Files in cases/ that are bases of the case files, not cases.
 BASE_FILES = ("base.toml",)
 SECTIONS = tuple(
-    "name description mesh boundary loading rev tangent solver pool output direct material presets".split()
+    "name description mesh boundary loading rev tangent solver pool output direct material regularisation "
+    "presets".split()
 )
 #: Keys of [output] of which a case gives one: an override of either drops the other (the file's, its base's).
 ALTERNATIVES = {"field_steps": "field_strains", "field_strains": "field_steps"}
@@ -126,6 +129,7 @@ class CaseConfig:
     output: OutputConfig
     direct: DirectConfig
     material: MaterialConfig = field(default_factory=MaterialConfig)
+    regularisation: RegularisationConfig = field(default_factory=RegularisationConfig)
     source: str = field(default="", compare=False)
     preset: str | None = field(default=None, compare=False)
 
@@ -195,32 +199,6 @@ def find_case(name_or_file: str) -> Path:
         return candidate
     known = ", ".join(p.stem for p in list_cases())
     raise CaseError(f"unknown case {name_or_file!r}: expected one of {known} or a path to a .toml file")
-
-
-def parse_value(text: str) -> Any:
-    """An override's value as TOML (``100``, ``0.5``, ``true``, ``"forward"``, ``[1, 2]``); else a string."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def parse_override(item: str) -> tuple[str, Any]:
-    """``"rev.n_discs=100"`` -> ``("rev.n_discs", 100)``."""
-    key, sep, value = item.partition("=")
-    key = key.strip()
-    if not sep or not key or any(not part for part in key.split(".")):
-        raise CaseError(f"override {item!r}: expected KEY=VALUE with a dotted key, e.g. rev.n_discs=100")
-    return key, parse_value(value.strip())
-
-
-def relaxation_overrides(protocol: QuasiStatic) -> tuple[str, str]:
-    """The ``--set`` text that gives a case the relaxation of ``protocol`` (its min and max_relax_steps), e.g.
-    ``relaxation_overrides(QuasiStatic())`` for yade_rev's default relaxation, ``.loading_only()`` for none."""
-    return tuple(
-        f"rev.quasi_static.{name}={toml_value(getattr(protocol, name))}"
-        for name in ("min_relax_steps", "max_relax_steps")
-    )
 
 
 def apply_overrides(data: dict, overrides: typing.Iterable[tuple[str, Any]], origin: str) -> dict:
@@ -364,6 +342,7 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
         output=build(OutputConfig, _table(data, "output"), "output"),
         direct=build(DirectConfig, _table(data, "direct"), "direct"),
         material=build(MaterialConfig, _table(data, "material"), "material"),
+        regularisation=build(RegularisationConfig, _table(data, "regularisation"), "regularisation"),
         source=source,
         preset=preset,
     )
@@ -390,6 +369,7 @@ def case_table(case: CaseConfig) -> dict:
         "output": table_of(case.output),
         "direct": table_of(case.direct),
         "material": table_of(case.material),
+        "regularisation": table_of(case.regularisation),
     }
 
 

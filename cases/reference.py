@@ -42,6 +42,7 @@ from cases.sections import (
     ELEMENTS,
     MATERIALS,
     POOLS,
+    REGULARISATIONS,
     SHEAR_CONTROLS,
     TANGENTS,
     BoundaryConfig,
@@ -51,6 +52,7 @@ from cases.sections import (
     MeshConfig,
     OutputConfig,
     PoolConfig,
+    RegularisationConfig,
     TangentConfig,
 )
 from coupling.material import DemMaterial
@@ -116,6 +118,7 @@ SECTIONS = (
     ),
     Section("[direct]", DirectConfig),
     Section("[material]", MaterialConfig),
+    Section("[regularisation]", RegularisationConfig, "[How D sets the band's width](../theory/second-gradient.md)."),
 )
 
 #: The values a string field (or a list's items) may take, from the constants that validate them.
@@ -135,6 +138,7 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (DirectConfig, "path"): DIRECT_PATHS,
     (DirectConfig, "shear"): SHEAR_CONTROLS,
     (MaterialConfig, "kind"): MATERIALS,
+    (RegularisationConfig, "kind"): REGULARISATIONS,
 }
 
 _material_defaults = inspect.signature(DemMaterial).parameters

@@ -1,4 +1,5 @@
-"""The case format's own sections: mesh, boundary conditions, loading, tangent, pool, output, direct.
+"""The case format's own sections: mesh, boundary conditions, loading, tangent, pool, output, direct,
+regularisation.
 
 Each is a frozen dataclass checked in ``__post_init__`` (one-line :class:`CaseError`). The REV and
 solver sections are the other packages' own classes (``yade_rev.RevSpec``, ``fem.solver.NewtonSettings``
@@ -7,6 +8,7 @@ and ``Stepping``), built in :mod:`cases.config`.
 
 from __future__ import annotations
 
+import math
 import typing
 from dataclasses import dataclass
 
@@ -24,6 +26,7 @@ POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
 MATERIALS = ("dem", "elastic")
 SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
+REGULARISATIONS = ("none", "second-gradient")  # fem.second_gradient.KINDS
 
 
 def _one_of(value: str, allowed: tuple[str, ...], where: str) -> None:
@@ -255,6 +258,35 @@ class MaterialConfig:
         for name in ("bulk_modulus", "shear_modulus"):
             if getattr(self, name) is not None:
                 positive(getattr(self, name), f"material.{name}")
+
+
+@dataclass(frozen=True)
+class RegularisationConfig:
+    """The continuum's internal length: none (the plain element) or a local second-gradient model
+    (fem.second_gradient)."""
+
+    kind: str = "none"
+    """none: the plain element (a band past the peak follows the mesh); second-gradient: a micro-gradient on the
+    corner nodes tied weakly to Grad u, with an elastic double stress of modulus D (quadratic elements only)."""
+    modulus: float = 0.0
+    """[x rev.sigma0 x (length units of the case)^2] D / sigma0 of the second-gradient law: for a softening
+    modulus H (stress per unit strain) the internal length is l = sqrt(D / |H|), a band about 2 pi l wide.
+    Needed (> 0) by second-gradient, ignored by none."""
+    penalty: float = 0.0
+    """[x rev.sigma0] rho of the augmented link, rho/2 |Grad u - v|^2 at every Gauss point (it vanishes where
+    v = Grad u): it keeps the Gauss points of a softening element from splitting, one loading and one
+    unloading; a few times |H| suffices. 0: the multipliers alone, which tie each element's mean only."""
+
+    def __post_init__(self) -> None:
+        _one_of(self.kind, REGULARISATIONS, "regularisation.kind")
+        for name in ("modulus", "penalty"):
+            if not math.isfinite(getattr(self, name)):
+                raise CaseError(f"regularisation.{name} = {getattr(self, name)!r}: expected a finite number")
+        positive(self.penalty, "regularisation.penalty", strict=False)
+        if self.kind == "second-gradient":
+            positive(self.modulus, "regularisation.modulus")
+        else:
+            positive(self.modulus, "regularisation.modulus", strict=False)
 
 
 def check_boundaries(boundary: tuple[BoundaryConfig, ...], available_sets: typing.Iterable[str]) -> None:

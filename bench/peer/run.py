@@ -23,7 +23,7 @@ from pathlib import Path
 
 from bench.peer import adapter, report
 from bench.peer.measure import run_child
-from cases.config import relaxation_overrides
+from cases.overrides import relaxation_overrides
 from cases.provenance import Provenance
 from yade_rev import allocator
 from yade_rev.spec import QuasiStatic

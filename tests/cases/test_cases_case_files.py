@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from cases.config import CaseError, case_table, config_text, list_cases, load_case, parse_override, validate
+from cases.config import CaseError, case_table, config_text, list_cases, load_case, validate
+from cases.overrides import parse_override
 from tests.cases.helpers import ROOT
 
 PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
