@@ -61,6 +61,7 @@ from cases.sections import (
     MeshConfig,
     OutputConfig,
     PoolConfig,
+    SelectiveConfig,
     TangentConfig,
     check_boundaries,
 )
@@ -90,7 +91,9 @@ CASES_DIR = Path(__file__).resolve().parent
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Files in cases/ that are bases of the case files, not cases.
 BASE_FILES = ("base.toml",)
-SECTIONS = tuple("name description mesh boundary loading rev tangent solver pool output direct presets".split())
+SECTIONS = tuple(
+    "name description mesh boundary loading rev tangent solver pool selective output direct presets".split()
+)
 #: Keys of [output] of which a case gives one: an override of either drops the other (the file's, its base's).
 ALTERNATIVES = {"field_steps": "field_strains", "field_strains": "field_steps"}
 #: Keys that changed their name or went away: refused with the reason (old run folders say which).
@@ -121,6 +124,7 @@ class CaseConfig:
     pool: PoolConfig
     output: OutputConfig
     direct: DirectConfig
+    selective: SelectiveConfig = field(default_factory=SelectiveConfig)
     source: str = field(default="", compare=False)
     preset: str | None = field(default=None, compare=False)
 
@@ -358,6 +362,7 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
         pool=build(PoolConfig, _table(data, "pool"), "pool"),
         output=build(OutputConfig, _table(data, "output"), "output"),
         direct=build(DirectConfig, _table(data, "direct"), "direct"),
+        selective=build(SelectiveConfig, _table(data, "selective"), "selective"),
         source=source,
         preset=preset,
     )
@@ -383,6 +388,7 @@ def case_table(case: CaseConfig) -> dict:
         "pool": table_of(case.pool),
         "output": table_of(case.output),
         "direct": table_of(case.direct),
+        "selective": table_of(case.selective),
     }
 
 

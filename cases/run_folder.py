@@ -39,6 +39,8 @@ def coupling_config(case: CaseConfig) -> dict:
     table = case_table(case)
     table["pool"] = {"heterogeneous_seeds": table["pool"]["heterogeneous_seeds"]}
     del table["output"]
+    if not case.selective.enabled:  # off is the run without it (coupling.selective), and an older run's config
+        del table["selective"]
     return json.loads(json.dumps(table))
 
 

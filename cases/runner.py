@@ -24,6 +24,7 @@ from cases.mechanics import shear_strain
 from cases.results import stabilised_steps
 from cases.run_folder import check_out, clear_unfinished, coupling_config, publish, run_lock, saved_config
 from coupling.run import finish_run, material_arguments, open_run, solve_run
+from coupling.selective import SelectiveSettings, neighbours_of
 from fem.errors import ConvergenceError
 from fem.output import write_xdmf
 
@@ -165,9 +166,22 @@ def make_material(
 ):
     """The case's coupling.DemMaterial (restored from ``resume_from``'s checkpoint when given)."""
     options = material_options(case, n_gauss_points)
+    if case.selective.enabled:  # its neighbours (woken together) are the mesh's
+        options["selective"] = selective_settings(case, build.make_mesh(case))
     if resume_from is not None:
         options.update(material_arguments(resume_from, trust=trust_states))
     return coupling.DemMaterial(case.rev_spec, n_gauss_points, cache_dir=cache_dir, **options)
+
+
+def selective_settings(case: CaseConfig, mesh) -> SelectiveSettings:
+    """The case's [selective] as coupling's settings, each Gauss point's neighbours those of ``mesh``."""
+    per_element = mesh.n_gauss_points // len(mesh.elements)
+    return SelectiveSettings(
+        enabled=True,
+        tolerance=float(case.selective.tolerance),
+        verify_fraction=float(case.selective.verify_fraction),
+        neighbours=neighbours_of(mesh.elements, per_element),
+    )
 
 
 def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, trust_states: bool = False):

@@ -187,6 +187,32 @@ class PoolConfig:
 
 
 @dataclass(frozen=True)
+class SelectiveConfig:
+    """The selective two-scale (coupling.selective): a Gauss point whose response is linear rests, its stress
+    predicted from its last tangent without a REV run, until its indicator or a verification wakes it."""
+
+    enabled: bool = False
+    """Let Gauss points rest; false: every REV runs on every iterate (the results are those without it)."""
+    tolerance: float = 0.02
+    """[- (fraction of |P|)] The largest relative stress error of a resting point's prediction: a verified point
+    off by more wakes with its neighbours and the step is redone; a step within half of it may put a point to rest."""
+    verify_fraction: float = 0.25
+    """[- (fraction of the resting points)] The resting points verified by a real REV run each step, in rotation."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise CaseError(f"selective.enabled = {self.enabled!r}: expected true or false")
+        _fraction(self.tolerance, "selective.tolerance", 1.0 - 1e-12)
+        _fraction(self.verify_fraction, "selective.verify_fraction", 1.0)
+
+
+def _fraction(value, where: str, largest: float) -> None:
+    """A number in (0, largest] (largest 1: the interval (0, 1]; just below 1: (0, 1))."""
+    if not (isinstance(value, int | float) and not isinstance(value, bool) and 0 < value <= largest):
+        raise CaseError(f"{where} = {value!r}: expected a number in (0, 1{']' if largest == 1.0 else ')'}")
+
+
+@dataclass(frozen=True)
 class OutputConfig:
     """Checkpoint interval and the steps whose Gauss-point fields are mapped: ``field_steps`` by step
     number, or ``field_strains`` by axial strain (the converged step nearest each; a run whose steps are

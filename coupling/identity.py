@@ -41,11 +41,12 @@ class StateIdentity:
         samples = {seed: spec if seed == spec.seed else dataclasses.replace(spec, seed=seed) for seed in set(seeds)}
         self.keys = [state_key("reference", samples[seed].key()) for seed in seeds]
 
-    def snap(self, increments: np.ndarray, tolerance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    def snap(self, increments: np.ndarray, tolerance: float = 0.0, run=None) -> tuple[np.ndarray, np.ndarray]:
         """Group the points: a point whose key equals an earlier point's and whose increment is within
         ``tolerance`` of that point's (largest entry of the difference) is its twin. Returns the increments
         (n_gp, 2, 2) with every twin given its representative's, and the representative (n_gp,) of each
-        point (a point without an earlier twin is its own).
+        point (a point without an earlier twin is its own). ``run`` (n_gp,) bool: only these points' REVs run
+        (coupling.selective), the others are nobody's twin.
 
         Why a tolerance: the FEM computes the F of points that should be equal through different shape
         functions, so they differ by round-off (1e-15 to 1e-14, up to 5e-12 through an ill-conditioned
@@ -57,6 +58,8 @@ class StateIdentity:
         same = np.arange(len(increments))
         groups: dict[str, list[int]] = {}
         for g, key in enumerate(self.keys):
+            if run is not None and not run[g]:
+                continue
             for rep in groups.setdefault(key, []):
                 if np.abs(increments[g] - increments[rep]).max() <= tolerance:
                     same[g] = rep

@@ -22,6 +22,7 @@ from coupling.identity import SNAP_TOLERANCE, StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, MaterialStats, Setup
 from coupling.recovery import Recovery
+from coupling.selective import Selective, SelectiveSettings
 from fem.errors import MaterialFailure
 from yade_rev import limit_blas_threads
 
@@ -76,6 +77,8 @@ class DemMaterial:
     response of the last whole step, not with the slope of its last small correction: measured on the
     paper-size rough case, the predictor's residual fell and a pre-peak step took 2 iterates instead of 3.
     False (default): the within-step updates only.
+    selective: a coupling.selective.SelectiveSettings; enabled, a Gauss point whose response is linear rests (its
+    stress predicted from its last tangent, no REV run) until its indicator or a verification wakes it.
     """
 
     def __init__(
@@ -102,6 +105,7 @@ class DemMaterial:
         settle_drift: float = 0.0,
         settle_windows: int = 1,
         step_chord: bool = False,
+        selective: SelectiveSettings | None = None,
     ):
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
@@ -135,6 +139,8 @@ class DemMaterial:
         self.drift_floor = bool(drift_floor)
         self.settle_drift = float(settle_drift)
         self.settle_windows = int(settle_windows)
+        on = selective is not None and selective.enabled
+        self._selective = Selective(self.n_gauss_points, selective, max_increment, tangent_memory or {}) if on else None
         self._setup(cache_dir, threads, states)
 
     def _no_trial(self) -> None:
@@ -186,10 +192,15 @@ class DemMaterial:
         if F.shape != (self.n_gauss_points, 2, 2):
             raise CouplingSettingsError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
-        increments = self._increments(F)
+        increments = self._trial_held_increments = self._increments(F)
+        run = None if self._selective is None else self._selective.plan(F, self.committed_F)
+        if run is not None:
+            increments = self._selective.rev_increments(F, run, self._on_grid)
         same = None
         if self._identity is not None:
-            increments, same = self._identity.snap(increments, SNAP_TOLERANCE)
+            increments, same = self._identity.snap(increments, SNAP_TOLERANCE, run)
+        if run is None:
+            self._trial_held_increments = increments
         reusing = self._held.reusing
         # A lagged or secant tangent measured on a loading branch predicts better than the affine one at rest.
         at_rest = (
@@ -201,12 +212,12 @@ class DemMaterial:
         run_offsets = tangent and not want_stiffness and not reusing
         offsets = tangents.offsets(self.strategy, self.delta) if run_offsets else np.zeros((0, 2, 2))
         try:
-            replies = self._recovery.evaluate(self._messages(increments, offsets, want_stiffness))
+            replies = self._recovery.evaluate(self._messages(increments, offsets, want_stiffness, run))
         except WorkerError as error:
             if not error.material:
                 raise
             raise MaterialFailure(f"a REV could not follow its increment ({error})") from error
-        P, perturbed, stiffness, void_ratio, noise = self._gather(replies, len(offsets), want_stiffness)
+        P, perturbed, stiffness, void_ratio, noise = self._gather(replies, len(offsets), want_stiffness, run)
         if same is not None:
             P, perturbed, void_ratio, noise = P[same], perturbed[same], void_ratio[same], noise[same]
             stiffness = None if stiffness is None else stiffness[same]
@@ -214,25 +225,34 @@ class DemMaterial:
         self.stats.last.wall_time = time.perf_counter() - started
         self.stats.total.add(self.stats.last)
         self.stats.evaluations += 1
+        if run is not None:  # the resting points' predicted rows; MaterialFailure when a verification fails
+            P, void_ratio, noise = self._selective.answer(
+                F, self.committed_F, P, run, (void_ratio, self.void_ratio), noise
+            )
         self._trial_F = F.copy()
         self._trial_void_ratio = void_ratio
         self._trial_noise = noise
         self._trial_P = P
-        self._held.learn(increments, P)
+        self._held.learn(self._trial_held_increments, P)
         if not tangent:
             return P, None
         if want_stiffness:
-            return P, tangents.from_affine_stiffness(self._trial_F, stiffness)
-        if run_offsets:
+            A = tangents.from_affine_stiffness(self._trial_F, stiffness)
+        elif run_offsets:
             A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
+        else:
+            # modified: the tangent of the step's first iteration; lagged: of an earlier step;
+            # secant: the last measured one, Broyden-updated by every evaluation since
+            A = self._held.tangent
+        if run is not None:
+            A = self._selective.answer_tangent(A, run)  # the resting points' own tangents
+        if run_offsets:
             self._held.measured(A)
-            return P, A
-        # modified: the tangent of the step's first iteration; lagged: of an earlier step;
-        # secant: the last measured one, Broyden-updated by every evaluation since
-        return P, self._held.tangent
+        return P, A
 
-    def _messages(self, increments: np.ndarray, offsets: np.ndarray, stiffness: bool) -> list[Evaluate | None]:
-        """One Evaluate per worker (None for a worker without points) for increments (n_gp, 2, 2)."""
+    def _messages(self, increments: np.ndarray, offsets: np.ndarray, stiffness: bool, run=None) -> list:
+        """One Evaluate per worker (None for a worker without points) for increments (n_gp, 2, 2); with
+        ``run`` (n_gp,) bool, only for the points whose REV runs."""
         return [
             Evaluate(
                 gauss_points=tuple(int(g) for g in points),
@@ -243,8 +263,12 @@ class DemMaterial:
             )
             if len(points)
             else None
-            for points in self._points
+            for points in self._running(run)
         ]
+
+    def _running(self, run) -> list[np.ndarray]:
+        """Each worker's points, only those of mask ``run`` (n_gp,) unless it is None."""
+        return self._points if run is None else [points[run[points]] for points in self._points]
 
     def _increments(self, F: np.ndarray) -> np.ndarray:
         """dF = F - F_committed (n_gp, 2, 2) on the increment grid; MaterialFailure beyond max_increment."""
@@ -256,23 +280,28 @@ class DemMaterial:
                 f"Gauss point {worst} was asked for an increment of F with |dF| = {largest:.3g} "
                 f"> max_increment = {self.max_increment:g} (a diverging Newton iterate)"
             )
+        return self._on_grid(increments)
+
+    def _on_grid(self, increments: np.ndarray) -> np.ndarray:
+        """Increments (n_gp, 2, 2) rounded to multiples of increment_quantum."""
         if self.increment_quantum is not None:
             # Exact in binary floating point: a power-of-two scaling and an integer rounding;
             # adding 0.0 turns -0.0 into 0.0, whose bytes differ.
             increments = np.round(increments / self.increment_quantum) * self.increment_quantum + 0.0
         return increments
 
-    def _gather(self, replies, n_offsets: int, want_stiffness: bool):
+    def _gather(self, replies, n_offsets: int, want_stiffness: bool, run=None):
         """The workers' replies as P (n_gp, 2, 2), perturbed P (n_gp, m, 2, 2), stiffness (n_gp, 2, 2, 2, 2)
         or None, void ratios (n_gp,), stress noise (n_gp, 2, 2); their cost goes to stats.last (wall time
         excluded) and per_worker."""
-        P = np.empty((self.n_gauss_points, 2, 2))
-        perturbed = np.empty((self.n_gauss_points, n_offsets, 2, 2))
-        stiffness = np.empty((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
-        void_ratio = np.empty(self.n_gauss_points)
+        # zeros, not empty: the rows of points whose REV did not run (selective) stay finite
+        P = np.zeros((self.n_gauss_points, 2, 2))
+        perturbed = np.zeros((self.n_gauss_points, n_offsets, 2, 2))
+        stiffness = np.zeros((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
+        void_ratio = np.zeros(self.n_gauss_points)
         noise = np.zeros((self.n_gauss_points, 2, 2))
         call = CallStats()
-        for worker, (points, reply) in enumerate(zip(self._points, replies, strict=True)):
+        for worker, (points, reply) in enumerate(zip(self._running(run), replies, strict=True)):
             if reply is None:
                 continue
             P[points] = reply.stress
@@ -299,10 +328,12 @@ class DemMaterial:
         self._recovery.commit(self._export_from_workers)
         if self._identity is not None:
             self._identity.commit(self._trial_increments)
+        if self._selective is not None:
+            self._selective.commit(self._trial_F, self.committed_F, self._trial_P)
         self.committed_F = self._trial_F
         self.void_ratio = self._trial_void_ratio
         self._trial_F = None
-        self._held.commit(self._trial_increments, self._trial_P)
+        self._held.commit(self._trial_held_increments, self._trial_P)
 
     def forget_tangent(self) -> bool:
         """Drop the tangent held from earlier steps ("lagged", "secant"), which fem's predictor asks when its
@@ -319,6 +350,8 @@ class DemMaterial:
         self.pool.revert()
         self._trial_F = None
         self._held.revert()
+        if self._selective is not None:
+            self._selective.revert()
 
     # -- checkpoints and life cycle -------------------------------------------------------------
     def tangent_memory(self) -> dict[str, np.ndarray]:
@@ -326,7 +359,13 @@ class DemMaterial:
         held tangent (n_gp, 2, 2, 2, 2) of "lagged" and "secant", its age in steps, and the committed
         stress (n_gp, 2, 2) the next secant update starts from (coupling.held_tangent). A resume without it
         would measure a new tangent and leave the uninterrupted run's path."""
-        return self._held.memory()
+        memory = self._held.memory()
+        return memory if self._selective is None else {**memory, **self._selective.memory()}
+
+    def step_record(self) -> tuple[dict, dict]:
+        """The last committed step's selective history columns and Gauss-point fields (coupling.selective;
+        both empty when it is off)."""
+        return ({}, {}) if self._selective is None else self._selective.record()
 
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
         """Committed state key per Gauss point and each distinct state's bytes (for checkpoints): the

@@ -105,6 +105,13 @@ def history_row(record, wall: float, delta: CallStats | None, worker_runs: list[
     }
 
 
+def step_record(material) -> tuple[dict, dict]:
+    """The material's own history columns and Gauss-point fields of its last committed step (a DemMaterial's
+    ``step_record()``: the selective two-scale's, coupling.selective), empty for a material without them."""
+    record = getattr(material, "step_record", None)
+    return record() if callable(record) else ({}, {})
+
+
 def format_duration(seconds: float) -> str:
     """A short human duration: 9s, 4m05s, 2h07m; "?" when unknown."""
     if not np.isfinite(seconds):
@@ -150,8 +157,9 @@ class RunRecorder:
         now = time.perf_counter()
         wall, self._step_started = now - self._step_started, now
         delta, worker_runs = self._cost_since_last()
+        selective, selective_fields = step_record(self.material)
         self.data.append(
-            history_row(record, wall, delta, worker_runs),
+            {**history_row(record, wall, delta, worker_runs), **selective},
             record.boundary_forces,
             {
                 "u": fields.displacement,
@@ -159,9 +167,10 @@ class RunRecorder:
                 "P": fields.P,
                 "cauchy": fields.cauchy,
                 "void_ratio": self.material.void_ratio,
+                **selective_fields,
             },
         )
-        self._log_progress(record, delta, worker_runs, wall, now)
+        self._log_progress(record, delta, worker_runs, wall, now, selective)
         stopping = STOP.is_set()
         # Step 1 too: a run interrupted early has something to resume from.
         if (
@@ -187,7 +196,7 @@ class RunRecorder:
         self._previous_workers = [dataclasses.replace(w) for w in stats.per_worker]
         return delta, worker_runs
 
-    def _log_progress(self, record, delta: CallStats, worker_runs: list[int], wall: float, now: float) -> None:
+    def _log_progress(self, record, delta, worker_runs: list[int], wall: float, now: float, selective=None) -> None:
         remaining = (1.0 - record.load_factor) / max(record.load_factor - self.first_load_factor, 1e-300)
         eta = (now - self.started) * remaining if record.load_factor < 1.0 else 0.0
         floor = getattr(record, "floor", 0.0)
@@ -201,6 +210,9 @@ class RunRecorder:
             notes.append(f"stabilised, force {record.stabilising:.1e}")
         if delta.settled:
             notes.append(f"{delta.settled} settled")
+        if selective:  # coupling.selective: the points whose REV ran as active ones, and the verified ones
+            notes.append(f"active {selective['active_points']}/{self.material.n_gauss_points}")
+            notes.append(f"verified {selective['verified_points']} (error {selective['verify_error']:.1e})")
         log.info(
             "step %d  load %.4f  Newton %d (residuals %s%s)  REV runs %d (+%d shared)  split %s  %.1f s  ETA %s",
             record.step,

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from coupling.errors import CheckpointError, CouplingError, CouplingSettingsError, RunInterrupted
-from coupling.recorder import STOP, Checkpointable, RunRecorder, history_row, reference_record
+from coupling.recorder import STOP, Checkpointable, RunRecorder, history_row, reference_record, step_record
 from coupling.runfile import RunData, read_run
 from fem import solver as fem_solver
 from fem.errors import ConvergenceError
@@ -76,8 +76,9 @@ def _reference_data(problem, config: dict) -> RunData:
     data = RunData(config, np.asarray(mesh.nodes), np.asarray(mesh.elements), mesh.element_type)
     n_gp = material.n_gauss_points
     initial = np.asarray(problem.initial_stress if problem.initial_stress is not None else np.zeros((2, 2)))
+    selective, selective_fields = step_record(material)  # the selective two-scale's columns (all points active)
     data.append(
-        history_row(reference_record(initial), 0.0, None, [0] * len(material.stats.per_worker)),
+        {**history_row(reference_record(initial), 0.0, None, [0] * len(material.stats.per_worker)), **selective},
         {},
         {
             "u": np.zeros_like(mesh.nodes, dtype=float),
@@ -85,6 +86,7 @@ def _reference_data(problem, config: dict) -> RunData:
             "P": np.tile(initial, (n_gp, 1, 1)),
             "cauchy": np.tile(initial, (n_gp, 1, 1)),
             "void_ratio": material.void_ratio,
+            **selective_fields,
         },
     )
     return data

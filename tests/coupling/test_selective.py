@@ -1,0 +1,180 @@
+"""Selective two-scale (coupling.selective): points rest while they respond linearly, wake up when loaded
+into their nonlinear range, a wrong prediction is caught by the verification and the step redone, off is the
+run without it, and a run with resting points resumes bitwise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coupling import DemMaterial
+from coupling.errors import CouplingSettingsError
+from coupling.run import material_arguments, run_two_scale
+from coupling.selective import SelectiveSettings, neighbours_of
+from fem.boundary import Dirichlet, Pressure
+from fem.errors import MaterialFailure
+from fem.mesh import rectangle
+from fem.solver import NewtonSettings, Problem, Stepping, solve
+from tests.coupling.reproduce import assert_reproduced
+
+NEWTON = NewtonSettings(
+    residual_tolerance=1e-3, criterion="residual", max_iterations=8, predictor="tangent", tangent_on_demand=True
+)
+# Loaded to 0.4 % axial strain, unloaded to 0.25 %, reloaded to 0.5 % (past the stress ratio it had reached).
+CYCLE = (0.1, 0.2, 0.3, 0.4, 0.35, 0.3, 0.25, 0.3, 0.4, 0.5)
+STRAIN = 0.01
+
+
+def _drained(material, sigma0):
+    """The upper-left quarter of a drained biaxial test on one Q8 element (4 Gauss points)."""
+    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
+    conditions = (
+        Dirichlet("right", 0, 0.0),
+        Dirichlet("bottom", 1, 0.0),
+        Dirichlet("top", 1, -STRAIN),
+        Pressure("left", initial=sigma0),
+    )
+    return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
+
+
+def _material(spec, cache, **options):
+    selective = options.pop("selective", SelectiveSettings(enabled=True, verify_fraction=0.25))
+    return DemMaterial(spec, 4, pool="inprocess", cache_dir=cache, selective=selective, **options)
+
+
+def _F(strain: float) -> np.ndarray:
+    """A uniform compression (4, 2, 2): axial -strain, lateral +0.3 strain."""
+    return np.tile(np.array([[1.0 + 0.3 * strain, 0.0], [0.0, 1.0 - strain]]), (4, 1, 1))
+
+
+def _step(material, strain: float) -> None:
+    """One material step at ``strain``: a tangent evaluation, a correction at the same F, a commit."""
+    material.evaluate(_F(strain))
+    material.evaluate(_F(strain), tangent=False)
+    material.commit()
+
+
+def test_settings_refuse_bad_values():
+    for bad in ({"tolerance": 0.0}, {"tolerance": 1.5}, {"verify_fraction": 0.0}, {"enabled": "yes"}):
+        with pytest.raises(CouplingSettingsError, match=next(iter(bad))):
+            SelectiveSettings(**bad)
+
+
+def test_neighbours_are_the_points_of_elements_sharing_a_node():
+    mesh = rectangle(3.0, 1.0, 3, 1, element="Q4")  # elements 0 - 1 - 2 in a row
+    neighbours = neighbours_of(mesh.elements, 4)
+    assert set(neighbours[0]) == set(range(8))  # element 0 and element 1
+    assert set(neighbours[5]) == set(range(12))  # the middle element touches both
+    assert 0 not in neighbours[9]
+
+
+def test_an_unloading_point_rests_and_reloading_past_its_peak_wakes_it(small_spec, rev_cache):
+    with _material(small_spec, rev_cache, tangent="forward", dedupe=False) as material:
+        selective = material._selective
+        for strain in (5e-4, 1e-3, 1.5e-3, 2e-3):
+            _step(material, strain)
+        assert selective.active.all()  # loading to a new stress ratio: every REV runs
+        _step(material, 1.8e-3)  # unloading: linear, so every point rests
+        assert not selective.active.any()
+        rev_F = selective.rev_F.copy()
+        runs = material.stats.total.runs
+        _step(material, 1.6e-3)
+        # One of the four verified (a main run and 4 perturbations), the three others predicted without a run.
+        assert material.stats.total.runs - runs == 5
+        assert selective.last["verified"] == 1 and selective.last["verify_error"] < selective.settings.tolerance
+        resting = selective.last["ran"] == 0
+        assert np.array_equal(selective.rev_F[resting], rev_F[resting])  # their REVs stay where they were
+        for strain in (2e-3, 2.5e-3, 3e-3):
+            _step(material, strain)
+        # Reloaded past the stress ratio its REV reached: awake, its REV given the whole F since it rested.
+        assert selective.active.all()
+        assert np.array_equal(selective.rev_F, material.committed_F)
+
+
+def test_a_wrong_prediction_is_caught_and_its_neighbours_woken(small_spec, rev_cache):
+    neighbours = ((0, 1), (0, 1), (2,), (3,))
+    settings = SelectiveSettings(enabled=True, verify_fraction=1.0, neighbours=neighbours)
+    with _material(small_spec, rev_cache, selective=settings, dedupe=False) as material:
+        selective = material._selective
+        for strain in (5e-4, 1e-3, 1.5e-3, 1.3e-3):
+            _step(material, strain)
+        assert not selective.active.any()
+        selective.sample[:] = False
+        selective.sample[0] = True  # verify point 0 only
+        selective.tangent[0] *= 3.0  # a planted wrong tangent
+        with pytest.raises(MaterialFailure, match="resting Gauss point 0"):
+            material.evaluate(_F(1.1e-3))
+        material.revert()
+        assert selective.woken.tolist() == [True, True, False, False]  # it and its neighbour
+        runs = material.stats.total.runs
+        material.evaluate(_F(1.1e-3), tangent=False)
+        assert material.stats.total.runs - runs == 2  # the woken two run, the others rest
+        material.commit()
+        assert selective.active.tolist()[:2] == [True, True]
+
+
+def test_a_wrong_tangent_makes_the_solver_redo_the_step(small_spec, rev_cache):
+    planted = []
+
+    def plant(record, fields):
+        selective = material._selective
+        if not planted and not selective.active.any():  # the first step after which every point rests
+            selective.tangent *= 3.0
+            selective.sample[:] = True
+            planted.append(record.step)
+
+    records = []
+    with _material(small_spec, rev_cache) as material:
+        result = solve(
+            _drained(material, small_spec.sigma0),
+            Stepping(load_factors=CYCLE[:7], min_increment=1e-3),
+            NEWTON,
+            on_step=lambda record, fields: (records.append(record), plant(record, fields)),
+        )
+    assert planted, "no step put the points to rest"
+    after = [r for r in records if r.step == planted[0] + 1]
+    seen = [(r.step, r.cuts, round(r.load_factor, 4)) for r in records]
+    assert after and after[0].cuts >= 1, f"planted after step {planted[0]}; steps (step, cuts, lam): {seen}"
+    assert result.state.load_factor == pytest.approx(CYCLE[6])
+
+
+def _run(spec, cache, out, stepping, selective, **arguments):
+    with DemMaterial(spec, 4, pool="inprocess", cache_dir=cache, selective=selective, **arguments) as material:
+        return run_two_scale(
+            _drained(material, spec.sigma0),
+            stepping,
+            NEWTON,
+            out,
+            checkpoint_every=2,
+            resume="states" in arguments,
+            config={"case": "selective"},
+        ).data
+
+
+def test_off_is_the_run_without_it(small_spec, rev_cache, tmp_path):
+    stepping = Stepping(load_factors=CYCLE[:3])
+    without = _run(small_spec, rev_cache, tmp_path / "without", stepping, None)
+    off = _run(small_spec, rev_cache, tmp_path / "off", stepping, SelectiveSettings(enabled=False))
+    assert sorted(off.history) == sorted(without.history) and sorted(off.fields) == sorted(without.fields)
+    for name in without.history:
+        if name not in ("wall_time", "yade_time", "switch_time"):
+            assert np.array_equal(np.stack(off.history[name]), np.stack(without.history[name])), name
+    for name in without.fields:
+        assert np.array_equal(off.field(name), without.field(name)), name
+
+
+def test_a_run_with_resting_points_resumes_bitwise(small_spec, rev_cache, tmp_path):
+    settings = SelectiveSettings(enabled=True, verify_fraction=0.25)
+    full = _run(small_spec, rev_cache, tmp_path / "full", Stepping(load_factors=CYCLE[:8]), settings)
+    assert (full.column("active_points")[1:] < 4).any(), "no point rested"
+    assert full.field("active").shape == (full.n_records, 4)
+    part = tmp_path / "part"
+    first = _run(small_spec, rev_cache, part, Stepping(load_factors=CYCLE[:6]), settings)
+    assert first.column("active_points")[-1] < 4  # the checkpoint holds resting points
+    resumed = _run(
+        small_spec, rev_cache, part, Stepping(load_factors=CYCLE[:8]), settings, **material_arguments(part / "run.h5")
+    )
+    for name in ("u", "F", "P", "active"):
+        assert_reproduced(name, resumed.field(name), full.field(name))
+    for name in ("active_points", "verified_points", "verify_error", "rev_runs"):
+        assert np.array_equal(resumed.column(name), full.column(name)), name
