@@ -103,6 +103,7 @@ def extents() -> dict[str, Extent]:
                 "tangent", "tangent.kind", ("forward", "central", "modified", "lagged", "secant", "elastic"), "secant"
             ),
             Knob("tolerance", "solver.residual_tolerance", (3e-2, 1e-2, 3e-3), 1e-2),
+            Knob("selective", "selective.enabled", (False, True), False),  # resting points (coupling.selective)
         ),
         grid=("n_discs", "steps_per_strain"),
         grid_values={"n_discs": (200, 800), "steps_per_strain": (3e5, 3e6)},

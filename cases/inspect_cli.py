@@ -12,13 +12,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cases import inspect_steps
+from cases import inspect_selective, inspect_steps
 from cases.errors import CaseError, RunFolderError
 from cases.inspect_folder import View, read, run_file
 from cases.inspect_rerun import VIEWS as RERUN_VIEWS
 from cases.inspect_revs import VIEWS as REV_VIEWS
 
-VIEWS: dict[str, View] = {view.name: view for view in (*inspect_steps.VIEWS, *REV_VIEWS, *RERUN_VIEWS)}
+VIEWS: dict[str, View] = {
+    view.name: view for view in (*inspect_steps.VIEWS, *REV_VIEWS, *RERUN_VIEWS, *inspect_selective.VIEWS)
+}
 
 
 def add_parsers(sub) -> None:

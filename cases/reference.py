@@ -49,6 +49,7 @@ from cases.sections import (
     MeshConfig,
     OutputConfig,
     PoolConfig,
+    SelectiveConfig,
     TangentConfig,
 )
 from coupling.material import DemMaterial
@@ -106,6 +107,7 @@ SECTIONS = (
         skip=("n_steps",),
     ),
     Section("[pool]", PoolConfig),
+    Section("[selective]", SelectiveConfig),
     Section(
         "[output]",
         OutputConfig,

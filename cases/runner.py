@@ -234,14 +234,16 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, 
 
 def _write_xdmf(stage: Path, run) -> None:
     """The ParaView time series (fem.output.write_xdmf) of ``run`` (a coupling.runfile.RunData, in memory):
-    u at the nodes; per element, the Gauss-point averages of the Cauchy stress, P, F, the shear strain
-    and the void ratio."""
+    u at the nodes; per element, the Gauss-point averages of the Cauchy stress, P, F, the shear strain,
+    the void ratio and, for a selective run, ``active`` (the share of its points whose REV ran)."""
     u, F = run.u, run.F
     if u is None or F is None:
         return
     fields = {"cauchy": run.cauchy, "P": run.P, "F": F, "shear_strain": shear_strain(F)}
     if run.void_ratio is not None and np.ndim(run.void_ratio) == 2:
         fields["void_ratio"] = run.void_ratio
+    if run.field("active") is not None:  # selective: the share of the element's points whose REV ran
+        fields["active"] = run.field("active")
     fields = {name: values for name, values in fields.items() if values is not None}
     times = run.column("load_factor")
     write_xdmf(stage / "fields.xdmf", run.nodes, run.elements, run.element_type, times, u, fields)

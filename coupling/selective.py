@@ -7,16 +7,22 @@ point wakes up, its REV is asked for the whole F accumulated since, F - rev_F, i
 quasi-static rate sets how many DEM steps that run takes), so the REV always sees its whole deformation
 history. The accumulated increment is kept below half the material's max_increment for that reason.
 
-The indicator (per point and step, from what the point does):
+The indicator (per point and step, from what the point does) is the size of its increment against the
+increment over which its REV last behaved linearly. Measured on the rough biaxial test (2 x 2 Q8, 100 discs,
+to 2 %, every REV active; bench/bench_selective.py measure): the error of the forecast P_c + A : dF grows with
+|dF| (log-log correlation 0.73, error ~ 20 |dF|: 92 % of the points within 1 % below |dF| = 2.5e-4, 34 % at
+5e-4 to 1e-3, 3 % at 2e-3 to 4e-3), while whether the point loads or unloads (its stress ratio q/p against
+the largest it reached) does not separate them (48 % against 44 % within 1 %). So:
 
-- an active point goes to rest after a committed step over which its response was linear: its committed
-  P is within ``tolerance`` x |P| of its start-of-step P plus its last tangent applied to the step's
-  increment, and its stress ratio q/p is below the largest its REV reached (unloading or reloading inside
-  the envelope it has been through, where a granular REV responds nearly elastically);
+- an active point goes to rest after a committed step whose forecast was linear: its committed P is within
+  half the ``tolerance`` x |P| of its start-of-step P plus its tangent at the step's start applied to the
+  step's increment (the prediction it would have made resting);
+- its reach is the step's increment times tolerance / (the forecast's error), between 1 and ``growth``: the
+  increment at which, the error growing with |dF|, the forecast would reach the tolerance; every passed
+  verification enlarges it the same way from the increment the REV was verified over;
 - a resting point wakes up (in the middle of a step too: the REV answers for it from that evaluation on)
-  when the F accumulated since its REV last ran exceeds the range over which it was seen to respond
-  linearly (``growth`` x the increment of the step it went to rest after, enlarged by every passed
-  verification), or when its predicted stress ratio climbs above the largest its REV reached.
+  when the F accumulated since its REV last ran exceeds its reach, or turns by more than 60 degrees from the
+  increment it was linear along (MIN_COSINE: unloading after loading, where the tangent changes).
 
 Error control: every step a rotating sample of the resting points (``verify_fraction`` of them) runs its
 REV in the same worker pass as the active points, and its answer is compared with its prediction. A
@@ -38,6 +44,10 @@ from coupling.errors import CouplingSettingsError
 from fem.errors import MaterialFailure
 
 PREFIX = "selective_"
+#: A resting point wakes when its accumulated increment turns from the direction it was linear along by more
+#: than 60 degrees: measured on one 64-disc REV, a tangent verified on a loading increment predicted the
+#: unloading that followed 7 % off (well within its reach in size).
+MIN_COSINE = 0.5
 
 
 @dataclass(frozen=True)
@@ -46,7 +56,7 @@ class SelectiveSettings:
 
     tolerance: the relative stress error (|P - P_predicted| / |P|, Frobenius) a prediction may have;
     verify_fraction: the share of the resting points verified by a real REV run each step (at least one);
-    growth: how far beyond the increment a point was seen to respond linearly over it may rest;
+    growth: how far beyond the increment a point was seen to respond linearly over it may rest, at most;
     neighbours: for each Gauss point, the points woken with it (the mesh's elements sharing a node with its
     own; None: itself only).
     """
@@ -54,7 +64,7 @@ class SelectiveSettings:
     enabled: bool = False
     tolerance: float = 0.02
     verify_fraction: float = 0.25
-    growth: float = 2.0
+    growth: float = 4.0
     neighbours: tuple[tuple[int, ...], ...] | None = None
 
     def __post_init__(self) -> None:
@@ -100,6 +110,12 @@ def relative_error(P: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     return np.linalg.norm((P - predicted).reshape(len(P), -1), axis=1) / scale
 
 
+def _unit(dF: np.ndarray) -> np.ndarray:
+    """dF (n, 2, 2) over its Frobenius norm (zero where it is zero)."""
+    norm = np.linalg.norm(dF.reshape(len(dF), -1), axis=1)[:, None, None]
+    return np.where(norm > 0, dF / np.maximum(norm, 1e-300), 0.0)
+
+
 def apply(A: np.ndarray, dF: np.ndarray) -> np.ndarray:
     """A : dF (n, 2, 2) for tangents A (n, 2, 2, 2, 2) and increments dF (n, 2, 2)."""
     return np.einsum("giJkL,gkL->giJ", A, dF)
@@ -125,7 +141,7 @@ class Selective:
         self.has_tangent = np.array(get.get("has_tangent", np.zeros(n)), dtype=bool)
         self.rev_F = np.array(get.get("rev_F", np.tile(np.eye(2), (n, 1, 1))), dtype=float)
         self.reach = np.array(get.get("reach", np.zeros(n)), dtype=float)
-        self.ratio_max = np.array(get.get("ratio_max", np.zeros(n)), dtype=float)
+        self.direction = np.array(get.get("direction", np.zeros((n, 2, 2))), dtype=float)
         self.sample = np.array(get.get("sample", np.zeros(n)), dtype=bool)
         self.rotation = int(get.get("rotation", 0))
         self._new_step()
@@ -138,16 +154,19 @@ class Selective:
         self._errors = np.zeros(self.n_gauss_points)
         self._trial_tangent: np.ndarray | None = None
         self._trial_has = np.zeros(self.n_gauss_points, dtype=bool)
+        self._first_tangent = np.array(self.tangent)  # each point's first tangent of the step: its forecast
+        self._first_has = np.zeros(self.n_gauss_points, dtype=bool)
 
     # -- one evaluation ------------------------------------------------------------------------
     def plan(self, F: np.ndarray, committed_F: np.ndarray) -> np.ndarray:
         """The points whose REV runs at F (n_gp, 2, 2): the active ones, this step's sample, and every resting
-        point the indicator wakes up now (its accumulated F beyond its reach, or its stress ratio above the
-        largest its REV reached). Returns the mask (n_gp,)."""
+        point the indicator wakes up now (its accumulated F beyond its reach). Returns the mask (n_gp,)."""
         resting = ~(self.active | self.woken)
-        accumulated = np.abs(F - self.rev_F).reshape(self.n_gauss_points, -1).max(axis=1)
-        ratio = stress_ratio(self.predict(F, committed_F))
-        wake = resting & ((accumulated > np.minimum(self.reach, self.max_reach)) | (ratio > self.ratio_max))
+        moved = (F - self.rev_F).reshape(self.n_gauss_points, -1)
+        accumulated = np.abs(moved).max(axis=1)
+        along = np.einsum("gk,gk->g", moved, self.direction.reshape(self.n_gauss_points, -1))
+        turned = along < MIN_COSINE * np.linalg.norm(moved, axis=1)  # a reversal: unloading after loading
+        wake = resting & ((accumulated > np.minimum(self.reach, self.max_reach)) | turned)
         self.woken |= wake
         run = self.active | self.woken | self.sample
         self._ran |= run
@@ -192,6 +211,9 @@ class Selective:
         """The material's A (n_gp, 2, 2, 2, 2): the strategy's where the REV ran (remembered as the point's
         last measured tangent at the next commit), the resting tangent elsewhere."""
         self._trial_tangent = np.where(run[:, None, None, None, None], A, self._trial_tangent_or_held())
+        first = run & ~self._first_has
+        self._first_tangent = np.where(first[:, None, None, None, None], A, self._first_tangent)
+        self._first_has |= run
         self._trial_has |= run
         resting = ~run & self.has_tangent
         return np.where(resting[:, None, None, None, None], self.tangent, A)
@@ -208,24 +230,20 @@ class Selective:
         step_increment = F - committed_F
         start_P = self.committed_P
         tangent = np.where(self._trial_has[:, None, None, None, None], self._trial_tangent_or_held(), self.tangent)
-        linear_error = relative_error(P, start_P + apply(tangent, step_increment))
-        ratio = stress_ratio(P)
-        ratio_before = self.ratio_max.copy()
-        self.ratio_max = np.where(ran, np.maximum(self.ratio_max, ratio), self.ratio_max)
+        # The forecast the point's tangent at the step's start made (not its last one: a secant tangent is
+        # updated within the step to map the step's own increment exactly, a check of nothing).
+        linear_error = relative_error(P, start_P + apply(self._first_tangent, step_increment))
         size = np.abs(step_increment).reshape(self.n_gauss_points, -1).max(axis=1)
         awake = self.active | self.woken
-        to_rest = (
-            awake
-            & ran
-            & self._trial_has
-            & (linear_error <= 0.5 * self.settings.tolerance)
-            & (ratio < ratio_before)
-            & (size > 0)
-        )
+        tolerance = self.settings.tolerance
+        to_rest = awake & ran & self._first_has & self.has_tangent & (linear_error <= 0.5 * tolerance) & (size > 0)
         verified_ok = self.sample & ran & ~awake & self.has_tangent
         accumulated = np.abs(F - self.rev_F).reshape(self.n_gauss_points, -1).max(axis=1)
-        self.reach = np.where(to_rest, self.settings.growth * size, self.reach)
-        self.reach = np.where(verified_ok, np.maximum(self.reach, self.settings.growth * accumulated), self.reach)
+        self.reach = np.where(to_rest, size * self._scale(linear_error), self.reach)
+        verified_reach = accumulated * self._scale(self._errors)
+        self.reach = np.where(verified_ok, np.maximum(self.reach, verified_reach), self.reach)
+        self.direction = np.where(to_rest[:, None, None], _unit(step_increment), self.direction)
+        self.direction = np.where(verified_ok[:, None, None], _unit(F - self.rev_F), self.direction)
         self.tangent = tangent
         self.has_tangent = self.has_tangent | self._trial_has
         self.committed_P = np.array(P, dtype=float)
@@ -240,6 +258,12 @@ class Selective:
         }
         self._draw_sample()
         self._new_step()
+
+    def _scale(self, errors: np.ndarray) -> np.ndarray:
+        """How far beyond an increment forecast with ``errors`` (n_gp,) the error would reach the tolerance, the
+        error growing in proportion to |dF|: tolerance / error, between 1 and growth."""
+        tolerance = self.settings.tolerance
+        return np.clip(tolerance / np.maximum(errors, tolerance / self.settings.growth), 1.0, self.settings.growth)
 
     def _draw_sample(self) -> None:
         """The next step's verified points: every k-th resting point, k = 1 / verify_fraction, by rotation."""
@@ -268,7 +292,7 @@ class Selective:
             "has_tangent": self.has_tangent,
             "rev_F": self.rev_F,
             "reach": self.reach,
-            "ratio_max": self.ratio_max,
+            "direction": self.direction,
             "sample": self.sample,
             "rotation": np.array(self.rotation),
         }

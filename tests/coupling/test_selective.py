@@ -20,9 +20,9 @@ from tests.coupling.reproduce import assert_reproduced
 NEWTON = NewtonSettings(
     residual_tolerance=1e-3, criterion="residual", max_iterations=8, predictor="tangent", tangent_on_demand=True
 )
-# Loaded to 0.4 % axial strain, unloaded to 0.25 %, reloaded to 0.5 % (past the stress ratio it had reached).
-CYCLE = (0.1, 0.2, 0.3, 0.4, 0.35, 0.3, 0.25, 0.3, 0.4, 0.5)
-STRAIN = 0.01
+# Small monotonic steps of 4.2e-4 axial strain to 0.5 %: small enough for a 64-disc REV to respond linearly.
+LOADING = tuple(k / 12 for k in range(1, 13))
+STRAIN = 0.005
 
 
 def _drained(material, sigma0):
@@ -68,49 +68,56 @@ def test_neighbours_are_the_points_of_elements_sharing_a_node():
     assert 0 not in neighbours[9]
 
 
-def test_an_unloading_point_rests_and_reloading_past_its_peak_wakes_it(small_spec, rev_cache):
+def _rest(material) -> float:
+    """Load in small steps until every point rests; returns the strain reached."""
+    for strain in (5e-4, 1e-3, 1.5e-3, 2e-3, 2.5e-3):
+        _step(material, strain)
+        if not material._selective.active.any():
+            return strain
+    raise AssertionError("no point went to rest on small linear steps")
+
+
+def test_a_point_rests_after_a_linear_step_and_wakes_when_loaded_beyond_it(small_spec, rev_cache):
     with _material(small_spec, rev_cache, tangent="forward", dedupe=False) as material:
         selective = material._selective
-        for strain in (5e-4, 1e-3, 1.5e-3, 2e-3):
-            _step(material, strain)
-        assert selective.active.all()  # loading to a new stress ratio: every REV runs
-        _step(material, 1.8e-3)  # unloading: linear, so every point rests
-        assert not selective.active.any()
+        _step(material, 5e-4)
+        assert selective.active.all()  # the first step: nothing to forecast from
+        strain = _rest(material)
         rev_F = selective.rev_F.copy()
         runs = material.stats.total.runs
-        _step(material, 1.6e-3)
+        _step(material, strain + 5e-5)  # on in the same direction, within the reach
         # One of the four verified (a main run and 4 perturbations), the three others predicted without a run.
         assert material.stats.total.runs - runs == 5
         assert selective.last["verified"] == 1 and selective.last["verify_error"] < selective.settings.tolerance
         resting = selective.last["ran"] == 0
-        assert np.array_equal(selective.rev_F[resting], rev_F[resting])  # their REVs stay where they were
-        for strain in (2e-3, 2.5e-3, 3e-3):
-            _step(material, strain)
-        # Reloaded past the stress ratio its REV reached: awake, its REV given the whole F since it rested.
-        assert selective.active.all()
+        assert resting.sum() == 3 and np.array_equal(selective.rev_F[resting], rev_F[resting])  # REVs kept
+        _step(material, strain - 5e-5)  # unloading: the increment turned, every REV runs
+        assert selective.last["ran"].all()
+        _step(material, 3e-3)  # loaded far beyond the increments it was linear over: nonlinear, awake
+        assert selective.last["ran"].all() and selective.active.all()
+        # Each REV was given the whole F since it last ran, in one run: it is where the FEM's F is.
         assert np.array_equal(selective.rev_F, material.committed_F)
 
 
 def test_a_wrong_prediction_is_caught_and_its_neighbours_woken(small_spec, rev_cache):
     neighbours = ((0, 1), (0, 1), (2,), (3,))
-    settings = SelectiveSettings(enabled=True, verify_fraction=1.0, neighbours=neighbours)
+    settings = SelectiveSettings(enabled=True, neighbours=neighbours)
     with _material(small_spec, rev_cache, selective=settings, dedupe=False) as material:
         selective = material._selective
-        for strain in (5e-4, 1e-3, 1.5e-3, 1.3e-3):
-            _step(material, strain)
-        assert not selective.active.any()
+        _step(material, 5e-4)
+        strain = _rest(material)
         selective.sample[:] = False
         selective.sample[0] = True  # verify point 0 only
         selective.tangent[0] *= 3.0  # a planted wrong tangent
         with pytest.raises(MaterialFailure, match="resting Gauss point 0"):
-            material.evaluate(_F(1.1e-3))
+            material.evaluate(_F(strain + 5e-5))
         material.revert()
         assert selective.woken.tolist() == [True, True, False, False]  # it and its neighbour
         runs = material.stats.total.runs
-        material.evaluate(_F(1.1e-3), tangent=False)
+        material.evaluate(_F(strain + 5e-5), tangent=False)
         assert material.stats.total.runs - runs == 2  # the woken two run, the others rest
         material.commit()
-        assert selective.active.tolist()[:2] == [True, True]
+        assert selective.last["ran"].tolist() == [1, 1, 0, 0]
 
 
 def test_a_wrong_tangent_makes_the_solver_redo_the_step(small_spec, rev_cache):
@@ -127,7 +134,7 @@ def test_a_wrong_tangent_makes_the_solver_redo_the_step(small_spec, rev_cache):
     with _material(small_spec, rev_cache) as material:
         result = solve(
             _drained(material, small_spec.sigma0),
-            Stepping(load_factors=CYCLE[:7], min_increment=1e-3),
+            Stepping(load_factors=LOADING, min_increment=1e-3),
             NEWTON,
             on_step=lambda record, fields: (records.append(record), plant(record, fields)),
         )
@@ -135,7 +142,7 @@ def test_a_wrong_tangent_makes_the_solver_redo_the_step(small_spec, rev_cache):
     after = [r for r in records if r.step == planted[0] + 1]
     seen = [(r.step, r.cuts, round(r.load_factor, 4)) for r in records]
     assert after and after[0].cuts >= 1, f"planted after step {planted[0]}; steps (step, cuts, lam): {seen}"
-    assert result.state.load_factor == pytest.approx(CYCLE[6])
+    assert result.state.load_factor == pytest.approx(1.0)
 
 
 def _run(spec, cache, out, stepping, selective, **arguments):
@@ -152,7 +159,7 @@ def _run(spec, cache, out, stepping, selective, **arguments):
 
 
 def test_off_is_the_run_without_it(small_spec, rev_cache, tmp_path):
-    stepping = Stepping(load_factors=CYCLE[:3])
+    stepping = Stepping(load_factors=LOADING[:3])
     without = _run(small_spec, rev_cache, tmp_path / "without", stepping, None)
     off = _run(small_spec, rev_cache, tmp_path / "off", stepping, SelectiveSettings(enabled=False))
     assert sorted(off.history) == sorted(without.history) and sorted(off.fields) == sorted(without.fields)
@@ -164,15 +171,16 @@ def test_off_is_the_run_without_it(small_spec, rev_cache, tmp_path):
 
 
 def test_a_run_with_resting_points_resumes_bitwise(small_spec, rev_cache, tmp_path):
-    settings = SelectiveSettings(enabled=True, verify_fraction=0.25)
-    full = _run(small_spec, rev_cache, tmp_path / "full", Stepping(load_factors=CYCLE[:8]), settings)
-    assert (full.column("active_points")[1:] < 4).any(), "no point rested"
+    settings = SelectiveSettings(enabled=True)
+    full = _run(small_spec, rev_cache, tmp_path / "full", Stepping(load_factors=LOADING[:8]), settings)
     assert full.field("active").shape == (full.n_records, 4)
+    resting = np.flatnonzero(full.column("active_points")[1:-1] < 4) + 1  # steps after which points rest
+    assert len(resting), "no point rested"
     part = tmp_path / "part"
-    first = _run(small_spec, rev_cache, part, Stepping(load_factors=CYCLE[:6]), settings)
+    first = _run(small_spec, rev_cache, part, Stepping(load_factors=LOADING[: resting[0]]), settings)
     assert first.column("active_points")[-1] < 4  # the checkpoint holds resting points
     resumed = _run(
-        small_spec, rev_cache, part, Stepping(load_factors=CYCLE[:8]), settings, **material_arguments(part / "run.h5")
+        small_spec, rev_cache, part, Stepping(load_factors=LOADING[:8]), settings, **material_arguments(part / "run.h5")
     )
     for name in ("u", "F", "P", "active"):
         assert_reproduced(name, resumed.field(name), full.field(name))
