@@ -20,7 +20,6 @@ import argparse
 import csv
 import logging
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -156,23 +155,28 @@ def _force_curve(run, set_name: str) -> tuple[np.ndarray, np.ndarray]:
     return run.column("load_factor")[1:], np.linalg.norm(forces, axis=1)
 
 
-def compare(case, out: Path) -> None:
-    """Run ``case`` off and on into out/off and out/on and print what selective changes (module docstring)."""
-    walls = {}
-    for label, enabled in (("off", False), ("on", True)):
+def compare(case, out: Path, folders: list[Path] | None = None) -> None:
+    """Run ``case`` off and on into out/off and out/on (or read the run folders ``folders``, off then on) and
+    print what selective changes (module docstring); wall times: the runs' own (run.h5's, summed)."""
+    folders = folders or [out / "off", out / "on"]
+    made = (folders[0] / "run.h5").is_file() and (folders[1] / "run.h5").is_file()
+    for folder, enabled in zip(folders, (False, True), strict=True):
+        if made:
+            break
         table = case_table(case)
         table["selective"]["enabled"] = enabled
-        started = time.perf_counter()
-        run_case(validate(table, source=case.source), out / label, with_direct=False, plots=False)
-        walls[label] = time.perf_counter() - started
-    totals = {label: _totals(out / label) for label in walls}
+        run_case(validate(table, source=case.source), folder, with_direct=False, plots=False)
+    walls = {}
+    for label, folder in zip(("off", "on"), folders, strict=True):
+        walls[label] = float(np.sum(read_run(folder / "run.h5", checkpoint=False).column("wall_time")))
+    totals = {label: _totals(folder) for label, folder in zip(("off", "on"), folders, strict=True)}
     for label in walls:
         t = totals[label]
         print(
             f"{label:3s}: {t['steps']} steps ({t['status']}), {t['rev_runs']} REV runs, {t['dem_steps']} DEM steps, "
             f"{walls[label]:.1f} s"
         )
-    off, on = (read_run(out / label / "run.h5", checkpoint=False) for label in ("off", "on"))
+    off, on = (read_run(folder / "run.h5", checkpoint=False) for folder in folders)
     platen = case.platen().set
     lam_off, f_off = _force_curve(off, platen)
     lam_on, f_on = _force_curve(on, platen)
@@ -203,6 +207,7 @@ def main() -> None:
     parser.add_argument("--preset", default="quick")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", type=Path, default=None, help="where the runs go (default: a temporary folder)")
+    parser.add_argument("--runs", type=Path, nargs=2, metavar=("OFF", "ON"), help="compare: these run folders")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     case = _case(args.case, args.preset, args.set)
@@ -217,7 +222,7 @@ def main() -> None:
                 writer.writerows(rows)
             print(f"per point and step: {out / 'measure.csv'}")
         else:
-            compare(case, out)
+            compare(case, out, args.runs)
 
 
 if __name__ == "__main__":

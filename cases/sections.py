@@ -195,7 +195,8 @@ class SelectiveConfig:
     """Let Gauss points rest; false: every REV runs on every iterate (the results are those without it)."""
     tolerance: float = 0.02
     """[- (fraction of |P|)] The largest relative stress error of a resting point's prediction: a verified point
-    off by more wakes with its neighbours and the step is redone; a step within half of it may put a point to rest."""
+    off by more wakes with its neighbours and the iterate is evaluated again with them; a step forecast within
+    half of it may put a point to rest."""
     verify_fraction: float = 0.25
     """[- (fraction of the resting points)] The resting points verified by a real REV run each step, in rotation."""
 

@@ -225,10 +225,11 @@ class DemMaterial:
         self.stats.last.wall_time = time.perf_counter() - started
         self.stats.total.add(self.stats.last)
         self.stats.evaluations += 1
-        if run is not None:  # the resting points' predicted rows; MaterialFailure when a verification fails
-            P, void_ratio, noise = self._selective.answer(
-                F, self.committed_F, P, run, (void_ratio, self.void_ratio), noise
-            )
+        if run is not None:  # the resting points' predicted rows, unless a verification woke some up:
+            answer = self._selective.answer(F, self.committed_F, P, run, (void_ratio, self.void_ratio), noise)
+            if answer is None:  # evaluated again with them (the others' runs: the workers' trials, no run)
+                return self.evaluate(F, tangent)
+            P, void_ratio, noise = answer
         self._trial_F = F.copy()
         self._trial_void_ratio = void_ratio
         self._trial_noise = noise

@@ -15,8 +15,8 @@ to 2 %, every REV active; bench/bench_selective.py measure): the error of the fo
 the largest it reached) does not separate them (48 % against 44 % within 1 %). So:
 
 - an active point goes to rest after a committed step whose forecast was linear: its committed P is within
-  half the ``tolerance`` x |P| of its start-of-step P plus its tangent at the step's start applied to the
-  step's increment (the prediction it would have made resting);
+  half the ``tolerance`` x |P| of its start-of-step P plus its last tangent of the step before applied to
+  the step's increment (the prediction it would have made resting);
 - its reach is the step's increment times tolerance / (the forecast's error), between 1 and ``growth``: the
   increment at which, the error growing with |dF|, the forecast would reach the tolerance; every passed
   verification enlarges it the same way from the increment the REV was verified over;
@@ -27,8 +27,10 @@ the largest it reached) does not separate them (48 % against 44 % within 1 %). S
 Error control: every step a rotating sample of the resting points (``verify_fraction`` of them) runs its
 REV in the same worker pass as the active points, and its answer is compared with its prediction. A
 verified point off by more than ``tolerance`` wakes up with its neighbours (the points of every element
-sharing a node with its own) and the evaluation raises fem's MaterialFailure, so the solver redoes the step
-(as a cut step) with them awake: their predicted stresses could have moved the equilibrium.
+sharing a node with its own) and the material evaluates that iterate again at once with them awake (the
+points that ran already answer from their workers' trials, no run), so no prediction found wrong reaches
+the solver's equilibrium: the iterate is redone, not the whole step (a step cut, measured on the rough
+biaxial 2 x 2 quick test, turned 12 failed checks into 9 more steps and 50 % more REV runs).
 
 Everything a step leaves is in ``memory()`` (a checkpoint's ``material`` arrays, prefixed ``selective_``), so
 a resumed run continues bitwise, resting points included.
@@ -36,12 +38,14 @@ a resumed run continues bitwise, resting points included.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 
 from coupling.errors import CouplingSettingsError
-from fem.errors import MaterialFailure
+
+log = logging.getLogger(__name__)
 
 PREFIX = "selective_"
 #: A resting point wakes when its accumulated increment turns from the direction it was linear along by more
@@ -144,6 +148,7 @@ class Selective:
         self.direction = np.array(get.get("direction", np.zeros((n, 2, 2))), dtype=float)
         self.sample = np.array(get.get("sample", np.zeros(n)), dtype=bool)
         self.rotation = int(get.get("rotation", 0))
+        self.redone = 0  # evaluations made again because a verification woke points up
         self._new_step()
         # What the last committed step did (run.h5's history and fields).
         self.last = {"active": int(n), "verified": 0, "verify_error": 0.0, "ran": np.ones(n)}
@@ -154,8 +159,6 @@ class Selective:
         self._errors = np.zeros(self.n_gauss_points)
         self._trial_tangent: np.ndarray | None = None
         self._trial_has = np.zeros(self.n_gauss_points, dtype=bool)
-        self._first_tangent = np.array(self.tangent)  # each point's first tangent of the step: its forecast
-        self._first_has = np.zeros(self.n_gauss_points, dtype=bool)
 
     # -- one evaluation ------------------------------------------------------------------------
     def plan(self, F: np.ndarray, committed_F: np.ndarray) -> np.ndarray:
@@ -185,9 +188,9 @@ class Selective:
     def answer(self, F, committed_F, P, run, void_ratios, noise):
         """The material's P (n_gp, 2, 2), void ratios (n_gp,) and stress noise (n_gp, 2, 2): the REVs' where
         they ran (P's, ``void_ratios[0]``'s and noise's rows), elsewhere the prediction, the committed void ratio
-        (``void_ratios[1]``) and no noise. The sample's REV answers are compared with their predictions: fem's
-        MaterialFailure when one is off by more than the tolerance (the step is redone), after waking it and
-        its neighbours."""
+        (``void_ratios[1]``) and no noise. The sample's REV answers are compared with their predictions: when
+        one is off by more than the tolerance, it and its neighbours are woken and None is returned (the
+        material evaluates the iterate again with them, so no wrong prediction reaches the solver)."""
         predicted = self.predict(F, committed_F)
         checked = self.sample & run & ~(self.active | self.woken) & self.has_tangent
         errors = np.where(checked, relative_error(P, predicted), 0.0)
@@ -196,10 +199,12 @@ class Selective:
         if len(wrong):
             for g in wrong:
                 self.woken[list(self.neighbours(int(g)))] = True
-            raise MaterialFailure(
-                f"resting Gauss point {int(wrong[0])} predicted {errors[wrong].max():.3g} off its REV "
-                f"(tolerance {self.settings.tolerance:g}): {int(self.woken.sum())} point(s) woken, the step redone"
-            )
+            self.redone += 1
+            log.info(
+                "resting Gauss point %d predicted %.3g off its REV (tolerance %g): %d point(s) woken, the iterate "
+                "evaluated again", int(wrong[0]), errors[wrong].max(), self.settings.tolerance, int(self.woken.sum()),
+            )  # fmt: skip
+            return None
         void_ratio = np.where(run, void_ratios[0], void_ratios[1])
         return np.where(run[:, None, None], P, predicted), void_ratio, np.where(run[:, None, None], noise, 0.0)
 
@@ -211,9 +216,6 @@ class Selective:
         """The material's A (n_gp, 2, 2, 2, 2): the strategy's where the REV ran (remembered as the point's
         last measured tangent at the next commit), the resting tangent elsewhere."""
         self._trial_tangent = np.where(run[:, None, None, None, None], A, self._trial_tangent_or_held())
-        first = run & ~self._first_has
-        self._first_tangent = np.where(first[:, None, None, None, None], A, self._first_tangent)
-        self._first_has |= run
         self._trial_has |= run
         resting = ~run & self.has_tangent
         return np.where(resting[:, None, None, None, None], self.tangent, A)
@@ -230,13 +232,13 @@ class Selective:
         step_increment = F - committed_F
         start_P = self.committed_P
         tangent = np.where(self._trial_has[:, None, None, None, None], self._trial_tangent_or_held(), self.tangent)
-        # The forecast the point's tangent at the step's start made (not its last one: a secant tangent is
-        # updated within the step to map the step's own increment exactly, a check of nothing).
-        linear_error = relative_error(P, start_P + apply(self._first_tangent, step_increment))
+        # The forecast the point's tangent of the step before made (the one it would have rested with), not
+        # this step's: a secant tangent is updated within the step to map the step's own increment exactly.
+        linear_error = relative_error(P, start_P + apply(self.tangent, step_increment))
         size = np.abs(step_increment).reshape(self.n_gauss_points, -1).max(axis=1)
         awake = self.active | self.woken
         tolerance = self.settings.tolerance
-        to_rest = awake & ran & self._first_has & self.has_tangent & (linear_error <= 0.5 * tolerance) & (size > 0)
+        to_rest = awake & ran & self._trial_has & self.has_tangent & (linear_error <= 0.5 * tolerance) & (size > 0)
         verified_ok = self.sample & ran & ~awake & self.has_tangent
         accumulated = np.abs(F - self.rev_F).reshape(self.n_gauss_points, -1).max(axis=1)
         self.reach = np.where(to_rest, size * self._scale(linear_error), self.reach)
@@ -249,7 +251,7 @@ class Selective:
         self.committed_P = np.array(P, dtype=float)
         self.rev_F = np.where(ran[:, None, None], F, self.rev_F)
         self.active = awake & ~to_rest
-        verified = self.sample & ~awake
+        verified = self.sample & ~self.active  # resting when the step started, woken by its check or not
         self.last = {
             "active": int(awake.sum()),
             "verified": int(verified.sum()),

@@ -12,7 +12,6 @@ from coupling.errors import CouplingSettingsError
 from coupling.run import material_arguments, run_two_scale
 from coupling.selective import SelectiveSettings, neighbours_of
 from fem.boundary import Dirichlet, Pressure
-from fem.errors import MaterialFailure
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, Stepping, solve
 from tests.coupling.reproduce import assert_reproduced
@@ -20,9 +19,9 @@ from tests.coupling.reproduce import assert_reproduced
 NEWTON = NewtonSettings(
     residual_tolerance=1e-3, criterion="residual", max_iterations=8, predictor="tangent", tangent_on_demand=True
 )
-# Small monotonic steps of 4.2e-4 axial strain to 0.5 %: small enough for a 64-disc REV to respond linearly.
+# Small monotonic steps of 2.5e-4 axial strain to 0.3 %: small enough for a 64-disc REV to respond linearly.
 LOADING = tuple(k / 12 for k in range(1, 13))
-STRAIN = 0.005
+STRAIN = 0.003
 
 
 def _drained(material, sigma0):
@@ -108,19 +107,22 @@ def test_a_wrong_prediction_is_caught_and_its_neighbours_woken(small_spec, rev_c
         strain = _rest(material)
         selective.sample[:] = False
         selective.sample[0] = True  # verify point 0 only
-        selective.tangent[0] *= 3.0  # a planted wrong tangent
-        with pytest.raises(MaterialFailure, match="resting Gauss point 0"):
-            material.evaluate(_F(strain + 5e-5))
-        material.revert()
-        assert selective.woken.tolist() == [True, True, False, False]  # it and its neighbour
+        predicted = selective.predict(_F(strain + 2e-4), material.committed_F)
+        selective.tangent[:2] *= 10.0  # a planted wrong tangent at points 0 and 1
         runs = material.stats.total.runs
-        material.evaluate(_F(strain + 5e-5), tangent=False)
-        assert material.stats.total.runs - runs == 2  # the woken two run, the others rest
+        P, _ = material.evaluate(_F(strain + 2e-4), tangent=False)
+        assert selective.redone == 1 and selective.woken.tolist() == [True, True, False, False]  # and its neighbour
+        assert material.stats.total.runs - runs == 2  # the woken two ran (point 0 once), the others rest
+        wrong = selective.predict(_F(strain + 2e-4), material.committed_F)
+        for g in (0, 1):  # the REV's answer reached the solver, not the wrong prediction
+            assert np.abs(P[g] - wrong[g]).max() > selective.settings.tolerance * np.abs(P[g]).max()
+        assert np.array_equal(P[2:], predicted[2:])  # the others: their (right) predictions
         material.commit()
         assert selective.last["ran"].tolist() == [1, 1, 0, 0]
+        assert selective.last["verify_error"] > selective.settings.tolerance
 
 
-def test_a_wrong_tangent_makes_the_solver_redo_the_step(small_spec, rev_cache):
+def test_a_wrong_tangent_is_caught_within_the_solve(small_spec, rev_cache):
     planted = []
 
     def plant(record, fields):
@@ -128,21 +130,21 @@ def test_a_wrong_tangent_makes_the_solver_redo_the_step(small_spec, rev_cache):
         if not planted and not selective.active.any():  # the first step after which every point rests
             selective.tangent *= 3.0
             selective.sample[:] = True
-            planted.append(record.step)
+            planted.append((record.step, selective.redone))
+        elif len(planted) == 1:
+            planted.append((record.step, selective.redone, selective.last["ran"].copy()))
 
-    records = []
     with _material(small_spec, rev_cache) as material:
-        result = solve(
+        solve(
             _drained(material, small_spec.sigma0),
             Stepping(load_factors=LOADING, min_increment=1e-3),
             NEWTON,
-            on_step=lambda record, fields: (records.append(record), plant(record, fields)),
+            on_step=plant,
         )
-    assert planted, "no step put the points to rest"
-    after = [r for r in records if r.step == planted[0] + 1]
-    seen = [(r.step, r.cuts, round(r.load_factor, 4)) for r in records]
-    assert after and after[0].cuts >= 1, f"planted after step {planted[0]}; steps (step, cuts, lam): {seen}"
-    assert result.state.load_factor == pytest.approx(1.0)
+    assert len(planted) == 2, "no step put the points to rest"
+    (step, redone), (next_step, redone_after, ran) = planted
+    assert next_step == step + 1 and redone_after > redone  # the step's iterate evaluated again, woken
+    assert ran.all()  # every REV ran in it (one element: every point a neighbour)
 
 
 def _run(spec, cache, out, stepping, selective, **arguments):
@@ -165,14 +167,14 @@ def test_off_is_the_run_without_it(small_spec, rev_cache, tmp_path):
     assert sorted(off.history) == sorted(without.history) and sorted(off.fields) == sorted(without.fields)
     for name in without.history:
         if name not in ("wall_time", "yade_time", "switch_time"):
-            assert np.array_equal(np.stack(off.history[name]), np.stack(without.history[name])), name
+            assert np.array_equal(np.stack(off.history[name]), np.stack(without.history[name]), equal_nan=True), name
     for name in without.fields:
-        assert np.array_equal(off.field(name), without.field(name)), name
+        assert np.array_equal(off.field(name), without.field(name), equal_nan=True), name
 
 
 def test_a_run_with_resting_points_resumes_bitwise(small_spec, rev_cache, tmp_path):
     settings = SelectiveSettings(enabled=True)
-    full = _run(small_spec, rev_cache, tmp_path / "full", Stepping(load_factors=LOADING[:8]), settings)
+    full = _run(small_spec, rev_cache, tmp_path / "full", Stepping(load_factors=LOADING), settings)
     assert full.field("active").shape == (full.n_records, 4)
     resting = np.flatnonzero(full.column("active_points")[1:-1] < 4) + 1  # steps after which points rest
     assert len(resting), "no point rested"
@@ -180,7 +182,7 @@ def test_a_run_with_resting_points_resumes_bitwise(small_spec, rev_cache, tmp_pa
     first = _run(small_spec, rev_cache, part, Stepping(load_factors=LOADING[: resting[0]]), settings)
     assert first.column("active_points")[-1] < 4  # the checkpoint holds resting points
     resumed = _run(
-        small_spec, rev_cache, part, Stepping(load_factors=LOADING[:8]), settings, **material_arguments(part / "run.h5")
+        small_spec, rev_cache, part, Stepping(load_factors=LOADING), settings, **material_arguments(part / "run.h5")
     )
     for name in ("u", "F", "P", "active"):
         assert_reproduced(name, resumed.field(name), full.field(name))
