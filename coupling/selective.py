@@ -250,8 +250,8 @@ class Selective:
         self.has_tangent = self.has_tangent | self._trial_has
         self.committed_P = np.array(P, dtype=float)
         self.rev_F = np.where(ran[:, None, None], F, self.rev_F)
-        self.active = awake & ~to_rest
         verified = self.sample & ~self.active  # resting when the step started, woken by its check or not
+        self.active = awake & ~to_rest
         self.last = {
             "active": int(awake.sum()),
             "verified": int(verified.sum()),
