@@ -66,6 +66,7 @@ from cases.sections import (
     OutputConfig,
     PoolConfig,
     RegularisationConfig,
+    SelectiveConfig,
     TangentConfig,
     check_boundaries,
 )
@@ -95,8 +96,8 @@ SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 #: Files in cases/ that are bases of the case files, not cases.
 BASE_FILES = ("base.toml",)
 SECTIONS = tuple(
-    "name description mesh boundary loading rev tangent solver pool output direct material regularisation "
-    "presets".split()
+    "name description mesh boundary loading rev tangent solver pool selective output direct material "
+    "regularisation presets".split()
 )
 #: Keys of [output] of which a case gives one: an override of either drops the other (the file's, its base's).
 ALTERNATIVES = {"field_steps": "field_strains", "field_strains": "field_steps"}
@@ -130,6 +131,7 @@ class CaseConfig:
     direct: DirectConfig
     material: MaterialConfig = field(default_factory=MaterialConfig)
     regularisation: RegularisationConfig = field(default_factory=RegularisationConfig)
+    selective: SelectiveConfig = field(default_factory=SelectiveConfig)
     source: str = field(default="", compare=False)
     preset: str | None = field(default=None, compare=False)
 
@@ -343,6 +345,7 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
         direct=build(DirectConfig, _table(data, "direct"), "direct"),
         material=build(MaterialConfig, _table(data, "material"), "material"),
         regularisation=build(RegularisationConfig, _table(data, "regularisation"), "regularisation"),
+        selective=build(SelectiveConfig, _table(data, "selective"), "selective"),
         source=source,
         preset=preset,
     )
@@ -370,6 +373,7 @@ def case_table(case: CaseConfig) -> dict:
         "direct": table_of(case.direct),
         "material": table_of(case.material),
         "regularisation": table_of(case.regularisation),
+        "selective": table_of(case.selective),
     }
 
 

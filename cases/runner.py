@@ -40,6 +40,7 @@ from cases.run_folder import (
 from coupling.errors import RunFileError
 from coupling.history_table import HISTORY_CSV, write_history_csv
 from coupling.run import finish_run, material_arguments, open_run, solve_run
+from coupling.selective import SelectiveSettings, neighbours_of
 from fem.errors import ConvergenceError
 from fem.output import write_xdmf
 
@@ -246,9 +247,22 @@ def make_material(
     if case.material.kind == "elastic":
         return ElasticCheck(case, n_gauss_points)
     options = material_options(case, n_gauss_points)
+    if case.selective.enabled:  # its neighbours (woken together) are the mesh's
+        options["selective"] = selective_settings(case, build.make_mesh(case))
     if resume_from is not None:
         options.update(material_arguments(resume_from, trust=trust_states))
     return coupling.DemMaterial(case.rev_spec, n_gauss_points, cache_dir=cache_dir, **options)
+
+
+def selective_settings(case: CaseConfig, mesh) -> SelectiveSettings:
+    """The case's [selective] as coupling's settings, each Gauss point's neighbours those of ``mesh``."""
+    per_element = mesh.n_gauss_points // len(mesh.elements)
+    return SelectiveSettings(
+        enabled=True,
+        tolerance=float(case.selective.tolerance),
+        verify_fraction=float(case.selective.verify_fraction),
+        neighbours=neighbours_of(mesh.elements, per_element),
+    )
 
 
 def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, trust_states=False, progress=None):
@@ -332,13 +346,16 @@ def _series_bytes(n_t: int, n_nodes: int, n_elements: int, fields) -> float:
 
 def _write_xdmf(stage: Path, run) -> None:
     """The ParaView time series (fem.output.write_xdmf) of ``run`` (a coupling.runfile.RunData, in memory):
-    u at the nodes; per element, the Gauss-point averages of the Cauchy stress, P, F, the shear strain
-    and the micro fields; and every one of them at its Gauss point in gauss.xdmf (cases.gauss_points)."""
+    u at the nodes; per element, the Gauss-point averages of the Cauchy stress, P, F, the shear strain,
+    the micro fields and, for a selective run, ``active`` (the share of its points whose REV ran); and every
+    one of them at its Gauss point in gauss.xdmf (cases.gauss_points)."""
     u, F = run.u, run.F
     if u is None or F is None:
         return
     fields = {"cauchy": run.cauchy, "P": run.P, "F": F, "shear_strain": shear_strain(F)}
     fields.update(run.micro_fields())
+    if run.field("active") is not None:  # selective: the share of the element's points whose REV ran
+        fields["active"] = run.field("active")
     fields = {name: values for name, values in fields.items() if values is not None}
     times = run.column("load_factor")
     averaged = element_fields(fields, len(run.elements))

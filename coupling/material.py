@@ -22,6 +22,7 @@ from coupling.identity import SNAP_TOLERANCE, StateIdentity
 from coupling.pools import Pool, make_pool, owner_of
 from coupling.protocol import CallStats, Evaluate, MaterialStats, Setup
 from coupling.recovery import Recovery
+from coupling.selective import Selective, SelectiveSettings
 from fem.errors import MaterialFailure
 from yade_rev import limit_blas_threads, micro
 
@@ -73,9 +74,10 @@ class DemMaterial:
     step_chord: with tangent "secant", each commit makes one more Broyden update of the held tangent, by the
     step's chord: from the step's start (its zero-increment trial, the settled state's P, else the committed P)
     to the committed increment and P. The next step's tangent predictor then maps a step's increment with the
-    response of the last whole step, not with the slope of its last small correction: measured on the
-    paper-size rough case, the predictor's residual fell and a pre-peak step took 2 iterates instead of 3.
-    False (default): the within-step updates only.
+    response of the last whole step, not with the slope of its last small correction (paper-size rough case:
+    a pre-peak step took 2 iterates instead of 3). False (default): the within-step updates only.
+    selective: a coupling.selective.SelectiveSettings; enabled, a Gauss point whose response is linear rests (its
+    stress predicted from its last tangent, no REV run) until its indicator or a verification wakes it.
     """
 
     def __init__(
@@ -102,6 +104,7 @@ class DemMaterial:
         settle_drift: float = 0.0,
         settle_windows: int = 1,
         step_chord: bool = False,
+        selective: SelectiveSettings | None = None,
     ):
         self.strategy = tangents.check_strategy(tangent)
         self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
@@ -130,18 +133,20 @@ class DemMaterial:
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
         # Identical points get identical answers across workers (coupling.identity); with dedupe only.
         known_keys = None if states is None else states[0]
-        self._identity = StateIdentity(spec, self.n_gauss_points, seeds, known_keys) if self.dedupe else None
+        self.identity = StateIdentity(spec, self.n_gauss_points, seeds, known_keys) if self.dedupe else None
         self.trust_states = bool(trust_states)
         self.drift_floor = bool(drift_floor)
         self.settle_drift = float(settle_drift)
         self.settle_windows = int(settle_windows)
+        on = selective is not None and selective.enabled
+        self._selective = Selective(self.n_gauss_points, selective, max_increment, tangent_memory or {}) if on else None
         self._setup(cache_dir, threads, states)
 
     def _no_trial(self) -> None:
         """No trial evaluated yet: its F, P (n_gp, 2, 2), micro measures (n_gp,), noise and increments."""
         self._trial_F: np.ndarray | None = None
         self._trial_P: np.ndarray | None = None
-        self._trial_micro: np.ndarray | None = None
+        self.trial_micro: np.ndarray | None = None  # the last evaluation's micro measures (n_gp,)
         self._trial_noise: np.ndarray | None = None
         self._trial_increments: np.ndarray | None = None
 
@@ -168,7 +173,7 @@ class DemMaterial:
             )
         started = time.perf_counter()
         self.pool.setup(messages)
-        self._recovery = Recovery(self.pool, messages)
+        self.recovery = Recovery(self.pool, messages)
         log.info(
             "DemMaterial: %d Gauss points on %d %s worker(s), tangent %s (delta %.1e), set up in %.1f s",
             self.n_gauss_points,
@@ -186,10 +191,15 @@ class DemMaterial:
         if F.shape != (self.n_gauss_points, 2, 2):
             raise CouplingSettingsError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
-        increments = self._increments(F)
+        increments = self._trial_held_increments = self._increments(F)
+        run = None if self._selective is None else self._selective.plan(F, self.committed_F)
+        if run is not None:
+            increments = self._selective.rev_increments(F, run, self._on_grid)
         same = None
-        if self._identity is not None:
-            increments, same = self._identity.snap(increments, SNAP_TOLERANCE)
+        if self.identity is not None:
+            increments, same = self.identity.snap(increments, SNAP_TOLERANCE, run)
+        if run is None:
+            self._trial_held_increments = increments
         reusing = self._held.reusing
         # A lagged or secant tangent measured on a loading branch predicts better than the affine one at rest.
         at_rest = (
@@ -201,12 +211,12 @@ class DemMaterial:
         run_offsets = tangent and not want_stiffness and not reusing
         offsets = tangents.offsets(self.strategy, self.delta) if run_offsets else np.zeros((0, 2, 2))
         try:
-            replies = self._recovery.evaluate(self._messages(increments, offsets, want_stiffness))
+            replies = self.recovery.evaluate(self._messages(increments, offsets, want_stiffness, run))
         except WorkerError as error:
             if not error.material:
                 raise
             raise MaterialFailure(f"a REV could not follow its increment ({error})") from error
-        P, perturbed, stiffness, measured, noise = self._gather(replies, len(offsets), want_stiffness)
+        P, perturbed, stiffness, measured, noise = self._gather(replies, len(offsets), want_stiffness, run)
         if same is not None:
             P, perturbed, measured, noise = P[same], perturbed[same], measured[same], noise[same]
             stiffness = None if stiffness is None else stiffness[same]
@@ -214,25 +224,35 @@ class DemMaterial:
         self.stats.last.wall_time = time.perf_counter() - started
         self.stats.total.add(self.stats.last)
         self.stats.evaluations += 1
+        if run is not None:  # the resting points' predicted rows, unless a verification woke some up:
+            answer = self._selective.answer(F, self.committed_F, P, run, (measured, self.micro), noise)
+            if answer is None:  # evaluated again with them (the others' runs: the workers' trials, no run)
+                return self.evaluate(F, tangent)
+            P, measured, noise = answer
         self._trial_F = F.copy()
-        self._trial_micro = measured
+        self.trial_micro = measured
         self._trial_noise = noise
         self._trial_P = P
-        self._held.learn(increments, P)
+        self._held.learn(self._trial_held_increments, P)
         if not tangent:
             return P, None
         if want_stiffness:
-            return P, tangents.from_affine_stiffness(self._trial_F, stiffness)
-        if run_offsets:
+            A = tangents.from_affine_stiffness(self._trial_F, stiffness)
+        elif run_offsets:
             A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
+        else:
+            # modified: the tangent of the step's first iteration; lagged: of an earlier step;
+            # secant: the last measured one, Broyden-updated by every evaluation since
+            A = self._held.tangent
+        if run is not None:
+            A = self._selective.answer_tangent(A, run)  # the resting points' own tangents
+        if run_offsets:
             self._held.measured(A)
-            return P, A
-        # modified: the tangent of the step's first iteration; lagged: of an earlier step;
-        # secant: the last measured one, Broyden-updated by every evaluation since
-        return P, self._held.tangent
+        return P, A
 
-    def _messages(self, increments: np.ndarray, offsets: np.ndarray, stiffness: bool) -> list[Evaluate | None]:
-        """One Evaluate per worker (None for a worker without points) for increments (n_gp, 2, 2)."""
+    def _messages(self, increments: np.ndarray, offsets: np.ndarray, stiffness: bool, run=None) -> list:
+        """One Evaluate per worker (None for a worker without points) for increments (n_gp, 2, 2); with
+        ``run`` (n_gp,) bool, only for the points whose REV runs."""
         return [
             Evaluate(
                 gauss_points=tuple(int(g) for g in points),
@@ -243,8 +263,12 @@ class DemMaterial:
             )
             if len(points)
             else None
-            for points in self._points
+            for points in self._running(run)
         ]
+
+    def _running(self, run) -> list[np.ndarray]:
+        """Each worker's points, only those of mask ``run`` (n_gp,) unless it is None."""
+        return self._points if run is None else [points[run[points]] for points in self._points]
 
     def _increments(self, F: np.ndarray) -> np.ndarray:
         """dF = F - F_committed (n_gp, 2, 2) on the increment grid; MaterialFailure beyond max_increment."""
@@ -256,23 +280,28 @@ class DemMaterial:
                 f"Gauss point {worst} was asked for an increment of F with |dF| = {largest:.3g} "
                 f"> max_increment = {self.max_increment:g} (a diverging Newton iterate)"
             )
+        return self._on_grid(increments)
+
+    def _on_grid(self, increments: np.ndarray) -> np.ndarray:
+        """Increments (n_gp, 2, 2) rounded to multiples of increment_quantum."""
         if self.increment_quantum is not None:
             # Exact in binary floating point: a power-of-two scaling and an integer rounding;
             # adding 0.0 turns -0.0 into 0.0, whose bytes differ.
             increments = np.round(increments / self.increment_quantum) * self.increment_quantum + 0.0
         return increments
 
-    def _gather(self, replies, n_offsets: int, want_stiffness: bool):
+    def _gather(self, replies, n_offsets: int, want_stiffness: bool, run=None):
         """The workers' replies as P (n_gp, 2, 2), perturbed P (n_gp, m, 2, 2), stiffness (n_gp, 2, 2, 2, 2)
         or None, micro measures (n_gp,) (yade_rev.micro records), stress noise (n_gp, 2, 2); their cost goes to
         stats.last (wall time excluded) and per_worker."""
-        P = np.empty((self.n_gauss_points, 2, 2))
-        perturbed = np.empty((self.n_gauss_points, n_offsets, 2, 2))
-        stiffness = np.empty((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
+        # zeros, not empty: the rows of points whose REV did not run (selective) stay finite
+        P = np.zeros((self.n_gauss_points, 2, 2))
+        perturbed = np.zeros((self.n_gauss_points, n_offsets, 2, 2))
+        stiffness = np.zeros((self.n_gauss_points, 2, 2, 2, 2)) if want_stiffness else None
         measured = micro.absent(self.n_gauss_points)
         noise = np.zeros((self.n_gauss_points, 2, 2))
         call = CallStats()
-        for worker, (points, reply) in enumerate(zip(self._points, replies, strict=True)):
+        for worker, (points, reply) in enumerate(zip(self._running(run), replies, strict=True)):
             if reply is None:
                 continue
             P[points] = reply.stress
@@ -292,10 +321,6 @@ class DemMaterial:
         """(n_gp,) the committed states' void ratios (NaN before the first commit)."""
         return self.micro["void_ratio"]
 
-    @property
-    def _trial_void_ratio(self) -> np.ndarray | None:
-        return None if self._trial_micro is None else self._trial_micro["void_ratio"]
-
     def stress_noise(self) -> np.ndarray | None:
         """(n_gp, 2, 2) how much each REV's relaxed P still moved at the end of the last evaluation's
         relaxation (yade_rev.relaxation; 0 where unknown), the scale fem maps to a residual floor."""
@@ -305,13 +330,15 @@ class DemMaterial:
         """The last evaluated trial of every Gauss point becomes its committed state."""
         if self._trial_F is None:
             raise CallOrderError("commit() without a preceding evaluate()")
-        self._recovery.commit(self._export_from_workers)
-        if self._identity is not None:
-            self._identity.commit(self._trial_increments)
+        self.recovery.commit(self._export_from_workers)
+        if self.identity is not None:
+            self.identity.commit(self._trial_increments)
+        if self._selective is not None:
+            self._selective.commit(self._trial_F, self.committed_F, self._trial_P)
         self.committed_F = self._trial_F
-        self.micro = self._trial_micro
+        self.micro = self.trial_micro
         self._trial_F = None
-        self._held.commit(self._trial_increments, self._trial_P)
+        self._held.commit(self._trial_held_increments, self._trial_P)
 
     def forget_tangent(self) -> bool:
         """Drop the tangent held from earlier steps ("lagged", "secant"), which fem's predictor asks when its
@@ -328,6 +355,8 @@ class DemMaterial:
         self.pool.revert()
         self._trial_F = None
         self._held.revert()
+        if self._selective is not None:
+            self._selective.revert()
 
     # -- checkpoints and life cycle -------------------------------------------------------------
     def tangent_memory(self) -> dict[str, np.ndarray]:
@@ -335,12 +364,18 @@ class DemMaterial:
         held tangent (n_gp, 2, 2, 2, 2) of "lagged" and "secant", its age in steps, and the committed
         stress (n_gp, 2, 2) the next secant update starts from (coupling.held_tangent). A resume without it
         would measure a new tangent and leave the uninterrupted run's path."""
-        return self._held.memory()
+        memory = self._held.memory()
+        return memory if self._selective is None else {**memory, **self._selective.memory()}
+
+    def step_record(self) -> tuple[dict, dict]:
+        """The last committed step's selective history columns and Gauss-point fields (coupling.selective;
+        both empty when it is off)."""
+        return ({}, {}) if self._selective is None else self._selective.record()
 
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
         """Committed state key per Gauss point and each distinct state's bytes (for checkpoints): the
         copy the worker recovery took at the last commit when it has one, else asked of the workers."""
-        copy = self._recovery.committed_states
+        copy = self.recovery.committed_states
         return copy if copy is not None else self._export_from_workers()
 
     def _export_from_workers(self) -> tuple[dict[int, str], dict[str, bytes]]:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from cases import golden as settings
 from cases import reference
 
 GOLDEN = Path(__file__).parent / "data" / "resolved-settings.json"
@@ -25,7 +26,7 @@ REGENERATE = f"{reference.COMMAND} --golden {GOLDEN.relative_to(reference.ROOT)}
 
 @pytest.fixture(scope="module")
 def now() -> dict:
-    return reference.resolved_settings()
+    return settings.resolved_settings()
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +35,7 @@ def golden() -> dict:
 
 
 def test_shipped_cases_resolve_to_the_golden_settings(golden, now):
-    diff = reference.differences(golden, now)
+    diff = settings.differences(golden, now)
     assert not diff, (
         "resolved settings differ from the golden file:\n  " + "\n  ".join(diff) + "\n"
         f"if the change is meant, run `{REGENERATE}` and commit the file"
@@ -43,7 +44,7 @@ def test_shipped_cases_resolve_to_the_golden_settings(golden, now):
 
 def test_the_golden_file_is_what_the_command_writes(golden, now):
     """The same text (key order, indentation), so that a regenerated file's diff shows only what changed."""
-    assert GOLDEN.read_text(encoding="utf-8") == reference.golden_text(now), f"run `{REGENERATE}`"
+    assert GOLDEN.read_text(encoding="utf-8") == settings.golden_text(now), f"run `{REGENERATE}`"
 
 
 def test_the_golden_holds_every_shipped_case_and_preset(golden):
@@ -65,22 +66,22 @@ def test_the_comparison_reports_any_changed_value_by_case_preset_and_key(golden,
     changed["oedometer"]["boundary"].pop()
     del changed["biaxial-drained-localising --preset coarse"]
     old = golden["oedometer --preset quick"]["stepping"]["min_increment"]
-    diff = reference.differences(golden, changed)
+    diff = settings.differences(golden, changed)
     assert f"oedometer --preset quick: stepping.min_increment = 0.04, the golden file has {old!r}" in diff
     assert "biaxial-undrained: rev_spec.kappa = 1000, the golden file has 1000.0" in diff
     assert "biaxial-drained-rough: newton.new_setting is new (1)" in diff
     assert "biaxial-drained-rough --preset quick: material_options.step_chord is gone (was True)" in diff
     assert any(line.startswith("oedometer: boundary[3].") and "is gone" in line for line in diff)
     assert "biaxial-drained-localising --preset coarse: no longer shipped" in diff
-    assert reference.differences(golden, now) == []
+    assert settings.differences(golden, now) == []
 
 
 def test_the_golden_check_command_fails_on_a_stale_file(tmp_path, golden, capsys):
     stale = copy.deepcopy(golden)
     stale["oedometer"]["newton"]["max_iterations"] += 1
     path = tmp_path / "golden.json"
-    path.write_text(reference.golden_text(stale), encoding="utf-8")
+    path.write_text(settings.golden_text(stale), encoding="utf-8")
     assert reference.main(["--golden", str(path), "--check"]) == 1
     assert "oedometer: newton.max_iterations = 20, the golden file has 21" in capsys.readouterr().err
     assert reference.main(["--golden", str(path)]) == 0
-    assert json.loads(path.read_text(encoding="utf-8")) == reference.resolved_settings()
+    assert json.loads(path.read_text(encoding="utf-8")) == settings.resolved_settings()

@@ -59,10 +59,10 @@ def test_identical_points_get_the_first_points_answer_across_workers():
         # points 0, 2 on worker 0; 1, 3 on worker 1: point 1 is point 0's twin and gets its answer
         assert np.array_equal(P[1], P[0]) and np.array_equal(A[1], A[0])
         assert not np.array_equal(P[3], P[0]) and P[3, 0, 0] != P[2, 0, 0]
-        assert np.array_equal(material._trial_void_ratio[[0, 1, 2]], [0.2, 0.2, 0.2])
+        assert np.array_equal(material.trial_micro["void_ratio"][[0, 1, 2]], [0.2, 0.2, 0.2])
         material.commit()
         # The twins keep one history; the point that differed has its own from now on.
-        keys = material._identity.keys
+        keys = material.identity.keys
         assert keys[0] == keys[1] == keys[2] != keys[3]
         _, states = material.export_states()
         assert states == {"k": b"worker 0"}  # the first worker's copy of a shared state

@@ -260,7 +260,9 @@ def test_at_rest_tangent_is_the_affine_stiffness_and_runs_no_perturbation(small_
         runs = material.stats.total.runs
         P, A = material.evaluate(F)
         assert material.stats.total.runs == runs, "the at-rest state runs neither a zero increment nor a perturbation"
-        assert np.array_equal(P, P_committed) and np.array_equal(material._trial_void_ratio, material.void_ratio)
+        assert np.array_equal(P, P_committed) and np.array_equal(
+            material.trial_micro["void_ratio"], material.void_ratio
+        )
     rev = Rev(small_spec, cache_dir=rev_cache)
     rev.restore(RevState.from_bytes(states[keys[0]]))
     assert np.array_equal(A, from_affine_stiffness(F, rev.affine_stiffness()[None]))

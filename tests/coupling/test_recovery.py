@@ -22,7 +22,7 @@ def _run(spec, cache, monkeypatch, fault: str | None):
         monkeypatch.setenv(FAULT_ENV, fault)
     with DemMaterial(spec, 4, pool="process", workers=2, cache_dir=cache) as material:
         result = solve(drained_problem(material, spec.sigma0), Stepping(n_steps=2, min_increment=0.1), NEWTON)
-        return result, material._recovery.replacements, material.stats.total.runs
+        return result, material.recovery.replacements, material.stats.total.runs
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_without_a_replaceable_pool_a_dead_worker_stops_the_run(small_spec, rev_
     """Companion: the same kill with recovery switched off ends the run with the worker named."""
     monkeypatch.setenv(FAULT_ENV, "1:kill@2")
     with DemMaterial(small_spec, 4, pool="process", workers=2, cache_dir=rev_cache) as material:
-        material._recovery.enabled = False
+        material.recovery.enabled = False
         with pytest.raises(WorkerError, match="worker 1: died"):
             solve(drained_problem(material, small_spec.sigma0), Stepping(n_steps=2, min_increment=0.1), NEWTON)
 
