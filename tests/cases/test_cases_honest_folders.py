@@ -157,9 +157,15 @@ def test_a_full_disk_is_one_line_naming_the_file(tmp_path, capsys, monkeypatch):
 
 
 def test_the_elastic_check_loads_no_yade(tmp_path):
-    assert main(["run", "oedometer", "--out", str(tmp_path / "e"), *ELASTIC]) == 0
-    loaded = [name for name in sys.modules if name == "yade" or name.startswith(("yade.", "libyade"))]
-    assert loaded == []
+    # In a process of its own: the test session has loaded YADE for other tests.
+    code = (
+        "import sys; from cases.cli import main; "
+        f"status = main(['run', 'oedometer', '--out', {str(tmp_path / 'e')!r}, *{ELASTIC!r}]); "
+        "print(status, [n for n in sys.modules if n == 'yade' or n.startswith(('yade.', 'libyade'))])"
+    )
+    probe = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    assert probe.stdout.strip().splitlines()[-1] == "0 []"
 
 
 def test_a_second_ctrl_c_stops_at_once_with_one_line(tmp_path):

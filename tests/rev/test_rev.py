@@ -198,8 +198,10 @@ def test_state_pickles_and_round_trips(rev100, tmp_path):
 
 
 def test_cache_is_reused(rev100, cache_dir, spec100):
+    # Whichever test of the session prepared the 100-disc sample first (rev100 or another fixture of the same
+    # spec and cache), a new REV of that spec finds it and does not prepare it again.
     again = Rev(spec100, cache_dir=cache_dir)
-    assert again.report.from_cache and not rev100.report.from_cache
+    assert again.report.from_cache
     assert again.reference.payload == rev100.reference.payload
     assert again.report.porosity == rev100.report.porosity
 
