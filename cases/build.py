@@ -3,7 +3,8 @@
 Conventions (the case format's, see cases.config):
 
 - ``fix = "y"`` on a set: u_y = 0 (sliding; ``"xy"`` blocks both);
-- ``platen = "y"``: u_y = -axial_strain * H0 * lambda (H0 the mesh's extent in y), lambda in [0, 1];
+- ``platen = "y"``: u_y = -axial_strain * H0 * lambda (H0 the mesh's extent in y), lambda in [0, 1]
+  (``loading.displacement * lambda`` when given: a footing's or a wall's displacement);
 - ``pressure = r``: follower pressure r * sigma0, constant (it balances the consolidated prestress);
 - ``isochoric = "x"``: u_x(lambda) on the set such that the rectangle's area stays A0 exactly,
   moving outward (away from the mesh centre), for a homogeneous field (the undrained test);
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cases import bvp
 from cases.config import CaseConfig
 from cases.errors import CaseError
 from cases.sections import COMPONENTS, check_boundaries
@@ -31,6 +33,7 @@ from fem import mesh_files, solver
 from fem.errors import FemError
 
 logger = logging.getLogger(__name__)
+SHIPPED = Path(__file__).resolve().parent  # the shipped cases' folder: their mesh files are relative to it
 
 
 def make_mesh(case: CaseConfig):
@@ -43,6 +46,8 @@ def make_mesh(case: CaseConfig):
         if not path.is_absolute() and case.source:
             candidate = Path(case.source).parent / path
             path = candidate if candidate.exists() else path
+        if not path.is_absolute() and not path.is_file() and (SHIPPED / path).is_file():
+            path = SHIPPED / path  # a shipped case's mesh (meshes/...), read back from a run folder's config.toml
         if not path.is_file():
             raise CaseError(f"mesh.file = {m.file!r}: no such file")
         return mesh_files.read(path)
@@ -61,6 +66,8 @@ def check_mesh_sets(case: CaseConfig, mesh) -> None:
                     f"boundary set {name!r} carries a pressure but the mesh has no such edge set: "
                     f"expected one of {', '.join(sorted(mesh.edge_sets)) or '(none)'}"
                 )
+    if case.loading.kind is not None:
+        bvp.check_sets(case, mesh)
 
 
 def conditions(case: CaseConfig, mesh) -> list:
@@ -80,7 +87,7 @@ def conditions(case: CaseConfig, mesh) -> list:
             out.extend(fb.Dirichlet(bc.set, COMPONENTS[c], 0.0) for c in bc.fix)
         elif bc.platen is not None:
             c = COMPONENTS[bc.platen]
-            out.append(fb.Dirichlet(bc.set, c, -case.loading.axial_strain * float(extent[c])))
+            out.append(fb.Dirichlet(bc.set, c, case.loading.platen_displacement(float(extent[c]))))
         elif bc.periodic is not None:
             offset: list = [0.0, 0.0]
             if bc.pressure is not None:

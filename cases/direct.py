@@ -36,17 +36,18 @@ def run(case: CaseConfig, cache_dir: Path | None = None) -> dict:
     rev = yade_rev.Rev(spec, cache_dir=cache_dir)
     lateral = case.direct.lateral_stress * case.sigma0 if case.direct.path == "drained" else None
     kwargs = {"lateral_stress": lateral} if lateral is not None else {}
+    strain = case.direct.axial_strain if case.direct.axial_strain is not None else case.loading.axial_strain
     logger.info(
         "direct DEM: %s path to axial strain %g in %d records, %d discs",
         case.direct.path,
-        case.loading.axial_strain,
+        strain,
         case.direct.n_records,
         spec.n_discs,
     )
     result = yade_direct.run_path(
         rev,
         case.direct.path,
-        case.loading.axial_strain,
+        strain,
         case.direct.n_records,
         shear=case.direct.shear,
         relax=case.direct.relax,

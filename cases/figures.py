@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cases import plots
+from cases import bvp_plots, plots
 from cases.config import CaseConfig, load_case
 from cases.direct import TWIN_FILE
 from cases.errors import CaseError
@@ -86,6 +86,8 @@ def plot_run(folder: Path, run: RunData | None = None) -> list[Path]:
     folder = Path(folder)
     case = run_case_of(folder)
     run = run if run is not None else read_folder_run(folder)
+    if case.loading.kind is not None:  # a footing or a wall: its load-displacement curve, not an element test's
+        return bvp_plots.plot_run(folder, case, run)
     found = curves_of(folder, case, run=run)
     curves = {k: found[k] for k in ("fem", "direct") if k in found}  # FEM x DEM first
     if not curves:

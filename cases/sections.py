@@ -22,6 +22,7 @@ ELEMENTS = ("Q8", "Q9", "Q4", "T6", "T3")
 TANGENTS = ("forward", "central", "modified", "lagged", "secant", "elastic")
 POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
+LOADING_KINDS = ("footing", "wall")  # boundary-value problems; unset: an element test
 SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
 
 
@@ -114,18 +115,51 @@ class BoundaryConfig:
 
 @dataclass(frozen=True)
 class LoadingConfig:
-    """The loading programme: platen displacement -axial_strain * H0 reached in n_steps."""
+    """The loading programme: platen displacement -axial_strain * H0 reached in n_steps (an element test), or,
+    for a boundary-value problem (kind footing or wall), the platen set's displacement, the length that
+    scales it and the set whose pressure is the surcharge q0 (the figure: mean platen pressure / q0 against
+    displacement / reference_length)."""
 
     axial_strain: float = 0.03
-    """[-] The platen's final displacement over H0 (compression positive), in (0, 0.5)."""
+    """[-] The platen's final displacement over H0 (compression positive), in (0, 0.5); unused when
+    displacement is given."""
     n_steps: int = 30
     """[steps] Load steps the solver aims at (equal milestones of the load factor; cut and grown steps
     come on top, see [solver.stepping])."""
+    kind: str | None = None
+    """What the case loads and draws: unset, an element test (figures by direct.path, x axis eps_a); footing
+    (load-settlement beside Prandtl's q0 N_q) or wall (wall pressure beside Rankine's K_p q0)."""
+    displacement: float | None = None
+    """[length units of the case] The platen set's final displacement in its component, signed (a footing
+    pushed down: negative y; a wall at x = 0 pushed into the soil: positive x); footing and wall only."""
+    reference_length: float | None = None
+    """[length units of the case] The length the figure's displacement is divided by: the footing's width B
+    (both halves, on a half domain), the wall's height H; footing and wall only."""
+    surcharge: str | None = None
+    """The set whose pressure (boundary ... pressure) is the surcharge q0 that the figure's pressure is
+    divided by; footing and wall only."""
 
     def __post_init__(self) -> None:
         if not 0 < self.axial_strain < 0.5:
             raise CaseError(f"loading.axial_strain = {self.axial_strain!r}: expected a number in (0, 0.5)")
         positive(self.n_steps, "loading.n_steps")
+        if self.kind is None:
+            extra = [k for k in ("displacement", "reference_length", "surcharge") if getattr(self, k) is not None]
+            if extra:
+                raise CaseError(f"loading.{extra[0]} needs loading.kind = one of {', '.join(LOADING_KINDS)}")
+            return
+        _one_of(self.kind, LOADING_KINDS, "loading.kind")
+        for key in ("displacement", "reference_length", "surcharge"):
+            if getattr(self, key) is None:
+                raise CaseError(f"loading.kind = {self.kind!r} needs loading.{key}")
+        if not self.displacement:
+            raise CaseError(f"loading.displacement = {self.displacement!r}: expected a signed, non-zero length")
+        positive(self.reference_length, "loading.reference_length")
+
+    def platen_displacement(self, extent: float) -> float:
+        """The platen's final displacement in its component: ``displacement``, else -axial_strain * extent
+        (extent: the mesh's in that component, H0)."""
+        return self.displacement if self.displacement is not None else -self.axial_strain * extent
 
 
 @dataclass(frozen=True)
@@ -226,12 +260,17 @@ class DirectConfig:
     relax: bool = False
     """True: relaxed before each record, the twin of a run whose REVs relax after every step (yade_rev.direct);
     False: loaded continuously, as the paper's direct DEM and REVs that do not relax (the shipped cases)."""
+    axial_strain: float | None = None
+    """[-] The path's final axial strain; unset: loading.axial_strain (a footing or wall case sets it: its
+    loading is a displacement, and the friction angles need the path past its peak)."""
 
     def __post_init__(self) -> None:
         _one_of(self.path, DIRECT_PATHS, "direct.path")
         _one_of(self.shear, SHEAR_CONTROLS, "direct.shear")
         positive(self.n_records, "direct.n_records")
         positive(self.lateral_stress, "direct.lateral_stress")
+        if self.axial_strain is not None and not 0 < self.axial_strain < 0.5:
+            raise CaseError(f"direct.axial_strain = {self.axial_strain!r}: expected a number in (0, 0.5)")
 
 
 def check_boundaries(boundary: tuple[BoundaryConfig, ...], available_sets: typing.Iterable[str]) -> None:
