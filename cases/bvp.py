@@ -160,7 +160,7 @@ def stress_ratios(direct_file: Path, sigma0: float) -> dict[str, float]:
     ratio = np.asarray(curve.ratio[1:], dtype=float)
     if ratio.size == 0 or not np.isfinite(ratio).any():
         raise CaseError(f"{direct_file}: no direct-DEM record to measure a friction angle from")
-    tail = ratio[-max(1, int(round(CRITICAL_SHARE * ratio.size))) :]
+    tail = ratio[-max(1, round(CRITICAL_SHARE * ratio.size)) :]
     return {"peak": float(np.nanmax(ratio)), "critical state": float(np.nanmean(tail))}
 
 

@@ -67,13 +67,10 @@ def field_figure(case, run: RunData, mesh, curve: bvp.LoadCurve, path: Path) -> 
     x_label = bvp.AXES[curve.kind][0]
     void = run.void_ratio
     base = void[1] if void is not None and len(void) > 1 else None
-    panels = [
-        plots.FieldPanel(
-            f"{x_label} = {curve.displacement[k]:.4f}\npressure / q0 = {curve.pressure[k]:.3f}",
-            mesh, run.u[k], run.F[k], None if void is None else void[k], base,
-        )  # fmt: skip
-        for k in field_records(case, curve)
-    ]
+    panels = []
+    for k in field_records(case, curve):
+        title = f"{x_label} = {curve.displacement[k]:.4f}\npressure / q0 = {curve.pressure[k]:.3f}"
+        panels.append(plots.FieldPanel(title, mesh, run.u[k], run.F[k], None if void is None else void[k], base))
     return plots.field_grid(panels, case.title(), path)
 
 

@@ -51,6 +51,7 @@ YADE_FREE = (
     "cases/test_cases_cli.py",
     "cases/test_cases_config_structure.py",
     "cases/test_cases_field_maps.py",
+    "cases/test_cases_footing.py",
     "cases/test_cases_meshes.py",
     "cases/test_cases_references.py",
     "cases/test_cases_reference.py",
