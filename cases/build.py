@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cases import bvp
+from cases import bvp_sets
 from cases.config import CaseConfig
 from cases.errors import CaseError
 from cases.sections import COMPONENTS, check_boundaries
@@ -67,7 +67,7 @@ def check_mesh_sets(case: CaseConfig, mesh) -> None:
                     f"expected one of {', '.join(sorted(mesh.edge_sets)) or '(none)'}"
                 )
     if case.loading.kind is not None:
-        bvp.check_sets(case, mesh)
+        bvp_sets.check_sets(case, mesh)
 
 
 def conditions(case: CaseConfig, mesh) -> list:

@@ -24,9 +24,9 @@ import numpy as np
 from numpy import ndarray
 
 from cases import references
+from cases.bvp_sets import loaded_set, surcharge
 from cases.errors import CaseError
 from cases.results import direct_curve
-from cases.sections import COMPONENTS
 
 if TYPE_CHECKING:
     from coupling.runfile import RunData
@@ -39,50 +39,6 @@ AXES = {
     "footing": ("settlement / B", "mean footing pressure / q0", "Prandtl q0 N_q"),
     "wall": ("wall displacement / H", "mean wall pressure / q0", "Rankine K_p q0"),
 }
-
-
-def loaded_set(case) -> tuple[str, int]:
-    """The loaded set's name and its displaced component (0: x, 1: y)."""
-    platen = case.platen()
-    return platen.set, COMPONENTS[platen.platen]
-
-
-def boundary_edges(mesh) -> set[tuple[int, int]]:
-    """The mesh's boundary edges, each as its sorted pair of corner nodes (edges of exactly one element)."""
-    from fem.elements import ELEMENT_EDGES
-
-    corners = ELEMENT_EDGES[mesh.element_type][:, :2]
-    pairs = np.sort(mesh.elements[:, corners].reshape(-1, 2), axis=1)
-    unique, counts = np.unique(pairs, axis=0, return_counts=True)
-    return {tuple(p) for p in unique[counts == 1].tolist()}
-
-
-def check_sets(case, mesh) -> None:
-    """The loaded set is an edge set on the mesh's boundary; the surcharge set carries a pressure (CaseError)."""
-    name, _ = loaded_set(case)
-    if name not in mesh.edge_sets or not len(mesh.edge_sets[name]):
-        raise CaseError(
-            f"loading.kind = {case.loading.kind!r}: the loaded set {name!r} is no edge set of the mesh: expected "
-            f"one of {', '.join(sorted(mesh.edge_sets)) or '(none)'}"
-        )
-    outside = boundary_edges(mesh)
-    inner = [e for e in np.sort(mesh.edge_sets[name][:, :2], axis=1).tolist() if tuple(e) not in outside]
-    if inner:
-        raise CaseError(
-            f"loading.kind = {case.loading.kind!r}: the loaded set {name!r} is not on the mesh's boundary "
-            f"({len(inner)} of its edges lie between two elements, e.g. nodes {inner[0]})"
-        )
-    surcharge = case.loading.surcharge
-    if not any(b.set == surcharge and b.pressure is not None and b.periodic is None for b in case.boundary):
-        raise CaseError(
-            f"loading.surcharge = {surcharge!r}: expected a set with a pressure ([[boundary]] set = {surcharge!r}, "
-            "pressure = ...)"
-        )
-
-
-def surcharge(case) -> float:
-    """q0: the pressure on the surcharge set (Pa, 2D: N/m)."""
-    return next(b.pressure for b in case.boundary if b.set == case.loading.surcharge) * case.sigma0
 
 
 @dataclass
