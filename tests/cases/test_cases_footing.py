@@ -135,12 +135,15 @@ def test_the_list_shows_both_cases():
     assert {"footing", "retaining-wall"} <= names
 
 
-#: A tiny real run: 1 step to 0.5 % of B (H), the direct DEM to 2 % in 4 records.
+#: A tiny real run: 1 step to 0.5 % of B (H), the direct DEM to 2 % in 4 records (about 25 s of CPU each).
 TINY = ("loading.n_steps=1", "pool.kind='inprocess'", "direct.axial_strain=0.02", "direct.n_records=4")
 
 
 @pytest.mark.needs_yade
-@pytest.mark.parametrize("name, displacement", [("footing", -0.0005), ("retaining-wall", 0.001)])
+@pytest.mark.parametrize(
+    "name, displacement",
+    [pytest.param("footing", -0.0005, marks=pytest.mark.slow), ("retaining-wall", 0.001)],  # 108 and 75 points
+)
 def test_a_tiny_real_run_draws_the_load_curve_beside_its_closed_form(tmp_path, name, displacement):
     case = load_case(name, preset="quick", overrides=[*TINY, f"loading.displacement={displacement}"])
     assert case.rev_spec.n_discs <= 100
