@@ -10,8 +10,8 @@ from tests.cases.helpers import ROOT
 PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
 
 
-#: Shipped beyond the paper: the heterogeneous specimen that localises.
-BEYOND = ("biaxial-drained-localising",)
+#: Shipped beyond the paper: the heterogeneous specimen that localises, a footing and a retaining wall.
+BEYOND = ("biaxial-drained-localising", "footing", "retaining-wall")
 
 
 def test_the_four_paper_cases_are_shipped():

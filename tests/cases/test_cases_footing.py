@@ -29,6 +29,8 @@ OLD_CASES = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough",
 @pytest.mark.parametrize("preset", [None, "quick"])
 def test_the_case_files_load_and_their_meshes_carry_the_sets(name, preset):
     kind, comp, displacement, length = BVP_CASES[name]
+    if (name, preset) == ("retaining-wall", "quick"):
+        displacement = 0.006  # the quick wall stops at 3 % of H, past its passive limit
     case = load_case(name, preset=preset)
     assert (case.loading.kind, case.loading.displacement, case.loading.reference_length) == (kind, displacement, length)
     assert case.loading.surcharge == "surface" and case.direct.path == "drained"
