@@ -136,8 +136,8 @@ class LoadingConfig:
     """[length units of the case] The length the figure's displacement is divided by: the footing's width B
     (both halves, on a half domain), the wall's height H; footing and wall only."""
     surcharge: str | None = None
-    """The set whose pressure (boundary ... pressure) is the surcharge q0 that the figure's pressure is
-    divided by; footing and wall only."""
+    """The set whose [[boundary]] pressure is the surcharge q0 (the figure's pressure is divided by it);
+    footing and wall only."""
 
     def __post_init__(self) -> None:
         if not 0 < self.axial_strain < 0.5:
