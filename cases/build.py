@@ -3,7 +3,8 @@
 Conventions (the case format's, see cases.config):
 
 - ``fix = "y"`` on a set: u_y = 0 (sliding; ``"xy"`` blocks both);
-- ``platen = "y"``: u_y = -axial_strain * H0 * lambda (H0 the mesh's extent in y), lambda in [0, 1];
+- ``platen = "y"``: u_y = -axial_strain * H0 * lambda (H0 the mesh's extent in y), lambda in [0, 1]
+  (``loading.displacement * lambda`` when given: a footing's or a wall's displacement);
 - ``pressure = r``: follower pressure r * sigma0, constant (it balances the consolidated prestress);
 - ``isochoric = "x"``: u_x(lambda) on the set such that the rectangle's area stays A0 exactly,
   moving outward (away from the mesh centre), for a homogeneous field (the undrained test);
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cases import bvp_sets
 from cases.config import CaseConfig
 from cases.errors import CaseError
 from cases.sections import COMPONENTS, check_boundaries
@@ -72,6 +74,8 @@ def check_mesh_sets(case: CaseConfig, mesh) -> None:
                     f"boundary set {name!r} carries a pressure but the mesh has no such edge set: "
                     f"expected one of {', '.join(sorted(mesh.edge_sets)) or '(none)'}"
                 )
+    if case.loading.kind is not None:
+        bvp_sets.check_sets(case, mesh)
 
 
 def conditions(case: CaseConfig, mesh) -> list:
@@ -91,7 +95,7 @@ def conditions(case: CaseConfig, mesh) -> list:
             out.extend(fb.Dirichlet(bc.set, COMPONENTS[c], 0.0) for c in bc.fix)
         elif bc.platen is not None:
             c = COMPONENTS[bc.platen]
-            out.append(fb.Dirichlet(bc.set, c, -case.loading.axial_strain * float(extent[c])))
+            out.append(fb.Dirichlet(bc.set, c, case.loading.platen_displacement(float(extent[c]))))
         elif bc.periodic is not None:
             offset: list = [0.0, 0.0]
             if bc.pressure is not None:

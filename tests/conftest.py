@@ -54,6 +54,7 @@ YADE_FREE = (
     "cases/test_cases_honest_folders.py",
     "cases/test_cases_install.py",
     "cases/test_cases_python_api.py",
+    "cases/test_cases_footing.py",
     "cases/test_cases_meshes.py",
     "cases/test_cases_references.py",
     "cases/test_cases_reference.py",
