@@ -9,6 +9,7 @@ import numpy as np
 
 from fem.boundary import Condition, Dirichlet, IsochoricSide, LinearConstraint, Tie
 from fem.errors import BoundaryError
+from fem.materials import NeoHookean
 from fem.mesh import Mesh, rectangle
 
 
@@ -50,3 +51,24 @@ def isochoric_rectangle(
         Tie(right, 0),
         LinearConstraint(((master, 0, 1.0),), rhs=IsochoricSide(axial_strain, float(width), float(height))),
     ]
+
+
+class Collapsing:
+    """NeoHookean whose Gauss points ``dead`` carry no stress and no stiffness once a step is committed."""
+
+    def __init__(self, dead: np.ndarray):
+        self.elastic, self.dead, self.commits = NeoHookean(mu=1.0, lam=2.0), dead, 0
+
+    def evaluate(self, F, tangent=True):
+        P, A = self.elastic.evaluate(F, tangent)
+        if self.commits:
+            P[self.dead] = 0.0
+            if A is not None:
+                A[self.dead] = 0.0
+        return P, A
+
+    def commit(self):
+        self.commits += 1
+
+    def revert(self):
+        """The collapse is the committed history's: nothing to undo within a step."""

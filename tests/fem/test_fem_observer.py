@@ -23,6 +23,7 @@ from fem.observer import (
     StepLength,
 )
 from fem.solver import NewtonSettings, Problem, Stepping, solve
+from tests.fem.helpers import Collapsing
 
 STEPS = 3
 # A follower pressure on a compressed block; line search and the trust region on, so that trials happen.
@@ -118,27 +119,6 @@ def test_a_failed_attempt_ends_failed_and_its_cut_is_seen():
     assert after_cuts == pytest.approx([cut.next_increment for cut in cuts])
 
 
-class _Collapsing:
-    """NeoHookean whose Gauss points ``dead`` carry no stress and no stiffness once a step is committed."""
-
-    def __init__(self, dead: np.ndarray):
-        self.elastic, self.dead, self.commits = NeoHookean(mu=1.0, lam=2.0), dead, 0
-
-    def evaluate(self, F, tangent=True):
-        P, A = self.elastic.evaluate(F, tangent)
-        if self.commits:
-            P[self.dead] = 0.0
-            if A is not None:
-                A[self.dead] = 0.0
-        return P, A
-
-    def commit(self):
-        self.commits += 1
-
-    def revert(self):
-        """The collapse is the committed history's: nothing to undo within a step."""
-
-
 def test_a_stabilised_attempt_is_seen_after_the_failure_it_remedies():
     """A column whose top element collapses after step 1: step 2's only attempt fails (singular), the
     observer sees a Cut "stabilised", then the stabilised attempt, which converges."""
@@ -146,9 +126,9 @@ def test_a_stabilised_attempt_is_seen_after_the_failure_it_remedies():
     conditions = (Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.04))
     settings = NewtonSettings(residual_tolerance=1e-9, criterion="residual", max_iterations=10, stabilisation=1e-3)
     stepping = Stepping(n_steps=2, min_increment=0.5)
-    plain = solve(Problem(mesh, _Collapsing(np.arange(4, 8)), conditions), stepping, settings)
+    plain = solve(Problem(mesh, Collapsing(np.arange(4, 8)), conditions), stepping, settings)
     recording = Recording()
-    watched = solve(Problem(mesh, _Collapsing(np.arange(4, 8)), conditions), stepping, settings, observer=recording)
+    watched = solve(Problem(mesh, Collapsing(np.arange(4, 8)), conditions), stepping, settings, observer=recording)
     _same(watched, plain)
     assert [(c.step, c.action) for c in recording.of(Cut)] == [(2, "stabilised")]
     assert [(s.step, s.kind) for s in recording.of(AttemptStarted)] == [(1, "first"), (2, "first"), (2, "stabilised")]

@@ -15,27 +15,7 @@ from fem.errors import ConvergenceError
 from fem.materials import NeoHookean
 from fem.mesh import rectangle
 from fem.solver import NewtonSettings, Problem, Stepping, solve
-
-
-class _Collapsing:
-    """NeoHookean whose Gauss points ``dead`` carry no stress and no stiffness once a step is committed."""
-
-    def __init__(self, dead: np.ndarray):
-        self.elastic, self.dead, self.commits = NeoHookean(mu=1.0, lam=2.0), dead, 0
-
-    def evaluate(self, F, tangent=True):
-        P, A = self.elastic.evaluate(F, tangent)
-        if self.commits:
-            P[self.dead] = 0.0
-            if A is not None:
-                A[self.dead] = 0.0
-        return P, A
-
-    def commit(self):
-        self.commits += 1
-
-    def revert(self):
-        """The collapse is the committed history's: nothing to undo within a step."""
+from tests.fem.helpers import Collapsing
 
 
 def _column():
@@ -45,7 +25,7 @@ def _column():
     top = np.arange(4, 8)
     assert np.all(mesh.nodes[mesh.elements[1], 1] >= 1.0), "element 1 is the top one"
     conditions = (Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.04))
-    return Problem(mesh, _Collapsing(top), conditions)
+    return Problem(mesh, Collapsing(top), conditions)
 
 
 SETTINGS = dict(residual_tolerance=1e-9, criterion="residual", max_iterations=10)
