@@ -139,7 +139,7 @@ class DemMaterial:
         self.settle_drift = float(settle_drift)
         self.settle_windows = int(settle_windows)
         on = selective is not None and selective.enabled
-        self._selective = Selective(self.n_gauss_points, selective, max_increment, tangent_memory or {}) if on else None
+        self.selective = Selective(self.n_gauss_points, selective, max_increment, tangent_memory or {}) if on else None
         self._setup(cache_dir, threads, states)
 
     def _no_trial(self) -> None:
@@ -192,9 +192,9 @@ class DemMaterial:
             raise CouplingSettingsError(f"F has shape {F.shape}, expected ({self.n_gauss_points}, 2, 2)")
         started = time.perf_counter()
         increments = self._trial_held_increments = self._increments(F)
-        run = None if self._selective is None else self._selective.plan(F, self.committed_F)
+        run = None if self.selective is None else self.selective.plan(F, self.committed_F)
         if run is not None:
-            increments = self._selective.rev_increments(F, run, self._on_grid)
+            increments = self.selective.rev_increments(F, run, self._on_grid)
         same = None
         if self.identity is not None:
             increments, same = self.identity.snap(increments, SNAP_TOLERANCE, run)
@@ -225,7 +225,7 @@ class DemMaterial:
         self.stats.total.add(self.stats.last)
         self.stats.evaluations += 1
         if run is not None:  # the resting points' predicted rows, unless a verification woke some up:
-            answer = self._selective.answer(F, self.committed_F, P, run, (measured, self.micro), noise)
+            answer = self.selective.answer(F, self.committed_F, P, run, (measured, self.micro), noise)
             if answer is None:  # evaluated again with them (the others' runs: the workers' trials, no run)
                 return self.evaluate(F, tangent)
             P, measured, noise = answer
@@ -245,7 +245,7 @@ class DemMaterial:
             # secant: the last measured one, Broyden-updated by every evaluation since
             A = self._held.tangent
         if run is not None:
-            A = self._selective.answer_tangent(A, run)  # the resting points' own tangents
+            A = self.selective.answer_tangent(A, run)  # the resting points' own tangents
         if run_offsets:
             self._held.measured(A)
         return P, A
@@ -333,8 +333,8 @@ class DemMaterial:
         self.recovery.commit(self._export_from_workers)
         if self.identity is not None:
             self.identity.commit(self._trial_increments)
-        if self._selective is not None:
-            self._selective.commit(self._trial_F, self.committed_F, self._trial_P)
+        if self.selective is not None:
+            self.selective.commit(self._trial_F, self.committed_F, self._trial_P)
         self.committed_F = self._trial_F
         self.micro = self.trial_micro
         self._trial_F = None
@@ -355,8 +355,8 @@ class DemMaterial:
         self.pool.revert()
         self._trial_F = None
         self._held.revert()
-        if self._selective is not None:
-            self._selective.revert()
+        if self.selective is not None:
+            self.selective.revert()
 
     # -- checkpoints and life cycle -------------------------------------------------------------
     def tangent_memory(self) -> dict[str, np.ndarray]:
@@ -365,12 +365,12 @@ class DemMaterial:
         stress (n_gp, 2, 2) the next secant update starts from (coupling.held_tangent). A resume without it
         would measure a new tangent and leave the uninterrupted run's path."""
         memory = self._held.memory()
-        return memory if self._selective is None else {**memory, **self._selective.memory()}
+        return memory if self.selective is None else {**memory, **self.selective.memory()}
 
     def step_record(self) -> tuple[dict, dict]:
         """The last committed step's selective history columns and Gauss-point fields (coupling.selective;
         both empty when it is off)."""
-        return ({}, {}) if self._selective is None else self._selective.record()
+        return ({}, {}) if self.selective is None else self.selective.record()
 
     def export_states(self) -> tuple[dict[int, str], dict[str, bytes]]:
         """Committed state key per Gauss point and each distinct state's bytes (for checkpoints): the

@@ -71,14 +71,14 @@ def _rest(material) -> float:
     """Load in small steps until every point rests; returns the strain reached."""
     for strain in (5e-4, 1e-3, 1.5e-3, 2e-3, 2.5e-3):
         _step(material, strain)
-        if not material._selective.active.any():
+        if not material.selective.active.any():
             return strain
     raise AssertionError("no point went to rest on small linear steps")
 
 
 def test_a_point_rests_after_a_linear_step_and_wakes_when_loaded_beyond_it(small_spec, rev_cache):
     with _material(small_spec, rev_cache, tangent="forward", dedupe=False) as material:
-        selective = material._selective
+        selective = material.selective
         _step(material, 5e-4)
         assert selective.active.all()  # the first step: nothing to forecast from
         strain = _rest(material)
@@ -102,7 +102,7 @@ def test_a_wrong_prediction_is_caught_and_its_neighbours_woken(small_spec, rev_c
     neighbours = ((0, 1), (0, 1), (2,), (3,))
     settings = SelectiveSettings(enabled=True, neighbours=neighbours)
     with _material(small_spec, rev_cache, selective=settings, dedupe=False) as material:
-        selective = material._selective
+        selective = material.selective
         _step(material, 5e-4)
         strain = _rest(material)
         selective.sample[:] = False
@@ -126,7 +126,7 @@ def test_a_wrong_tangent_is_caught_within_the_solve(small_spec, rev_cache):
     planted = []
 
     def plant(record, fields):
-        selective = material._selective
+        selective = material.selective
         if not planted and not selective.active.any():  # the first step after which every point rests
             selective.tangent *= 3.0
             selective.sample[:] = True
