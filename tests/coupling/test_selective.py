@@ -184,7 +184,10 @@ def test_a_run_with_resting_points_resumes_bitwise(small_spec, rev_cache, tmp_pa
     resumed = _run(
         small_spec, rev_cache, part, Stepping(load_factors=LOADING), settings, **material_arguments(part / "run.h5")
     )
+    # Bitwise up to YADE's rare round-off alternative in a long-lived process (tests/coupling/reproduce.py):
+    # the stresses and the verified errors derived from them; the counts, which decide the run, exactly.
     for name in ("u", "F", "P", "active"):
         assert_reproduced(name, resumed.field(name), full.field(name))
-    for name in ("active_points", "verified_points", "verify_error", "rev_runs"):
+    assert_reproduced("verify_error", resumed.column("verify_error"), full.column("verify_error"))
+    for name in ("active_points", "verified_points", "rev_runs"):
         assert np.array_equal(resumed.column(name), full.column(name)), name
