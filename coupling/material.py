@@ -19,7 +19,7 @@ from coupling.arguments import check_settings, checked_seeds
 from coupling.errors import CallOrderError, CouplingSettingsError, WorkerError
 from coupling.held_tangent import HeldTangent
 from coupling.identity import SNAP_TOLERANCE, StateIdentity
-from coupling.pools import Pool, make_pool, owner_of
+from coupling.pools import Pool, make_pool, points_by_worker
 from coupling.protocol import CallStats, Evaluate, MaterialStats, Setup
 from coupling.recovery import Recovery
 from coupling.selective import Selective, SelectiveSettings
@@ -122,8 +122,7 @@ class DemMaterial:
         self.dedupe = bool(dedupe)
         self.seeds = seeds = checked_seeds(seeds, self.n_gauss_points)
         self.pool: Pool = make_pool(pool, workers, threads) if isinstance(pool, str) else pool
-        self._owner = owner_of(np.arange(self.n_gauss_points), self.pool.n_workers)
-        self._points = [np.flatnonzero(self._owner == w) for w in range(self.pool.n_workers)]
+        self._points = points_by_worker(self.n_gauss_points, self.pool.n_workers)
         self.committed_F = np.tile(np.eye(2), (self.n_gauss_points, 1, 1))
         if committed_F is not None:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
@@ -236,14 +235,7 @@ class DemMaterial:
         self._held.learn(self._trial_held_increments, P)
         if not tangent:
             return P, None
-        if want_stiffness:
-            A = tangents.from_affine_stiffness(self._trial_F, stiffness)
-        elif run_offsets:
-            A = tangents.from_perturbations(self.strategy, self.delta, P, perturbed)
-        else:
-            # modified: the tangent of the step's first iteration; lagged: of an earlier step;
-            # secant: the last measured one, Broyden-updated by every evaluation since
-            A = self._held.tangent
+        A = tangents.evaluated(self.strategy, self.delta, self._trial_F, P, perturbed, stiffness, self._held)
         if run is not None:
             A = self.selective.answer_tangent(A, run)  # the resting points' own tangents
         if run_offsets:

@@ -32,12 +32,18 @@ from yade_rev import allocator
 log = logging.getLogger(__name__)
 
 # serve: the loop a worker process runs (coupling.worker starts it on its pipes).
-__all__ = ["PARENT_ENV", "InProcessPool", "Pool", "ProcessPool", "make_pool", "owner_of", "serve"]
+__all__ = ["PARENT_ENV", "InProcessPool", "Pool", "ProcessPool", "make_pool", "owner_of", "points_by_worker", "serve"]
 
 
 def owner_of(gauss_points: np.ndarray, n_workers: int) -> np.ndarray:
     """Worker index owning each Gauss point (round robin: neighbours go to different workers)."""
     return np.asarray(gauss_points) % n_workers
+
+
+def points_by_worker(n_points: int, n_workers: int) -> list[np.ndarray]:
+    """The Gauss points (indices, ascending) each worker owns, by worker (``owner_of``)."""
+    owner = owner_of(np.arange(n_points), n_workers)
+    return [np.flatnonzero(owner == worker) for worker in range(n_workers)]
 
 
 class Pool(Protocol):

@@ -85,3 +85,15 @@ def secant_update(A: np.ndarray, step: np.ndarray, change: np.ndarray) -> np.nda
     mismatch = y - np.einsum("gik,gk->gi", matrix, s)
     update = np.einsum("gi,gk->gik", mismatch, s) / norm2[:, None, None]
     return (matrix + np.where(moved[:, None, None], update, 0.0)).reshape(A.shape)
+
+
+def evaluated(strategy: str, delta: float, F: np.ndarray, P: np.ndarray, perturbed: np.ndarray, stiffness, held):
+    """An evaluation's tangent A (n_gp, 2, 2, 2, 2): from the REVs' affine ``stiffness`` (n_gp, 2, 2, 2, 2) when
+    they gave one, else from the ``perturbed`` P (n_gp, m, 2, 2) of the strategy's m > 0 offsets, else the
+    ``held`` tangent (coupling.held_tangent: modified, the tangent of the step's first iteration; lagged, of an
+    earlier step; secant, the last measured one, Broyden-updated by every evaluation since)."""
+    if stiffness is not None:
+        return from_affine_stiffness(F, stiffness)
+    if perturbed.shape[1]:
+        return from_perturbations(strategy, delta, P, perturbed)
+    return held.tangent

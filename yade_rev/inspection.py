@@ -165,6 +165,19 @@ def micro_measures(mu: float, reference_angles: np.ndarray | None) -> np.void:
     )
 
 
+def _frame_cell(ax, h: np.ndarray, periodic_images: bool) -> None:
+    """The periodic cell of ``hsize`` h (2, 2) outlined in red, and the view around it (with its images'
+    half a cell beyond it)."""
+    from matplotlib.patches import Polygon
+
+    corners = np.array([[0, 0], h[:, 0], h[:, 0] + h[:, 1], h[:, 1]])
+    ax.add_patch(Polygon(corners, closed=True, fill=False, edgecolor="tab:red", linewidth=1.2))
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    margin = 0.5 * (hi - lo) if periodic_images else 0.05 * (hi - lo)
+    ax.set_xlim(lo[0] - margin[0], hi[0] + margin[0])
+    ax.set_ylim(lo[1] - margin[1], hi[1] + margin[1])
+
+
 def plot_force_chains(
     path: Path, *, periodic_images: bool = True, sigma0: float | None = None, heading: str | None = None
 ) -> Path:
@@ -176,7 +189,7 @@ def plot_force_chains(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection, PatchCollection
-    from matplotlib.patches import Circle, Polygon
+    from matplotlib.patches import Circle
 
     centres, radii = discs()
     c = contacts()
@@ -204,12 +217,7 @@ def plot_force_chains(
         ax.add_collection(
             LineCollection(segs, linewidths=0.3 + 4.0 * fn / fmax, colors="k" if main else "0.45", capstyle="round")
         )
-    corners = np.array([[0, 0], h[:, 0], h[:, 0] + h[:, 1], h[:, 1]])
-    ax.add_patch(Polygon(corners, closed=True, fill=False, edgecolor="tab:red", linewidth=1.2))
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    margin = 0.5 * (hi - lo) if periodic_images else 0.05 * (hi - lo)
-    ax.set_xlim(lo[0] - margin[0], hi[0] + margin[0])
-    ax.set_ylim(lo[1] - margin[1], hi[1] + margin[1])
+    _frame_cell(ax, h, periodic_images)
     ax.set_aspect("equal")
     title = f"{len(radii)} discs, {len(c)} contacts; line width ~ normal force (max {fmax:.3g})"
     if sigma0:
