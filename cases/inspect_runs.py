@@ -41,8 +41,6 @@ CATEGORIES = (
     "failed attempts",
     "outside attempts",
 )
-#: Where a line-search trial's runs wait until the step length taken is known (with the trial's length).
-_TRIAL = "trial"
 
 
 @dataclass
@@ -54,7 +52,8 @@ class RunLedger:
     runs: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CATEGORIES, 0))
     dem_steps: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CATEGORIES, 0))
     _pending: list[PoolCall] = field(default_factory=list)
-    _attempt: list[tuple] | None = None
+    _attempt: list[tuple[str, int, int]] | None = None
+    _trials: list[tuple[float, int, int]] = field(default_factory=list)  # (s, runs, DEM steps) until a step is taken
 
     def timing(self, call: PoolCall) -> None:
         if call.name == "evaluate":
@@ -69,7 +68,8 @@ class RunLedger:
         elif isinstance(event, LinearSolve):
             self._charge("tangents on demand")
         elif isinstance(event, LineSearchTrial):
-            self._charge((_TRIAL, event.s))
+            self._trials += [(event.s, sum(call.runs), sum(call.dem_steps)) for call in self._pending]
+            self._pending = []
         elif isinstance(event, StepLength):
             self._settle_trials(event.step_length)
         elif isinstance(event, AttemptEnded):
@@ -85,12 +85,15 @@ class RunLedger:
 
     def _settle_trials(self, taken: float) -> None:
         """The trials of the step just taken: the one at the length taken counts as the next iterate's."""
-        for index, (category, runs, steps) in enumerate(self._attempt or ()):
-            if isinstance(category, tuple):
-                kept = "iterates" if category[1] == taken else "line-search trials"
-                self._attempt[index] = (kept, runs, steps)
+        for s, runs, steps in self._trials:
+            category = "iterates" if s == taken else "line-search trials"
+            if self._attempt is None:
+                self._add(category, runs, steps)
+            else:
+                self._attempt.append((category, runs, steps))
+        self._trials = []
 
-    def _charge(self, category) -> None:
+    def _charge(self, category: str) -> None:
         for call in self._pending:
             if self._attempt is None:
                 self._add("outside attempts", sum(call.runs), sum(call.dem_steps))
