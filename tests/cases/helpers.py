@@ -7,6 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+from cases.cli import main
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -21,3 +25,16 @@ def cli(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
         text=True,
         timeout=timeout,
     )
+
+
+def tiny_run(folder: Path, cache_dir: Path, n_steps: int, axial_strain: float) -> Path:
+    """A real run of the lubricated biaxial case into ``folder`` at the smallest size that exercises a run
+    folder: 50-disc REVs, one Q8 element, ``n_steps`` steps to ``axial_strain``, in-process pool, a checkpoint
+    every step, no direct DEM."""
+    settings = {"rev.n_discs": 50, "loading.n_steps": n_steps, "loading.axial_strain": axial_strain, "mesh.nx": 1,
+                "mesh.ny": 1, "pool.kind": '"inprocess"', "output.checkpoint_every": 1}  # fmt: skip
+    overrides = [item for key, value in settings.items() for item in ("--set", f"{key}={value}")]
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("FEMXDEM_CACHE", str(cache_dir))
+        assert main(["run", "biaxial-drained-lubricated", "--out", str(folder), "--no-direct", *overrides]) == 0
+    return folder

@@ -13,26 +13,12 @@ import pytest
 
 from cases.cli import main
 from coupling.runfile import read_run
-
-TINY = [
-    "--no-direct",
-    "--set", "rev.n_discs=50",
-    "--set", "loading.n_steps=3",
-    "--set", "loading.axial_strain=0.003",
-    "--set", "mesh.nx=1",
-    "--set", "mesh.ny=1",
-    "--set", 'pool.kind="inprocess"',
-    "--set", "output.checkpoint_every=1",
-]  # fmt: skip
+from tests.cases.helpers import tiny_run
 
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory, cache_dir):
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("FEMXDEM_CACHE", str(cache_dir))
-        out = tmp_path_factory.mktemp("inspect") / "tiny"
-        assert main(["run", "biaxial-drained-lubricated", "--out", str(out), *TINY]) == 0
-    return out
+    return tiny_run(tmp_path_factory.mktemp("inspect") / "tiny", cache_dir, n_steps=3, axial_strain=0.003)
 
 
 @pytest.fixture

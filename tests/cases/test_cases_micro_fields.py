@@ -14,27 +14,14 @@ from cases.cli import main
 from cases.gauss_points import gauss_positions
 from coupling.runfile import MICRO_FIELDS, read_run
 from fem.mesh import gauss_points, rectangle
+from tests.cases.helpers import tiny_run
 
-TINY = [
-    "--no-direct",
-    "--set", "rev.n_discs=50",
-    "--set", "loading.n_steps=2",
-    "--set", "loading.axial_strain=0.002",
-    "--set", "mesh.nx=1",
-    "--set", "mesh.ny=1",
-    "--set", 'pool.kind="inprocess"',
-    "--set", "output.checkpoint_every=1",
-]  # fmt: skip
 SCALARS = ("void_ratio", "coordination", "fabric_anisotropy", "fabric_direction", "rotation", "sliding_fraction")
 
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory, cache_dir):
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("FEMXDEM_CACHE", str(cache_dir))
-        out = tmp_path_factory.mktemp("micro") / "tiny"
-        assert main(["run", "biaxial-drained-lubricated", "--out", str(out), *TINY]) == 0
-    return out
+    return tiny_run(tmp_path_factory.mktemp("micro") / "tiny", cache_dir, n_steps=2, axial_strain=0.002)
 
 
 def _last_step(path):
