@@ -4,7 +4,7 @@ RUFF_VERSION ?= 0.17.7
 TOOLS_VENV ?= .tools/venv
 # Every Debian package the project needs, in one list (later issues add theirs here).
 DEBS := yade python3-numpy python3-scipy python3-meshio python3-h5py python3-matplotlib \
-        python3-mpi4py openmpi-bin python3-pytest python3-venv iproute2 libjemalloc2
+        python3-mpi4py openmpi-bin python3-pytest python3-venv python3-setuptools iproute2 libjemalloc2
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 PYTEST := $(PYTHON) -m pytest
 export OMP_NUM_THREADS ?= 1
