@@ -38,7 +38,7 @@ __all__ = [
 ]
 
 #: What started an attempt: the step's first, or the remedy of the attempt before it (``Cut.action``).
-ATTEMPT_KINDS = ("first", "cut", "fresh tangent", "stabilised")
+ATTEMPT_KINDS = ("first", "cut", "settled", "fresh tangent", "stabilised")
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ class StepLength:
 @dataclass(frozen=True)
 class Cut:
     """A failed attempt of step ``step`` to ``lam`` by ``increment``, and what follows: ``action`` "cut" (the
-    next attempt by ``next_increment``), "fresh tangent" or "stabilised" (the same increment again);
+    next attempt by ``next_increment``), "settled", "fresh tangent" or "stabilised" (the same increment again);
     ``reason`` the failure's message. The attempt after which the run stops has none."""
 
     step: int

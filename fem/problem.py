@@ -156,6 +156,8 @@ class StepRecord:
     stabilising: the relative norm of the stabilising force the step was converged with (its imbalance
         without it; 0: not stabilised, NewtonSettings.stabilisation); stabilising_work: that force's work
         over the step; work: the converged internal forces' work f_int . du over the step's increment.
+    imbalance: a stabilised step's true relative residual, of the material alone (its springs' force left
+        out; None: the last of ``residuals`` is it). ``residual`` is always the true one.
     """
 
     step: int
@@ -175,6 +177,14 @@ class StepRecord:
     stabilising: float = 0.0
     stabilising_work: float = 0.0
     work: float = 0.0
+    imbalance: float | None = None
+
+    @property
+    def residual(self) -> float:
+        """The committed state's true relative residual (a stabilised step's springs left out)."""
+        if self.imbalance is not None:
+            return self.imbalance
+        return self.residuals[-1] if self.residuals else float("nan")
 
 
 @dataclass

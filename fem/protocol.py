@@ -21,7 +21,11 @@ class Material(Protocol):
     tangent predicts leaves the trust region, and predicts again with the material's fresh tangent. With it
     ``holds_earlier_tangent() -> bool`` says, without dropping it, whether the tangent it holds was measured in
     an earlier step (the solver tries a failed last attempt again with the fresh tangent only then: one that
-    ran on the fresh tangent would fail again bit for bit).
+    ran on the fresh tangent would fail again bit for bit). A material whose committed states may move by
+    themselves at a fixed F (a DEM REV collapsing past its peak) may offer ``settle_committed() -> bool``:
+    asked after a step's first failed attempt (reverted), it lets those states run on at rest before the
+    next attempt's trials and says whether it will (False: nothing to settle, or settled in this step
+    already); the solver then tries the same increment again before it cuts.
     """
 
     def evaluate(self, F: ndarray, tangent: bool = True) -> tuple[ndarray, ndarray | None]:
@@ -55,6 +59,11 @@ def _ask(material, method: str) -> bool:
 def forget_tangent(material) -> bool:
     """Ask a material holding a tangent from earlier steps to drop it; whether it did."""
     return _ask(material, "forget_tangent")
+
+
+def settle_committed(material) -> bool:
+    """Ask a material to let its committed states that move by themselves run on at rest; whether it will."""
+    return _ask(material, "settle_committed")
 
 
 def holds_earlier_tangent(material) -> bool:

@@ -13,6 +13,8 @@ CRITERIA = ("both", "residual", "energy", "either")
 PREDICTORS = ("dirichlet", "extrapolate", "tangent")
 LINE_SEARCH_RULES = ("energy", "residual")
 RESIDUAL_NORMS = ("total", "per_direction")
+#: [- (load factor)] The smallest increment of a Stepping that sets neither min_increment nor max_cuts.
+DEFAULT_MIN_INCREMENT = 1e-4
 
 
 @dataclass(frozen=True)
@@ -219,12 +221,13 @@ class Stepping:
     """Load stepping.
 
     The solve visits the milestones load_factors (default: i / n_steps, i = 1..n_steps) in order and
-    never steps across one. A failed step is retried with increment * cut_factor down to min_increment;
+    never steps across one. A failed step is retried with increment * cut_factor down to the smallest
+    increment (``smallest_increment``: min_increment, or max_cuts cuts of the largest milestone spacing);
     after a step converged with at most easy_iterations corrections (not one accepted at the noise floor)
     the increment grows by grow_factor up to max_increment (default: the largest milestone spacing).
     target_dF: the largest entry of F - F_committed a step should ask of any Gauss point; after each step
     the next increment is at most target_dF / c, c = max_g |dF_g| / |increment| the strain concentration
-    the step just showed (never below min_increment). For materials whose cost or whose Newton
+    the step just showed (never below the smallest increment). For materials whose cost or whose Newton
     convergence follows the increment of the worst point (a DEM REV: measured on the rough-platen case,
     points next to the pressure side take 3-4.6 times the axial increment, and a step that asks them for
     more than a few 1e-3 stalls). None (default): no such limit.
@@ -234,9 +237,12 @@ class Stepping:
     """[steps] The equal milestones of the load factor (from [loading] in a case file)."""
     load_factors: tuple[float, ...] | None = None
     """[- (load factor)] The milestones the solve visits and never steps across; unset: i / n_steps."""
-    min_increment: float = 1e-4
+    min_increment: float | None = None
     """[- (load factor)] The smallest increment a cut may leave: a step failing where the next cut would go
-    below it stops the run."""
+    below it stops the run. Unset: from max_cuts, else DEFAULT_MIN_INCREMENT."""
+    max_cuts: int | None = None
+    """[cuts] How deep a step may be cut, relative to the load steps: the smallest increment is the largest
+    milestone spacing x cut_factor^max_cuts, the same depth whatever n_steps. Unset: min_increment decides."""
     max_increment: float | None = None
     """[- (load factor)] The largest increment growth may reach; unset: the largest milestone spacing."""
     cut_factor: float = 0.5
@@ -262,13 +268,25 @@ class Stepping:
                 f"consecutive load_factors must differ, got {factors}",
             )
             object.__setattr__(self, "load_factors", factors)
-        require(0 < self.min_increment, f"min_increment must be > 0, got {self.min_increment!r}")
-        if self.max_increment is not None:
+        if self.min_increment is not None:
+            require(0 < self.min_increment, f"min_increment must be > 0, got {self.min_increment!r}")
+        if self.max_cuts is not None:
             require(
-                self.max_increment >= self.min_increment,
-                f"max_increment must be >= min_increment = {self.min_increment}, got {self.max_increment!r}",
+                isinstance(self.max_cuts, int) and not isinstance(self.max_cuts, bool) and 0 <= self.max_cuts <= 30,
+                f"max_cuts must be an integer in [0, 30], got {self.max_cuts!r}",
+            )
+            require(
+                self.min_increment is None,
+                f"min_increment ({self.min_increment!r}) and max_cuts ({self.max_cuts!r}) both bound the cuts: "
+                "expected one of them",
             )
         require(0 < self.cut_factor < 1, f"cut_factor must lie in (0, 1), got {self.cut_factor!r}")
+        if self.max_increment is not None:
+            require(
+                self.max_increment >= self.smallest_increment,
+                f"max_increment must be >= the smallest increment {self.smallest_increment:g}, "
+                f"got {self.max_increment!r}",
+            )
         require(self.grow_factor >= 1, f"grow_factor must be >= 1, got {self.grow_factor!r}")
         require(self.easy_iterations >= 0, f"easy_iterations must be >= 0, got {self.easy_iterations!r}")
         if self.target_dF is not None:
@@ -284,9 +302,21 @@ class Stepping:
         return tuple(i / self.n_steps for i in range(1, self.n_steps + 1))
 
     @property
+    def spacing(self) -> float:
+        """The largest distance between consecutive milestones (from 0)."""
+        return max(abs(b - a) for a, b in pairwise((0.0, *self.milestones)))
+
+    @property
+    def smallest_increment(self) -> float:
+        """The smallest increment a cut may leave: min_increment, or max_cuts cuts of the spacing."""
+        if self.min_increment is not None:
+            return float(self.min_increment)
+        if self.max_cuts is not None:
+            return self.spacing * self.cut_factor**self.max_cuts
+        return DEFAULT_MIN_INCREMENT
+
+    @property
     def largest_increment(self) -> float:
         if self.max_increment is not None:
             return float(self.max_increment)
-        points = (0.0, *self.milestones)
-        spacing = max(abs(b - a) for a, b in pairwise(points))
-        return max(spacing, self.min_increment)
+        return max(self.spacing, self.smallest_increment)

@@ -30,7 +30,7 @@ from .observer import (
     StepLength,
 )
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
-from .protocol import forget_tangent, holds_earlier_tangent
+from .protocol import forget_tangent, holds_earlier_tangent, settle_committed
 from .settings import NewtonSettings, Stepping
 from .stabilisation import Stabilisation
 
@@ -93,7 +93,7 @@ def solve(
         stabilised = f", stabilising force {record.stabilising:.2e}" if record.stabilising else ""
         logger.info(
             "step %d lam=%.6g: %d iterations, residual %.2e, energy %s, %d cut(s)%s",
-            record.step, record.load_factor, record.iterations, record.residuals[-1], energy, record.cuts, stabilised,
+            record.step, record.load_factor, record.iterations, record.residual, energy, record.cuts, stabilised,
         )  # fmt: skip
         history.append(record)
         if keep_fields:
@@ -165,12 +165,12 @@ def _converge_step(
     history: list,
     observer: Observer = NULL_OBSERVER,
 ) -> tuple[NewtonResult, _Step]:
-    """Attempt the next step, cutting the increment after every failure down to min_increment."""
+    """Attempt the next step, cutting the increment after every failure down to the smallest increment."""
     target = stepping.milestones[state.milestone]
     size, cuts, stabilise, kind = state.increment, 0, False, "first"
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
-        last = abs(increment) * stepping.cut_factor < stepping.min_increment * (1 - INCREMENT_SLACK) or increment == 0.0
+        last = abs(increment) * stepping.cut_factor < stepping.smallest_increment * (1 - INCREMENT_SLACK) or increment == 0.0
         try:
             result = _watched_attempt(disc, settings, state, lam, increment, last, stabilise, observer, kind)
             return result, _Step(increment, lam, reaches, size, cuts)
@@ -187,8 +187,8 @@ def _converge_step(
                 if last:
                     raise ConvergenceError(
                         f"step {state.step + 1} from lam={state.load_factor:.6g} failed with increment "
-                        f"{abs(increment):.3e} (next {size:.3e} < min_increment {stepping.min_increment:g}): "
-                        f"{failure}",
+                        f"{abs(increment):.3e} (next {size:.3e} < the smallest increment "
+                        f"{stepping.smallest_increment:g}, Stepping's min_increment or max_cuts): {failure}",
                         last_state=state.copy(),
                         history=history,
                     ) from None
@@ -231,12 +231,20 @@ def _remedy(
     last: bool,
     stabilise: bool,
 ) -> str:
-    """After a failed attempt (the material reverted): "fresh tangent" or "stabilised" (the same increment
-    again), or "cut" (a smaller one, or the end of the run when the attempt was the ``last``)."""
+    """After a failed attempt (the material reverted): "settled", "fresh tangent" or "stabilised" (the same
+    increment again), or "cut" (a smaller one, or the end of the run when the attempt was the ``last``)."""
     material = disc.problem.material
     earlier = holds_earlier_tangent(material)
     forget_tangent(material)
     material.revert()
+    if settle_committed(material):
+        # Once a step (the material says): a state collapsing by itself does part of its collapse at rest
+        # and the same increment is tried from there, converged to the tolerance as any other.
+        logger.warning(
+            "step %d to lam=%.6g failed (%s); the material settles its committed states at rest and the same "
+            "increment is tried again", state.step + 1, lam, failure,
+        )  # fmt: skip
+        return "settled"
     if last and earlier and settings.retry_fresh_tangent:
         # The run would stop: the same increment once more with the material's fresh tangent
         # (measured at paper size on the rough case: a held secant tangent failed there where a
@@ -319,13 +327,16 @@ def _tell_prediction(observer: Observer, predicted: Prediction) -> None:
 
 def _stabilised_record(disc: Discretisation, lin, committed: np.ndarray) -> dict[str, float]:
     """The step's work f_int . du (the converged internal forces over its displacement increment) and, for
-    a stabilised step, the relative norm of the springs' force left in it and their work."""
+    a stabilised step, the relative norm of the springs' force left in it, their work and the true residual
+    (the material's alone: the residual Newton converged is the material's plus the springs')."""
     record = {"work": float(np.dot(lin.f_int, lin.u - committed.reshape(-1)))}
     if lin.stabilisation is not None:
         x = lin.u[disc.unknowns.free]
         f_ext = disc.external_force(lin.u, lin.lam)
         record["stabilising"] = disc.relative_residual(lin.stabilisation.force(x), lin.f_int, f_ext)
         record["stabilising_work"] = lin.stabilisation.work(x)
+        true = lin.R_free - lin.stabilisation.force(x)
+        record["imbalance"] = disc.relative_residual(true, lin.f_int, f_ext)
     return record
 
 
@@ -344,7 +355,7 @@ def _sized_by_the_gauss_points(
             "next increment %.3e (target_dF %.1e at max |dF| %.2e per unit lam)",
             sized, stepping.target_dF, largest / abs(increment),
         )  # fmt: skip
-    return max(min(size, sized), stepping.min_increment)
+    return max(min(size, sized), stepping.smallest_increment)
 
 
 def _converged_step(

@@ -49,6 +49,9 @@ def test_the_stabilised_attempt_converges_and_records_the_imbalance_it_leaves():
     state = result.state
     unbalanced = disc.residual(state.displacement.reshape(-1), state.multipliers, state.load_factor, False)
     assert unbalanced.residual == pytest.approx(second.stabilising, rel=1e-6)
+    # The step's residual is that true imbalance, not the converged residual with the springs.
+    assert second.residual == pytest.approx(unbalanced.residual, rel=1e-9) and second.residual > 1e-3
+    assert first.residual == first.residuals[-1]
     # The springs did work: they held the column's middle nodes away from where the base alone puts them.
     assert second.stabilising_work > 0.0
 
