@@ -85,7 +85,7 @@ def history_row(record, wall: float, delta: CallStats | None, worker_runs: list[
         "step": int(record.step),
         "load_factor": float(record.load_factor),
         "iterations": int(record.iterations),
-        "residual": float(residuals[-1]) if residuals else np.nan,
+        "residual": float(getattr(record, "residual", residuals[-1] if residuals else np.nan)),
         "energy": float(energies[-1]),
         "wall_time": float(wall),
         "rev_runs": 0 if delta is None else int(delta.runs),

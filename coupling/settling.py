@@ -87,7 +87,10 @@ class Settling:
         exceeds settle_drift x its largest |P| entry is replaced by the end of that drift run. Once per
         committed state and step: a cut step's retries start from the settled state as it is. With
         settle_windows > 1 it runs on for more windows of min_steps while the last one still drifted by more
-        than that (a collapse slower than one window).
+        than that (a collapse slower than one window), and the settling is adopted only when the second window
+        still drifted by more: a drift that dies out within the first window is the loading's own transient
+        (every REV right after an increment: 1 % of |P| over the first 100 steps, 0.01 % over the next, at
+        100 and at 400 discs), not a collapse, and the committed state stays as it is.
         """
         if self.settle_drift <= 0 or committed_key in self._settled_keys:
             return committed_key
@@ -104,6 +107,12 @@ class Settling:
         settled_key = state_key(committed_key, how)
         if settled_key not in self._states:
             saved, measured, windows, last_drift = self._run_on(*drift_end, drift, threshold, stats)
+            if self.settle_windows > 1 and windows == 2 and last_drift.max() <= threshold:
+                # The loading's own transient, spent within the first window: the state is not collapsing,
+                # and adopting the run would be a relaxation after the increment.
+                log.debug("gp %d: drift %.2e then %.2e, a transient: not settled", gp, drift.max(), last_drift.max())
+                self._settled_keys.add(committed_key)
+                return committed_key
             self._states[settled_key] = saved
             # Its drift is that of the window that ended at it, already run: a drift run of its own would cost
             # one more run per settled point and step, a sixth of a step's runs before the peak.

@@ -125,6 +125,31 @@ def test_settle_windows_stop_after_the_first_window_at_rest(loading_spec, rev_ca
     np.testing.assert_array_equal(P_rest[0], ends[expected].P)
 
 
+def test_a_drift_that_dies_out_within_the_first_window_is_a_transient_not_a_collapse(loading_spec, rev_cache):
+    """A settle_drift below the first window's drift and at or above the second's: with several windows allowed
+    the state stays as it is (the loading's own transient; adopting the run would relax it), in two runs; with
+    one window allowed the first window alone decides and the state is its end."""
+    with _loaded(loading_spec, rev_cache, settle_drift=0.0) as plain:
+        keys, states = plain.export_states()
+    committed = RevState.from_bytes(states[keys[0]])
+    ends = _windows_at_rest(loading_spec, rev_cache, committed, 2)
+    scale = np.abs(committed.P).max()
+    drifts = [np.abs(a.P - b.P).max() / scale for b, a in zip([committed, *ends[:-1]], ends, strict=True)]
+    settle_drift = drifts[1] * (1 + 1e-9)
+    if not settle_drift < drifts[0]:
+        pytest.skip(f"this sample's second window drifts more than its first ({drifts}): no transient to test")
+    material, _ = _settling(loading_spec, rev_cache, settle_drift=settle_drift, settle_windows=10)
+    with material:
+        P_rest, _ = material.evaluate(material.committed_F.copy(), tangent=False)
+        assert (material.stats.last.settled, material.stats.last.runs) == (0, 2)
+    np.testing.assert_array_equal(P_rest[0], committed.P)
+    material, _ = _settling(loading_spec, rev_cache, settle_drift=settle_drift, settle_windows=1)
+    with material:
+        P_rest, _ = material.evaluate(material.committed_F.copy(), tangent=False)
+        assert material.stats.last.settled == 1
+    np.testing.assert_array_equal(P_rest[0], ends[0].P)
+
+
 def test_a_state_drifting_less_than_settle_drift_stays(loading_spec, rev_cache):
     with _loaded(loading_spec, rev_cache, settle_drift=0.9) as material:
         keys, states = material.export_states()
