@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 from cases import config
 from cases.config import CaseConfig, load_case
 from cases.errors import CaseError
+from cases.schema import merged
 from cases.figures import CONFIG, plot_run, read_folder_run, run_case_of
 from cases.run_folder import STOPPED, RunStopped
 from cases.runner import run_case, with_pool, with_workers
@@ -44,15 +45,15 @@ __all__ = [
 
 
 def case_from_table(table: dict, *, folder: str | Path = ".") -> CaseConfig:
-    """A case built from a table with the layout of a case file (``base`` a shipped base such as
-    "base.toml", or one in ``folder``; a relative ``mesh.file`` is found from ``folder``)."""
+    """A case built from a table with the layout of a case file (``base`` a file in ``folder``; a relative
+    ``mesh.file`` is found from ``folder``)."""
     data = dict(table)
     base = data.pop("base", None)
     if base is not None:
         found = next((p for p in (Path(folder) / base, config.CASES_DIR / base) if p.is_file()), None)
         if found is None:
             raise CaseError(f"base = {base!r}: no such file in {folder} or {config.CASES_DIR}")
-        data = config._merged(config.read_table(found), data)
+        data = merged(config.read_table(found), data)
     data.pop("presets", None)
     return config.validate(data, source=str(Path(folder) / "<table>"))
 

@@ -1,8 +1,9 @@
 """Case files: a small, validated TOML format, one file per test, built once into typed objects.
 
-A case is read with :mod:`tomllib`, laid over its base file (``base = "base.toml"``: the settings
-shared by the shipped cases), merged with an optional preset (``[presets.NAME]``, a table of dotted
-overrides) and with command-line overrides (``--set rev.n_discs=100``), then built section by section
+A case is read with :mod:`tomllib`, laid over its base file when it names one (``base = "mine.toml"``),
+merged with an optional preset (``[presets.NAME]``, a table of dotted overrides) and with command-line
+overrides (``--set rev.n_discs=100``), laid over its solver preset (``solver.preset``, cases.solver_preset:
+the numerical settings, in code), then built section by section
 into one frozen :class:`CaseConfig`: the case's own sections (:mod:`cases.sections`) and the other
 packages' settings objects, ``yade_rev.RevSpec``, ``fem.solver.NewtonSettings`` and ``Stepping``, built
 here once (validated by their own classes, without loading YADE). Every problem raises
@@ -27,7 +28,7 @@ Sections (see ``cases/*.toml`` for complete examples)::
     [loading]   axial_strain, n_steps
     [rev]       the fields of yade_rev.RevSpec; [rev.quasi_static] those of QuasiStatic
     [tangent]   kind (forward | central | modified | lagged | secant | elastic), delta, max_dF, step_chord (secant)
-    [solver]    the fields of fem.solver.NewtonSettings; [solver.stepping] those of
+    [solver]    preset (dem | strict) and the fields of fem.solver.NewtonSettings; [solver.stepping] those of
                 fem.solver.Stepping but n_steps (it comes from [loading])
     [pool]      kind (process | inprocess | mpi), workers, dedupe, heterogeneous_seeds, settle_drift, settle_windows
     [output]    checkpoint_every, field_steps or field_strains (the steps whose Gauss-point fields are mapped;
@@ -50,7 +51,8 @@ from typing import Any
 
 from cases.errors import CaseError
 from cases.overrides import parse_override
-from cases.schema import build, check_keys, coerce, dumps, table_of
+from cases.schema import build, check_keys, coerce, dumps, merged, table_of
+from cases.solver_preset import preset_name, preset_table
 from cases.sections import (
     COMPONENTS,
     DIRECT_PATHS,
@@ -93,8 +95,6 @@ __all__ = [
 CASES_DIR = Path(__file__).resolve().parent
 #: What a case name may be (it names the default run folder runs/NAME).
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
-#: Files in cases/ that are bases of the case files, not cases.
-BASE_FILES = ("base.toml",)
 SECTIONS = tuple(
     "name description mesh boundary loading rev tangent solver pool selective output direct material "
     "regularisation presets".split()
@@ -132,6 +132,7 @@ class CaseConfig:
     material: MaterialConfig = field(default_factory=MaterialConfig)
     regularisation: RegularisationConfig = field(default_factory=RegularisationConfig)
     selective: SelectiveConfig = field(default_factory=SelectiveConfig)
+    solver_preset: str = "dem"
     source: str = field(default="", compare=False)
     preset: str | None = field(default=None, compare=False)
 
@@ -186,7 +187,7 @@ class CaseConfig:
 # ----------------------------------------------------------------------------------------------
 def list_cases() -> list[Path]:
     """The case files shipped in cases/."""
-    return sorted(p for p in CASES_DIR.glob("*.toml") if p.name not in BASE_FILES)
+    return sorted(CASES_DIR.glob("*.toml"))
 
 
 def find_case(name_or_file: str) -> Path:
@@ -197,7 +198,7 @@ def find_case(name_or_file: str) -> Path:
             raise CaseError(f"case file {name_or_file!r} does not exist")
         return path
     candidate = CASES_DIR / f"{name_or_file}.toml"
-    if candidate.is_file() and candidate.name not in BASE_FILES:
+    if candidate.is_file():
         return candidate
     known = ", ".join(p.stem for p in list_cases())
     raise CaseError(f"unknown case {name_or_file!r}: expected one of {known} or a path to a .toml file")
@@ -233,17 +234,6 @@ def _flatten(table: dict, prefix: str = "") -> list[tuple[str, Any]]:
     return out
 
 
-def _merged(base: dict, over: dict) -> dict:
-    """``over`` laid on ``base``: tables merge key by key, anything else (lists included) replaces."""
-    out = copy.deepcopy(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merged(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
 def read_table(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     """One case file's table laid over its base file's: ``base`` next to the case file, else in cases/
     (a base may have a base; no presets in a base)."""
@@ -265,11 +255,16 @@ def read_table(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     if base_path in _chain or base_path == path.resolve():
         raise CaseError(f"{path.name}: base = {base!r} includes itself")
     if not base_path.is_file():
+        if base == "base.toml":
+            raise CaseError(
+                f'{path.name}: base = "base.toml": no such file {base_path}; the shipped base is gone, its '
+                'settings are the solver preset\'s (solver.preset): expected no base line'
+            )
         raise CaseError(f"{path.name}: base = {base!r}: no such file {base_path}")
     shared = read_table(base_path, (*_chain, path.resolve()))
     if "presets" in shared:
         raise CaseError(f"{base_path.name}: a base file holds no [presets]: expected them in the case file")
-    return _merged(shared, data)
+    return merged(shared, data)
 
 
 def load_case(
@@ -317,7 +312,7 @@ def _solver_settings(data: dict, loading: LoadingConfig) -> tuple[NewtonSettings
     stepping = _table(solver, "stepping")
     if "n_steps" in stepping:
         raise CaseError("solver.stepping.n_steps: set the number of steps in loading.n_steps")
-    newton = build(NewtonSettings, {k: v for k, v in solver.items() if k != "stepping"}, "solver")
+    newton = build(NewtonSettings, {k: v for k, v in solver.items() if k not in ("stepping", "preset")}, "solver")
     return newton, build(Stepping, stepping, "solver.stepping", n_steps=loading.n_steps)
 
 
@@ -325,6 +320,8 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
     """Check a merged case table and return the CaseConfig (raises CaseError)."""
     check_keys(data, [s for s in SECTIONS if s != "presets"], "")
     _refuse_retired(data)
+    solver_preset = preset_name(data)
+    data = merged(preset_table(solver_preset, data), data)
     raw_bcs = data.get("boundary", [])
     if not isinstance(raw_bcs, list) or not raw_bcs:
         raise CaseError("[[boundary]]: expected at least one boundary condition table")
@@ -346,6 +343,7 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
         material=build(MaterialConfig, _table(data, "material"), "material"),
         regularisation=build(RegularisationConfig, _table(data, "regularisation"), "regularisation"),
         selective=build(SelectiveConfig, _table(data, "selective"), "selective"),
+        solver_preset=solver_preset,
         source=source,
         preset=preset,
     )
@@ -367,7 +365,11 @@ def case_table(case: CaseConfig) -> dict:
         "loading": table_of(case.loading),
         "rev": table_of(case.rev_spec),
         "tangent": table_of(case.tangent),
-        "solver": {**table_of(case.newton), "stepping": table_of(case.stepping, skip=("n_steps",))},
+        "solver": {
+            "preset": case.solver_preset,
+            **table_of(case.newton),
+            "stepping": table_of(case.stepping, skip=("n_steps",)),
+        },
         "pool": table_of(case.pool),
         "output": table_of(case.output),
         "direct": table_of(case.direct),

@@ -35,6 +35,7 @@ from typing import Any
 from cases.config import RETIRED
 from cases.golden import differences, golden_text, resolved_settings
 from cases.schema import toml_value
+from cases.solver_preset import DEFAULT_PRESET, PRESETS, PURPOSE
 from cases.sections import (
     COMPONENTS,
     DIRECT_PATHS,
@@ -100,7 +101,10 @@ SECTIONS = (
     Section(
         "[solver]",
         NewtonSettings,
-        "The defaults suit a smooth material; `cases/base.toml` sets what the shipped cases' DEM stress needs.",
+        "`preset` (string, default `\"dem\"`): the solver preset, one of "
+        + ", ".join(f"`{name}`" for name in PRESETS)
+        + ". The defaults below suit a smooth material; a case's numerical settings come from its solver "
+        "preset ([Solver presets](#solver-presets)), laid under the case file.",
     ),
     Section(
         "[solver.stepping]",
@@ -275,6 +279,7 @@ def page() -> str:
         lines += [f"## `{section.header}`", "", f"{_summary(cls)} (`{cls.__module__}.{cls.__qualname__}`)"]
         lines += ["", section.note, ""] if section.note else [""]
         _table(lines, rows(section))
+    lines += solver_preset_lines()
     lines += [
         "## `[presets.NAME]`",
         "",
@@ -291,6 +296,26 @@ def page() -> str:
         *(f"| `{key}` | {_cell(why)} |" for key, why in RETIRED.items()),
     ]
     return "\n".join(lines) + "\n"
+
+
+def solver_preset_lines() -> list[str]:
+    """The page's table of the solver presets: every key, its value in each preset, and why."""
+    names = list(PRESETS)
+    lines = [
+        "## Solver presets",
+        "",
+        "`solver.preset` names the numerical settings laid under a case file (cases/solver_preset.py); a "
+        "key the case file, its preset or `--set` gives wins. "
+        + " ".join(f"`{name}`: {PURPOSE[name]}." for name in names),
+        "",
+        "| Key | " + " | ".join(f"`{name}`" for name in names) + " | Why |",
+        "|---|" + "---|" * len(names) + "---|",
+    ]
+    values = {name: {v.key: v.value for v in PRESETS[name]} for name in names}
+    for value in PRESETS[DEFAULT_PRESET]:
+        cells = " | ".join(f"`{toml_value(values[name][value.key])}`" for name in names)
+        lines.append(f"| `{value.key}` | {cells} | {_cell(value.reason)} |")
+    return [*lines, ""]
 
 
 # ----------------------------------------------------------------------------------------------

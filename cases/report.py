@@ -52,6 +52,9 @@ def run_numbers(folder: Path, run: RunData | None = None) -> dict:
             numbers["newton_max"] = float(np.max(iterations[1:]))
         kept = run.column("noise_floor")
         numbers["kept"] = int(np.sum(kept[1:])) if kept is not None else 0
+        residual = run.column("residual")
+        if residual is not None and len(residual) > 1:
+            numbers["worst_residual"] = float(np.nanmax(residual[1:]))
         numbers.update(stabilised_steps(run))
     if (folder / "direct.h5").is_file():
         import h5py
@@ -79,12 +82,13 @@ class Entry:
 
     def cost(self) -> str:
         """The cost cells of the table: wall time, REV runs, Newton iterates per step (median, max) and
-        the steps that kept their best iterate after a stall."""
+        the steps that kept their best iterate after a stall (the worst committed residual)."""
         n = self.numbers
         return (
             f"{_fmt(n.get('wall_time'), 4)} (+{_fmt(n.get('direct_wall_time'), 3)} direct) | "
             f"{int(n.get('rev_runs', 0))} (+{int(n.get('saved_runs', 0))}) | "
-            f"{_fmt(n.get('newton_median'), 3)}, {_fmt(n.get('newton_max'), 3)} | {int(n.get('kept', 0))}"
+            f"{_fmt(n.get('newton_median'), 3)}, {_fmt(n.get('newton_max'), 3)} | {int(n.get('kept', 0))} "
+            f"({_fmt(n.get('worst_residual'), 2)})"
         )
 
 
@@ -186,7 +190,7 @@ def table_rows(entries: dict[str, Entry]) -> list[str]:
             references.setdefault(e.case.direct.path, e.curves["direct"])
     rows = [
         "| case | measured | FEM x DEM | direct DEM | deviation up to peak | wall time (s) | REV runs (+shared) "
-        "| Newton per step (median, max) | best iterate kept |",
+        "| Newton per step (median, max) | best iterate kept (worst residual) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for e in entries.values():

@@ -178,6 +178,26 @@ def deviation(fem: Curve, ref: Curve) -> dict:
     }
 
 
+def convergence(run: RunData, tolerance: float) -> dict:
+    """How well a run's committed steps balance: the worst true residual (run.h5 ``residual``: a stabilised
+    step's without its springs), the number of steps committed above ``tolerance`` (kept at their best
+    iterate) and the largest share of a step's work its stabilising springs did (0 without any)."""
+    residual = run.column("residual")
+    if residual is None or run.n_records < 2:
+        return {}
+    committed = residual[1:]
+    springs, work = run.column("stabilising_work"), run.column("work")
+    share = 0.0
+    if springs is not None and work is not None and np.nansum(springs[1:]) > 0:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = float(np.nanmax(np.abs(springs[1:]) / np.abs(work[1:])))
+    return {
+        "worst_residual": float(np.nanmax(committed)),
+        "above_tolerance": int(np.sum(committed > tolerance)),
+        "stabilising_step_share": share,
+    }
+
+
 def stabilised_steps(run: RunData, work: ndarray | None = None) -> dict:
     """The stabilised steps of a run (fem.NewtonSettings.stabilisation): how many, their largest relative
     stabilising force, and the springs' work as a share of the run's work (sum of |f_int . du| over its

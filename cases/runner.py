@@ -24,7 +24,7 @@ from cases.errors import CaseError, RunFolderError
 from cases.gauss_points import GAUSS_FILE, element_fields, write_gauss_xdmf
 from cases.mechanics import shear_strain
 from cases.provenance import run_provenance
-from cases.results import stabilised_steps
+from cases.results import convergence, stabilised_steps
 from cases.run_folder import (
     CONFIG,
     RUN_FILES,
@@ -151,8 +151,16 @@ def _check_choices(case: CaseConfig, direct_only: bool, with_direct: bool) -> No
         raise CaseError(f"--direct-dem with material.kind = {case.material.kind!r}: the direct DEM is the REVs'")
 
 
-def _log_stabilised(run) -> None:
-    """One line on the run's stabilised steps, when it has any (fem.NewtonSettings.stabilisation)."""
+def _log_convergence(run, case: CaseConfig) -> None:
+    """One line on how well the committed steps balance, and one on the stabilised steps when there are
+    any (fem.NewtonSettings.stabilisation)."""
+    balance = convergence(run, case.newton.residual_tolerance)
+    if balance:
+        logger.info(
+            "committed steps: worst residual %.2e (tolerance %.0e), %d above the tolerance, largest "
+            "stabilising share of a step's work %.2g %%", balance["worst_residual"], case.newton.residual_tolerance,
+            balance["above_tolerance"], 100 * balance["stabilising_step_share"],
+        )  # fmt: skip
     numbers = stabilised_steps(run)
     if numbers:
         logger.warning(
@@ -298,9 +306,9 @@ def _two_scale(case: CaseConfig, mesh, stage: Path, *, resume: bool, cache_dir, 
                 getattr(state, "load_factor", float("nan")),
                 error,
             )
-            _log_stabilised(recorder.data)
+            _log_convergence(recorder.data, case)
             return recorder.data
-        _log_stabilised(recorder.data)
+        _log_convergence(recorder.data, case)
         output = finish_run(recorder, result)
         total = output.material_stats["total"]
         logger.info(

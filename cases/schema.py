@@ -11,6 +11,7 @@ value is None are left out, so they must default to None), and :func:`dumps` wri
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import types
@@ -118,6 +119,17 @@ def build(cls: type, data: Any, where: str, **fixed: Any) -> Any:
     except (FemError, RevError, ValueError, TypeError) as exc:
         # Another package's own validation: its message names the field and the expected value.
         raise CaseError(f"[{where}] {exc}") from exc
+
+
+def merged(base: dict, over: dict) -> dict:
+    """``over`` laid on ``base``: tables merge key by key, anything else (lists included) replaces."""
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merged(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
 
 
 def positive(value: float | int, where: str, *, strict: bool = True) -> None:

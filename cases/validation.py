@@ -201,7 +201,8 @@ def run_summary(folder: Path) -> dict:
     case = run_case_of(folder)
     fem = curves_of(folder, case, run=run)["fem"]
     peak, at = fem.peak()
-    keys = ("status", "steps", "wall_time", "rev_runs", "saved_runs", "newton_median", "newton_max", "kept")
+    keys = ("status", "steps", "wall_time", "rev_runs", "saved_runs", "newton_median", "newton_max", "kept",
+            "worst_residual")
     numbers = run_numbers(folder, run)
     return {
         **{k: numbers.get(k) for k in keys},
@@ -222,11 +223,11 @@ def summary_row(case, n: dict) -> list[str]:
     stabilised = f"{n['stabilised']} (springs: {share:.3g} % of the work)" if n["stabilised"] else "0"
     return [
         "| mesh | status | axial strain reached | steps | wall time of the steps (s) | REV runs (+shared) "
-        "| Newton per step (median, max) | best iterate kept | stabilised steps | peak q/p' (at eps_a) |",
+        "| Newton per step (median, max) | best iterate kept (worst residual) | stabilised steps | peak q/p' (at eps_a) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         f"| {mesh} | {n['status']} | {100 * n['eps_reached']:.3g} % of {100 * asked:.3g} % | {n['steps']} | "
         f"{n['wall_time']:.0f} | {n['rev_runs']:.0f} (+{n['saved_runs']:.0f}) | {n['newton_median']:.0f}, "
-        f"{n['newton_max']:.0f} | {n['kept']} | {stabilised} | {n['peak']:.3f} ({n['peak_eps']:.2g}) |",
+        f"{n['newton_max']:.0f} | {n['kept']} ({n.get('worst_residual') or float('nan'):.2g}) | {stabilised} | {n['peak']:.3f} ({n['peak_eps']:.2g}) |",
     ]
 
 

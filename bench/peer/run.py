@@ -33,7 +33,7 @@ PYTHON = "/usr/bin/python3"
 CASES = {"lubricated": "biaxial-drained-lubricated", "rough": "biaxial-drained-rough"}
 # Our side's settings; "peer-rate": the peer's shear2D applies an increment in max(1e5 max|dE|, 2) steps
 # and never relaxes; "peer-rate-relaxed": that loading rate followed by a relaxation; "relaxed": our rate
-# followed by yade_rev's default relaxation (the shipped cases do not relax: cases/base.toml);
+# followed by yade_rev's default relaxation (the shipped cases do not relax: the solver preset);
 # "fixed-steps": the load steps the peer takes (1e-3, cut only when they fail; the rough case otherwise
 # sizes them by its worst point, solver.stepping.target_dF); "elastic": the peer's tangent is
 # utils.getStressAndTangent, the contact stiffness. "peer-rate-unsettled": the peer's rate without the rough

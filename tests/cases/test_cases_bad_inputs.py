@@ -18,7 +18,6 @@ CASE = (ROOT / "cases" / "oedometer.toml").read_text()
 
 def _files(folder: Path) -> dict[str, bytes]:
     """Every file below ``folder`` with its name (to write the inputs a bad case needs)."""
-    base = (ROOT / "cases" / "base.toml").read_text()
     files = {
         "bad-utf8.toml": b'name = "x\xff"\n',
         "not-toml.toml": b"name = [\n",
@@ -32,7 +31,6 @@ def _files(folder: Path) -> dict[str, bytes]:
             "[loading]", '[[boundary]]\nset = "middle"\nfix = "x"\n\n[loading]', 1
         ).encode(),
         "bad-base.toml": b'base = "nowhere.toml"\nname = "x"\n',
-        "base.toml": base.encode(),
         "table-utf8.table": b'case\n"oedometer"\xff\n',
         "table-columns.table": b'case preset\n"oedometer"\n',
         "table-literal.table": b"case\noedometer\n",

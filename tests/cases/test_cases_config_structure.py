@@ -1,4 +1,4 @@
-"""The typed case: built once, its shared base file, validation without loading YADE (the resolved
+"""The typed case: built once, its solver preset, validation without loading YADE (the resolved
 settings of the shipped cases: test_cases_resolved_settings.py)."""
 
 from __future__ import annotations
@@ -10,14 +10,23 @@ from pathlib import Path
 
 import pytest
 
-from cases.config import CaseError, list_cases, load_case
+from cases.config import CaseError, config_text, list_cases, load_case
+from cases.solver_preset import DEFAULT_PRESET, PRESETS
 from cases.runner import material_options
 from fem.solver import NewtonSettings, Stepping
 from tests.cases.helpers import ROOT
 from yade_rev.spec import RevSpec
 
-#: The four cases of the paper, which share base.toml.
-PAPER = ("oedometer", "biaxial-drained-lubricated", "biaxial-drained-rough", "biaxial-undrained")
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+CASE = '\n[[boundary]]\nset = "top"\nplaten = "y"\n[[boundary]]\nset = "bottom"\nfix = "xy"\n'
+
+
+#: The sections and keys a solver preset holds: a shipped case file sets none of them.
+NUMERICAL = {value.key for preset in PRESETS.values() for value in preset}
 
 
 def test_the_case_holds_the_built_objects_once():
@@ -27,28 +36,56 @@ def test_the_case_holds_the_built_objects_once():
     assert not hasattr(case, "raw") and not hasattr(case, "solver")
 
 
-def test_the_shared_block_lives_in_the_base_file():
-    """The four case files name base.toml; it is not a case; the cases set no rev, and none of base.toml's
-    tangent and pool settings (the rough case adds its settling of collapsing REVs and the step chord)."""
-    assert "base" not in [p.stem for p in list_cases()]
-    base = tomllib.loads((ROOT / "cases" / "base.toml").read_text())
-    for name in PAPER:
-        text = (ROOT / "cases" / f"{name}.toml").read_text()
-        assert 'base = "base.toml"' in text
-        assert "[rev]" not in text, f"{name}.toml repeats [rev]"
-        for section in ("tangent", "pool"):
-            repeated = set(tomllib.loads(text).get(section, {})) & set(base[section])
-            assert not repeated, f"{name}.toml repeats base.toml's {section} settings {sorted(repeated)}"
-    with pytest.raises(CaseError, match="unknown case 'base'"):
-        load_case("base")
+def _dotted(table: dict, prefix: str = "") -> set[str]:
+    keys: set[str] = set()
+    for key, value in table.items():
+        keys |= _dotted(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}"}
+    return keys
 
 
-def _write(path: Path, text: str) -> Path:
-    path.write_text(text)
-    return path
+@pytest.mark.parametrize("path", list_cases(), ids=lambda p: p.stem)
+def test_a_shipped_case_file_holds_no_numerical_solver_setting(path):
+    """Neither the file nor its presets set a key of the solver presets, any [tangent] or [solver] key
+    (solver.preset aside) or a base file: the numerics are the preset's."""
+    table = tomllib.loads(path.read_text())
+    keys = _dotted({k: v for k, v in table.items() if k != "presets"})
+    for preset in table.get("presets", {}).values():
+        keys |= {k for k in _dotted(preset)}
+    numerical = {k for k in keys if k in NUMERICAL or k.split(".")[0] in ("tangent", "solver")} - {"solver.preset"}
+    assert not numerical, f"{path.name} sets {sorted(numerical)}"
+    assert "base" not in table
 
 
-CASE = '\n[[boundary]]\nset = "top"\nplaten = "y"\n[[boundary]]\nset = "bottom"\nfix = "xy"\n'
+def test_a_case_file_without_base_gets_the_preset_and_config_toml_records_it(tmp_path):
+    """The solver of a bare case file is the default preset's, not the classes' defaults; strict tightens the
+    tolerance; an unknown preset is refused naming the choices; config.toml names the preset."""
+    bare = load_case(_write(tmp_path / "c.toml", CASE))
+    assert bare.solver_preset == DEFAULT_PRESET and bare.tangent.kind == "secant"
+    assert bare.newton.residual_tolerance == 1e-2 and bare.stepping.max_cuts == 6
+    assert bare.rev_spec.quasi_static.max_relax_steps == 0 and bare.pool.settle_windows == 10
+    shipped = load_case("biaxial-drained-rough")
+    assert (shipped.tangent, shipped.newton, shipped.pool.settle_drift) == (
+        bare.tangent, bare.newton, bare.pool.settle_drift
+    )
+    strict = load_case(tmp_path / "c.toml", overrides=["solver.preset=strict"])
+    assert strict.newton.residual_tolerance == pytest.approx(1e-3) and strict.tangent == bare.tangent
+    assert 'preset = "strict"' in config_text(strict)
+    with pytest.raises(CaseError, match=r"solver.preset = 'fast': expected one of dem, strict"):
+        load_case(tmp_path / "c.toml", overrides=["solver.preset=fast"])
+    # A key the case gives wins over the preset's; min_increment drops the preset's max_cuts.
+    own = load_case(tmp_path / "c.toml", overrides=["solver.stepping.min_increment=0.01", "solver.max_iterations=7"])
+    assert own.stepping.max_cuts is None and own.stepping.smallest_increment == 0.01
+    assert own.newton.max_iterations == 7
+    # Another tangent takes the rest of the preset as it is.
+    forward = load_case(tmp_path / "c.toml", overrides=['tangent.kind="forward"'])
+    assert forward.tangent.kind == "forward" and forward.tangent.step_chord is False
+
+
+def test_the_retired_shipped_base_is_refused_with_the_reason(tmp_path):
+    with pytest.raises(CaseError, match=r"the shipped base is gone.*solver.preset"):
+        load_case(_write(tmp_path / "c.toml", 'base = "base.toml"\n' + CASE))
+
+
 
 
 def test_a_case_file_overrides_its_base_key_by_key(tmp_path):

@@ -41,11 +41,13 @@ def test_a_stopped_run_returns_its_folder(tmp_path):
 
 def test_a_case_from_a_table(tmp_path):
     shipped = api.load_case("oedometer")
-    table = {"base": "base.toml", "name": "from-a-table", "mesh": {"nx": 1, "ny": 1}}
+    (tmp_path / "shared.toml").write_text("[rev]\nn_discs = 60\n")
+    table = {"base": "shared.toml", "name": "from-a-table", "mesh": {"nx": 1, "ny": 1}}
     table["boundary"] = [{"set": "bottom", "fix": "y"}, {"set": "top", "platen": "y"}]
     table["boundary"] += [{"set": "right", "periodic": "left"}]
     case = api.case_from_table(table, folder=tmp_path)
-    assert case.name == "from-a-table" and case.mesh.nx == 1 and case.rev_spec == shipped.rev_spec
+    assert case.name == "from-a-table" and case.mesh.nx == 1 and case.rev_spec.n_discs == 60
+    assert case.newton == shipped.newton and case.solver_preset == "dem"
     with pytest.raises(CaseError, match=r"nowhere\.toml"):
         api.case_from_table({**table, "base": "nowhere.toml"})
     with pytest.raises(CaseError, match="not a run folder"):

@@ -29,7 +29,7 @@ from tests.coupling.tolerances import (
     UNDRAINED_RUNS,
 )
 
-#: The rough-platen case's Newton settings (cases/base.toml and biaxial-drained-rough.toml).
+#: The rough-platen case's Newton settings (as its case file had them before the solver preset).
 ROUGH = NewtonSettings(
     residual_tolerance=1e-2, criterion="residual", max_iterations=20, predictor="tangent", tangent_on_demand=True,
     line_search=True, line_search_rule="residual", acceptable_residual=2e-2, stall_iterations=4, trust_radius=4.5e-3,
