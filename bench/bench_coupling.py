@@ -22,12 +22,12 @@ import time
 
 import numpy as np
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from yade_rev import Rev, RevSpec, live
 
 
 def one_run(spec, n_points, iterations, workers, increments, tangent):
-    with DemMaterial(spec, n_points, pool="process", workers=workers, tangent=tangent) as material:
+    with DemMaterial(spec, n_points, DemSettings(tangent=tangent), pool="process", workers=workers) as material:
         started = time.perf_counter()
         F = np.tile(np.eye(2), (n_points, 1, 1))
         for step in range(2):

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from yade_rev import RevSpec, live
 
 CAPACITIES = (0, 1, 16)
@@ -32,7 +32,7 @@ INCREMENT = np.array([[0.3e-4, 0.0], [0.0, -1e-4]])
 def one_run(spec: RevSpec, increments: np.ndarray, iterations: int, steps: int) -> tuple[float, object]:
     """Wall time and the material's stats over ``steps`` steps after a first one (not timed)."""
     n_points = len(increments)
-    with DemMaterial(spec, n_points, pool="inprocess", workers=1, tangent="secant") as material:
+    with DemMaterial(spec, n_points, DemSettings(tangent="secant"), pool="inprocess", workers=1) as material:
         F = np.tile(np.eye(2), (n_points, 1, 1))
         material.evaluate(F + increments)  # the secant's first tangent: 5 runs a point, not timed
         material.commit()

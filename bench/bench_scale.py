@@ -53,7 +53,7 @@ def _worker_cpu() -> float:
 
 def child(n_points: int, n_discs: int, iterations: int) -> None:
     """One launch: rank 0 times the evaluations and prints a RESULT line; the other ranks serve."""
-    from coupling import DemMaterial, mpi
+    from coupling import DemMaterial, DemSettings, mpi
     from yade_rev import RevSpec
 
     if not mpi.start():
@@ -61,7 +61,7 @@ def child(n_points: int, n_discs: int, iterations: int) -> None:
     pool = mpi.MpiPool()
     rng = np.random.default_rng(7)
     quantum = 2.0**-40
-    with DemMaterial(RevSpec(n_discs=n_discs, seed=5), n_points, pool=pool, dedupe=False) as material:
+    with DemMaterial(RevSpec(n_discs=n_discs, seed=5), n_points, DemSettings(dedupe=False), pool=pool) as material:
         # Untimed: the elastic tangent at rest restores every point's state once (no REV run), which
         # builds each rank's YADE scene; the first restore costs seconds.
         material.evaluate(np.tile(np.eye(2), (n_points, 1, 1)), tangent=True)

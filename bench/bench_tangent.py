@@ -17,7 +17,7 @@ import logging
 
 import numpy as np
 
-from coupling import DEFAULT_DELTA, DemMaterial
+from coupling import DEFAULT_DELTA, DemMaterial, DemSettings
 from yade_rev import RevSpec
 
 
@@ -32,7 +32,7 @@ def main() -> None:
     dF = np.array([[0.0, 0.0], [0.0, -args.strain]])
     F = (np.eye(2) + dF)[None]
     print(f"{args.discs} discs, increment eps_yy = -{args.strain:g}, default delta = {DEFAULT_DELTA:g}")
-    with DemMaterial(spec, 1, pool="inprocess", tangent="forward") as material:
+    with DemMaterial(spec, 1, DemSettings(tangent="forward"), pool="inprocess") as material:
         offsets = np.linspace(-1e-7, 1e-7, 9)
         stresses = []
         for s in offsets:
@@ -48,7 +48,7 @@ def main() -> None:
     for delta in (1e-7, 1e-6, 1e-5, 1e-4, 1e-3):
         tangents = {}
         for strategy in ("forward", "central"):
-            with DemMaterial(spec, 1, pool="inprocess", tangent=strategy, delta=delta) as material:
+            with DemMaterial(spec, 1, DemSettings(tangent=strategy, delta=delta), pool="inprocess") as material:
                 _, A = material.evaluate(F)
             tangents[strategy] = A[0]
         A = tangents["forward"]

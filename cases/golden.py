@@ -10,7 +10,7 @@ from typing import Any
 
 from cases import build
 from cases.config import CaseConfig, list_cases, load_case, read_table
-from cases.runner import material_options
+from cases.runner import dem_settings, pool_options
 
 
 def entry_name(case: str, preset: str | None) -> str:
@@ -19,8 +19,10 @@ def entry_name(case: str, preset: str | None) -> str:
 
 
 def resolved(case: CaseConfig) -> dict:
-    """Every field of every dataclass ``case`` resolves to, the REV's cache key, and the DemMaterial options
-    the runner gives it for its mesh's Gauss points, as JSON types (tuples as lists)."""
+    """Every field of every dataclass ``case`` resolves to, the REV's cache key, and what the runner gives its
+    coupling.DemMaterial for its mesh's Gauss points (the DemSettings and the pool options), as JSON types
+    (tuples as lists)."""
+    mesh = build.make_mesh(case)
     fields = {f.name: getattr(case, f.name) for f in dataclasses.fields(case) if f.compare}
     table = {
         name: [dataclasses.asdict(v) for v in value] if isinstance(value, tuple) else dataclasses.asdict(value)
@@ -33,9 +35,18 @@ def resolved(case: CaseConfig) -> dict:
         **table,
         "rev_key": case.rev_spec.key(),
         "homogeneous": case.homogeneous,
-        "material_options": material_options(case, build.make_mesh(case).n_gauss_points),
+        "dem_settings": settings_table(dem_settings(case, mesh)),
+        "pool_options": pool_options(case, mesh.n_gauss_points),
     }
     return json.loads(json.dumps(out))
+
+
+def settings_table(settings) -> dict:
+    """A coupling.DemSettings as a table; of its selective settings all but the neighbours (the mesh's)."""
+    table = dataclasses.asdict(settings)
+    if table["selective"] is not None:
+        del table["selective"]["neighbours"]
+    return table
 
 
 def resolved_settings() -> dict[str, dict]:

@@ -19,7 +19,7 @@ import numpy as np
 
 from cases.errors import CaseError
 from cases.inspect_folder import View, case_of, numbers, points, positive, with_checkpoint
-from cases.runner import material_options
+from cases.runner import pool_options
 from coupling.tangent import DEFAULT_DELTA, UNIT_DIRECTIONS
 from yade_rev import RevState, make_rev
 
@@ -27,7 +27,7 @@ from yade_rev import RevState, make_rev
 def revs_of(case, n_gauss_points: int):
     """spec key -> the Rev of that sample (one per seed with pool.heterogeneous_seeds), made when first asked."""
 
-    seeds = material_options(case, n_gauss_points).get("seeds") or [case.rev_spec.seed]
+    seeds = pool_options(case, n_gauss_points).get("seeds") or [case.rev_spec.seed]
     specs = {spec.key(): spec for spec in (dataclasses.replace(case.rev_spec, seed=seed) for seed in set(seeds))}
     made: dict = {}
 

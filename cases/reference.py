@@ -7,8 +7,8 @@ attribute docstring, the string right under it, which opens with its unit in bra
 :func:`page` turns them into docs/reference/settings.md, one table per section in the order of a case file.
 
 :func:`resolved_settings` is every setting each shipped case (and each of its presets) resolves to, with the
-options the runner gives coupling.DemMaterial: the golden file of tests/cases, which a change of a default or
-of a case file must update on purpose. :func:`differences` names what changed.
+DemSettings and pool options the runner gives coupling.DemMaterial: the golden file of tests/cases, which a change
+of a default or of a case file must update on purpose. :func:`differences` names what changed.
 
     python3 -m cases.reference                    # writes docs/reference/settings.md (make reference)
     python3 -m cases.reference --check            # exits 1 when that page is not what the code gives
@@ -55,7 +55,7 @@ from cases.sections import (
     SelectiveConfig,
     TangentConfig,
 )
-from coupling.material import DemMaterial
+from coupling.settings import DemSettings
 from coupling.tangent import DEFAULT_DELTA
 from fem.settings import CRITERIA, LINE_SEARCH_RULES, PREDICTORS, RESIDUAL_NORMS, NewtonSettings, Stepping
 from yade_rev.spec import ENGINES, KNOWN_EFFECTS, QuasiStatic, RevSpec
@@ -142,11 +142,10 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (RegularisationConfig, "kind"): REGULARISATIONS,
 }
 
-_material_defaults = inspect.signature(DemMaterial).parameters
-#: What an unset key means where the case leaves the value to coupling.DemMaterial.
+#: What an unset key means where the case leaves the value to coupling.DemSettings.
 UNSET_MEANS: dict[tuple[type, str], Any] = {
     (TangentConfig, "delta"): DEFAULT_DELTA,
-    (TangentConfig, "max_dF"): _material_defaults["max_increment"].default,
+    (TangentConfig, "max_dF"): DemSettings().max_increment,
 }
 
 TOP_LEVEL = (

@@ -41,6 +41,7 @@ from coupling.errors import RunFileError
 from coupling.history_table import HISTORY_CSV, write_history_csv
 from coupling.run import finish_run, material_arguments, open_run, solve_run
 from coupling.selective import SelectiveSettings, neighbours_of
+from coupling.settings import DemSettings
 from fem.errors import ConvergenceError
 from fem.output import write_xdmf
 
@@ -216,26 +217,32 @@ def stop_report(run) -> str | None:
     return f"the run stopped after step {int(steps[-1])} at load factor {float(lambdas[-1]):.4g} of 1: {reason}"
 
 
-def material_options(case: CaseConfig, n_gauss_points: int) -> dict:
-    """The keyword arguments of coupling.DemMaterial a case asks for (besides spec, cache and resume)."""
-    options = {
-        "tangent": case.tangent.kind,
-        "delta": case.tangent.delta,
-        "pool": case.pool.kind,
-        "workers": case.pool.workers,
-        "dedupe": case.pool.dedupe,
-    }
+def dem_settings(case: CaseConfig, mesh=None) -> DemSettings:
+    """The numerical settings of the case's coupling.DemMaterial: [tangent], of [pool] dedupe and the settling,
+    the drift floor where [solver] reads it; with [selective] enabled, its settings, each Gauss point's
+    neighbours those of ``mesh`` (the case's own when not given)."""
+    options = {} if case.tangent.max_dF is None else {"max_increment": case.tangent.max_dF}
+    if case.selective.enabled:  # its neighbours (woken together) are the mesh's
+        options["selective"] = selective_settings(case, build.make_mesh(case) if mesh is None else mesh)
+    return DemSettings(
+        tangent=case.tangent.kind,
+        delta=case.tangent.delta,
+        step_chord=case.tangent.step_chord,
+        dedupe=case.pool.dedupe,
+        # the floor floor_acceptance reads, for REVs that do not relax
+        drift_floor=case.newton.floor_acceptance is not None and not case.rev_spec.quasi_static.relaxes,
+        settle_drift=case.pool.settle_drift,
+        settle_windows=case.pool.settle_windows,
+        **options,
+    )
+
+
+def pool_options(case: CaseConfig, n_gauss_points: int) -> dict:
+    """The keyword arguments of coupling.DemMaterial that say where the case's REVs run (pool, workers) and
+    from which samples they start (seeds, one per Gauss point with pool.heterogeneous_seeds)."""
+    options = {"pool": case.pool.kind, "workers": case.pool.workers}
     if case.pool.heterogeneous_seeds:
         options["seeds"] = [case.rev_spec.seed + g for g in range(n_gauss_points)]
-    if case.tangent.max_dF is not None:
-        options["max_increment"] = case.tangent.max_dF
-    if case.tangent.step_chord:
-        options["step_chord"] = True
-    if case.newton.floor_acceptance is not None and not case.rev_spec.quasi_static.relaxes:
-        options["drift_floor"] = True  # the floor floor_acceptance reads, for REVs that do not relax
-    if case.pool.settle_drift > 0:
-        options["settle_drift"] = case.pool.settle_drift
-        options["settle_windows"] = case.pool.settle_windows
     return options
 
 
@@ -246,12 +253,10 @@ def make_material(
     elastic check (cases.elastic, ``material.kind = "elastic"``: no YADE)."""
     if case.material.kind == "elastic":
         return ElasticCheck(case, n_gauss_points)
-    options = material_options(case, n_gauss_points)
-    if case.selective.enabled:  # its neighbours (woken together) are the mesh's
-        options["selective"] = selective_settings(case, build.make_mesh(case))
+    options = pool_options(case, n_gauss_points)
     if resume_from is not None:
         options.update(material_arguments(resume_from, trust=trust_states))
-    return coupling.DemMaterial(case.rev_spec, n_gauss_points, cache_dir=cache_dir, **options)
+    return coupling.DemMaterial(case.rev_spec, n_gauss_points, dem_settings(case), cache_dir=cache_dir, **options)
 
 
 def selective_settings(case: CaseConfig, mesh) -> SelectiveSettings:

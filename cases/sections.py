@@ -168,7 +168,7 @@ class LoadingConfig:
 
 @dataclass(frozen=True)
 class TangentConfig:
-    """The DEM material's tangent (coupling.DemMaterial's tangent, delta) and its |dF| guard."""
+    """The DEM material's tangent (coupling.DemSettings' tangent, delta) and its |dF| guard."""
 
     kind: str = "forward"
     """How the REVs' tangent is measured: forward or central differences of F, modified (forward at a step's
@@ -177,10 +177,10 @@ class TangentConfig:
     delta: float | None = None
     """[- (entry of F)] The perturbation of F of the finite-difference tangents; unset: coupling's default."""
     max_dF: float | None = None
-    """[- (entry of F)] The largest |dF| entry one Newton iterate may ask of a Gauss point (coupling.DemMaterial's
+    """[- (entry of F)] The largest |dF| entry one Newton iterate may ask of a Gauss point (coupling.DemSettings'
     max_increment; unset: its default): beyond it the iterate is refused before any REV run."""
     step_chord: bool = False
-    """"secant" only: after each step the held tangent is updated once more by the step's chord (coupling.DemMaterial's
+    """"secant" only: after each step the held tangent is updated once more by the step's chord (coupling.DemSettings'
     step_chord), so that the next step's predictor uses the last step's response."""
 
     def __post_init__(self) -> None:
@@ -210,7 +210,7 @@ class PoolConfig:
     every point from the spec's one."""
     settle_drift: float = 0.0
     """[- (fraction of |P|)] REVs that do not relax: a committed state drifting at rest by more than this fraction
-    of its |P| runs on at its fixed F before the next step (coupling.DemMaterial's settle_drift); 0: never."""
+    of its |P| runs on at its fixed F before the next step (coupling.DemSettings' settle_drift); 0: never."""
     settle_windows: int = 1
     """[windows of rev.quasi_static.min_steps] The most windows a settling runs on, stopping after the first
     that drifts by less."""

@@ -15,14 +15,15 @@ import time
 import numpy as np
 
 from coupling import tangent as tangents
-from coupling.arguments import check_settings, checked_seeds
+from coupling.arguments import check_n_gauss_points, checked_seeds
 from coupling.errors import CallOrderError, CouplingSettingsError, WorkerError
 from coupling.held_tangent import HeldTangent
 from coupling.identity import SNAP_TOLERANCE, StateIdentity
 from coupling.pools import Pool, make_pool, points_by_worker
 from coupling.protocol import CallStats, Evaluate, MaterialStats, Setup
 from coupling.recovery import Recovery
-from coupling.selective import Selective, SelectiveSettings
+from coupling.selective import Selective
+from coupling.settings import DemSettings
 from fem.errors import MaterialFailure
 from yade_rev import limit_blas_threads, micro
 
@@ -32,94 +33,43 @@ log = logging.getLogger(__name__)
 class DemMaterial:
     """The DEM constitutive module (a ``fem`` Material): one REV state per Gauss point.
 
-    spec: a ``yade_rev.RevSpec``; n_gauss_points: number of points (element-major, as fem numbers
-    them); tangent: "forward" (paper eq. 6, default), "central", "modified" (forward perturbation
-    at the first tangent of a step only), "lagged" (the forward tangent of a step reused, predictor
-    included, through the next tangent.LAGGED_STEPS - 1 steps; a step cut drops it), "secant" (a
-    forward tangent measured once, then updated by Broyden's rule from every evaluation's increment and
-    stress, across steps; a step cut drops it), or "elastic" (YADE's contact stiffness, no extra run);
-    delta: perturbation of F for the finite-difference tangents; pool: "process", "inprocess", "mpi",
-    or a ready Pool; seeds: one REV seed per Gauss point for a heterogeneous field (default: all points
-    start from the spec's sample); dedupe: identical (state, increment) pairs run once;
-    tangent_memory: a checkpoint's ``material`` arrays (``tangent_memory()``), to resume bitwise.
-
-    increment_quantum: increments of F are rounded to multiples of this power of two before they reach the REVs
-    (default 2^-40, about 1e-12, far below the DEM stress noise of ~1e-4), so Gauss points whose F agree to
-    round-off (every point of a homogeneous test: the FEM computes their F through different shape-function
-    derivatives) receive bitwise-equal increments and share their runs. ``committed_F`` is the FEM's F, so the
-    zero increment of an unchanged iterate stays exactly zero; the REV's own F differs from it by the roundings
-    (<= 2^-41 per step). None turns it off.
-
-    max_increment: the largest |dF| entry a REV is asked to follow in one run. A Newton iterate beyond it (diverging)
-    raises fem's MaterialFailure: the solver cuts the step instead of spending minutes on a meaningless increment.
-
-    rest_tangent: the tangent asked for when every increment is exactly zero (fem's tangent predictor
-    evaluates the committed state itself): "elastic" (default) takes the affine contact stiffness (no run,
-    positive definite); "strategy" perturbs as for any other iterate. A one-sided perturbation of a sample at
-    rest under a deviatoric stress measures one branch of an incrementally non-linear response: nearly zero
-    stiffness in the direction of plastic flow, a nearly singular predictor (measured: a drained biaxial at
-    400 discs asked its REVs for |dF| ~ 0.1 in the second step). An upper bound predicts too little, safely.
-
-    With dedupe, points of equal state key and increment get their first point's answer whichever worker computed
-    them (coupling.identity: YADE's rare round-off alternative in one worker split a homogeneous field otherwise).
-    trust_states: accept checkpoint states not signed by this user's key (--trust-states); yade_rev's scene checks
-    apply whatever it says. drift_floor: for a spec without relaxation, each point's ``stress_noise`` is its
-    committed state's drift over min_steps at dF = 0 (one more run per committed state and step, coupling.store),
-    read by fem.NewtonSettings.floor_acceptance; otherwise the relaxation's noise (0 without relaxation).
-    settle_drift: > 0 (a spec without relaxation), a committed state whose drift exceeds this fraction of its
-    largest |P| entry runs on at its fixed F (the drift run's end becomes the committed state) before the
-    step's trials start from it: a collapsing REV does part of its collapse at rest instead of in Newton's
-    residual (coupling.settling.Settling.settle). 0 (default): never. settle_windows: a settling runs on
-    for up to this many windows of min_steps, while the last window still drifted by more than that (1: one).
-    step_chord: with tangent "secant", each commit makes one more Broyden update of the held tangent, by the
-    step's chord: from the step's start (its zero-increment trial, the settled state's P, else the committed P)
-    to the committed increment and P. The next step's tangent predictor then maps a step's increment with the
-    response of the last whole step, not with the slope of its last small correction (paper-size rough case:
-    a pre-peak step took 2 iterates instead of 3). False (default): the within-step updates only.
-    selective: a coupling.selective.SelectiveSettings; enabled, a Gauss point whose response is linear rests (its
-    stress predicted from its last tangent, no REV run) until its indicator or a verification wakes it.
+    spec: a ``yade_rev.RevSpec``; n_gauss_points: number of points (element-major, as fem numbers them);
+    settings: how stresses and tangents are measured (coupling.settings.DemSettings; None: its defaults).
+    The rest are resources and restored state: pool: "process", "inprocess", "mpi", or a ready Pool, of
+    ``workers`` workers running ``threads`` threads each; seeds: one REV seed per Gauss point for a
+    heterogeneous field (default: all points start from the spec's sample); cache_dir: the REV sample cache.
+    A resume gives a checkpoint's ``states`` (state key per point, bytes per key), ``committed_F`` (the FEM's
+    F at the checkpoint) and ``tangent_memory`` (its ``material`` arrays, ``tangent_memory()``), to continue
+    bitwise; trust_states: accept checkpoint states not signed by this user's key (--trust-states); yade_rev's
+    scene checks apply whatever it says.
     """
 
     def __init__(
         self,
         spec,
         n_gauss_points: int,
+        settings: DemSettings | None = None,
         *,
-        tangent: str = "forward",
-        delta: float | None = None,
         pool: str | Pool = "process",
         workers: int | None = None,
-        dedupe: bool = True,
         seeds: list[int] | np.ndarray | None = None,
         cache_dir=None,
         threads: int = 1,
         states: tuple[dict[int, str], dict[str, bytes]] | None = None,
         committed_F: np.ndarray | None = None,
-        increment_quantum: float | None = 2.0**-40,
-        max_increment: float = 0.05,
-        rest_tangent: str = "elastic",
         trust_states: bool = False,
         tangent_memory: dict[str, np.ndarray] | None = None,
-        drift_floor: bool = False,
-        settle_drift: float = 0.0,
-        settle_windows: int = 1,
-        step_chord: bool = False,
-        selective: SelectiveSettings | None = None,
     ):
-        self.strategy = tangents.check_strategy(tangent)
-        self.delta = float(tangents.DEFAULT_DELTA if delta is None else delta)
-        check_settings(
-            n_gauss_points, self.delta, increment_quantum, max_increment, rest_tangent, settle_drift, settle_windows,
-            self.strategy, step_chord,
-        )  # fmt: skip
+        settings = DemSettings() if settings is None else settings
+        if not isinstance(settings, DemSettings):
+            raise CouplingSettingsError(f"settings must be a coupling.DemSettings or None, got {settings!r}")
+        self.settings = settings
+        self.strategy = settings.tangent
+        self.delta = settings.perturbation
+        self.n_gauss_points = check_n_gauss_points(n_gauss_points)
         # The FEM's small batched linear algebra and the workers' (which inherit it): one BLAS thread.
         limit_blas_threads()
-        self.increment_quantum = increment_quantum
-        self.max_increment = float(max_increment)
-        self.rest_tangent = rest_tangent
         self.spec = spec
-        self.n_gauss_points = int(n_gauss_points)
-        self.dedupe = bool(dedupe)
         self.seeds = seeds = checked_seeds(seeds, self.n_gauss_points)
         self.pool: Pool = make_pool(pool, workers, threads) if isinstance(pool, str) else pool
         self._points = points_by_worker(self.n_gauss_points, self.pool.n_workers)
@@ -127,18 +77,17 @@ class DemMaterial:
         if committed_F is not None:
             self.committed_F = np.array(committed_F, dtype=float).reshape(self.n_gauss_points, 2, 2)
         self._no_trial()
-        self._held = HeldTangent(self.strategy, self.n_gauss_points, step_chord, tangent_memory or {})
+        memory = tangent_memory or {}
+        self._held = HeldTangent(self.strategy, self.n_gauss_points, settings.step_chord, memory)
         self.micro = micro.absent(self.n_gauss_points)  # the committed states' micro measures (n_gp,) records
         self.stats = MaterialStats(per_worker=[CallStats() for _ in range(self.pool.n_workers)])
         # Identical points get identical answers across workers (coupling.identity); with dedupe only.
         known_keys = None if states is None else states[0]
-        self.identity = StateIdentity(spec, self.n_gauss_points, seeds, known_keys) if self.dedupe else None
+        self.identity = StateIdentity(spec, self.n_gauss_points, seeds, known_keys) if settings.dedupe else None
         self.trust_states = bool(trust_states)
-        self.drift_floor = bool(drift_floor)
-        self.settle_drift = float(settle_drift)
-        self.settle_windows = int(settle_windows)
+        selective = settings.selective
         on = selective is not None and selective.enabled
-        self.selective = Selective(self.n_gauss_points, selective, max_increment, tangent_memory or {}) if on else None
+        self.selective = Selective(self.n_gauss_points, selective, settings.max_increment, memory) if on else None
         self._setup(cache_dir, threads, states)
 
     def _no_trial(self) -> None:
@@ -165,9 +114,9 @@ class DemMaterial:
                     states=shipped,
                     threads=threads,
                     trust=self.trust_states,
-                    drift_floor=self.drift_floor,
-                    settle_drift=self.settle_drift,
-                    settle_windows=self.settle_windows,
+                    drift_floor=bool(self.settings.drift_floor),
+                    settle_drift=float(self.settings.settle_drift),
+                    settle_windows=int(self.settings.settle_windows),
                 )
             )
         started = time.perf_counter()
@@ -202,7 +151,7 @@ class DemMaterial:
         reusing = self._held.reusing
         # A lagged or secant tangent measured on a loading branch predicts better than the affine one at rest.
         at_rest = (
-            self.rest_tangent == "elastic"
+            self.settings.rest_tangent == "elastic"
             and not np.any(increments)
             and not (reusing and self.strategy in ("lagged", "secant"))
         )
@@ -251,7 +200,7 @@ class DemMaterial:
                 increments=increments[points],
                 offsets=offsets,
                 stiffness=stiffness,
-                dedupe=self.dedupe,
+                dedupe=bool(self.settings.dedupe),
             )
             if len(points)
             else None
@@ -266,20 +215,22 @@ class DemMaterial:
         """dF = F - F_committed (n_gp, 2, 2) on the increment grid; MaterialFailure beyond max_increment."""
         increments = F - self.committed_F
         largest = float(np.abs(increments).max())
-        if not largest <= self.max_increment:
+        limit = float(self.settings.max_increment)
+        if not largest <= limit:
             worst = int(np.abs(increments).reshape(self.n_gauss_points, -1).max(axis=1).argmax())
             raise MaterialFailure(
                 f"Gauss point {worst} was asked for an increment of F with |dF| = {largest:.3g} "
-                f"> max_increment = {self.max_increment:g} (a diverging Newton iterate)"
+                f"> max_increment = {limit:g} (a diverging Newton iterate)"
             )
         return self._on_grid(increments)
 
     def _on_grid(self, increments: np.ndarray) -> np.ndarray:
         """Increments (n_gp, 2, 2) rounded to multiples of increment_quantum."""
-        if self.increment_quantum is not None:
+        quantum = self.settings.increment_quantum
+        if quantum is not None:
             # Exact in binary floating point: a power-of-two scaling and an integer rounding;
             # adding 0.0 turns -0.0 into 0.0, whose bytes differ.
-            increments = np.round(increments / self.increment_quantum) * self.increment_quantum + 0.0
+            increments = np.round(increments / quantum) * quantum + 0.0
         return increments
 
     def _gather(self, replies, n_offsets: int, want_stiffness: bool, run=None):

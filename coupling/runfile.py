@@ -14,7 +14,7 @@ file in the same folder, then a rename) after every converged step and at the en
 - ``history/``: one row per record; row 0 is the reference state (F = I, the initial stress), row k the
   k-th converged step: ``step``, ``load_factor``, ``iterations``, ``residual``, ``energy`` (NaN in row 0),
   ``wall_time``, ``rev_runs``, ``saved_runs``, ``dem_steps``, ``yade_time``, ``switch_time``, ``cuts``,
-  ``settled`` (REV states that ran on at rest, coupling.DemMaterial's settle_drift; NaN in files before it),
+  ``settled`` (REV states that ran on at rest, coupling.DemSettings' settle_drift; NaN in files before it),
   ``noise_floor`` (accepted at its best iterate, see fem.NewtonSettings.acceptable_residual),
   ``residual_floor`` (the floor the REVs' measured stress noise makes, fem.acceptance; NaN in files before
   it), ``floor_converged`` (converged at that floor, fem.NewtonSettings.floor_multiple),

@@ -20,11 +20,11 @@ def test_the_four_paper_cases_are_shipped():
 
 
 def test_the_localising_case_gives_every_gauss_point_its_own_sample():
-    from cases.runner import material_options
+    from cases.runner import pool_options
 
     case = load_case("biaxial-drained-localising")
     assert (case.mesh.nx, case.mesh.ny, case.mesh.height) == (4, 8, 2.0) and case.rev_spec.n_discs == 100
-    seeds = material_options(case, 128)["seeds"]
+    seeds = pool_options(case, 128)["seeds"]
     assert len(set(seeds)) == 128
     coarse = load_case("biaxial-drained-localising", preset="coarse")
     assert (coarse.mesh.nx, coarse.mesh.ny) == (2, 4) and coarse.rev_spec == case.rev_spec
@@ -37,15 +37,15 @@ def test_the_localising_case_gives_every_gauss_point_its_own_sample():
 
 
 def test_the_heterogeneous_cases_measure_the_drift_floor_they_accept_at():
-    from cases.runner import material_options
+    from cases.runner import dem_settings
 
     for name in ("biaxial-drained-rough", "biaxial-drained-localising"):
         case = load_case(name)
-        assert case.newton.floor_acceptance == 3.0 and material_options(case, 16)["drift_floor"] is True
+        assert case.newton.floor_acceptance == 3.0 and dem_settings(case).drift_floor is True
     # A protocol that relaxes measures its noise already; a case without floor_acceptance needs no drift run.
     relaxed = load_case("biaxial-drained-rough", overrides=["rev.quasi_static.max_relax_steps=20000"])
-    assert "drift_floor" not in material_options(relaxed, 16)
-    assert "drift_floor" not in material_options(load_case("biaxial-drained-lubricated"), 16)
+    assert dem_settings(relaxed).drift_floor is False
+    assert dem_settings(load_case("biaxial-drained-lubricated")).drift_floor is False
 
 
 @pytest.mark.parametrize("name", PAPER)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from cases.config import CaseError, list_cases, load_case
-from cases.runner import material_options
+from cases.runner import dem_settings
 from fem.solver import NewtonSettings, Stepping
 from tests.cases.helpers import ROOT
 from yade_rev.spec import RevSpec
@@ -87,28 +87,29 @@ def test_validating_a_case_does_not_load_yade():
 
 
 def test_pool_settle_drift_reaches_the_material_and_is_validated():
-    """[pool] settle_drift goes to coupling.DemMaterial only when set; a value outside [0, 1) is refused."""
-    assert "settle_drift" not in material_options(load_case("biaxial-drained-lubricated"), 16)
-    assert "settle_drift" not in material_options(load_case("biaxial-drained-rough", preset="quick"), 16)
+    """[pool] settle_drift and settle_windows go to coupling.DemSettings as the case gives them (0: no
+    settling); a value outside [0, 1) is refused."""
+    assert dem_settings(load_case("biaxial-drained-lubricated")).settle_drift == 0.0
+    assert dem_settings(load_case("biaxial-drained-rough", preset="quick")).settle_drift == 0.0
     case = load_case("biaxial-drained-lubricated", overrides=["pool.settle_drift=0.03"])
-    assert material_options(case, 16)["settle_drift"] == 0.03
-    assert material_options(load_case("biaxial-drained-localising"), 128)["settle_drift"] == 0.02  # shipped
-    rough = material_options(load_case("biaxial-drained-rough"), 16)  # shipped: up to 10 windows (a collapse)
-    assert (rough["settle_drift"], rough["settle_windows"]) == (1e-3, 10)
+    assert dem_settings(case).settle_drift == 0.03
+    assert dem_settings(load_case("biaxial-drained-localising")).settle_drift == 0.02  # shipped
+    rough = dem_settings(load_case("biaxial-drained-rough"))  # shipped: up to 10 windows (a collapse)
+    assert (rough.settle_drift, rough.settle_windows) == (1e-3, 10)
     with pytest.raises(CaseError, match=r"pool.settle_drift must be a number in \[0, 1\), got 1.5"):
         load_case("biaxial-drained-localising", overrides=["pool.settle_drift=1.5"])
-    assert material_options(case, 16)["settle_windows"] == 1  # the default: one window
+    assert dem_settings(case).settle_windows == 1  # the default: one window
     windows = load_case("biaxial-drained-rough", overrides=["pool.settle_drift=0.03", "pool.settle_windows=8"])
-    assert material_options(windows, 16)["settle_windows"] == 8
+    assert dem_settings(windows).settle_windows == 8
     with pytest.raises(CaseError, match=r"pool.settle_windows = 0: expected a positive number"):
         load_case("biaxial-drained-rough", overrides=["pool.settle_windows=0"])
 
 
 def test_tangent_step_chord_reaches_the_material_only_where_shipped_and_needs_the_secant():
     """[tangent] step_chord: on in the rough case file (both presets), off elsewhere; refused without "secant"."""
-    assert material_options(load_case("biaxial-drained-rough"), 16)["step_chord"] is True
-    assert material_options(load_case("biaxial-drained-rough", preset="quick"), 16)["step_chord"] is True
+    assert dem_settings(load_case("biaxial-drained-rough")).step_chord is True
+    assert dem_settings(load_case("biaxial-drained-rough", preset="quick")).step_chord is True
     for name in ("biaxial-drained-lubricated", "biaxial-undrained", "oedometer", "biaxial-drained-localising"):
-        assert "step_chord" not in material_options(load_case(name), 16), name
+        assert dem_settings(load_case(name)).step_chord is False, name
     with pytest.raises(CaseError, match=r"tangent.step_chord = true needs tangent.kind = 'secant', got 'forward'"):
         load_case("biaxial-drained-rough", overrides=['tangent.kind="forward"'])

@@ -1,8 +1,9 @@
 """Every shipped case, and each of its presets, resolves to the settings of the golden file
 tests/cases/data/resolved-settings.json: every field of every dataclass the case resolves to (mesh,
 boundary conditions, loading, REV and its quasi-static protocol, tangent, Newton, stepping, pool, output,
-direct DEM), the REV's cache key, and the coupling.DemMaterial options the runner gives it. A change of a
-default, of base.toml or of a case file shows here, named by case, preset and key.
+direct DEM), the REV's cache key, and what the runner gives its coupling.DemMaterial (the DemSettings and
+the pool options). A change of a default, of base.toml or of a case file shows here, named by case, preset
+and key.
 
 When the change is meant, regenerate the golden file from the current code and commit it with the change:
 
@@ -50,8 +51,9 @@ def test_the_golden_file_is_what_the_command_writes(golden, now):
 def test_the_golden_holds_every_shipped_case_and_preset(golden):
     assert {"oedometer", "oedometer --preset quick", "biaxial-drained-localising --preset medium"} <= set(golden)
     for entry in golden.values():
-        assert {"rev_spec", "newton", "stepping", "material_options", "rev_key"} <= set(entry)
-        assert "quasi_static" in entry["rev_spec"] and "tangent" in entry["material_options"]
+        assert {"rev_spec", "newton", "stepping", "dem_settings", "pool_options", "rev_key"} <= set(entry)
+        assert "quasi_static" in entry["rev_spec"] and "tangent" in entry["dem_settings"]
+        assert "pool" in entry["pool_options"]
 
 
 def test_the_comparison_reports_any_changed_value_by_case_preset_and_key(golden, now):
@@ -62,7 +64,7 @@ def test_the_comparison_reports_any_changed_value_by_case_preset_and_key(golden,
     quick["stepping"]["min_increment"] = 0.04
     changed["biaxial-undrained"]["rev_spec"]["kappa"] = int(golden["biaxial-undrained"]["rev_spec"]["kappa"])
     changed["biaxial-drained-rough"]["newton"]["new_setting"] = 1
-    del changed["biaxial-drained-rough --preset quick"]["material_options"]["step_chord"]
+    del changed["biaxial-drained-rough --preset quick"]["dem_settings"]["step_chord"]
     changed["oedometer"]["boundary"].pop()
     del changed["biaxial-drained-localising --preset coarse"]
     old = golden["oedometer --preset quick"]["stepping"]["min_increment"]
@@ -70,7 +72,7 @@ def test_the_comparison_reports_any_changed_value_by_case_preset_and_key(golden,
     assert f"oedometer --preset quick: stepping.min_increment = 0.04, the golden file has {old!r}" in diff
     assert "biaxial-undrained: rev_spec.kappa = 1000, the golden file has 1000.0" in diff
     assert "biaxial-drained-rough: newton.new_setting is new (1)" in diff
-    assert "biaxial-drained-rough --preset quick: material_options.step_chord is gone (was True)" in diff
+    assert "biaxial-drained-rough --preset quick: dem_settings.step_chord is gone (was True)" in diff
     assert any(line.startswith("oedometer: boundary[3].") and "is gone" in line for line in diff)
     assert "biaxial-drained-localising --preset coarse: no longer shipped" in diff
     assert settings.differences(golden, now) == []

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from coupling.identity import StateIdentity
 from coupling.keys import state_key
 from coupling.protocol import CallStats, EvaluateReply, StatesReply
@@ -67,7 +67,7 @@ def test_identical_points_get_the_first_points_answer_across_workers():
         _, states = material.export_states()
         assert states == {"k": b"worker 0"}  # the first worker's copy of a shared state
     # Companion: without dedupe each point keeps its worker's answer, and the twins differ by 1e-10.
-    with DemMaterial(spec, 4, pool=_TwoWorkers(1e-10), dedupe=False) as material:
+    with DemMaterial(spec, 4, DemSettings(dedupe=False), pool=_TwoWorkers(1e-10)) as material:
         P, _ = material.evaluate(F)
         assert not np.array_equal(P[1], P[0])
 

@@ -7,8 +7,8 @@ import pickle
 import numpy as np
 import pytest
 
-from coupling import DemMaterial, InProcessPool
-from coupling.errors import ProtocolError
+from coupling import DemMaterial, DemSettings, InProcessPool
+from coupling.errors import CouplingSettingsError, ProtocolError
 from coupling.protocol import Evaluate
 from coupling.store import GaussPointStore
 from fem.errors import MaterialFailure
@@ -16,9 +16,11 @@ from tests.coupling.reproduce import assert_reproduced
 from tests.coupling.tolerances import CHECK_TANGENT, FORWARD_VS_CENTRAL, RELAXATION_DRIFT
 
 
-def _material(spec, cache, n_gp=1, **options):
+def _material(spec, cache, settings=None, n_gp=1, **options):
+    """A DemMaterial of ``n_gp`` points with ``settings`` (a DemSettings; None: its defaults), in process
+    unless ``options`` name another pool."""
     options.setdefault("pool", "inprocess")
-    return DemMaterial(spec, n_gp, cache_dir=cache, **options)
+    return DemMaterial(spec, n_gp, settings, cache_dir=cache, **options)
 
 
 def test_stress_equals_the_rev_driven_directly(small_spec, rev_cache, compression):
@@ -36,9 +38,9 @@ def test_forward_tangent_agrees_with_central_differences(small_spec, rev_cache, 
     F = (np.eye(2) + compression)[None]
     # At delta = 1e-6 forward and central differences differ by the curvature of the response
     # over delta and by the DEM stress noise (tests/coupling/tolerances.py).
-    with _material(small_spec, rev_cache, tangent="forward", delta=1e-6) as forward:
+    with _material(small_spec, rev_cache, DemSettings(tangent="forward", delta=1e-6)) as forward:
         _, A_forward = forward.evaluate(F)
-    with _material(small_spec, rev_cache, tangent="central", delta=1e-6) as central:
+    with _material(small_spec, rev_cache, DemSettings(tangent="central", delta=1e-6)) as central:
         _, A_central = central.evaluate(F)
     scale = np.abs(A_central).max()
     assert np.abs(A_forward - A_central).max() < FORWARD_VS_CENTRAL * scale
@@ -50,7 +52,7 @@ def test_forward_tangent_agrees_with_central_differences(small_spec, rev_cache, 
 def test_tangent_matches_fem_check_tangent(small_spec, rev_cache, compression):
     from fem.tangent_check import check_tangent
 
-    with _material(small_spec, rev_cache, tangent="central", delta=1e-6) as material:
+    with _material(small_spec, rev_cache, DemSettings(tangent="central", delta=1e-6)) as material:
         report = check_tangent(material, (np.eye(2) + compression)[None], step=1.0e-6)
     assert report.max_relative_error < CHECK_TANGENT, report
 
@@ -77,7 +79,7 @@ def test_dedupe_runs_each_distinct_increment_once(small_spec, rev_cache, compres
     F = np.tile(np.eye(2) + compression, (4, 1, 1))
     results = {}
     for dedupe in (True, False):
-        with _material(small_spec, rev_cache, n_gp=4, dedupe=dedupe) as material:
+        with _material(small_spec, rev_cache, DemSettings(dedupe=dedupe), n_gp=4) as material:
             P, A = material.evaluate(F)
             material.commit()
             P2, A2 = material.evaluate(F + compression[None])
@@ -91,7 +93,7 @@ def test_dedupe_runs_each_distinct_increment_once(small_spec, rev_cache, compres
 
 def test_modified_newton_runs_perturbations_once_per_step(small_spec, rev_cache, compression):
     F = (np.eye(2) + compression)[None]
-    with _material(small_spec, rev_cache, tangent="modified") as material:
+    with _material(small_spec, rev_cache, DemSettings(tangent="modified")) as material:
         _, A1 = material.evaluate(F)
         runs = material.stats.total.runs
         _, A2 = material.evaluate(F + 0.5 * compression[None])
@@ -108,7 +110,7 @@ def test_lagged_tangent_serves_the_next_steps_and_the_predictor(small_spec, rev_
     from coupling.tangent import LAGGED_STEPS
 
     F = (np.eye(2) + compression)[None]
-    with _material(small_spec, rev_cache, tangent="lagged") as material:
+    with _material(small_spec, rev_cache, DemSettings(tangent="lagged")) as material:
         _, measured = material.evaluate(F)
         runs = material.stats.total.runs
         assert runs == 5
@@ -134,7 +136,7 @@ def test_secant_tangent_is_measured_once_then_updated_by_every_evaluation(small_
     predictor at rest; forget_tangent (fem's predictor) or a revert (step cut) drops it and the next tangent is
     measured again."""
     F = (np.eye(2) + compression)[None]
-    with _material(small_spec, rev_cache, tangent="secant") as material:
+    with _material(small_spec, rev_cache, DemSettings(tangent="secant")) as material:
         _, measured = material.evaluate(F)
         assert material.stats.total.runs == 5
         P2, _ = material.evaluate(F + 0.5 * compression[None], tangent=False)
@@ -200,10 +202,10 @@ def test_messages_are_small_and_versioned(small_spec, rev_cache, compression):
 
 
 def test_bad_input_is_refused(small_spec, rev_cache):
-    with pytest.raises(ValueError, match="unknown tangent strategy 'broyden'"):
-        _material(small_spec, rev_cache, tangent="broyden")
-    with pytest.raises(ValueError, match="delta must be a positive"):
-        _material(small_spec, rev_cache, delta=-1.0)
+    with pytest.raises(CouplingSettingsError, match="unknown tangent strategy 'broyden'"):
+        DemSettings(tangent="broyden")
+    with pytest.raises(CouplingSettingsError, match="delta must be a positive"):
+        DemSettings(delta=-1.0)
     with pytest.raises(ValueError, match="3 seeds given for 4 Gauss points"):
         _material(small_spec, rev_cache, n_gp=4, seeds=[1, 2, 3])
     with (
@@ -234,10 +236,10 @@ def test_states_export_and_resume_bitwise(small_spec, rev_cache, compression):
 
 def test_elastic_tangent_is_the_affine_upper_bound(small_spec, rev_cache, compression):
     F = (np.eye(2) + compression)[None]
-    with _material(small_spec, rev_cache, tangent="elastic") as elastic:
+    with _material(small_spec, rev_cache, DemSettings(tangent="elastic")) as elastic:
         _, A_elastic = elastic.evaluate(F)
         assert elastic.stats.total.runs == 1, "the elastic tangent needs no extra REV run"
-    with _material(small_spec, rev_cache, tangent="forward") as forward:
+    with _material(small_spec, rev_cache, DemSettings(tangent="forward")) as forward:
         _, A_forward = forward.evaluate(F)
     assert A_elastic.shape == (1, 2, 2, 2, 2) and np.all(np.isfinite(A_elastic))
     # No rearrangement: stiffer than the relaxed response in the normal directions.
@@ -253,7 +255,7 @@ def test_at_rest_tangent_is_the_affine_stiffness_and_runs_no_perturbation(small_
     from yade_rev import Rev, RevState
 
     F = (np.eye(2) + compression)[None]
-    with _material(small_spec, rev_cache, tangent="forward") as material:
+    with _material(small_spec, rev_cache, DemSettings(tangent="forward")) as material:
         P_committed, _ = material.evaluate(F, tangent=False)
         material.commit()
         keys, states = material.export_states()
@@ -305,7 +307,7 @@ def test_drift_floor_reports_the_committed_states_drift_over_min_steps(small_spe
     counts, noises, answers = {}, {}, {}
     for drift_floor in (True, False):
         # The elastic tangent reads the trial's own scene: the drift run must not have replaced it.
-        with _material(spec, rev_cache, tangent="elastic", drift_floor=drift_floor) as material:
+        with _material(spec, rev_cache, DemSettings(tangent="elastic", drift_floor=drift_floor)) as material:
             material.evaluate(F1, tangent=False)
             material.commit()
             answers[drift_floor] = material.evaluate(F1 + compression)
@@ -328,7 +330,7 @@ def test_live_scenes_change_no_bit_of_the_results(small_spec, rev_cache, compres
     try:
         for capacity in (0, 16):
             scenes = live.set_capacity(capacity)
-            with _material(small_spec, rev_cache, n_gp=2, tangent=tangent) as material:
+            with _material(small_spec, rev_cache, DemSettings(tangent=tangent), n_gp=2) as material:
                 results = []
                 for step in (1, 2):
                     for iteration in (1.0, 1.1):

@@ -6,7 +6,7 @@ import h5py
 import numpy as np
 import pytest
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from coupling.recorder import Checkpointable
 from coupling.run import material_arguments, run_two_scale
 from coupling.runfile import FORMAT, read_run
@@ -59,7 +59,8 @@ def test_homogeneous_element_dedupe_quarter_of_the_runs(small_spec, rev_cache):
     )
     outcomes = {}
     for dedupe in (True, False):
-        with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache, dedupe=dedupe) as material:
+        settings = DemSettings(dedupe=dedupe)
+        with DemMaterial(small_spec, 4, settings, pool="inprocess", cache_dir=rev_cache) as material:
             result = solve(Problem(mesh, material, conditions), Stepping(n_steps=2), NewtonSettings())
             outcomes[dedupe] = (result.fields[-1].P, material.stats.total.runs)
     assert_reproduced("P with and without dedupe", outcomes[True][0], outcomes[False][0])
@@ -230,9 +231,8 @@ def test_a_secant_run_resumes_bitwise_with_its_tangent_memory(small_spec, rev_ca
     that path (another residual, other REV runs)."""
 
     def run(out, stepping, **arguments):
-        with DemMaterial(
-            small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", step_chord=step_chord, **arguments
-        ) as m:
+        settings = DemSettings(tangent="secant", step_chord=step_chord)
+        with DemMaterial(small_spec, 4, settings, pool="inprocess", cache_dir=rev_cache, **arguments) as m:
             return run_two_scale(
                 drained_problem(m, small_spec.sigma0), stepping, NEWTON, out, checkpoint_every=2,
                 resume="states" in arguments, config={"case": "secant"},

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from coupling.errors import CouplingSettingsError
 from coupling.run import material_arguments, run_two_scale
 from coupling.selective import SelectiveSettings, neighbours_of
@@ -36,9 +36,14 @@ def _drained(material, sigma0):
     return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
 
 
-def _material(spec, cache, **options):
-    selective = options.pop("selective", SelectiveSettings(enabled=True, verify_fraction=0.25))
-    return DemMaterial(spec, 4, pool="inprocess", cache_dir=cache, selective=selective, **options)
+#: Selective on, a quarter of the resting points verified each step.
+ENABLED = SelectiveSettings(enabled=True, verify_fraction=0.25)
+SELECTIVE = DemSettings(selective=ENABLED)
+
+
+def _material(spec, cache, settings=SELECTIVE):
+    """A DemMaterial of 4 Gauss points in process with ``settings`` (selective on unless they say otherwise)."""
+    return DemMaterial(spec, 4, settings, pool="inprocess", cache_dir=cache)
 
 
 def _F(strain: float) -> np.ndarray:
@@ -77,7 +82,7 @@ def _rest(material) -> float:
 
 
 def test_a_point_rests_after_a_linear_step_and_wakes_when_loaded_beyond_it(small_spec, rev_cache):
-    with _material(small_spec, rev_cache, tangent="forward", dedupe=False) as material:
+    with _material(small_spec, rev_cache, DemSettings(tangent="forward", dedupe=False, selective=ENABLED)) as material:
         selective = material.selective
         _step(material, 5e-4)
         assert selective.active.all()  # the first step: nothing to forecast from
@@ -101,7 +106,7 @@ def test_a_point_rests_after_a_linear_step_and_wakes_when_loaded_beyond_it(small
 def test_a_wrong_prediction_is_caught_and_its_neighbours_woken(small_spec, rev_cache):
     neighbours = ((0, 1), (0, 1), (2,), (3,))
     settings = SelectiveSettings(enabled=True, neighbours=neighbours)
-    with _material(small_spec, rev_cache, selective=settings, dedupe=False) as material:
+    with _material(small_spec, rev_cache, DemSettings(dedupe=False, selective=settings)) as material:
         selective = material.selective
         _step(material, 5e-4)
         strain = _rest(material)
@@ -148,7 +153,8 @@ def test_a_wrong_tangent_is_caught_within_the_solve(small_spec, rev_cache):
 
 
 def _run(spec, cache, out, stepping, selective, **arguments):
-    with DemMaterial(spec, 4, pool="inprocess", cache_dir=cache, selective=selective, **arguments) as material:
+    settings = DemSettings(selective=selective)
+    with DemMaterial(spec, 4, settings, pool="inprocess", cache_dir=cache, **arguments) as material:
         return run_two_scale(
             _drained(material, spec.sigma0),
             stepping,

@@ -1,4 +1,4 @@
-"""Settling a drifting REV (coupling.DemMaterial's settle_drift): a committed state whose stress drifts at rest
+"""Settling a drifting REV (coupling.DemSettings' settle_drift): a committed state whose stress drifts at rest
 by more than settle_drift x |P| is replaced by the end of its drift run before the step's trials start from it.
 
 One Gauss point of a 64-disc REV that does not relax, on the in-process pool: loaded by one increment, it
@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from coupling.errors import CouplingSettingsError
 from yade_rev import Rev, RevState
 
@@ -24,10 +24,8 @@ def loading_spec(small_spec):
 
 def _loaded(spec, cache, settle_drift: float, settle_windows: int = 1) -> DemMaterial:
     """The material after one committed compression increment (its at-rest trial not yet asked)."""
-    material = DemMaterial(
-        spec, 1, pool="inprocess", cache_dir=cache, tangent="secant", settle_drift=settle_drift,
-        settle_windows=settle_windows,
-    )  # fmt: skip
+    settings = DemSettings(tangent="secant", settle_drift=settle_drift, settle_windows=settle_windows)
+    material = DemMaterial(spec, 1, settings, pool="inprocess", cache_dir=cache)
     material.evaluate(np.diag([1.0 + 4e-4, 1.0 - 1e-3])[None], tangent=False)
     material.commit()
     return material
@@ -69,10 +67,10 @@ def _settling(
     committed state (so that it does not depend on the settling settings)."""
     with _loaded(spec, cache, settle_drift=0.0) as plain:
         states, committed_F = plain.export_states(), plain.committed_F.copy()
-    material = DemMaterial(
-        spec, 1, pool="inprocess", cache_dir=cache, tangent="secant", settle_drift=settle_drift,
-        settle_windows=settle_windows, states=states, committed_F=committed_F, drift_floor=drift_floor,
-    )  # fmt: skip
+    settings = DemSettings(
+        tangent="secant", settle_drift=settle_drift, settle_windows=settle_windows, drift_floor=drift_floor
+    )
+    material = DemMaterial(spec, 1, settings, pool="inprocess", cache_dir=cache, states=states, committed_F=committed_F)
     return material, RevState.from_bytes(states[1][states[0][0]])
 
 
@@ -145,11 +143,11 @@ def test_a_settled_state_is_not_settled_again_within_its_step(loading_spec, rev_
         np.testing.assert_array_equal(P_first, P_again)
 
 
-def test_settle_drift_must_be_a_fraction(loading_spec, rev_cache):
+def test_settle_drift_must_be_a_fraction():
     with pytest.raises(CouplingSettingsError, match=r"settle_drift must be finite and >= 0, got -0\.1"):
-        DemMaterial(loading_spec, 1, pool="inprocess", cache_dir=rev_cache, settle_drift=-0.1)
+        DemSettings(settle_drift=-0.1)
     with pytest.raises(CouplingSettingsError, match=r"settle_windows must be an int >= 1, got 0"):
-        DemMaterial(loading_spec, 1, pool="inprocess", cache_dir=rev_cache, settle_windows=0)
+        DemSettings(settle_windows=0)
 
 
 def test_a_run_resumed_from_its_states_settles_as_the_uninterrupted_one(loading_spec, rev_cache):
@@ -160,10 +158,10 @@ def test_a_run_resumed_from_its_states_settles_as_the_uninterrupted_one(loading_
         committed_F = material.committed_F.copy()
         straight, _ = material.evaluate(second, tangent=False)
         assert material.stats.last.settled == 1
+    settings = DemSettings(tangent="secant", settle_drift=1e-12)
     with DemMaterial(
-        loading_spec, 1, pool="inprocess", cache_dir=rev_cache, tangent="secant", settle_drift=1e-12,
-        states=states, committed_F=committed_F,
-    ) as resumed:  # fmt: skip
+        loading_spec, 1, settings, pool="inprocess", cache_dir=rev_cache, states=states, committed_F=committed_F
+    ) as resumed:
         again, _ = resumed.evaluate(second, tangent=False)
         assert resumed.stats.last.settled == 1
     np.testing.assert_array_equal(straight, again)

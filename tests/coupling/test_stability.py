@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from fem.boundary import Dirichlet, IsochoricSide, Periodic, Pressure
 from fem.errors import ConvergenceError, MaterialFailure
 from fem.mesh import rectangle
@@ -65,10 +65,8 @@ def _undrained(material, sigma0: float, strain: float) -> Problem:
 def _solve(
     spec, cache, settings, stepping, tangent, strain=0.02, max_increment=5e-3, delta=None, case=_rough, **options
 ):
-    with DemMaterial(
-        spec, 4, pool="inprocess", cache_dir=cache, tangent=tangent, max_increment=max_increment, delta=delta,
-        **options,
-    ) as material:  # fmt: skip
+    dem = DemSettings(tangent=tangent, max_increment=max_increment, delta=delta, **options)
+    with DemMaterial(spec, 4, dem, pool="inprocess", cache_dir=cache) as material:
         result = solve(case(material, spec.sigma0, strain), stepping, settings)
         return result, material.stats.total.runs
 
@@ -126,9 +124,8 @@ def test_companion_the_settings_of_before_stop_or_pay_far_more_runs(small_spec, 
     Asserted against the shipped settings' runs in the same session: a count does not carry from one machine
     to another."""
     stepping = Stepping(n_steps=10, min_increment=1 / 160)
-    with DemMaterial(
-        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="forward", max_increment=5e-3
-    ) as material:
+    settings = DemSettings(tangent="forward", max_increment=5e-3)
+    with DemMaterial(small_spec, 4, settings, pool="inprocess", cache_dir=rev_cache) as material:
         try:
             solve(_rough(material, small_spec.sigma0, 0.02), stepping, BEFORE)
             completed = True
@@ -197,7 +194,7 @@ def test_a_dense_sample_sheared_undrained_dilates_strongly_and_completes(small_s
 def test_an_absurd_increment_is_refused_before_any_rev_run(small_spec, rev_cache):
     """An iterate asking a Gauss point for |dF| = 0.3 (a diverging Newton direction): the material raises
     MaterialFailure (the solver then shortens or cuts) and no REV runs it, no NaN comes back."""
-    with DemMaterial(small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant") as material:
+    with DemMaterial(small_spec, 4, DemSettings(tangent="secant"), pool="inprocess", cache_dir=rev_cache) as material:
         F = np.repeat(np.eye(2)[None], 4, axis=0)
         F[2] += np.array([[0.0, 0.3], [0.0, -0.3]])
         with pytest.raises(MaterialFailure, match="max_increment"):
@@ -221,9 +218,8 @@ def test_companion_the_settings_of_before_cost_no_less_undrained(small_spec, rev
 @pytest.mark.slow
 def test_companion_without_max_increment_a_rev_runs_the_absurd_increment(small_spec, rev_cache):
     """With the guard lifted the REV is asked to follow |dF| = 0.3: 3e5 loading steps for one iterate."""
-    with DemMaterial(
-        small_spec, 4, pool="inprocess", cache_dir=rev_cache, tangent="secant", max_increment=1.0
-    ) as material:
+    settings = DemSettings(tangent="secant", max_increment=1.0)
+    with DemMaterial(small_spec, 4, settings, pool="inprocess", cache_dir=rev_cache) as material:
         F = np.repeat(np.eye(2)[None], 4, axis=0)
         F[2] += np.array([[0.0, 0.3], [0.0, -0.3]])
         material.evaluate(F, tangent=False)

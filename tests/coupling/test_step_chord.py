@@ -1,4 +1,4 @@
-"""coupling.DemMaterial's step_chord: at each commit the held "secant" tangent is Broyden-updated by the step's
+"""coupling.DemSettings' step_chord: at each commit the held "secant" tangent is Broyden-updated by the step's
 chord, from the step's zero-increment trial to the committed increment and stress, so that the next step's
 tangent predictor maps an increment with the last step's response.
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coupling import DemMaterial
+from coupling import DemMaterial, DemSettings
 from coupling.errors import CouplingSettingsError
 
 INCREMENT = np.diag([4e-4, -1e-3])
@@ -19,9 +19,8 @@ INCREMENT = np.diag([4e-4, -1e-3])
 
 def _after_one_step(spec, cache, step_chord: bool):
     """The held tangent (2, 2, 2, 2) after one committed step, the step's increment dF and change of P (2, 2)."""
-    with DemMaterial(
-        spec, 1, pool="inprocess", cache_dir=cache, tangent="secant", step_chord=step_chord
-    ) as material:  # fmt: skip
+    settings = DemSettings(tangent="secant", step_chord=step_chord)
+    with DemMaterial(spec, 1, settings, pool="inprocess", cache_dir=cache) as material:
         P_start, _ = material.evaluate(np.eye(2)[None], tangent=True)  # the tangent predictor's first iterate
         P_end, measured = material.evaluate((np.eye(2) + INCREMENT)[None], tangent=True)
         material.commit()
@@ -48,8 +47,8 @@ def test_without_step_chord_the_held_tangent_is_the_measured_one_and_misses_the_
     assert mismatch > 1e-3 * np.abs(change).max()  # the tangent at the step's end is not the chord over it
 
 
-def test_step_chord_needs_the_secant_tangent(small_spec, rev_cache):
+def test_step_chord_needs_the_secant_tangent():
     with pytest.raises(CouplingSettingsError, match=r"expected tangent 'secant', got 'forward'"):
-        DemMaterial(small_spec, 1, pool="inprocess", cache_dir=rev_cache, tangent="forward", step_chord=True)
+        DemSettings(tangent="forward", step_chord=True)
     with pytest.raises(CouplingSettingsError, match=r"step_chord must be True or False, got 'yes'"):
-        DemMaterial(small_spec, 1, pool="inprocess", cache_dir=rev_cache, tangent="secant", step_chord="yes")
+        DemSettings(tangent="secant", step_chord="yes")
