@@ -321,6 +321,20 @@ def _solver_settings(data: dict, loading: LoadingConfig) -> tuple[NewtonSettings
     return newton, build(Stepping, stepping, "solver.stepping", n_steps=loading.n_steps)
 
 
+def _check_drift_floor(case: CaseConfig) -> None:
+    """Refuse a noise-floor setting of [solver] that no REV noise feeds: REVs that do not relax measure their
+    noise only with pool.drift_floor."""
+    if case.pool.drift_floor or case.rev_spec.quasi_static.relaxes:
+        return
+    for key in ("floor_acceptance", "floor_multiple"):
+        value = getattr(case.newton, key)
+        if value is not None:
+            raise CaseError(
+                f"solver.{key} = {value!r} reads the REVs' drift floor: set pool.drift_floor = true "
+                "(REVs that do not relax measure no other noise)"
+            )
+
+
 def validate(data: dict, *, source: str = "<table>", preset: str | None = None) -> CaseConfig:
     """Check a merged case table and return the CaseConfig (raises CaseError)."""
     check_keys(data, [s for s in SECTIONS if s != "presets"], "")
@@ -351,6 +365,7 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
     )
     if case.mesh.file is None:  # a mesh file's sets are checked when it is read (cases.build.make_mesh)
         check_boundaries(case.boundary, RECT_SETS)
+    _check_drift_floor(case)
     return case
 
 

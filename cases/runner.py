@@ -218,9 +218,9 @@ def stop_report(run) -> str | None:
 
 
 def dem_settings(case: CaseConfig, mesh=None) -> DemSettings:
-    """The numerical settings of the case's coupling.DemMaterial: [tangent], of [pool] dedupe and the settling,
-    the drift floor where [solver] reads it; with [selective] enabled, its settings, each Gauss point's
-    neighbours those of ``mesh`` (the case's own when not given)."""
+    """The numerical settings of the case's coupling.DemMaterial: [tangent], and of [pool] dedupe, the drift
+    floor and the settling; with [selective] enabled, its settings, each Gauss point's neighbours those of
+    ``mesh`` (the case's own when not given)."""
     options = {} if case.tangent.max_dF is None else {"max_increment": case.tangent.max_dF}
     if case.selective.enabled:  # its neighbours (woken together) are the mesh's
         options["selective"] = selective_settings(case, build.make_mesh(case) if mesh is None else mesh)
@@ -229,8 +229,7 @@ def dem_settings(case: CaseConfig, mesh=None) -> DemSettings:
         delta=case.tangent.delta,
         step_chord=case.tangent.step_chord,
         dedupe=case.pool.dedupe,
-        # the floor floor_acceptance reads, for REVs that do not relax
-        drift_floor=case.newton.floor_acceptance is not None and not case.rev_spec.quasi_static.relaxes,
+        drift_floor=case.pool.drift_floor,
         settle_drift=case.pool.settle_drift,
         settle_windows=case.pool.settle_windows,
         **options,

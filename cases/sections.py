@@ -214,6 +214,10 @@ class PoolConfig:
     settle_windows: int = 1
     """[windows of rev.quasi_static.min_steps] The most windows a settling runs on, stopping after the first
     that drifts by less."""
+    drift_floor: bool = False
+    """REVs that do not relax measure, as their stress noise, each committed state's drift over
+    rev.quasi_static.min_steps at dF = 0 (one more run per committed state and step): the floor that
+    solver.floor_acceptance and solver.floor_multiple read (coupling.DemSettings' drift_floor)."""
 
     def __post_init__(self) -> None:
         _one_of(self.kind, POOLS, "pool.kind")

@@ -37,15 +37,24 @@ def test_the_localising_case_gives_every_gauss_point_its_own_sample():
 
 
 def test_the_heterogeneous_cases_measure_the_drift_floor_they_accept_at():
+    """pool.drift_floor reaches coupling.DemSettings as the case file gives it; a case whose solver reads a
+    noise floor that its REVs (no relaxation, no drift floor) would not measure is refused, naming the key."""
     from cases.runner import dem_settings
 
     for name in ("biaxial-drained-rough", "biaxial-drained-localising"):
         case = load_case(name)
-        assert case.newton.floor_acceptance == 3.0 and dem_settings(case).drift_floor is True
-    # A protocol that relaxes measures its noise already; a case without floor_acceptance needs no drift run.
-    relaxed = load_case("biaxial-drained-rough", overrides=["rev.quasi_static.max_relax_steps=20000"])
-    assert dem_settings(relaxed).drift_floor is False
+        assert case.newton.floor_acceptance == 3.0 and case.pool.drift_floor is True
+        assert dem_settings(case).drift_floor is True
     assert dem_settings(load_case("biaxial-drained-lubricated")).drift_floor is False
+    for key in ("floor_acceptance", "floor_multiple"):
+        expected = rf"solver.{key} = 3.0 reads the REVs' drift floor: set pool.drift_floor = true"
+        with pytest.raises(CaseError, match=expected):
+            load_case("biaxial-drained-lubricated", overrides=[f"solver.{key}=3.0"])
+    with pytest.raises(CaseError, match=r"set pool\.drift_floor = true"):
+        load_case("biaxial-drained-rough", overrides=["pool.drift_floor=false"])
+    # A protocol that relaxes measures its noise in its relaxation: no drift floor needed.
+    relaxed = ["rev.quasi_static.max_relax_steps=20000", "pool.drift_floor=false"]
+    assert load_case("biaxial-drained-rough", overrides=relaxed).newton.floor_acceptance == 3.0
 
 
 @pytest.mark.parametrize("name", PAPER)
