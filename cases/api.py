@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING
 from cases import config
 from cases.config import CaseConfig, load_case
 from cases.errors import CaseError
-from cases.schema import merged
 from cases.figures import CONFIG, plot_run, read_folder_run, run_case_of
 from cases.run_folder import STOPPED, RunStopped
 from cases.runner import run_case, with_pool, with_workers
+from cases.schema import merged
 
 if TYPE_CHECKING:
     from coupling.recorder import Progress

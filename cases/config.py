@@ -49,29 +49,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cases.dem_sections import POOLS, TANGENTS, PoolConfig, TangentConfig
 from cases.errors import CaseError
 from cases.overrides import parse_override
 from cases.schema import build, check_keys, coerce, dumps, merged, table_of
-from cases.solver_preset import preset_name, preset_table
 from cases.sections import (
     COMPONENTS,
     DIRECT_PATHS,
     ELEMENTS,
-    POOLS,
     RECT_SETS,
-    TANGENTS,
     BoundaryConfig,
     DirectConfig,
     LoadingConfig,
     MaterialConfig,
     MeshConfig,
     OutputConfig,
-    PoolConfig,
     RegularisationConfig,
     SelectiveConfig,
-    TangentConfig,
     check_boundaries,
 )
+from cases.solver_preset import preset_name, preset_table
 from fem.solver import NewtonSettings, Stepping
 from yade_rev.spec import QuasiStatic, RevSpec
 
@@ -258,7 +255,7 @@ def read_table(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
         if base == "base.toml":
             raise CaseError(
                 f'{path.name}: base = "base.toml": no such file {base_path}; the shipped base is gone, its '
-                'settings are the solver preset\'s (solver.preset): expected no base line'
+                "settings are the solver preset's (solver.preset): expected no base line"
             )
         raise CaseError(f"{path.name}: base = {base!r}: no such file {base_path}")
     shared = read_table(base_path, (*_chain, path.resolve()))
@@ -316,6 +313,20 @@ def _solver_settings(data: dict, loading: LoadingConfig) -> tuple[NewtonSettings
     return newton, build(Stepping, stepping, "solver.stepping", n_steps=loading.n_steps)
 
 
+def _check_drift_floor(case: CaseConfig) -> None:
+    """Refuse a noise-floor setting of [solver] that no REV noise feeds: REVs that do not relax measure their
+    noise only with pool.drift_floor."""
+    if case.pool.drift_floor or case.rev_spec.quasi_static.relaxes:
+        return
+    for key in ("floor_acceptance", "floor_multiple"):
+        value = getattr(case.newton, key)
+        if value is not None:
+            raise CaseError(
+                f"solver.{key} = {value!r} reads the REVs' drift floor: set pool.drift_floor = true "
+                "(REVs that do not relax measure no other noise)"
+            )
+
+
 def validate(data: dict, *, source: str = "<table>", preset: str | None = None) -> CaseConfig:
     """Check a merged case table and return the CaseConfig (raises CaseError)."""
     check_keys(data, [s for s in SECTIONS if s != "presets"], "")
@@ -349,6 +360,7 @@ def validate(data: dict, *, source: str = "<table>", preset: str | None = None) 
     )
     if case.mesh.file is None:  # a mesh file's sets are checked when it is read (cases.build.make_mesh)
         check_boundaries(case.boundary, RECT_SETS)
+    _check_drift_floor(case)
     return case
 
 

@@ -7,6 +7,7 @@ sits above both. The figure of a run follows its direct-DEM path: Fig. 2 (oedome
 
 from __future__ import annotations
 
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,11 +26,23 @@ if TYPE_CHECKING:
 
 
 def run_case_of(folder: Path) -> CaseConfig:
-    """The resolved case of a run folder (its config.toml)."""
+    """The resolved case of a run folder (its config.toml; one written before the solver presets read as it ran)."""
     config = Path(folder) / CONFIG
     if not config.is_file():
         raise CaseError(f"{folder} is not a run folder: no {CONFIG}")
-    return load_case(config)
+    return load_case(config, overrides=before_presets(tomllib.loads(config.read_text())))
+
+
+def before_presets(table: dict) -> list[str]:
+    """The overrides that give a config.toml written before the solver presets (no solver.preset) the meaning
+    it had: settling before every step, and the drift floor wherever the floor's acceptance was set."""
+    solver, pool = table.get("solver", {}), table.get("pool", {})
+    if "preset" in solver:
+        return []
+    overrides = ['pool.settle_when="step"']
+    if "drift_floor" not in pool and ("floor_acceptance" in solver or "floor_multiple" in solver):
+        overrides.append("pool.drift_floor=true")
+    return overrides
 
 
 def read_folder_run(folder: Path) -> RunData | None:

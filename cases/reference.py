@@ -7,8 +7,8 @@ attribute docstring, the string right under it, which opens with its unit in bra
 :func:`page` turns them into docs/reference/settings.md, one table per section in the order of a case file.
 
 :func:`resolved_settings` is every setting each shipped case (and each of its presets) resolves to, with the
-options the runner gives coupling.DemMaterial: the golden file of tests/cases, which a change of a default or
-of a case file must update on purpose. :func:`differences` names what changed.
+DemSettings and pool options the runner gives coupling.DemMaterial: the golden file of tests/cases, which a change
+of a default or of a case file must update on purpose. :func:`differences` names what changed.
 
     python3 -m cases.reference                    # writes docs/reference/settings.md (make reference)
     python3 -m cases.reference --check            # exits 1 when that page is not what the code gives
@@ -33,30 +33,27 @@ from pathlib import Path
 from typing import Any
 
 from cases.config import RETIRED
+from cases.dem_sections import POOLS, TANGENTS, PoolConfig, TangentConfig
 from cases.golden import differences, golden_text, resolved_settings
 from cases.schema import toml_value
-from cases.solver_preset import DEFAULT_PRESET, PRESETS, PURPOSE
 from cases.sections import (
     COMPONENTS,
     DIRECT_PATHS,
     ELEMENTS,
     MATERIALS,
-    POOLS,
     REGULARISATIONS,
     SHEAR_CONTROLS,
-    TANGENTS,
     BoundaryConfig,
     DirectConfig,
     LoadingConfig,
     MaterialConfig,
     MeshConfig,
     OutputConfig,
-    PoolConfig,
     RegularisationConfig,
     SelectiveConfig,
-    TangentConfig,
 )
-from coupling.material import DemMaterial
+from cases.solver_preset import DEFAULT_PRESET, PRESETS, PURPOSE
+from coupling.settings import DemSettings
 from coupling.tangent import DEFAULT_DELTA
 from fem.settings import CRITERIA, LINE_SEARCH_RULES, PREDICTORS, RESIDUAL_NORMS, NewtonSettings, Stepping
 from yade_rev.spec import ENGINES, KNOWN_EFFECTS, QuasiStatic, RevSpec
@@ -80,6 +77,7 @@ class Section:
     cls: type
     note: str = ""
     skip: tuple[str, ...] = ()
+    extra: tuple[tuple[str, str, str, str, str], ...] = ()  # rows of keys that are no field of ``cls``
 
 
 SECTIONS = (
@@ -101,10 +99,17 @@ SECTIONS = (
     Section(
         "[solver]",
         NewtonSettings,
-        "`preset` (string, default `\"dem\"`): the solver preset, one of "
-        + ", ".join(f"`{name}`" for name in PRESETS)
-        + ". The defaults below suit a smooth material; a case's numerical settings come from its solver "
-        "preset ([Solver presets](#solver-presets)), laid under the case file.",
+        "The defaults below are the classes' own, for a smooth material; a case's numerical settings come "
+        "from its solver preset ([Solver presets](#solver-presets)), laid under the case file.",
+        extra=(
+            (
+                "`preset`",
+                "string (" + ", ".join(PRESETS) + ")",
+                f'`"{DEFAULT_PRESET}"`',
+                "",
+                "The solver preset whose numerical settings are laid under the case file.",
+            ),
+        ),
     ),
     Section(
         "[solver.stepping]",
@@ -146,11 +151,10 @@ CHOICES: dict[tuple[type, str], tuple[str, ...]] = {
     (RegularisationConfig, "kind"): REGULARISATIONS,
 }
 
-_material_defaults = inspect.signature(DemMaterial).parameters
-#: What an unset key means where the case leaves the value to coupling.DemMaterial.
+#: What an unset key means where the case leaves the value to coupling.DemSettings.
 UNSET_MEANS: dict[tuple[type, str], Any] = {
     (TangentConfig, "delta"): DEFAULT_DELTA,
-    (TangentConfig, "max_dF"): _material_defaults["max_increment"].default,
+    (TangentConfig, "max_dF"): DemSettings().max_increment,
 }
 
 TOP_LEVEL = (
@@ -226,7 +230,7 @@ def rows(section: Section) -> list[tuple[str, str, str, str, str]]:
     cls = section.cls
     docs = field_docs(cls)
     hints = typing.get_type_hints(cls)
-    out = []
+    out = list(section.extra)
     for f in dataclasses.fields(cls):
         if not f.init or f.name in section.skip:
             continue
@@ -261,14 +265,16 @@ def page() -> str:
         "# Case-file settings",
         "",
         "Every key a case file may hold, section by section in the order of a case file, with its type, its "
-        "default (the value when neither the file, its base, a preset nor `--set` gives one), its unit and "
+        "default (the value when neither the solver preset, the file, its base, a preset nor `--set` gives one), "
+        "its unit and "
         "its meaning. How to write a case file: [the user guide](../user-guide/case-files.md).",
         "",
         "Units are the case's own, used consistently: lengths those of the mesh and of the discs, stresses "
         "those of `rev.sigma0` (in 2D a force per length). `x rev.sigma0` marks a multiple of the "
         "consolidation pressure, `-` a dimensionless number; a unit such as `- (entry of F)` says what the "
         "number measures. A case file's values are read in this order, each overriding the one before: "
-        "the base file, the case file, the preset (`--preset NAME`), the overrides (`--set KEY=VALUE`).",
+        "the solver preset, the base file, the case file, the case's preset (`--preset NAME`), the overrides "
+        "(`--set KEY=VALUE`).",
         "",
         "## Top level",
         "",

@@ -121,6 +121,11 @@ def build(cls: type, data: Any, where: str, **fixed: Any) -> Any:
         raise CaseError(f"[{where}] {exc}") from exc
 
 
+def one_of(value: str, allowed: tuple[str, ...], where: str) -> None:
+    if value not in allowed:
+        raise CaseError(f"{where} = {value!r}: expected one of {', '.join(allowed)}")
+
+
 def merged(base: dict, over: dict) -> dict:
     """``over`` laid on ``base``: tables merge key by key, anything else (lists included) replaces."""
     out = copy.deepcopy(base)

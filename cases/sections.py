@@ -1,5 +1,5 @@
-"""The case format's own sections: mesh, boundary conditions, loading, tangent, pool, output, direct,
-regularisation.
+"""The case format's own sections: mesh, boundary conditions, loading, output, direct, material,
+regularisation (the DEM material's tangent and pool: cases.dem_sections).
 
 Each is a frozen dataclass checked in ``__post_init__`` (one-line :class:`CaseError`). The REV and
 solver sections are the other packages' own classes (``yade_rev.RevSpec``, ``fem.solver.NewtonSettings``
@@ -13,7 +13,7 @@ import typing
 from dataclasses import dataclass
 
 from cases.errors import CaseError
-from cases.schema import positive
+from cases.schema import one_of, positive
 
 COMPONENTS = {"x": 0, "y": 1}
 BOUNDARY_KINDS = ("fix", "platen", "pressure", "isochoric", "periodic")
@@ -21,18 +21,11 @@ RECT_SETS = ("left", "right", "bottom", "top", "bottom-left", "bottom-right", "t
 # The outward normal component of the rectangle's named sides: where a pressure acts.
 NORMAL_COMPONENT = {"left": "x", "right": "x", "bottom": "y", "top": "y"}
 ELEMENTS = ("Q8", "Q9", "Q4", "T6", "T3")
-TANGENTS = ("forward", "central", "modified", "lagged", "secant", "elastic")
-POOLS = ("process", "inprocess", "mpi")
 DIRECT_PATHS = ("oedometer", "drained", "undrained", "none")
 MATERIALS = ("dem", "elastic")
 LOADING_KINDS = ("footing", "wall")  # boundary-value problems; unset: an element test
 SHEAR_CONTROLS = ("stress", "strain")  # yade_rev.direct.SHEAR_CONTROLS, without loading YADE
 REGULARISATIONS = ("none", "second-gradient")  # fem.second_gradient.KINDS
-
-
-def _one_of(value: str, allowed: tuple[str, ...], where: str) -> None:
-    if value not in allowed:
-        raise CaseError(f"{where} = {value!r}: expected one of {', '.join(allowed)}")
 
 
 @dataclass(frozen=True)
@@ -57,7 +50,7 @@ class MeshConfig:
     def __post_init__(self) -> None:
         for name in ("width", "height", "nx", "ny"):
             positive(getattr(self, name), f"mesh.{name}")
-        _one_of(self.element, ELEMENTS, "mesh.element")
+        one_of(self.element, ELEMENTS, "mesh.element")
 
 
 @dataclass(frozen=True)
@@ -152,7 +145,7 @@ class LoadingConfig:
             if extra:
                 raise CaseError(f"loading.{extra[0]} needs loading.kind = one of {', '.join(LOADING_KINDS)}")
             return
-        _one_of(self.kind, LOADING_KINDS, "loading.kind")
+        one_of(self.kind, LOADING_KINDS, "loading.kind")
         for key in ("displacement", "reference_length", "surcharge"):
             if getattr(self, key) is None:
                 raise CaseError(f"loading.kind = {self.kind!r} needs loading.{key}")
@@ -164,64 +157,6 @@ class LoadingConfig:
         """The platen's final displacement in its component: ``displacement``, else -axial_strain * extent
         (extent: the mesh's in that component, H0)."""
         return self.displacement if self.displacement is not None else -self.axial_strain * extent
-
-
-@dataclass(frozen=True)
-class TangentConfig:
-    """The DEM material's tangent (coupling.DemMaterial's tangent, delta) and its |dF| guard."""
-
-    kind: str = "forward"
-    """How the REVs' tangent is measured: forward or central differences of F, modified (forward at a step's
-    first tangent only), lagged (a forward tangent reused over the next steps), secant (forward once, then
-    Broyden-updated from every REV run), elastic (the contact stiffness, no extra run)."""
-    delta: float | None = None
-    """[- (entry of F)] The perturbation of F of the finite-difference tangents; unset: coupling's default."""
-    max_dF: float | None = None
-    """[- (entry of F)] The largest |dF| entry one Newton iterate may ask of a Gauss point (coupling.DemMaterial's
-    max_increment; unset: its default): beyond it the iterate is refused before any REV run."""
-    step_chord: bool = False
-    """"secant" only: after each step the held tangent is updated once more by the step's chord (coupling.DemMaterial's
-    step_chord), so that the next step's predictor uses the last step's response."""
-
-    def __post_init__(self) -> None:
-        _one_of(self.kind, TANGENTS, "tangent.kind")
-        if self.step_chord and self.kind != "secant":
-            raise CaseError(f"tangent.step_chord = true needs tangent.kind = 'secant', got {self.kind!r}")
-        if self.delta is not None:
-            positive(self.delta, "tangent.delta")
-        if self.max_dF is not None:
-            positive(self.max_dF, "tangent.max_dF")
-
-
-@dataclass(frozen=True)
-class PoolConfig:
-    """Where the Gauss points' REVs run (coupling.make_pool)."""
-
-    kind: str = "process"
-    """process (worker processes on this machine), inprocess (in the driver, for tests) or mpi (the ranks of an
-    mpiexec launch)."""
-    workers: int | None = None
-    """[processes] Worker processes (mpi: must equal the launch's ranks - 1); unset: one per core (process),
-    one (inprocess), the launch's ranks - 1 (mpi)."""
-    dedupe: bool = True
-    """Gauss points of equal state and equal increment share one REV run (every point of a homogeneous test)."""
-    heterogeneous_seeds: bool = False
-    """Each Gauss point g starts from its own sample, seed rev.seed + g (a heterogeneous specimen), instead of
-    every point from the spec's one."""
-    settle_drift: float = 0.0
-    """[- (fraction of |P|)] REVs that do not relax: a committed state drifting at rest by more than this fraction
-    of its |P| runs on at its fixed F before the next step (coupling.DemMaterial's settle_drift); 0: never."""
-    settle_windows: int = 1
-    """[windows of rev.quasi_static.min_steps] The most windows a settling runs on, stopping after the first
-    that drifts by less."""
-
-    def __post_init__(self) -> None:
-        _one_of(self.kind, POOLS, "pool.kind")
-        if self.workers is not None:
-            positive(self.workers, "pool.workers")
-        if not (isinstance(self.settle_drift, int | float) and 0 <= self.settle_drift < 1):
-            raise CaseError(f"pool.settle_drift must be a number in [0, 1), got {self.settle_drift!r}")
-        positive(self.settle_windows, "pool.settle_windows")
 
 
 @dataclass(frozen=True)
@@ -296,8 +231,8 @@ class DirectConfig:
     loading is a displacement, and the friction angles need the path past its peak)."""
 
     def __post_init__(self) -> None:
-        _one_of(self.path, DIRECT_PATHS, "direct.path")
-        _one_of(self.shear, SHEAR_CONTROLS, "direct.shear")
+        one_of(self.path, DIRECT_PATHS, "direct.path")
+        one_of(self.shear, SHEAR_CONTROLS, "direct.shear")
         positive(self.n_records, "direct.n_records")
         positive(self.lateral_stress, "direct.lateral_stress")
         if self.axial_strain is not None and not 0 < self.axial_strain < 0.5:
@@ -320,7 +255,7 @@ class MaterialConfig:
     G = z phi kappa (1 + kt_kn) / (4 pi)."""
 
     def __post_init__(self) -> None:
-        _one_of(self.kind, MATERIALS, "material.kind")
+        one_of(self.kind, MATERIALS, "material.kind")
         for name in ("bulk_modulus", "shear_modulus"):
             if getattr(self, name) is not None:
                 positive(getattr(self, name), f"material.{name}")
@@ -344,7 +279,7 @@ class RegularisationConfig:
     unloading; a few times |H| suffices. 0: the multipliers alone, which tie each element's mean only."""
 
     def __post_init__(self) -> None:
-        _one_of(self.kind, REGULARISATIONS, "regularisation.kind")
+        one_of(self.kind, REGULARISATIONS, "regularisation.kind")
         for name in ("modulus", "penalty"):
             if not math.isfinite(getattr(self, name)):
                 raise CaseError(f"regularisation.{name} = {getattr(self, name)!r}: expected a finite number")

@@ -59,7 +59,8 @@ class Evaluate:
 
     increments: (n, 2, 2) dF of each point from its committed F; offsets: (m, 2, 2) added to
     each increment for the tangent runs (m = 0, 4 or 8); stiffness: also return the affine
-    contact stiffness after the main run; dedupe: compute identical (state, increment) pairs once.
+    contact stiffness after the main run; dedupe: compute identical (state, increment) pairs once; settle: let
+    drifting committed states settle first (coupling.settling.Settling.settle, with the Setup's settle_drift).
     """
 
     gauss_points: tuple[int, ...]
@@ -67,6 +68,7 @@ class Evaluate:
     offsets: np.ndarray
     stiffness: bool = False
     dedupe: bool = True
+    settle: bool = True
     version: int = PROTOCOL_VERSION
 
 

@@ -134,7 +134,9 @@ class GaussPointStore:
         micro_records = micro.absent(n_points)
         noise = np.empty((n_points, 2, 2))
         for row, (gp, increment) in enumerate(zip(message.gauss_points, message.increments, strict=True)):
-            committed_key = self._committed[gp] = self.settling.settle(gp, self._committed_key(gp), stats)
+            committed_key = self._committed_key(gp)
+            if message.settle:
+                committed_key = self._committed[gp] = self.settling.settle(gp, committed_key, stats)
             increment = np.ascontiguousarray(increment, dtype=float) + 0.0  # canonical zero
             owner = b"" if message.dedupe else f"gp{gp}".encode()
             trial_key = state_key(committed_key, increment.tobytes(), owner)

@@ -30,7 +30,7 @@ from .observer import (
     StepLength,
 )
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
-from .protocol import forget_tangent, holds_earlier_tangent, settle_committed
+from .remedies import remedy
 from .settings import NewtonSettings, Stepping
 from .stabilisation import Stabilisation
 
@@ -170,12 +170,15 @@ def _converge_step(
     size, cuts, stabilise, kind = state.increment, 0, False, "first"
     while True:
         increment, lam, reaches = next_increment(state.load_factor, target, size)
-        last = abs(increment) * stepping.cut_factor < stepping.smallest_increment * (1 - INCREMENT_SLACK) or increment == 0.0
+        last = (
+            abs(increment) * stepping.cut_factor < stepping.smallest_increment * (1 - INCREMENT_SLACK)
+            or increment == 0.0
+        )
         try:
             result = _watched_attempt(disc, settings, state, lam, increment, last, stabilise, observer, kind)
             return result, _Step(increment, lam, reaches, size, cuts)
         except AttemptFailed as failure:
-            kind = _remedy(disc, settings, state, lam, failure, last, stabilise)
+            kind = remedy(disc, settings, state, lam, failure, last, stabilise)
             stabilise = stabilise or kind == "stabilised"
             if kind == "cut":
                 cuts += 1
@@ -220,49 +223,6 @@ def _watched_attempt(
     wall = time.perf_counter() - started
     observer.notify(AttemptEnded(step, float(lam), True, result.outcome, result.iterations, "", wall))
     return result
-
-
-def _remedy(
-    disc: Discretisation,
-    settings: NewtonSettings,
-    state: SolverState,
-    lam: float,
-    failure: AttemptFailed,
-    last: bool,
-    stabilise: bool,
-) -> str:
-    """After a failed attempt (the material reverted): "settled", "fresh tangent" or "stabilised" (the same
-    increment again), or "cut" (a smaller one, or the end of the run when the attempt was the ``last``)."""
-    material = disc.problem.material
-    earlier = holds_earlier_tangent(material)
-    forget_tangent(material)
-    material.revert()
-    if settle_committed(material):
-        # Once a step (the material says): a state collapsing by itself does part of its collapse at rest
-        # and the same increment is tried from there, converged to the tolerance as any other.
-        logger.warning(
-            "step %d to lam=%.6g failed (%s); the material settles its committed states at rest and the same "
-            "increment is tried again", state.step + 1, lam, failure,
-        )  # fmt: skip
-        return "settled"
-    if last and earlier and settings.retry_fresh_tangent:
-        # The run would stop: the same increment once more with the material's fresh tangent
-        # (measured at paper size on the rough case: a held secant tangent failed there where a
-        # resume, which starts from the fresh one, converged in 2 iterates and carried on). An
-        # attempt that already ran on the fresh one (after a cut, in a branched run, or after its
-        # predictor's refresh) would only fail again bit for bit: the localising 3x6 mesh's last step did.
-        logger.warning(
-            "step %d to lam=%.6g failed (%s) with the tangent held from earlier steps; trying it again "
-            "with the material's fresh tangent", state.step + 1, lam, failure,
-        )  # fmt: skip
-        return "fresh tangent"
-    if last and settings.stabilisation is not None and not stabilise:
-        logger.warning(
-            "step %d to lam=%.6g failed (%s); trying it again stabilised (springs of %g x the operator's "
-            "mean diagonal at the committed state)", state.step + 1, lam, failure, settings.stabilisation,
-        )  # fmt: skip
-        return "stabilised"
-    return "cut"
 
 
 def _attempt(

@@ -20,32 +20,38 @@ def test_the_four_paper_cases_are_shipped():
 
 
 def test_the_localising_case_gives_every_gauss_point_its_own_sample():
-    from cases.runner import material_options
+    from cases.runner import pool_options
 
     case = load_case("biaxial-drained-localising")
     assert (case.mesh.nx, case.mesh.ny, case.mesh.height) == (4, 8, 2.0) and case.rev_spec.n_discs == 100
-    seeds = material_options(case, 128)["seeds"]
+    seeds = pool_options(case, 128)["seeds"]
     assert len(set(seeds)) == 128
     coarse = load_case("biaxial-drained-localising", preset="coarse")
     assert (coarse.mesh.nx, coarse.mesh.ny) == (2, 4) and coarse.rev_spec == case.rev_spec
     medium = load_case("biaxial-drained-localising", preset="medium")
-    assert (medium.mesh.nx, medium.mesh.ny, medium.pool.settle_windows) == (3, 6, 10)
-    assert (medium.newton.floor_acceptance, medium.newton.floor_acceptance_cap) == (10.0, 0.2)
-    assert case.newton.stabilisation == medium.newton.stabilisation == coarse.newton.stabilisation == 0.1
-    assert medium.rev_spec == case.rev_spec and case.pool.settle_windows == 1
+    assert (medium.mesh.nx, medium.mesh.ny) == (3, 6) and medium.rev_spec == case.rev_spec
+    # Every mesh runs the one solver preset: none accepts a step above twice the tolerance or stabilises.
+    assert case.newton == medium.newton == coarse.newton == load_case("biaxial-drained-rough").newton
+    assert case.newton.floor_acceptance is None and case.newton.stabilisation is None
     assert not case.homogeneous
 
 
-def test_the_heterogeneous_cases_measure_the_drift_floor_they_accept_at():
-    from cases.runner import material_options
+def test_a_case_accepting_steps_at_the_drift_floor_must_measure_it():
+    """pool.drift_floor reaches coupling.DemSettings as the case gives it (off in the preset); a case whose
+    solver reads a noise floor that its REVs (no relaxation, no drift floor) would not measure is refused,
+    naming the key."""
+    from cases.runner import dem_settings
 
-    for name in ("biaxial-drained-rough", "biaxial-drained-localising"):
-        case = load_case(name)
-        assert case.newton.floor_acceptance == 3.0 and material_options(case, 16)["drift_floor"] is True
-    # A protocol that relaxes measures its noise already; a case without floor_acceptance needs no drift run.
-    relaxed = load_case("biaxial-drained-rough", overrides=["rev.quasi_static.max_relax_steps=20000"])
-    assert "drift_floor" not in material_options(relaxed, 16)
-    assert "drift_floor" not in material_options(load_case("biaxial-drained-lubricated"), 16)
+    assert dem_settings(load_case("biaxial-drained-rough")).drift_floor is False
+    floor = load_case("biaxial-drained-rough", overrides=["solver.floor_acceptance=3.0", "pool.drift_floor=true"])
+    assert dem_settings(floor).drift_floor is True
+    for key in ("floor_acceptance", "floor_multiple"):
+        expected = rf"solver.{key} = 3.0 reads the REVs' drift floor: set pool.drift_floor = true"
+        with pytest.raises(CaseError, match=expected):
+            load_case("biaxial-drained-lubricated", overrides=[f"solver.{key}=3.0"])
+    # A protocol that relaxes measures its noise in its relaxation: no drift floor needed.
+    relaxed = ["rev.quasi_static.max_relax_steps=20000", "solver.floor_acceptance=3.0"]
+    assert load_case("biaxial-drained-rough", overrides=relaxed).newton.floor_acceptance == 3.0
 
 
 @pytest.mark.parametrize("name", PAPER)

@@ -11,11 +11,13 @@ from pathlib import Path
 import pytest
 
 from cases.config import CaseError, config_text, list_cases, load_case
+from cases.figures import run_case_of
+from cases.runner import dem_settings
 from cases.solver_preset import DEFAULT_PRESET, PRESETS
-from cases.runner import material_options
 from fem.solver import NewtonSettings, Stepping
 from tests.cases.helpers import ROOT
 from yade_rev.spec import RevSpec
+
 
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
@@ -65,7 +67,9 @@ def test_a_case_file_without_base_gets_the_preset_and_config_toml_records_it(tmp
     assert bare.rev_spec.quasi_static.max_relax_steps == 0 and bare.pool.settle_windows == 10
     shipped = load_case("biaxial-drained-rough")
     assert (shipped.tangent, shipped.newton, shipped.pool.settle_drift) == (
-        bare.tangent, bare.newton, bare.pool.settle_drift
+        bare.tangent,
+        bare.newton,
+        bare.pool.settle_drift,
     )
     strict = load_case(tmp_path / "c.toml", overrides=["solver.preset=strict"])
     assert strict.newton.residual_tolerance == pytest.approx(1e-3) and strict.tangent == bare.tangent
@@ -84,8 +88,6 @@ def test_a_case_file_without_base_gets_the_preset_and_config_toml_records_it(tmp
 def test_the_retired_shipped_base_is_refused_with_the_reason(tmp_path):
     with pytest.raises(CaseError, match=r"the shipped base is gone.*solver.preset"):
         load_case(_write(tmp_path / "c.toml", 'base = "base.toml"\n' + CASE))
-
-
 
 
 def test_a_case_file_overrides_its_base_key_by_key(tmp_path):
@@ -123,29 +125,36 @@ def test_validating_a_case_does_not_load_yade():
     assert done.stdout.strip() == "[]"
 
 
-def test_pool_settle_drift_reaches_the_material_and_is_validated():
-    """[pool] settle_drift goes to coupling.DemMaterial only when set; a value outside [0, 1) is refused."""
-    assert "settle_drift" not in material_options(load_case("biaxial-drained-lubricated"), 16)
-    assert "settle_drift" not in material_options(load_case("biaxial-drained-rough", preset="quick"), 16)
-    case = load_case("biaxial-drained-lubricated", overrides=["pool.settle_drift=0.03"])
-    assert material_options(case, 16)["settle_drift"] == 0.03
-    assert material_options(load_case("biaxial-drained-localising"), 128)["settle_drift"] == 0.02  # shipped
-    rough = material_options(load_case("biaxial-drained-rough"), 16)  # shipped: up to 10 windows (a collapse)
-    assert (rough["settle_drift"], rough["settle_windows"]) == (1e-3, 10)
+def test_the_settling_reaches_the_material_and_is_validated():
+    """The preset's settling (1e-3 of |P|, up to 10 windows, after a failed attempt) goes to coupling.DemSettings
+    as resolved, an override too; values outside their ranges are refused with one line."""
+    shipped = dem_settings(load_case("biaxial-drained-lubricated"))
+    assert (shipped.settle_drift, shipped.settle_windows, shipped.settle_when) == (1e-3, 10, "failure")
+    case = load_case("biaxial-drained-lubricated", overrides=["pool.settle_drift=0.03", 'pool.settle_when="step"'])
+    assert (dem_settings(case).settle_drift, dem_settings(case).settle_when) == (0.03, "step")
     with pytest.raises(CaseError, match=r"pool.settle_drift must be a number in \[0, 1\), got 1.5"):
         load_case("biaxial-drained-localising", overrides=["pool.settle_drift=1.5"])
-    assert material_options(case, 16)["settle_windows"] == 1  # the default: one window
-    windows = load_case("biaxial-drained-rough", overrides=["pool.settle_drift=0.03", "pool.settle_windows=8"])
-    assert material_options(windows, 16)["settle_windows"] == 8
     with pytest.raises(CaseError, match=r"pool.settle_windows = 0: expected a positive number"):
         load_case("biaxial-drained-rough", overrides=["pool.settle_windows=0"])
+    with pytest.raises(CaseError, match=r"pool.settle_when = 'always': expected one of step, failure"):
+        load_case("biaxial-drained-rough", overrides=['pool.settle_when="always"'])
 
 
-def test_tangent_step_chord_reaches_the_material_only_where_shipped_and_needs_the_secant():
-    """[tangent] step_chord: on in the rough case file (both presets), off elsewhere; refused without "secant"."""
-    assert material_options(load_case("biaxial-drained-rough"), 16)["step_chord"] is True
-    assert material_options(load_case("biaxial-drained-rough", preset="quick"), 16)["step_chord"] is True
-    for name in ("biaxial-drained-lubricated", "biaxial-undrained", "oedometer", "biaxial-drained-localising"):
-        assert "step_chord" not in material_options(load_case(name), 16), name
+def test_tangent_step_chord_reaches_the_material_and_needs_the_secant():
+    """[tangent] step_chord: off in the preset, on when asked; refused without the secant tangent."""
+    assert dem_settings(load_case("biaxial-drained-rough")).step_chord is False
+    chord = load_case("biaxial-drained-rough", overrides=["tangent.step_chord=true"])
+    assert dem_settings(chord).step_chord is True
     with pytest.raises(CaseError, match=r"tangent.step_chord = true needs tangent.kind = 'secant', got 'forward'"):
-        load_case("biaxial-drained-rough", overrides=['tangent.kind="forward"'])
+        load_case("biaxial-drained-rough", overrides=['tangent.kind="forward"', "tangent.step_chord=true"])
+
+
+def test_a_run_folder_written_before_the_solver_presets_reads_as_it_ran(tmp_path):
+    """Its config.toml names no solver.preset: it settled before every step and measured the drift floor
+    wherever it accepted steps at the floor, and it reads back so (a new run folder reads back as written)."""
+    (tmp_path / "config.toml").write_text((ROOT / "docs/validation/localising/config.toml").read_text())
+    old = run_case_of(tmp_path)
+    assert (old.pool.drift_floor, old.pool.settle_when, old.newton.floor_acceptance) == (True, "step", 10.0)
+    assert old.stepping.min_increment == 2e-4 and old.stepping.max_cuts is None
+    (tmp_path / "config.toml").write_text(config_text(load_case("biaxial-drained-rough")))
+    assert run_case_of(tmp_path) == load_case("biaxial-drained-rough")

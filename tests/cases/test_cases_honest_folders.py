@@ -32,7 +32,8 @@ from cases.run_folder import STOPPED
 from coupling.runfile import read_run
 from tests.cases.helpers import ROOT
 
-ELASTIC = ("--material", "elastic", "--set", "loading.n_steps=3")
+# The elastic check in three steps, one a milestone (not sized by the preset's target_dF).
+ELASTIC = ("--material", "elastic", "--set", "loading.n_steps=3", "--set", "solver.stepping.target_dF=1.0")
 
 
 def _case_with_mesh(folder: Path) -> Path:

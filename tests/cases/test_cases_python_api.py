@@ -16,7 +16,8 @@ from cases import api
 from cases.errors import CaseError
 from tests.cases.helpers import ROOT
 
-ELASTIC = ['material.kind="elastic"', "loading.n_steps=3"]
+# The elastic check in three steps, one a milestone (not sized by the preset's target_dF).
+ELASTIC = ['material.kind="elastic"', "loading.n_steps=3", "solver.stepping.target_dF=1.0"]
 
 
 def test_a_run_calls_back_after_every_step_and_reads_back(tmp_path):

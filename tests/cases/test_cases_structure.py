@@ -72,7 +72,7 @@ def test_report_rows_of_each_kind(tmp_path):
         entry = Entry(name, name, tmp_path, case, {"fem": fem, "direct": ref}, numbers)
         rows = ROWS[case.direct.path](entry, ref)
         assert len(rows) == 2 and all(r.count("|") == 10 for r in rows), rows
-        assert "12 (+3 direct)" in rows[0] and "40 (+8)" in rows[0] and rows[0].endswith("| 3, 21 | 5 |")
+        assert "12 (+3 direct)" in rows[0] and "40 (+8)" in rows[0] and rows[0].endswith("| 3, 21 | 5 (n/a) |")
         deviation = "not homogeneous" if not case.homogeneous else "0.99 %"  # 1 - 1/1.01
         assert deviation in rows[0], rows
 
