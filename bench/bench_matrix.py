@@ -17,6 +17,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
+import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -80,15 +83,21 @@ def run_problem(problem: Problem, out: Path, extra: list[str], workers: int) -> 
     command += ["--workers", str(workers)] + (["--preset", problem.preset] if problem.preset else [])
     for override in (*problem.overrides, *extra, "output.field_strains=[]"):
         command += ["--set", override]
+    shutil.rmtree(folder.with_name(folder.name + ".partial"), ignore_errors=True)  # an earlier one over budget
     started = time.perf_counter()
+    # Its own process group: over budget, the run and its worker processes stop together.
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)  # fmt: skip
     try:
-        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=problem.budget)
+        _, stderr = process.communicate(timeout=problem.budget)
     except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
         return {"problem": problem.label, "status": "over budget", "wall (s)": time.perf_counter() - started,
                 "budget (s)": problem.budget}  # fmt: skip
     wall = time.perf_counter() - started
-    if done.returncode not in (0, 3):
-        tail = (done.stderr.strip().splitlines() or ["?"])[-1]
+    if process.returncode not in (0, 3):
+        tail = (stderr.strip().splitlines() or ["?"])[-1]
         return {"problem": problem.label, "status": f"failed: {tail}", "wall (s)": wall, "budget (s)": problem.budget}
     return {**measured(folder), "problem": problem.label, "wall (s)": wall, "budget (s)": problem.budget}
 
