@@ -173,22 +173,19 @@ def preset_name(data: dict) -> str:
     return name
 
 
-_ABSENT = object()
-
-
-def _get(data: dict, dotted: str) -> Any:
-    """The value at a dotted key of a nested table, or _ABSENT."""
+def _has(data: dict, dotted: str) -> bool:
+    """Whether a nested table gives the dotted key."""
     node: Any = data
     for part in dotted.split("."):
         if not isinstance(node, dict) or part not in node:
-            return _ABSENT
+            return False
         node = node[part]
-    return node
+    return True
 
 
 def preset_table(name: str, data: dict) -> dict:
     """The nested table of preset ``name``, without the alternatives of keys ``data`` gives."""
-    dropped = {alt for key, alt in ALTERNATIVES.items() if _get(data, key) is not _ABSENT}
+    dropped = {alt for key, alt in ALTERNATIVES.items() if _has(data, key)}
     table: dict = {}
     for value in PRESETS[name]:
         if value.key in dropped:

@@ -11,10 +11,10 @@ from coupling import DemMaterial, DemSettings
 from coupling.errors import CouplingSettingsError
 from coupling.run import material_arguments, run_two_scale
 from coupling.selective import SelectiveSettings, neighbours_of
-from fem.boundary import Dirichlet, Pressure
 from fem.mesh import rectangle
-from fem.solver import NewtonSettings, Problem, Stepping, solve
+from fem.solver import NewtonSettings, Stepping, solve
 from tests.coupling.reproduce import assert_reproduced
+from tests.coupling.test_run import drained_problem
 
 NEWTON = NewtonSettings(
     residual_tolerance=1e-3, criterion="residual", max_iterations=8, predictor="tangent", tangent_on_demand=True
@@ -26,14 +26,7 @@ STRAIN = 0.003
 
 def _drained(material, sigma0):
     """The upper-left quarter of a drained biaxial test on one Q8 element (4 Gauss points)."""
-    mesh = rectangle(1.0, 1.0, 1, 1, element="Q8")
-    conditions = (
-        Dirichlet("right", 0, 0.0),
-        Dirichlet("bottom", 1, 0.0),
-        Dirichlet("top", 1, -STRAIN),
-        Pressure("left", initial=sigma0),
-    )
-    return Problem(mesh, material, conditions, initial_stress=-sigma0 * np.eye(2))
+    return drained_problem(material, sigma0, STRAIN)
 
 
 #: Selective on, a quarter of the resting points verified each step.

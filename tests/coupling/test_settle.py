@@ -102,15 +102,25 @@ def test_a_settled_states_drift_floor_is_its_last_window_without_a_run_of_its_ow
     assert noise[0].max() > 0
 
 
+def _window_drifts(spec, cache, n_windows: int) -> tuple[RevState, list, list[float]]:
+    """A committed compression increment (made without settling), the ends of ``n_windows`` windows at rest
+    from it, and each window's drift relative to the committed state's largest |P| entry."""
+    with _loaded(spec, cache, settle_drift=0.0) as plain:
+        keys, states = plain.export_states()
+    committed = RevState.from_bytes(states[keys[0]])
+    ends = _windows_at_rest(spec, cache, committed, n_windows)
+    scale = np.abs(committed.P).max()
+    return (
+        committed,
+        ends,
+        [np.abs(a.P - b.P).max() / scale for b, a in zip([committed, *ends[:-1]], ends, strict=True)],
+    )
+
+
 def test_settle_windows_stop_after_the_first_window_at_rest(loading_spec, rev_cache):
     """A settle_drift below the first window's drift but at or above a later one's: the settling stops after
     that window, well before the 10 allowed."""
-    with _loaded(loading_spec, rev_cache, settle_drift=0.0) as plain:
-        keys, states = plain.export_states()
-    committed = RevState.from_bytes(states[keys[0]])
-    ends = _windows_at_rest(loading_spec, rev_cache, committed, 4)
-    scale = np.abs(committed.P).max()
-    drifts = [np.abs(a.P - b.P).max() / scale for b, a in zip([committed, *ends[:-1]], ends, strict=True)]
+    _, ends, drifts = _window_drifts(loading_spec, rev_cache, 4)
     settle_drift = min(drifts[1:]) * (1 + 1e-9)
     if not settle_drift < drifts[0]:
         pytest.skip(f"this sample's first window drifts the least ({drifts}): no threshold to test")
@@ -127,12 +137,7 @@ def test_a_drift_that_dies_out_within_the_first_window_is_a_transient_not_a_coll
     """A settle_drift below the first window's drift and at or above the second's: with several windows allowed
     the state stays as it is (the loading's own transient; adopting the run would relax it), in two runs; with
     one window allowed the first window alone decides and the state is its end."""
-    with _loaded(loading_spec, rev_cache, settle_drift=0.0) as plain:
-        keys, states = plain.export_states()
-    committed = RevState.from_bytes(states[keys[0]])
-    ends = _windows_at_rest(loading_spec, rev_cache, committed, 2)
-    scale = np.abs(committed.P).max()
-    drifts = [np.abs(a.P - b.P).max() / scale for b, a in zip([committed, *ends[:-1]], ends, strict=True)]
+    committed, ends, drifts = _window_drifts(loading_spec, rev_cache, 2)
     settle_drift = drifts[1] * (1 + 1e-9)
     if not settle_drift < drifts[0]:
         pytest.skip(f"this sample's second window drifts more than its first ({drifts}): no transient to test")
