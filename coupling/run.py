@@ -114,8 +114,9 @@ def stop_on_signals():
     def request(signum, frame):
         if STOP.is_set() and signum == signal.SIGINT:
             raise KeyboardInterrupt
-        log.warning("%s: stopping after the current step (again to stop at once)", signal.Signals(signum).name)
+        # Set before the line is written: a second Ctrl-C sent on reading it finds the stop requested.
         STOP.set()
+        log.warning("%s: stopping after the current step (again to stop at once)", signal.Signals(signum).name)
 
     previous = {sig: signal.signal(sig, request) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -30,7 +30,7 @@ from cases.cli import main
 from cases.config import load_case
 from cases.run_folder import STOPPED
 from coupling.runfile import read_run
-from tests.cases.helpers import ROOT
+from tests.cases.helpers import ROOT, signalled_cases
 
 # The elastic check in three steps, one a milestone (not sized by the preset's target_dF).
 ELASTIC = ("--material", "elastic", "--set", "loading.n_steps=3", "--set", "solver.stepping.target_dF=1.0")
@@ -171,10 +171,10 @@ def test_the_elastic_check_loads_no_yade(tmp_path):
 
 def test_a_second_ctrl_c_stops_at_once_with_one_line(tmp_path):
     out = tmp_path / "ctrl-c"
-    command = [sys.executable, "-m", "cases", "run", "oedometer", "--out", str(out), "--material", "elastic"]
-    command += ["--set", "loading.n_steps=4000", "--set", "mesh.nx=24", "--set", "mesh.ny=24"]
+    args = ["run", "oedometer", "--out", str(out), "--material", "elastic"]
+    args += ["--set", "loading.n_steps=4000", "--set", "mesh.nx=24", "--set", "mesh.ny=24"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
-    process = subprocess.Popen(command, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+    process = signalled_cases(*args, env=env)
     seen = ""
     for line in process.stderr:  # wait for the run to be stepping
         seen += line

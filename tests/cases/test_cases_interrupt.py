@@ -13,7 +13,7 @@ import time
 import pytest
 
 from coupling.runfile import read_run
-from tests.cases.helpers import ROOT
+from tests.cases.helpers import ROOT, signalled_cases
 from tests.coupling.reproduce import assert_reproduced
 
 ARGS = ("run", "biaxial-drained-lubricated", "--preset", "quick", "--no-direct", "--workers", "2")
@@ -42,14 +42,7 @@ def reference(cache_dir, tmp_path_factory):
 def test_a_signal_stops_after_the_step_and_resume_finishes_it(tmp_path, cache_dir, signum, reference):
     out = tmp_path / "run"
     stage = out.with_name("run.partial")
-    process = subprocess.Popen(
-        [sys.executable, "-m", "cases", *ARGS, "--out", str(out)],
-        cwd=ROOT,
-        env=_env(cache_dir),
-        stderr=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
-        text=True,
-    )
+    process = signalled_cases(*ARGS, "--out", str(out), env=_env(cache_dir), stderr_limit=600)
     deadline = time.monotonic() + 300
     while not (stage / "run.h5").is_file():
         assert process.poll() is None and time.monotonic() < deadline, "the run ended before it started"
