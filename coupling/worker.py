@@ -21,6 +21,9 @@ PR_SET_PDEATHSIG = 1
 def _die_with_parent() -> None:
     """On Linux, ask for SIGTERM when the coordinator dies (killed by yade-batch, a scheduler, a user):
     otherwise an orphan keeps running its REV, for minutes, until it next reads its closed pipe."""
+    # A signal blocked or ignored in the shell that started the run is so in every child: SIGTERM must reach this one.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGTERM])
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
