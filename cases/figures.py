@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cases import bvp_plots, plots
+from cases.band import run_band
 from cases.config import CaseConfig, load_case
 from cases.direct import TWIN_FILE
 from cases.errors import CaseError
@@ -128,7 +129,8 @@ def field_maps(
 def compare_runs(folders: list[Path], out: Path, strain: float | None = None) -> list[Path]:
     """Two or more run folders side by side (``python3 -m cases compare``): their curves (with the first
     folder's direct DEM) and their Gauss-point fields at the record nearest ``strain`` (default: the
-    largest axial strain every run reached), one colour scale per field; into ``out``."""
+    largest axial strain every run reached), one colour scale per field, each panel's title with the run's
+    band width past its peak where one is measured (cases.band); into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     entries = []
@@ -151,7 +153,9 @@ def compare_runs(folders: list[Path], out: Path, strain: float | None = None) ->
         step = int(np.argmin(np.abs(fem.eps_a - at)))
         void = None if run.void_ratio is None else run.void_ratio[step]
         base = None if run.void_ratio is None or len(run.void_ratio) < 2 else run.void_ratio[1]
-        title = f"{fem.label}\n$\\varepsilon_a$ = {fem.eps_a[step]:.4f}"
+        band = run_band(case, run, fem).width
+        measured = "" if band is None else f", band {band:.2g} wide"
+        title = f"{fem.label}\n$\\varepsilon_a$ = {fem.eps_a[step]:.4f}{measured}"
         panels.append(plots.FieldPanel(title, run_mesh(case, run), run.u[step], run.F[step], void, base))
     written.append(plots.field_grid(panels, f"Gauss-point fields at eps_a = {at:.4f}", out / "compare-fields.png"))
     return written

@@ -14,7 +14,7 @@ import dataclasses
 import shutil
 from pathlib import Path
 
-from cases import inspect_selective, inspect_steps
+from cases import inspect_band, inspect_selective, inspect_steps
 from cases.config import config_text, load_case
 from cases.errors import CaseError, RunFolderError
 from cases.inspect_folder import View, read, run_file
@@ -25,7 +25,15 @@ from cases.run_folder import CONFIG, coupling_config, staging_dir
 from coupling.runfile import write_run
 
 VIEWS: dict[str, View] = {
-    view.name: view for view in (*inspect_steps.VIEWS, *REV_VIEWS, *RERUN_VIEWS, *RUNS_VIEWS, *inspect_selective.VIEWS)
+    view.name: view
+    for view in (
+        *inspect_steps.VIEWS,
+        *REV_VIEWS,
+        *RERUN_VIEWS,
+        *RUNS_VIEWS,
+        *inspect_selective.VIEWS,
+        *inspect_band.VIEWS,
+    )
 }
 
 

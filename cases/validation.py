@@ -20,6 +20,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from cases.band import run_band
 from cases.errors import CaseError
 from cases.figures import curves_of, read_folder_run, run_case_of
 from cases.provenance import ROOT, Provenance, header
@@ -213,6 +214,7 @@ def run_summary(folder: Path) -> dict:
         "worst_residual",
     )
     numbers = run_numbers(folder, run)
+    band = run_band(case, run, fem)
     return {
         **{k: numbers.get(k) for k in keys},
         "stabilised": numbers.get("stabilised", 0),
@@ -221,6 +223,8 @@ def run_summary(folder: Path) -> dict:
         "eps_reached": float(fem.eps_a[-1]),
         "peak": peak,
         "peak_eps": at,
+        "band_width": band.width,
+        "band_direction": band.direction,
     }
 
 
@@ -234,12 +238,20 @@ def summary_row(case, n: dict) -> list[str]:
     return [
         "| mesh | status | axial strain reached | steps | wall time of the steps (s) | REV runs (+shared) "
         "| Newton per step (median, max) | best iterate kept (worst residual) | stabilised steps "
-        "| peak q/p' (at eps_a) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| peak q/p' (at eps_a) | band width (direction) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         f"| {mesh} | {n['status']} | {100 * n['eps_reached']:.3g} % of {100 * asked:.3g} % | {n['steps']} | "
         f"{n['wall_time']:.0f} | {n['rev_runs']:.0f} (+{n['saved_runs']:.0f}) | {n['newton_median']:.0f}, "
-        f"{n['newton_max']:.0f} | {n['kept']} ({worst:.2g}) | {stabilised} | {n['peak']:.3f} ({n['peak_eps']:.2g}) |",
+        f"{n['newton_max']:.0f} | {n['kept']} ({worst:.2g}) | {stabilised} | {n['peak']:.3f} ({n['peak_eps']:.2g}) | "
+        f"{_band_cell(n)} |",
     ]
+
+
+def _band_cell(n: dict) -> str:
+    """The band column: width (degrees from x), or "not measured" (a numbers.json from before it was)."""
+    if n.get("band_width") is None:
+        return "not measured"
+    return f"{n['band_width']:.3g} ({n['band_direction']:.0f} deg)"
 
 
 def localising(source: Path, docs: Path = DOCS, machine: str | None = None) -> Path:

@@ -54,6 +54,8 @@ def test_the_localising_page_from_a_run_folder_is_replaced_not_extended(tiny_run
     rows = validation.table_lines(first.splitlines())
     assert len(rows) == 3 and validation.cells(rows[2])[:2] == ["1x1 Q8", "complete"]
     assert f"| {numbers['steps']} |" in rows[2]
+    # Two steps of a homogeneous run: no band past a peak (cases.band says why in `cases inspect RUN band`).
+    assert validation.cells(rows[2])[-1] == "not measured" and numbers["band_width"] is None
     assert (docs / "localising" / "fig3-drained.png").is_file() and (docs / "localising" / "config.toml").is_file()
     assert "localising/fields.png" not in first  # a homogeneous run draws no maps: no link to a missing figure
     # The page's own folder is a source too (numbers.json stands in for run.h5): the same page again.
