@@ -2,7 +2,7 @@
 
     python3 -m cases.validation paper --from runs/paper             # `cases figures --out runs/paper`
     python3 -m cases.validation cross-checks --from runs/paper --native runs/crosscheck
-    python3 -m cases.validation localising --from runs/localising   # one run folder of the localising case
+    python3 -m cases.validation localising --from runs/loc-2x4 runs/loc-3x6   # run folders of the localising case
 
 Each page opens with one header line naming the commit, date and machine of its results
 (cases.provenance) and is rewritten whole: a second generation replaces its tables, it never adds to
@@ -14,60 +14,15 @@ and the peer benchmark's pages are written by ``python3 -m bench.study page`` an
 from __future__ import annotations
 
 import argparse
-import json
 import re
-import shutil
 import sys
 from pathlib import Path
 
-from cases.band import run_band
 from cases.errors import CaseError
-from cases.figures import curves_of, read_folder_run, run_case_of
-from cases.provenance import ROOT, Provenance, header
-from cases.report import PAPER_CASES, run_numbers
-from cases.run_folder import CONFIG
-
-DOCS = ROOT / "docs" / "validation"
-NUMBERS = "numbers.json"
-
-
-def shown(path: Path) -> str:
-    """A path as a page names it: relative to the project when inside it."""
-    path = Path(path).resolve()
-    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
-
-
-def copy_into(files: dict[str, Path], folder: Path) -> list[Path]:
-    """Copy ``files`` (name in ``folder`` -> source) beside a page; a file already there is kept."""
-    folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, source in files.items():
-        target = folder / name
-        if not (target.exists() and target.samefile(source)):
-            shutil.copyfile(source, target)
-        written.append(target)
-    return written
-
-
-def write_page(path: Path, lines: list[str]) -> Path:
-    """Write a page whole (never appended to)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines).rstrip("\n") + "\n")
-    return path
-
-
-def table_lines(lines: list[str]) -> list[str]:
-    """The first Markdown table among ``lines``."""
-    start = next((i for i, line in enumerate(lines) if line.startswith("|")), None)
-    if start is None:
-        return []
-    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
-    return lines[start:end]
-
-
-def cells(row: str) -> list[str]:
-    """The cells of one Markdown table row."""
-    return [c.strip() for c in row.strip().strip("|").split("|")]
+from cases.localising_page import localising
+from cases.pages import DOCS, cells, copy_into, shown, table_lines, write_page
+from cases.provenance import Provenance, header
+from cases.report import PAPER_CASES
 
 
 # ----------------------------------------------------------------------------------------------
@@ -188,129 +143,28 @@ def cross_checks(source: Path, native: Path, docs: Path = DOCS, machine: str | N
 
 
 # ----------------------------------------------------------------------------------------------
-# The localising specimen (one run folder of cases/biaxial-drained-localising.toml)
-# ----------------------------------------------------------------------------------------------
-def run_summary(folder: Path) -> dict:
-    """The numbers the localising page shows, from a run folder's run.h5 (or its numbers.json when the run
-    file is not kept)."""
-    folder = Path(folder)
-    run = read_folder_run(folder)
-    if run is None:
-        if not (folder / NUMBERS).is_file():
-            raise CaseError(f"{folder}: neither run.h5 nor {NUMBERS}; expected a run folder of `cases run`")
-        return json.loads((folder / NUMBERS).read_text())
-    case = run_case_of(folder)
-    fem = curves_of(folder, case, run=run)["fem"]
-    peak, at = fem.peak()
-    keys = (
-        "status",
-        "steps",
-        "wall_time",
-        "rev_runs",
-        "saved_runs",
-        "newton_median",
-        "newton_max",
-        "kept",
-        "worst_residual",
-    )
-    numbers = run_numbers(folder, run)
-    band = run_band(case, run, fem)
-    return {
-        **{k: numbers.get(k) for k in keys},
-        "stabilised": numbers.get("stabilised", 0),
-        "stabilising_max": numbers.get("stabilising_max", 0.0),
-        "stabilising_work_share": numbers.get("stabilising_work_share", 0.0),
-        "eps_reached": float(fem.eps_a[-1]),
-        "peak": peak,
-        "peak_eps": at,
-        "band_width": band.width,
-        "band_direction": band.direction,
-    }
-
-
-def summary_row(case, n: dict) -> list[str]:
-    """The localising page's table: one row for the run."""
-    mesh = f"{case.mesh.nx}x{case.mesh.ny} {case.mesh.element}"
-    asked = case.loading.axial_strain
-    share = 100 * n["stabilising_work_share"]
-    stabilised = f"{n['stabilised']} (springs: {share:.3g} % of the work)" if n["stabilised"] else "0"
-    worst = n.get("worst_residual") or float("nan")  # a page's numbers.json from before it was recorded
-    return [
-        "| mesh | status | axial strain reached | steps | wall time of the steps (s) | REV runs (+shared) "
-        "| Newton per step (median, max) | best iterate kept (worst residual) | stabilised steps "
-        "| peak q/p' (at eps_a) | band width (direction) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-        f"| {mesh} | {n['status']} | {100 * n['eps_reached']:.3g} % of {100 * asked:.3g} % | {n['steps']} | "
-        f"{n['wall_time']:.0f} | {n['rev_runs']:.0f} (+{n['saved_runs']:.0f}) | {n['newton_median']:.0f}, "
-        f"{n['newton_max']:.0f} | {n['kept']} ({worst:.2g}) | {stabilised} | {n['peak']:.3f} ({n['peak_eps']:.2g}) | "
-        f"{_band_cell(n)} |",
-    ]
-
-
-def _band_cell(n: dict) -> str:
-    """The band column: width (degrees from x), or "not measured" (a numbers.json from before it was)."""
-    if n.get("band_width") is None:
-        return "not measured"
-    return f"{n['band_width']:.3g} ({n['band_direction']:.0f} deg)"
-
-
-def localising(source: Path, docs: Path = DOCS, machine: str | None = None) -> Path:
-    """docs/validation/localising.md and localising/ (curves, fields, settings, numbers) from a run folder."""
-    source = Path(source)
-    case = run_case_of(source)
-    numbers = run_summary(source)
-    figures = {name: source / name for name in ("fig3-drained.png", "fields.png") if (source / name).is_file()}
-    made = Provenance.read(source, [source / CONFIG, *figures.values()], machine)
-    target = docs / "localising"
-    copy_into({CONFIG: source / CONFIG, **figures}, target)
-    (target / NUMBERS).write_text(json.dumps(numbers, indent=1) + "\n")
-    made.write(target)
-    strains = ", ".join(f"{100 * s:g} %" for s in case.output.field_strains) or "mid-run and at the end"
-    captions = {
-        "fig3-drained.png": "stress ratio and volumetric strain against axial strain",
-        "fields.png": f"Gauss-point fields (shear strain, void ratio) at {strains}",
-    }
-    page = [
-        "# A specimen that localises",
-        "",
-        header(f"python3 -m cases.validation localising --from {shown(source)}", (shown(source), made)),
-        "",
-        "The full 1 x 2 specimen of `cases/biaxial-drained-localising.toml`: rough platens at both ends, lateral",
-        "pressure sigma0 on both sides, a different 100-disc sample at every Gauss point. Shear strain gathers",
-        "into bands through the centre, dilating; without a regularised continuum their width follows the",
-        "mesh (the case file's mesh is 4x8 Q8, `--preset medium` 3x6, `--preset coarse` 2x4). `python3 -m",
-        "cases.validation localising --from RUN_FOLDER` shows a run of your own here.",
-        "",
-        *summary_row(case, numbers),
-        "",
-        f"The run: {case.title()}.",
-        "",
-        *(f"![{caption}](localising/{name})\n" for name, caption in captions.items() if name in figures),
-        f"Resolved settings: [config.toml](localising/{CONFIG}); the numbers: [{NUMBERS}](localising/{NUMBERS}).",
-    ]
-    return write_page(docs / "localising.md", page)
-
-
-# ----------------------------------------------------------------------------------------------
 # python3 -m cases.validation
 # ----------------------------------------------------------------------------------------------
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python3 -m cases.validation", description=__doc__.splitlines()[0])
     parser.add_argument("page", choices=("paper", "cross-checks", "localising"))
-    parser.add_argument("--from", dest="source", type=Path, required=True, help="the results' folder")
+    parser.add_argument("--from", dest="source", type=Path, nargs="+", required=True,
+                        help="the results' folder (localising: one run folder a row)")  # fmt: skip
     parser.add_argument("--native", type=Path, help="cross-checks: the folder of `cases crosscheck`")
     parser.add_argument("--docs", type=Path, default=DOCS, help="where the pages go (default docs/validation)")
     parser.add_argument("--machine", help="the machine of results stored without a provenance.json")
     args = parser.parse_args(argv)
     try:
+        if args.page != "localising" and len(args.source) > 1:
+            parser.error(f"{args.page} takes one --from folder, got {len(args.source)}")
         if args.page == "paper":
-            page = paper(args.source, args.docs, args.machine)
+            page = paper(args.source[0], args.docs, args.machine)
         elif args.page == "localising":
             page = localising(args.source, args.docs, args.machine)
         else:
             if args.native is None:
                 parser.error("cross-checks needs --native DIR (the folder of `cases crosscheck`)")
-            page = cross_checks(args.source, args.native, args.docs, args.machine)
+            page = cross_checks(args.source[0], args.native, args.docs, args.machine)
     except CaseError as error:
         print(f"validation: error: {error}", file=sys.stderr)  # noqa: T201 (the command line's own)
         return 2

@@ -13,6 +13,7 @@ import pytest
 
 from cases import crosscheck, report, validation
 from cases.config import load_case
+from cases.errors import CaseError
 from cases.provenance import FILE, Provenance, header, this_machine
 from cases.runner import run_case
 
@@ -46,24 +47,36 @@ def test_stored_results_take_the_commit_that_stored_them(root):
 
 def test_the_localising_page_from_a_run_folder_is_replaced_not_extended(tiny_run, tmp_path):
     docs = tmp_path / "docs"
+    (docs / "localising").mkdir(parents=True)
+    (docs / "localising" / "numbers.json").write_text("{}")  # a page's file of an earlier layout: removed
     page = validation.localising(tiny_run, docs)
     first = page.read_text()
-    numbers = json.loads((docs / "localising" / "numbers.json").read_text())
+    beside = docs / "localising" / "1x1-Q8"
+    numbers = json.loads((beside / "numbers.json").read_text())
     assert numbers["status"] == "complete" and numbers["steps"] == 2 and numbers["rev_runs"] > 0
+    assert sorted(p.name for p in (docs / "localising").iterdir()) == ["1x1-Q8"]
     assert len(_headers(page)) == 1
     rows = validation.table_lines(first.splitlines())
-    assert len(rows) == 3 and validation.cells(rows[2])[:2] == ["1x1 Q8", "complete"]
+    assert len(rows) == 3 and validation.cells(rows[2])[:5] == [
+        "1x1-Q8",
+        "1x1 Q8",
+        "none",
+        "complete",
+        "0.2 % of 0.2 %",
+    ]
     assert f"| {numbers['steps']} |" in rows[2]
     # Two steps of a homogeneous run: no band past a peak (cases.band says why in `cases inspect RUN band`).
     assert validation.cells(rows[2])[-1] == "not measured" and numbers["band_width"] is None
-    assert (docs / "localising" / "fig3-drained.png").is_file() and (docs / "localising" / "config.toml").is_file()
-    assert "localising/fields.png" not in first  # a homogeneous run draws no maps: no link to a missing figure
+    assert (beside / "fig3-drained.png").is_file() and (beside / "config.toml").is_file()
+    assert "fields.png" not in first  # a homogeneous run draws no maps: no link to a missing figure
     # The page's own folder is a source too (numbers.json stands in for run.h5): the same page again.
-    (docs / "localising" / FILE).unlink()
-    Provenance("abc1234", "2026-12-25", "2 cores").write(docs / "localising")
-    again = validation.localising(docs / "localising", docs)
+    (beside / FILE).unlink()
+    Provenance("abc1234", "2026-12-25", "2 cores").write(beside)
+    again = validation.localising(beside, docs)
     assert validation.table_lines(again.read_text().splitlines()) == rows
     assert len(_headers(again)) == 1 and "commit abc1234" in _headers(again)[0]
+    with pytest.raises(CaseError, match="a second run of 1x1-Q8"):
+        validation.localising([beside, tiny_run], docs)
 
 
 def test_the_paper_and_cross_check_pages_from_a_report(tiny_run, tmp_path, cache_dir):
