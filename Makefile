@@ -56,7 +56,8 @@ figures: deps
 # The validation pages from the folders the tools write; a page whose folder is missing is kept as it is.
 PAPER_RUNS ?= runs/paper
 CROSSCHECK_RUNS ?= runs/crosscheck
-LOCALISING_RUN ?= runs/localising
+# LOCALISING_RUNS: a folder of run folders of the localising case, one row of its page each.
+LOCALISING_RUNS ?= runs/localising
 STUDY_RUNS ?= runs/study
 PEER_RUNS ?= runs/bench-peer
 # $(call page,FILES THAT MUST EXIST,PAGE,COMMAND)
@@ -66,7 +67,8 @@ validation: deps
 	$(call page,$(PAPER_RUNS)/REPORT.md,paper.md,$(PYTHON) -m cases.validation paper --from $(PAPER_RUNS))
 	$(call page,$(PAPER_RUNS)/REPORT.md $(CROSSCHECK_RUNS)/provenance.json,cross-checks.md,\
 	  $(PYTHON) -m cases.validation cross-checks --from $(PAPER_RUNS) --native $(CROSSCHECK_RUNS))
-	$(call page,$(LOCALISING_RUN)/config.toml,localising.md,$(PYTHON) -m cases.validation localising --from $(LOCALISING_RUN))
+	$(call page,$(LOCALISING_RUNS)/*/config.toml,localising.md,\
+	  $(PYTHON) -m cases.validation localising --from $(wildcard $(LOCALISING_RUNS)/*))
 	$(call page,$(STUDY_RUNS)/study.csv,study.md,$(PYTHON) -m bench.study page --from $(STUDY_RUNS))
 	$(call page,$(PEER_RUNS)/bench-peer.md,peer.md,PYTHONPATH=$(CURDIR) $(PYTHON) -m bench.peer.page --from $(PEER_RUNS))
 

@@ -17,6 +17,7 @@ import numpy as np
 from cases import bvp_plots, plots
 from cases.band import run_band
 from cases.config import CaseConfig, load_case
+from cases.direct import FILE as DIRECT_FILE
 from cases.direct import TWIN_FILE
 from cases.errors import CaseError
 from cases.results import Curve, direct_curve, fem_curve, run_mesh
@@ -64,8 +65,8 @@ def curves_of(
     out: dict[str, Curve] = {}
     if run is not None:
         out["fem"] = fem_curve(case, run, label or f"FEM x DEM ({case.name})")
-    if (folder / "direct.h5").is_file():
-        out["direct"] = direct_curve(folder / "direct.h5", case.sigma0, "direct DEM")
+    if (folder / DIRECT_FILE).is_file():
+        out["direct"] = direct_curve(folder / DIRECT_FILE, case.sigma0, "direct DEM")
     if (folder / TWIN_FILE).is_file():
         out["twin"] = direct_curve(folder / TWIN_FILE, case.sigma0, "direct DEM, relaxed at every step")
     return out
@@ -130,15 +131,24 @@ def compare_runs(folders: list[Path], out: Path, strain: float | None = None) ->
     """Two or more run folders side by side (``python3 -m cases compare``): their curves (with the first
     folder's direct DEM) and their Gauss-point fields at the record nearest ``strain`` (default: the
     largest axial strain every run reached), one colour scale per field, each panel's title with the run's
-    band width past its peak where one is measured (cases.band); into ``out``."""
+    band width past its peak where one is measured (cases.band); into ``out``. Footing or wall runs: their
+    load curves beside the closed form instead, ``strain`` a value of that figure's x axis (cases.bvp_plots)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    entries = []
+    runs = []
     for folder in folders:
-        case = run_case_of(folder)
-        run = read_folder_run(folder)
+        case, run = run_case_of(folder), read_folder_run(folder)
         if run is None:
             raise CaseError(f"{folder} holds no run.h5 to compare")
+        runs.append((folder, case, run))
+    if len({case.loading.kind is None for _, case, _ in runs}) > 1:
+        raise CaseError("compare: element tests and footing or wall runs cannot share one figure")
+    if runs[0][1].loading.kind is not None:  # footings or walls: their load curves, the mesh told by its size
+        labelled = [(f"{Path(f).name} ({len(r.elements)} {r.element_type})", c, r) for f, c, r in runs]
+        direct_file = Path(folders[0]) / DIRECT_FILE
+        return bvp_plots.compare_runs(labelled, direct_file if direct_file.is_file() else None, out, strain)
+    entries = []
+    for folder, case, run in runs:
         label = f"{Path(folder).name} ({case.mesh.nx}x{case.mesh.ny} {case.mesh.element})"
         entries.append((case, run, curves_of(folder, case, label, run)))
     curves = [curve["fem"] for _, _, curve in entries]

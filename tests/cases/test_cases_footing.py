@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import math
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cases import build, bvp, references
+from cases.cli import main
 from cases.config import CASES_DIR, load_case
 from cases.errors import CaseError
 from cases.runner import run_case
@@ -168,3 +170,10 @@ def test_a_tiny_real_run_draws_the_load_curve_beside_its_closed_form(tmp_path, n
     log = (out / "run.log").read_text()
     for limit in found:
         assert f"measured peak / closed form = {limit.ratio:.3f}" in log
+    # `cases compare` of two such folders: their load curves beside the closed form, not an element test's figure.
+    twin = shutil.copytree(out, tmp_path / "twin")
+    assert main(["compare", str(out), str(twin), "--out", str(tmp_path / "cmp")]) == 0
+    assert (tmp_path / "cmp" / f"compare-{figure.name}").is_file() and (
+        tmp_path / "cmp" / "compare-fields.png"
+    ).is_file()
+    assert not (tmp_path / "cmp" / "fig3-drained.png").exists()
