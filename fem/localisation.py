@@ -72,7 +72,8 @@ def band_across(
     """The band of a field ``values`` (n,) sampled at ``points`` (n, 2) (module docstring): strips ``spacing``
     wide, trial directions every 180 / ``n_directions`` degrees, the width at ``fraction`` of the peak.
 
-    A strip counts with two samples or more and at least half the median of its direction's strips. Raises SettingsError for bad shapes or settings, and, through
+    A strip counts with two samples or more and at least half the median of its direction's strips; the
+    peak must lie between two counted strips. Raises SettingsError for bad shapes or settings, and, through
     :func:`band_width`, when the band reaches the field's edge."""
     points, values = np.asarray(points, dtype=float), np.asarray(values, dtype=float)
     n = len(values)

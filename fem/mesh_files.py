@@ -1,7 +1,10 @@
 """Meshes from files: any 2D mesh meshio reads (gmsh .msh included), its physical groups as named sets.
 
 gmsh physical groups become the sets a case's boundary conditions name: a 1D group (lines) gives an edge
-set and the node set of its nodes, a 0D group (points) a node set. One element type a mesh.
+set and the node set of its nodes, a 0D group (points) a node set. One element type a mesh: a mesh of
+quadrilaterals and triangles of one order (gmsh's partial recombination) is read as triangles, each
+quadrilateral split along its shorter diagonal into two (Q8: with a centre node added at its
+isoparametric centre; Q9: at its own centre node), which keeps the mesh conforming.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ logger = logging.getLogger(__name__)
 MESHIO_ELEMENTS = {"quad": "Q4", "quad8": "Q8", "quad9": "Q9", "triangle": "T3", "triangle6": "T6"}
 MESHIO_LINES = {"line": 2, "line3": 3}
 IGNORED_CELLS = {"vertex"}
+#: A mixed mesh's quadrilateral types and the triangle they are split into.
+SPLIT_INTO = {"Q4": "T3", "Q8": "T6", "Q9": "T6"}
 
 
 def _orient_edges(nodes: ndarray, elements: ndarray, edges: ndarray) -> ndarray:
@@ -97,8 +102,17 @@ def read(path: str | Path, element: str | None = None, gauss_order: int | None =
     if raw.points.shape[1] == 3 and np.any(raw.points[:, 2] != 0.0):
         raise MeshError(f"{path}: the mesh is not plane (non-zero z coordinates); expected a 2D mesh")
     points = raw.points[:, :2]
-    element, meshio_type = _element_type(path, {block.type for block in raw.cells}, element)
+    kinds = {block.type for block in raw.cells}
+    quads = _mixed_quadrilaterals(path, kinds, element)
+    if quads:
+        element = SPLIT_INTO[quads]
+    element, meshio_type = _element_type(path, kinds - {k for k, v in MESHIO_ELEMENTS.items() if v == quads}, element)
     elements = np.vstack([b.data for b in raw.cells if b.type == meshio_type])
+    if quads:
+        split = [b.data for b in raw.cells if b.type == {v: k for k, v in MESHIO_ELEMENTS.items()}[quads]]
+        points, triangles = split_quadrilaterals(points, np.vstack(split), quads)
+        logger.info("%s: %d %s quadrilaterals split into %s triangles", path, len(triangles) // 2, quads, element)
+        elements = np.vstack([elements, triangles])
     used = np.unique(elements)
     renumber = np.full(len(points), -1, dtype=np.int64)
     renumber[used] = np.arange(used.size)
@@ -134,3 +148,45 @@ def _element_type(path, kinds: set[str], element: str | None) -> tuple[str, str]
     if element not in present:
         raise MeshError(f"{path}: no {meshio_type} cells; the file has {sorted(kinds)}")
     return element, meshio_type
+
+
+def _mixed_quadrilaterals(path, kinds: set[str], element: str | None) -> str | None:
+    """The quadrilateral type of a mesh that holds triangles of the same order too (to be split), or None;
+    MeshError for quadrilaterals and triangles of different orders, or a quadrilateral ``element`` asked of it."""
+    present = {MESHIO_ELEMENTS[k] for k in kinds if k in MESHIO_ELEMENTS}
+    quads = sorted(present & set(SPLIT_INTO))
+    triangles = sorted(present - set(SPLIT_INTO))
+    if not (quads and triangles):
+        return None
+    if len(quads) > 1 or {SPLIT_INTO[quads[0]]} != set(triangles):
+        raise MeshError(f"{path}: quadrilaterals {quads} and triangles {triangles} of different orders in one mesh")
+    if element is not None and element != triangles[0]:
+        raise MeshError(
+            f"{path}: a mesh of {quads[0]} and {triangles[0]} cells is read as {triangles[0]} (its "
+            f"quadrilaterals split), not {element!r}"
+        )
+    return quads[0]
+
+
+def split_quadrilaterals(points: ndarray, quads: ndarray, quad_type: str) -> tuple[ndarray, ndarray]:
+    """Each quadrilateral (n, 4|8|9) of ``quad_type`` split along its shorter diagonal into two triangles
+    (T3 or T6, corners counter-clockwise as the quadrilateral's); returns the points (n_points + added, 2),
+    with a centre node added per Q8, and the triangles (2 n, 3|6), the two of quadrilateral i at 2 i, 2 i + 1."""
+    corner = points[quads[:, :4]]
+    along_02 = np.linalg.norm(corner[:, 2] - corner[:, 0], axis=1) <= np.linalg.norm(
+        corner[:, 3] - corner[:, 1], axis=1
+    )
+    if quad_type == "Q4":
+        first = np.where(along_02[:, None], quads[:, [0, 1, 2]], quads[:, [0, 1, 3]])
+        second = np.where(along_02[:, None], quads[:, [0, 2, 3]], quads[:, [1, 2, 3]])
+        return points, np.stack([first, second], axis=1).reshape(-1, 3)
+    if quad_type == "Q8":  # the serendipity map at (0, 0): -1/4 of the corners + 1/2 of the mid-sides
+        centres = -0.25 * corner.sum(axis=1) + 0.5 * points[quads[:, 4:8]].sum(axis=1)
+        centre = len(points) + np.arange(len(quads))
+        points = np.vstack([points, centres])
+    else:
+        centre = quads[:, 8]
+    full = np.column_stack([quads[:, :8], centre])  # corners 0-3, mid-sides 4-7 (0-1, 1-2, 2-3, 3-0), centre 8
+    first = np.where(along_02[:, None], full[:, [0, 1, 2, 4, 5, 8]], full[:, [0, 1, 3, 4, 8, 7]])
+    second = np.where(along_02[:, None], full[:, [0, 2, 3, 8, 6, 7]], full[:, [1, 2, 3, 5, 6, 8]])
+    return points, np.stack([first, second], axis=1).reshape(-1, 6)
