@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import tomllib
 from pathlib import Path
 
 from cases.band import run_band
@@ -62,14 +63,20 @@ def label_of(case) -> str:
 
 
 HEAD = [
-    "| run | mesh | regularisation | status | axial strain reached | steps | wall time of the steps (s) "
+    "| run | mesh | regularisation | solver | status | axial strain reached | steps | wall time of the steps (s) "
     "| REV runs (+shared) | Newton per step (median, max) | best iterate kept (worst residual) "
     "| stabilised steps | peak q/p' (at eps_a) | band width (direction) |",
-    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
 ]
 
 
-def summary_row(label: str, case, n: dict) -> str:
+def solver_of(folder: Path, case) -> str:
+    """The solver column: the run's preset, or its case file's own settings for a run from before the presets."""
+    table = tomllib.loads((Path(folder) / CONFIG).read_text())
+    return f"preset {case.solver_preset}" if "preset" in table.get("solver", {}) else "its own (before the presets)"
+
+
+def summary_row(label: str, case, n: dict, solver: str) -> str:
     """One run's row of the page's table."""
     mesh = f"{case.mesh.nx}x{case.mesh.ny} {case.mesh.element}"
     reg = case.regularisation
@@ -78,7 +85,7 @@ def summary_row(label: str, case, n: dict) -> str:
     stabilised = f"{n['stabilised']} (springs: {share:.3g} % of the work)" if n["stabilised"] else "0"
     worst = n.get("worst_residual") or float("nan")  # a page's numbers.json from before it was recorded
     return (
-        f"| {label} | {mesh} | {regularised} | {n['status']} | {100 * n['eps_reached']:.3g} % of "
+        f"| {label} | {mesh} | {regularised} | {solver} | {n['status']} | {100 * n['eps_reached']:.3g} % of "
         f"{100 * case.loading.axial_strain:.3g} % | {n['steps']} | {n['wall_time']:.0f} | {n['rev_runs']:.0f} "
         f"(+{n['saved_runs']:.0f}) | {n['newton_median']:.0f}, {n['newton_max']:.0f} | {n['kept']} ({worst:.2g}) "
         f"| {stabilised} | {n['peak']:.3f} ({n['peak_eps']:.2g}) | {_band_cell(n)} |"
@@ -109,7 +116,7 @@ def localising(sources: list[Path] | Path, docs: Path = DOCS, machine: str | Non
         (target / label / NUMBERS).write_text(json.dumps(numbers, indent=1) + "\n")
         provenance.write(target / label)
         made.append((shown(source), provenance))
-        rows.append((label, summary_row(label, case, numbers)))
+        rows.append((label, summary_row(label, case, numbers, solver_of(source, case))))
         blocks += [f"### {label}", "", f"{case.title()}.", ""]
         blocks += [
             f"![{label}: {caption}](localising/{label}/{name})\n"

@@ -57,13 +57,8 @@ def test_the_localising_page_from_a_run_folder_is_replaced_not_extended(tiny_run
     assert sorted(p.name for p in (docs / "localising").iterdir()) == ["1x1-Q8"]
     assert len(_headers(page)) == 1
     rows = validation.table_lines(first.splitlines())
-    assert len(rows) == 3 and validation.cells(rows[2])[:5] == [
-        "1x1-Q8",
-        "1x1 Q8",
-        "none",
-        "complete",
-        "0.2 % of 0.2 %",
-    ]
+    expected = ["1x1-Q8", "1x1 Q8", "none", "preset dem", "complete", "0.2 % of 0.2 %"]
+    assert len(rows) == 3 and validation.cells(rows[2])[:6] == expected
     assert f"| {numbers['steps']} |" in rows[2]
     # Two steps of a homogeneous run: no band past a peak (cases.band says why in `cases inspect RUN band`).
     assert validation.cells(rows[2])[-1] == "not measured" and numbers["band_width"] is None

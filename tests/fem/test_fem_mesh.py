@@ -138,13 +138,14 @@ def test_unsupported_cells_and_mixed_files(tmp_path):
     meshio.write(path, meshio.Mesh(cubic, [("triangle10", np.arange(10)[None])]), file_format="gmsh22", binary=False)
     with pytest.raises(MeshError, match=r"unsupported cell types \['triangle10'\]"):
         read(path)
-    plane = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
-    mixed = meshio.Mesh(plane, [("triangle", np.array([[0, 1, 2]])), ("quad", np.array([[0, 1, 3, 2]]))])
+    # A quadrilateral beside a triangle: read as triangles (tests/fem/test_fem_mixed_mesh.py), never as Q4.
+    plane = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]], float)
+    mixed = meshio.Mesh(plane, [("triangle", np.array([[1, 4, 2]])), ("quad", np.array([[0, 1, 2, 3]]))])
     path = tmp_path / "mixed.vtu"
     meshio.write(path, mixed)
-    with pytest.raises(MeshError, match=r"expected one element type, found \['Q4', 'T3'\]"):
-        read(path)
-    assert read(path, element="T3").n_elements == 1
+    assert read(path).n_elements == read(path, element="T3").n_elements == 3
+    with pytest.raises(MeshError, match="is read as T3"):
+        read(path, element="Q4")
     q8 = rectangle(1, 1, 1, 1, "Q8")
     path = tmp_path / "q8.vtu"
     meshio.write(path, meshio.Mesh(np.column_stack([q8.nodes, np.zeros(q8.n_nodes)]), [("quad8", q8.elements)]))
