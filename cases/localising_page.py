@@ -2,7 +2,7 @@
 localising --from RUN [RUN ...]``), e.g. its meshes with and without the second-gradient regularisation.
 
 Each run's resolved settings, figures and numbers go into localising/LABEL/ beside the page (LABEL: its
-mesh, and its regularisation when it has one); such a folder is a source too (its numbers.json stands in
+mesh, and its regularisation and modulus when it has one); such a folder is a source too (its numbers.json stands in
 for run.h5), so the page regenerates from its own folders.
 """
 
@@ -57,9 +57,10 @@ def run_summary(folder: Path) -> dict:
 
 
 def label_of(case) -> str:
-    """A run's folder name beside the page: its mesh, and its regularisation when it has one."""
-    kind = case.regularisation.kind
-    return f"{case.mesh.nx}x{case.mesh.ny}-{case.mesh.element}" + ("" if kind == "none" else f"-{kind}")
+    """A run's folder name beside the page: its mesh, and its regularisation and modulus when it has one."""
+    reg = case.regularisation
+    mesh = f"{case.mesh.nx}x{case.mesh.ny}-{case.mesh.element}"
+    return mesh if reg.kind == "none" else f"{mesh}-{reg.kind}-{reg.modulus:g}"
 
 
 HEAD = [
