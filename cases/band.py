@@ -19,6 +19,7 @@ from cases.gauss_points import gauss_positions
 from cases.mechanics import shear_strain
 from cases.results import Curve, run_mesh
 from coupling.runfile import RunData
+from fem.assembly import Assembler
 from fem.errors import SettingsError
 from fem.localisation import band_across
 
@@ -65,8 +66,6 @@ def run_band(case, run: RunData, curve: Curve, window: float = WINDOW) -> RunBan
     mesh = run_mesh(case, run)
     n_gp = run.F.shape[1]
     points, _ = gauss_positions(mesh.nodes, mesh.elements, mesh.element_type, run.u[:1], n_gp)
-    from fem.assembly import Assembler
-
     spacing = float(np.sqrt(Assembler(mesh).reference_area / n_gp))
     increment = shear_strain(run.F[end]) - shear_strain(run.F[start])
     try:

@@ -20,6 +20,7 @@ import numpy as np
 from cases import bvp, plots
 from cases.build import make_mesh
 from cases.errors import CaseError
+from cases.results import run_mesh
 
 if TYPE_CHECKING:
     from coupling.runfile import RunData
@@ -109,8 +110,6 @@ def compare_runs(entries: list[tuple[str, object, RunData]], direct_file: Path |
     closed-form limits from ``direct_file`` (the first run's direct DEM, or None), their load curves in one
     figure and their fields at the record nearest the displacement ``at`` (default: the largest every run
     reached), into ``out``."""
-    from cases.results import run_mesh
-
     meshes = [run_mesh(case, run) for _, case, run in entries]
     curves = {label: bvp.load_curve(case, run, mesh) for (label, case, run), mesh in zip(entries, meshes, strict=True)}
     kinds = {curve.kind for curve in curves.values()}
