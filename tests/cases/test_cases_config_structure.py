@@ -152,7 +152,7 @@ def test_tangent_step_chord_reaches_the_material_and_needs_the_secant():
 def test_a_run_folder_written_before_the_solver_presets_reads_as_it_ran(tmp_path):
     """Its config.toml names no solver.preset: it settled before every step and measured the drift floor
     wherever it accepted steps at the floor, and it reads back so (a new run folder reads back as written)."""
-    (tmp_path / "config.toml").write_text((ROOT / "docs/validation/localising/config.toml").read_text())
+    (tmp_path / "config.toml").write_text((ROOT / "docs/validation/localising/3x6-Q8/config.toml").read_text())
     old = run_case_of(tmp_path)
     assert (old.pool.drift_floor, old.pool.settle_when, old.newton.floor_acceptance) == (True, "step", 10.0)
     assert old.stepping.min_increment == 2e-4 and old.stepping.max_cuts is None
