@@ -24,6 +24,7 @@ from .mesh import Mesh
 logger = logging.getLogger(__name__)
 
 MESHIO_ELEMENTS = {"quad": "Q4", "quad8": "Q8", "quad9": "Q9", "triangle": "T3", "triangle6": "T6"}
+MESHIO_CELL = {element: cell for cell, element in MESHIO_ELEMENTS.items()}
 MESHIO_LINES = {"line": 2, "line3": 3}
 IGNORED_CELLS = {"vertex"}
 #: A mixed mesh's quadrilateral types and the triangle they are split into.
@@ -106,10 +107,11 @@ def read(path: str | Path, element: str | None = None, gauss_order: int | None =
     quads = _mixed_quadrilaterals(path, kinds, element)
     if quads:
         element = SPLIT_INTO[quads]
-    element, meshio_type = _element_type(path, kinds - {k for k, v in MESHIO_ELEMENTS.items() if v == quads}, element)
+        kinds = kinds - {MESHIO_CELL[quads]}
+    element, meshio_type = _element_type(path, kinds, element)
     elements = np.vstack([b.data for b in raw.cells if b.type == meshio_type])
     if quads:
-        split = [b.data for b in raw.cells if b.type == {v: k for k, v in MESHIO_ELEMENTS.items()}[quads]]
+        split = [b.data for b in raw.cells if b.type == MESHIO_CELL[quads]]
         points, triangles = split_quadrilaterals(points, np.vstack(split), quads)
         logger.info("%s: %d %s quadrilaterals split into %s triangles", path, len(triangles) // 2, quads, element)
         elements = np.vstack([elements, triangles])
@@ -144,7 +146,7 @@ def _element_type(path, kinds: set[str], element: str | None) -> tuple[str, str]
             )
         element = present[0]
     check_element_type(element)
-    meshio_type = {v: k for k, v in MESHIO_ELEMENTS.items()}[element]
+    meshio_type = MESHIO_CELL[element]
     if element not in present:
         raise MeshError(f"{path}: no {meshio_type} cells; the file has {sorted(kinds)}")
     return element, meshio_type

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SettingsError
+from .mesh_files import MESHIO_CELL
 
 logger = logging.getLogger(__name__)
 
-MESHIO_CELL = {"Q4": "quad", "Q8": "quad8", "Q9": "quad9", "T3": "triangle", "T6": "triangle6"}
 CELL_MODES = ("element", "gauss")
 
 
