@@ -83,7 +83,10 @@ class SolverState:
         milestone: index of the next milestone of the Stepping.
         multipliers: (n_constraints,) Lagrange multipliers of ties and linear constraints.
         previous_displacement: (n_nodes, 2) the converged state before (for the extrapolating predictor).
-        previous_increment: dlam of the last converged step (0 before the first).
+        previous_multipliers: (n_constraints,) its multipliers (the reactions extrapolate with the displacement).
+        previous_increment: dlam of the last converged step if it was easy (Stepping.easy_iterations, converged
+            to the tolerance), the path the extrapolating predictor follows; 0 before the first and after any
+            other.
         micro_gradient: (n_v,) the converged micro-gradient unknowns of a second-gradient regularisation
             (empty without one; its multipliers are at the end of ``multipliers``).
     """
@@ -96,11 +99,13 @@ class SolverState:
     multipliers: ndarray = field(default_factory=lambda: np.zeros(0))
     previous_displacement: ndarray | None = None
     previous_increment: float = 0.0
+    previous_multipliers: ndarray | None = None
     micro_gradient: ndarray = field(default_factory=lambda: np.zeros(0))
 
     def to_arrays(self) -> dict[str, ndarray]:
         """Plain arrays (for HDF5 checkpoints); ``from_arrays`` inverts it exactly."""
         previous = self.displacement if self.previous_displacement is None else self.previous_displacement
+        reactions = self.multipliers if self.previous_multipliers is None else self.previous_multipliers
         # Only a regularised state has the key: a plain one's arrays stay what they were.
         micro = {"micro_gradient": np.array(self.micro_gradient, dtype=float)} if len(self.micro_gradient) else {}
         return {
@@ -112,6 +117,7 @@ class SolverState:
             "multipliers": np.array(self.multipliers, dtype=float),
             "previous_displacement": np.array(previous, dtype=float),
             "previous_increment": np.array(self.previous_increment, dtype=float),
+            "previous_multipliers": np.array(reactions, dtype=float),
             **micro,
         }
 
@@ -135,6 +141,9 @@ class SolverState:
             if "previous_displacement" in arrays
             else None,
             previous_increment=float(np.asarray(arrays.get("previous_increment", 0.0))[()]),
+            previous_multipliers=np.array(arrays["previous_multipliers"], dtype=float)
+            if "previous_multipliers" in arrays
+            else None,
             micro_gradient=np.array(arrays.get("micro_gradient", np.zeros(0)), dtype=float),
         )
 

@@ -39,8 +39,10 @@ class NewtonSettings:
     the prescribed increment into the interior through the linear solve, so a homogeneous problem stays
     homogeneous from the first iterate: what lets identical DEM Gauss points share their runs),
     "dirichlet" (previous u, prescribed increment on Dirichlet DOFs only: on a rough-ends block it
-    inverted the first element row and made the solve 10x slower), or "extrapolate" (previous u plus
-    the last step's increment scaled to this one, then the Dirichlet values).
+    inverted the first element row and made the solve 10x slower), or "extrapolate" (previous u and
+    multipliers plus the last step's increments scaled to this one, then the Dirichlet values and the
+    constraints, fem.predictor; the tangent predictor before the first step and after a step that was not
+    easy, Stepping.easy_iterations: only a smooth response is a path to extrapolate along).
     tangent_on_demand: evaluate the stress alone first and ask for the tangent only when the iterate
     is not converged (for materials whose tangent costs extra work, such as the DEM perturbation
     tangent; a material that caches the stress of a repeated F pays nothing for the second call).
@@ -128,7 +130,7 @@ class NewtonSettings:
     predictor: str = "tangent"
     """A step's first iterate: tangent (the committed state's tangent carries the prescribed increment into
     the interior), dirichlet (the previous u, the increment on prescribed DOFs only) or extrapolate (the last
-    step's increment, scaled)."""
+    step's increment, scaled, after an easy step; else the tangent predictor)."""
     tangent_on_demand: bool = False
     """Evaluate the stress alone first and ask for the tangent only when the iterate is not converged (for a
     material whose tangent costs extra runs)."""

@@ -29,6 +29,7 @@ from .observer import (
     Observer,
     StepLength,
 )
+from .predictor import extrapolated_start
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
 from .remedies import remedy
 from .settings import NewtonSettings, Stepping
@@ -239,16 +240,13 @@ def _attempt(
     no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to;
     ``stabilise``: with NewtonSettings.stabilisation's springs (fem.stabilisation)."""
     bc = disc.unknowns
-    u = disc.unknowns.of_state(state)
-    if settings.predictor == "extrapolate" and state.previous_displacement is not None and state.previous_increment:
-        n_u = bc.n_u  # the displacement part: v follows through the link in the first correction
-        u[:n_u] += (increment / state.previous_increment) * (u[:n_u] - state.previous_displacement.reshape(-1))
-    # With the tangent predictor the prescribed increment enters through the first linear solve.
+    u, mu, extrapolated = extrapolated_start(disc, settings, state, increment, lam)
+    # With the tangent predictor (and the extrapolating one when it has no step to follow) the prescribed
+    # increment enters through the first linear solve.
     jump = bc.bc.prescribed(lam)[bc.fixed] - u[bc.fixed]
-    if settings.predictor != "tangent":
+    if settings.predictor == "dirichlet" or extrapolated:
         u[bc.fixed] += jump
         jump = np.zeros_like(jump)
-    mu = state.multipliers.copy()
     first, residuals, energies, springs = 0, (), (), None
     factor = settings.stabilisation if stabilise else None
     if np.any(jump != 0.0):
@@ -327,7 +325,8 @@ def _converged_step(
     next_size = step.size
     # A step accepted at the noise floor was not easy, however few its iterates: its imbalance is the
     # next step's start (measured on the rough-platen case: 1.2e-2, 1.7e-2, 2.0e-2 in three grown steps).
-    if result.outcome is Outcome.CONVERGED and result.iterations <= stepping.easy_iterations:
+    easy = result.outcome is Outcome.CONVERGED and result.iterations <= stepping.easy_iterations
+    if easy:
         next_size = min(next_size * stepping.grow_factor, stepping.largest_increment)
     if stepping.target_dF is not None:
         next_size = _sized_by_the_gauss_points(disc, stepping, state, ev.F, step.increment, next_size)
@@ -340,7 +339,9 @@ def _converged_step(
         milestone=state.milestone + (1 if step.reaches else 0),
         multipliers=result.iterate.multipliers.copy(),
         previous_displacement=state.displacement.copy(),
-        previous_increment=float(step.increment),
+        previous_multipliers=state.multipliers.copy(),
+        # Only a step whose response was smooth (easy) is a path to extrapolate along (NewtonSettings.predictor).
+        previous_increment=float(step.increment) if easy else 0.0,
         micro_gradient=micro.copy(),
     )
     record = StepRecord(

@@ -26,6 +26,7 @@ def test_unknown_knob_is_one_line_and_status_2(capsys):
     assert "unknown knob" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_two_point_sweep_writes_csv_and_figures(tmp_path, cache_dir, monkeypatch):
     monkeypatch.setenv("FEMXDEM_CACHE", str(cache_dir))
     out = tmp_path / "study"

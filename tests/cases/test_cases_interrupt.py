@@ -60,7 +60,7 @@ def test_a_signal_stops_after_the_step_and_resume_finishes_it(tmp_path, cache_di
     assert_reproduced("u after an interrupted and resumed run", final.u, reference.u)
 
 
-@pytest.mark.parametrize("step", [2, 4])
+@pytest.mark.parametrize("step", [2, pytest.param(4, marks=pytest.mark.slow)])
 def test_a_killed_driver_resumes_to_the_uninterrupted_result(tmp_path, cache_dir, reference, step):
     """The driver SIGKILLed right after step N was saved (COUPLING_FAULT="driver:kill@N"): the folder
     stays OUT.partial, --resume continues from its last checkpoint, and the result is the clean run's."""

@@ -171,6 +171,7 @@ def test_off_is_the_run_without_it(small_spec, rev_cache, tmp_path):
         assert np.array_equal(off.field(name), without.field(name), equal_nan=True), name
 
 
+@pytest.mark.slow  # selective is off by default; its fast tests stay
 def test_a_run_with_resting_points_resumes_bitwise(small_spec, rev_cache, tmp_path):
     settings = SelectiveSettings(enabled=True)
     full = _run(small_spec, rev_cache, tmp_path / "full", Stepping(load_factors=LOADING), settings)

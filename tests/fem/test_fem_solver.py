@@ -12,7 +12,7 @@ from helpers import distorted_rectangle, isochoric_rectangle
 from scipy.optimize import fsolve
 
 from fem.assembly import Assembler
-from fem.boundary import Dirichlet, Pressure
+from fem.boundary import Dirichlet, IsochoricSide, Periodic, Pressure, Tie
 from fem.errors import ConvergenceError, EquilibriumError, SettingsError
 from fem.materials import NeoHookean, Prestressed, SaintVenantKirchhoff
 from fem.mesh import rectangle
@@ -242,7 +242,57 @@ def test_tangent_predictor_converges_to_the_same_state():
     np.testing.assert_allclose(other.state.displacement, base.state.displacement, atol=1e-12)
 
 
-def test_tangent_predictor_keeps_a_homogeneous_problem_homogeneous_from_the_first_iterate():
+def test_extrapolating_predictor_takes_the_first_step_by_the_tangent():
+    """No step before the first to extrapolate: its increment enters through the tangent, bit for bit."""
+    problem = _rough_compression(nx=2, strain=0.1)
+    tangent = solve(problem, Stepping(n_steps=2), NewtonSettings(predictor="tangent"))
+    extrapolated = solve(problem, Stepping(n_steps=2), NewtonSettings(predictor="extrapolate"))
+    assert extrapolated.history[0].residuals == tangent.history[0].residuals
+    np.testing.assert_array_equal(extrapolated.fields[0].F, tangent.fields[0].F)
+    assert extrapolated.history[1].residuals != tangent.history[1].residuals  # from the second, its own
+
+
+def test_extrapolating_predictor_follows_only_an_easy_step():
+    """After a step that was not easy (here: every step, easy_iterations = 0) the tangent predicts."""
+    problem = _rough_compression(nx=2, strain=0.1)
+    stepping = Stepping(n_steps=3, easy_iterations=0)
+    tangent = solve(problem, stepping, NewtonSettings(predictor="tangent"))
+    extrapolated = solve(problem, stepping, NewtonSettings(predictor="extrapolate"))
+    assert [r.residuals for r in extrapolated.history] == [r.residuals for r in tangent.history]
+    np.testing.assert_array_equal(extrapolated.state.displacement, tangent.state.displacement)
+
+
+def test_extrapolating_predictor_moves_the_reactions_on_with_the_displacement():
+    """A rigid platen (a tie: multipliers) pushed on a nearly linear block: the extrapolated first iterate of
+    every step after the first balances to far below the tolerance, reactions included."""
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    conditions = (
+        Dirichlet("bottom", 0), Dirichlet("bottom", 1), Tie("top", 1), Dirichlet("top-left", 1, -1e-4),
+    )  # fmt: skip
+    problem = Problem(mesh, SaintVenantKirchhoff(E=1.0, nu=0.3), conditions)
+    result = solve(problem, Stepping(n_steps=4), NewtonSettings(predictor="extrapolate", criterion="residual"))
+    assert np.abs(result.state.multipliers).max() > 0.0
+    first_residuals = [record.residuals[0] for record in result.history[1:]]
+    assert max(first_residuals) < 1e-4, first_residuals  # the platen force left behind: 0.18-0.35
+
+
+def test_extrapolating_predictor_meets_a_constraint_not_linear_in_the_load():
+    """An isochoric periodic pair (its right-hand side is not linear in lam): the extrapolated first iterate
+    is put back on the constraint, so a step along a smooth path can converge with no correction at all."""
+    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
+    strain = 0.01
+    conditions = (
+        Dirichlet("bottom", 1, 0.0), Dirichlet("top", 1, -strain), Dirichlet("bottom-left", 0, 0.0),
+        Periodic("left", "right", (IsochoricSide(strain, 1.0, 1.0, 1.0), 0.0)),
+    )  # fmt: skip
+    problem = Problem(mesh, NeoHookean(MU, LAM), conditions)
+    settings = NewtonSettings(predictor="extrapolate", criterion="residual", residual_tolerance=2e-2)
+    result = solve(problem, Stepping(n_steps=5), settings)
+    assert result.history[1].iterations == 0  # off the constraint, every step takes a correction
+
+
+@pytest.mark.parametrize("predictor", ["tangent", "extrapolate"])
+def test_predictor_keeps_a_homogeneous_problem_homogeneous_from_the_first_iterate(predictor):
     mesh = rectangle(1.0, 1.0, 2, 2, element="Q8")
     seen = []
 
@@ -253,7 +303,7 @@ def test_tangent_predictor_keeps_a_homogeneous_problem_homogeneous_from_the_firs
 
     conditions = (Dirichlet("left", 0), Dirichlet("bottom", 1), Dirichlet("top", 1, -0.05))
     problem = Problem(mesh, Recording(mu=1.0, lam=2.0), conditions)
-    solve(problem, Stepping(n_steps=2), NewtonSettings(predictor="tangent", criterion="residual"))
+    solve(problem, Stepping(n_steps=3), NewtonSettings(predictor=predictor, criterion="residual"))
     # Every iterate after the predictor is homogeneous (to round-off): F the same at every Gauss point.
     for F in seen:
         assert np.abs(F - F[0]).max() < 1e-13
