@@ -17,9 +17,7 @@ def extrapolated_start(
     ``increment`` when the extrapolating predictor has an easy step to follow (the third value says so),
     then put on the prescribed values and the constraints at lam."""
     u, mu = disc.unknowns.of_state(state), state.multipliers.copy()
-    if not (settings.predictor == "extrapolate" and state.previous_displacement is not None):
-        return u, mu, False
-    if not state.previous_increment:
+    if settings.predictor != "extrapolate" or state.previous_displacement is None or not state.previous_increment:
         return u, mu, False
     ratio = increment / state.previous_increment
     layout = disc.unknowns
