@@ -151,7 +151,7 @@ def _totals(path: Path) -> dict:
 
 def _force_curve(run, set_name: str) -> tuple[np.ndarray, np.ndarray]:
     """(load factors, |platen force|) from record 1 on."""
-    forces = run.forces(set_name)
+    forces = run.forces(set_name)[1:]  # one row per record, the reference's NaN first
     return run.column("load_factor")[1:], np.linalg.norm(forces, axis=1)
 
 
