@@ -56,6 +56,13 @@ def _ask(material, method: str) -> bool:
     return bool(answer()) if callable(answer) else False
 
 
+def tangent_at_hand(material) -> bool:
+    """Whether the material's tangent at its committed state costs no further evaluation: it carries no tangent
+    from step to step (an analytic one, without ``holds_earlier_tangent``) or it holds one now."""
+    holds = getattr(material, "holds_earlier_tangent", None)
+    return not callable(holds) or bool(holds())
+
+
 def forget_tangent(material) -> bool:
     """Ask a material holding a tangent from earlier steps to drop it; whether it did."""
     return _ask(material, "forget_tangent")

@@ -240,11 +240,11 @@ def _attempt(
     no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to;
     ``stabilise``: with NewtonSettings.stabilisation's springs (fem.stabilisation)."""
     bc = disc.unknowns
-    u, mu, extrapolated = extrapolated_start(disc, settings, state, increment, lam)
+    u, mu = extrapolated_start(disc, settings, state, increment, lam)
     # With the tangent predictor (and the extrapolating one when it has no step to follow) the prescribed
-    # increment enters through the first linear solve.
+    # increment enters through the first linear solve; an extrapolated start is on it already.
     jump = bc.bc.prescribed(lam)[bc.fixed] - u[bc.fixed]
-    if settings.predictor == "dirichlet" or extrapolated:
+    if settings.predictor == "dirichlet":
         u[bc.fixed] += jump
         jump = np.zeros_like(jump)
     first, residuals, energies, springs = 0, (), (), None
