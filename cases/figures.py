@@ -35,12 +35,17 @@ def run_case_of(folder: Path) -> CaseConfig:
     return load_case(config, overrides=before_presets(tomllib.loads(config.read_text())))
 
 
+def written_with_a_preset(table: dict) -> bool:
+    """Whether a run folder's config.toml (its table) was written with the solver presets: it names one."""
+    return "preset" in table.get("solver", {})
+
+
 def before_presets(table: dict) -> list[str]:
     """The overrides that give a config.toml written before the solver presets (no solver.preset) the meaning
     it had: settling before every step, and the drift floor wherever the floor's acceptance was set."""
-    solver, pool = table.get("solver", {}), table.get("pool", {})
-    if "preset" in solver:
+    if written_with_a_preset(table):
         return []
+    solver, pool = table.get("solver", {}), table.get("pool", {})
     overrides = ['pool.settle_when="step"']
     if "drift_floor" not in pool and ("floor_acceptance" in solver or "floor_multiple" in solver):
         overrides.append("pool.drift_floor=true")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from cases.band import run_band
 from cases.errors import CaseError
-from cases.figures import curves_of, read_folder_run, run_case_of
+from cases.figures import curves_of, read_folder_run, run_case_of, written_with_a_preset
 from cases.pages import DOCS, NUMBERS, copy_into, shown, write_page
 from cases.provenance import Provenance, header
 from cases.report import run_numbers
@@ -74,7 +74,7 @@ HEAD = [
 def solver_of(folder: Path, case) -> str:
     """The solver column: the run's preset, or its case file's own settings for a run from before the presets."""
     table = tomllib.loads((Path(folder) / CONFIG).read_text())
-    return f"preset {case.solver_preset}" if "preset" in table.get("solver", {}) else "its own (before the presets)"
+    return f"preset {case.solver_preset}" if written_with_a_preset(table) else "its own (before the presets)"
 
 
 def summary_row(label: str, case, n: dict, solver: str) -> str:
