@@ -10,7 +10,7 @@ import numpy as np
 from .errors import require
 
 CRITERIA = ("both", "residual", "energy", "either")
-PREDICTORS = ("dirichlet", "extrapolate", "tangent")
+PREDICTORS = ("dirichlet", "extrapolate", "nearer", "tangent")
 LINE_SEARCH_RULES = ("energy", "residual")
 RESIDUAL_NORMS = ("total", "per_direction")
 #: [- (load factor)] The smallest increment of a Stepping that sets neither min_increment nor max_cuts.
@@ -42,7 +42,12 @@ class NewtonSettings:
     inverted the first element row and made the solve 10x slower), or "extrapolate" (previous u and
     multipliers plus the last step's increments scaled to this one, then the Dirichlet values and the
     constraints, fem.predictor; the tangent predictor before the first step and after a step that was not
-    easy, Stepping.easy_iterations: only a smooth response is a path to extrapolate along).
+    easy, Stepping.easy_iterations: only a smooth response is a path to extrapolate along), or "nearer"
+    (each step from whichever of the two, the extrapolation after an easy step or the tangent predictor,
+    came nearer the last step's converged unknowns, fem.predictor: both are made at every step, neither
+    costs a REV run with a held tangent, the one a step does not start from is not evaluated; an
+    extrapolated start is corrected once by the tangent predictor's solve, which removes the imbalance it
+    carries from the last step, before it may be accepted).
     tangent_on_demand: evaluate the stress alone first and ask for the tangent only when the iterate
     is not converged (for materials whose tangent costs extra work, such as the DEM perturbation
     tangent; a material that caches the stress of a repeated F pays nothing for the second call).
@@ -129,8 +134,9 @@ class NewtonSettings:
     """Which tests converge an iterate: both, residual, energy or either."""
     predictor: str = "tangent"
     """A step's first iterate: tangent (the committed state's tangent carries the prescribed increment into
-    the interior), dirichlet (the previous u, the increment on prescribed DOFs only) or extrapolate (the last
-    step's increment, scaled, after an easy step; else the tangent predictor)."""
+    the interior), dirichlet (the previous u, the increment on prescribed DOFs only), extrapolate (the last
+    step's increment, scaled, after an easy step; else the tangent predictor) or nearer (whichever of the
+    tangent predictor and the extrapolation, corrected once, came nearer the last step's converged state)."""
     tangent_on_demand: bool = False
     """Evaluate the stress alone first and ask for the tangent only when the iterate is not converged (for a
     material whose tangent costs extra runs)."""

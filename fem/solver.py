@@ -29,7 +29,7 @@ from .observer import (
     Observer,
     StepLength,
 )
-from .predictor import extrapolated_start
+from .predictor import Starts, extrapolated_start, tangent_start
 from .problem import Problem, SolveResult, SolverState, StepFields, StepRecord
 from .remedies import remedy
 from .settings import NewtonSettings, Stepping
@@ -156,6 +156,7 @@ class _Step:
     reaches: bool
     size: float
     cuts: int
+    starts: Starts
 
 
 def _converge_step(
@@ -176,8 +177,8 @@ def _converge_step(
             or increment == 0.0
         )
         try:
-            result = _watched_attempt(disc, settings, state, lam, increment, last, stabilise, observer, kind)
-            return result, _Step(increment, lam, reaches, size, cuts)
+            result, starts = _watched_attempt(disc, settings, state, lam, increment, last, stabilise, observer, kind)
+            return result, _Step(increment, lam, reaches, size, cuts, starts)
         except AttemptFailed as failure:
             kind = remedy(disc, settings, state, lam, failure, last, stabilise)
             stabilise = stabilise or kind == "stabilised"
@@ -210,20 +211,20 @@ def _watched_attempt(
     stabilise: bool,
     observer: Observer,
     kind: str,
-) -> NewtonResult:
+) -> tuple[NewtonResult, Starts]:
     """``_attempt``, its start and end told to ``observer`` (``kind``: what started it, fem.observer)."""
     step = state.step + 1
     observer.notify(AttemptStarted(step, float(lam), float(increment), state.displacement, kind))
     started = time.perf_counter()
     try:
-        result = _attempt(disc, settings, state, lam, increment, last, stabilise, observer)
+        result, starts = _attempt(disc, settings, state, lam, increment, last, stabilise, observer)
     except AttemptFailed as failure:
         wall = time.perf_counter() - started
         observer.notify(AttemptEnded(step, float(lam), False, failure.outcome, None, str(failure), wall))
         raise
     wall = time.perf_counter() - started
     observer.notify(AttemptEnded(step, float(lam), True, result.outcome, result.iterations, "", wall))
-    return result
+    return result, starts
 
 
 def _attempt(
@@ -235,12 +236,15 @@ def _attempt(
     last: bool,
     stabilise: bool = False,
     observer: Observer = NULL_OBSERVER,
-) -> NewtonResult:
-    """One Newton attempt from the converged ``state`` to load factor lam (predictor, then Newton); ``last``:
-    no cut may follow it (the run stops if it fails), the only attempt floor_acceptance applies to;
-    ``stabilise``: with NewtonSettings.stabilisation's springs (fem.stabilisation)."""
+) -> tuple[NewtonResult, Starts]:
+    """One Newton attempt from the converged ``state`` to load factor lam (predictor, then Newton), and the
+    first iterates it made (fem.predictor); ``last``: no cut may follow it (the run stops if it fails), the
+    only attempt floor_acceptance applies to; ``stabilise``: with NewtonSettings.stabilisation's springs."""
     bc = disc.unknowns
-    u, mu = extrapolated_start(disc, settings, state, increment, lam)
+    u, mu, starts = extrapolated_start(disc, settings, state, increment, lam)
+    factor = settings.stabilisation if stabilise else None
+    if starts.leads:  # before any evaluation away from the committed state: a held tangent learns nothing from it
+        starts.tangent = tangent_start(disc, settings, state, lam, factor)
     # With the tangent predictor (and the extrapolating one when it has no step to follow) the prescribed
     # increment enters through the first linear solve; an extrapolated start is on it already.
     jump = bc.bc.prescribed(lam)[bc.fixed] - u[bc.fixed]
@@ -248,14 +252,18 @@ def _attempt(
         u[bc.fixed] += jump
         jump = np.zeros_like(jump)
     first, residuals, energies, springs = 0, (), (), None
-    factor = settings.stabilisation if stabilise else None
-    if np.any(jump != 0.0):
+    # An extrapolated start carries the last step's imbalance, which the tangent predictor's solve removes:
+    # with "nearer" it is corrected once by the same predictor, so no step is accepted at it uncorrected.
+    if np.any(jump != 0.0) or (starts.leads and settings.predictor == "nearer"):
         # The predictor's iterate (the unchanged state) is not a candidate: Newton's norms start after it.
         predicted = disc.predict(u, mu, lam, jump, settings.trust_radius, settings.refresh_below, factor)
         _tell_prediction(observer, predicted)
         u, mu, residual, springs = predicted.u, predicted.mu, predicted.iterate.residual, predicted.springs
         first, residuals, energies = 1, (residual,), (0.0,)
-        logger.debug("  lam=%.6g iterate 0 (tangent predictor): residual %.3e", lam, residual)
+        start = "the extrapolation's, corrected by the tangent" if starts.leads else "tangent predictor"
+        logger.debug("  lam=%.6g iterate 0 (%s): residual %.3e", lam, start, residual)
+    if not starts.leads:
+        starts.tangent = u.copy()
     acceptance = None
     if settings.acceptable_residual is not None:
         acceptance = FloorAcceptance(
@@ -267,11 +275,12 @@ def _attempt(
         operator = disc.tangent(disc.residual(committed, state.multipliers, lam, tangent=True))
         springs = Stabilisation.of(factor, operator, bc.free, committed)
     system = disc.system(u, lam, settings.trust_radius, springs)
-    return newton(
+    result = newton(
         system, settings, u[bc.free], mu,
         acceptance=acceptance, first=first, residuals=residuals, energies=energies, label=f"lam={lam:.6g}",
         observer=observer,
     )  # fmt: skip
+    return result, starts
 
 
 def _tell_prediction(observer: Observer, predicted: Prediction) -> None:
@@ -342,6 +351,7 @@ def _converged_step(
         previous_multipliers=state.multipliers.copy(),
         # Only a step whose response was smooth (easy) is a path to extrapolate along (NewtonSettings.predictor).
         previous_increment=float(step.increment) if easy else 0.0,
+        extrapolation_nearer=step.starts.extrapolation_nearer(lin.u, disc.unknowns.free, state.extrapolation_nearer),
         micro_gradient=micro.copy(),
     )
     record = StepRecord(

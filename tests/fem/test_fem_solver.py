@@ -227,7 +227,7 @@ def test_extrapolating_predictor_and_line_search_converge_to_the_same_state():
     assert sum(r.iterations for r in extrapolated.history[1:]) < sum(r.iterations for r in plain.history[1:])
 
 
-@pytest.mark.parametrize("predictor", ["dirichlet", "extrapolate", "tangent"])
+@pytest.mark.parametrize("predictor", ["dirichlet", "extrapolate", "nearer", "tangent"])
 def test_one_evaluation_per_iterate(predictor):
     result = solve(_rough_compression(nx=2, strain=0.1), Stepping(n_steps=2), NewtonSettings(predictor=predictor))
     for record in result.history:
