@@ -4,7 +4,8 @@ It reruns steps of the run's case (as the ``newton`` view does: in memory, from 
 start) and gives every REV run and DEM step to what asked for it. The pool's timing hook reports each
 evaluation's runs and DEM steps; the solver's observer says, right after, what the evaluation was for:
 
-- predictor: the tangent predictor's evaluation at the committed state (with its tangent);
+- predictor: the predictor's evaluation, with its tangent: the tangent predictor's at the committed state
+  (no run), or, with predictor "nearer", the extrapolated start's before its one correction;
 - iterates: Newton's iterates (their stress, and their tangent unless it is asked on demand);
 - tangents on demand: the tangent of an iterate evaluated only when its correction is computed;
 - line-search trials: the stress-only trials along a correction that the line search did not take (the

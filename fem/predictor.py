@@ -25,9 +25,15 @@ class Starts:
     tangent: np.ndarray | None = None
     leads: bool = False
 
-    def extrapolation_nearer(self, converged: np.ndarray, free: np.ndarray, otherwise: bool) -> bool:
-        """Whether the extrapolation came nearer the attempt's ``converged`` unknowns (n,) than the tangent
-        predictor, on the ``free`` entries; ``otherwise`` when the attempt did not make both."""
+    def extrapolation_leads(self, converged: np.ndarray, free: np.ndarray, iterations: int, otherwise: bool) -> bool:
+        """Whether predictor "nearer" starts the next step from the extrapolation: the attempt (of
+        ``iterations``) evaluated at least three iterates away from the committed state, and the
+        extrapolation came nearer its ``converged`` unknowns (n,) than the tangent predictor, on the ``free``
+        entries (``otherwise`` when the attempt did not make both). An extrapolated start costs two of those
+        at the least, itself and its correction, where the tangent predictor's may converge at its first:
+        it can only pay after a step that took more than two."""
+        if iterations + (1 if self.leads else 0) < 3:
+            return False
         if self.extrapolated is None or self.tangent is None:
             return otherwise
         extrapolated = np.linalg.norm((converged - self.extrapolated)[free])
@@ -53,7 +59,7 @@ def extrapolated_start(
         reactions += ratio * (mu - state.previous_multipliers)  # the reactions go on as the displacement does
     moved[layout.fixed] = layout.bc.prescribed(lam)[layout.fixed]
     moved = _onto_constraints(disc, state, moved, lam)
-    leads = settings.predictor == "extrapolate" or state.extrapolation_nearer
+    leads = settings.predictor == "extrapolate" or state.extrapolation_leads
     starts = Starts(extrapolated=moved.copy(), leads=leads)
     return (moved, reactions, starts) if leads else (u, mu, starts)
 

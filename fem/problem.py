@@ -87,8 +87,8 @@ class SolverState:
         previous_increment: dlam of the last converged step if it was easy (Stepping.easy_iterations, converged
             to the tolerance), the path the extrapolating predictor follows; 0 before the first and after any
             other.
-        extrapolation_nearer: whether the extrapolation came nearer that step's converged state than the tangent
-            predictor (fem.predictor.Starts), which predictor "nearer" starts the next step from.
+        extrapolation_leads: whether predictor "nearer" starts the next step from the extrapolation (it came
+            nearer the last step's converged state than the tangent predictor, fem.predictor.Starts).
         micro_gradient: (n_v,) the converged micro-gradient unknowns of a second-gradient regularisation
             (empty without one; its multipliers are at the end of ``multipliers``).
     """
@@ -102,7 +102,7 @@ class SolverState:
     previous_displacement: ndarray | None = None
     previous_increment: float = 0.0
     previous_multipliers: ndarray | None = None
-    extrapolation_nearer: bool = False
+    extrapolation_leads: bool = False
     micro_gradient: ndarray = field(default_factory=lambda: np.zeros(0))
 
     def to_arrays(self) -> dict[str, ndarray]:
@@ -121,7 +121,7 @@ class SolverState:
             "previous_displacement": np.array(previous, dtype=float),
             "previous_increment": np.array(self.previous_increment, dtype=float),
             "previous_multipliers": np.array(reactions, dtype=float),
-            "extrapolation_nearer": np.array(self.extrapolation_nearer, dtype=np.int8),
+            "extrapolation_leads": np.array(self.extrapolation_leads, dtype=np.int8),
             **micro,
         }
 
@@ -148,7 +148,7 @@ class SolverState:
             previous_multipliers=np.array(arrays["previous_multipliers"], dtype=float)
             if "previous_multipliers" in arrays
             else None,
-            extrapolation_nearer=bool(np.asarray(arrays.get("extrapolation_nearer", 0))[()]),
+            extrapolation_leads=bool(np.asarray(arrays.get("extrapolation_leads", 0))[()]),
             micro_gradient=np.array(arrays.get("micro_gradient", np.zeros(0)), dtype=float),
         )
 

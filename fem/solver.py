@@ -351,7 +351,9 @@ def _converged_step(
         previous_multipliers=state.multipliers.copy(),
         # Only a step whose response was smooth (easy) is a path to extrapolate along (NewtonSettings.predictor).
         previous_increment=float(step.increment) if easy else 0.0,
-        extrapolation_nearer=step.starts.extrapolation_nearer(lin.u, disc.unknowns.free, state.extrapolation_nearer),
+        extrapolation_leads=step.starts.extrapolation_leads(
+            lin.u, disc.unknowns.free, result.iterations, state.extrapolation_leads
+        ),
         micro_gradient=micro.copy(),
     )
     record = StepRecord(

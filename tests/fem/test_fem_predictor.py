@@ -3,6 +3,8 @@ nearer the last step's converged state (fem.predictor)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -47,14 +49,20 @@ def _solve(material, predictor: str, start: SolverState | None = None, tolerance
     return result, states
 
 
-def test_the_nearer_start_is_the_one_closer_to_the_converged_state():
+def test_the_extrapolation_leads_where_it_came_nearer_after_a_step_of_three_iterates():
     converged, free = np.array([1.0, 2.0, 5.0]), np.array([0, 1])
     nearer = Starts(extrapolated=np.array([1.0, 2.1, 0.0]), tangent=np.array([1.2, 2.0, 5.0]))
-    assert nearer.extrapolation_nearer(converged, free, otherwise=False)  # the fixed entry does not count
+    assert nearer.extrapolation_leads(converged, free, 3, otherwise=False)  # the fixed entry does not count
+    # The tangent predictor's iterate converged at its first correction: an extrapolated start cannot pay.
+    assert not nearer.extrapolation_leads(converged, free, 2, otherwise=True)
+    # An extrapolated start and its correction are two iterates: one more, and it goes on leading.
+    led = Starts(extrapolated=nearer.extrapolated, tangent=nearer.tangent, leads=True)
+    assert led.extrapolation_leads(converged, free, 2, otherwise=False)
+    assert not led.extrapolation_leads(converged, free, 1, otherwise=True)
     farther = Starts(extrapolated=np.array([1.3, 2.0, 5.0]), tangent=nearer.tangent)
-    assert not farther.extrapolation_nearer(converged, free, otherwise=True)
+    assert not farther.extrapolation_leads(converged, free, 3, otherwise=True)
     for one_made in (Starts(tangent=nearer.tangent), Starts(extrapolated=nearer.extrapolated)):
-        assert one_made.extrapolation_nearer(converged, free, otherwise=True)  # no judgement: as before
+        assert one_made.extrapolation_leads(converged, free, 3, otherwise=True)  # no judgement: as before
 
 
 def test_with_a_right_tangent_every_step_starts_from_the_tangent_predictor():
@@ -64,7 +72,7 @@ def test_with_a_right_tangent_every_step_starts_from_the_tangent_predictor():
     tangent, _ = _solve(NeoHookean(1.0, 2.0), "tangent")
     assert [r.residuals for r in nearer.history] == [r.residuals for r in tangent.history]
     np.testing.assert_array_equal(nearer.state.displacement, tangent.state.displacement)
-    assert not any(state.extrapolation_nearer for state in states)
+    assert not any(state.extrapolation_leads for state in states)
 
 
 def test_with_a_stale_tangent_the_steps_start_from_the_extrapolation():
@@ -72,7 +80,7 @@ def test_with_a_stale_tangent_the_steps_start_from_the_extrapolation():
     third, the steps start from the extrapolation, and take fewer corrections than the tangent's."""
     nearer, states = _solve(StaleTangent(1.0, 2.0), "nearer")
     tangent, _ = _solve(StaleTangent(1.0, 2.0), "tangent")
-    assert [state.extrapolation_nearer for state in states] == [False] + [True] * 5
+    assert [state.extrapolation_leads for state in states] == [False] + [True] * 5
     assert [r.residuals for r in nearer.history[:2]] == [r.residuals for r in tangent.history[:2]]
     later = slice(2, None)
     assert sum(r.iterations for r in nearer.history[later]) < sum(r.iterations for r in tangent.history[later])
@@ -90,10 +98,19 @@ def test_nearer_restart_is_bitwise_identical(resume_after):
 
 
 def test_an_extrapolated_start_is_corrected_once_before_it_is_accepted():
-    """At a loose tolerance the plain extrapolation's start is accepted as it is, with the last step's
-    imbalance in it; "nearer" corrects it once with the tangent predictor's solve first."""
-    extrapolated, _ = _solve(StaleTangent(1.0, 2.0), "extrapolate", tolerance=1e-2)
-    nearer, states = _solve(StaleTangent(1.0, 2.0), "nearer", tolerance=1e-2)
-    assert 0 in [r.iterations for r in extrapolated.history]
-    assert any(state.extrapolation_nearer for state in states)  # steps that started from the extrapolation
-    assert min(r.iterations for r in nearer.history) >= 1
+    """From a state whose next step starts from the extrapolation, at a tolerance loose enough for its start:
+    the plain extrapolation accepts that start as it is, with the last step's imbalance in it; "nearer"
+    evaluates the same start, then corrects it once with the tangent predictor's solve."""
+    _, states = _solve(StaleTangent(1.0, 2.0), "extrapolate", tolerance=1e-2)
+    leading = dataclasses.replace(states[1], extrapolation_leads=True)
+    assert leading.previous_increment  # the second step was easy: there is a path to extrapolate along
+    runs = {
+        predictor: solve(
+            _compression(StaleTangent(1.0, 2.0)), STEPPING,
+            NewtonSettings(predictor=predictor, **dict(SETTINGS, residual_tolerance=1e-2)), start=leading.copy(),
+        ).history[0]
+        for predictor in ("extrapolate", "nearer")
+    }  # fmt: skip
+    assert runs["extrapolate"].iterations == 0
+    assert runs["nearer"].residuals[0] == runs["extrapolate"].residuals[0]  # the same start
+    assert runs["nearer"].iterations >= 1

@@ -109,7 +109,7 @@ def test_none_is_the_plain_element():
     assert np.array_equal(plain.state.displacement, none.state.displacement)
     assert set(plain.state.to_arrays()) == {
         "displacement", "load_factor", "step", "increment", "milestone", "multipliers", "previous_displacement",
-        "previous_increment", "previous_multipliers", "extrapolation_nearer",
+        "previous_increment", "previous_multipliers", "extrapolation_leads",
     }  # fmt: skip
     assert [h.residuals for h in plain.history] == [h.residuals for h in none.history]
 
