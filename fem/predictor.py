@@ -25,15 +25,10 @@ class Starts:
     tangent: np.ndarray | None = None
     leads: bool = False
 
-    def extrapolation_leads(self, converged: np.ndarray, free: np.ndarray, iterations: int, otherwise: bool) -> bool:
-        """Whether predictor "nearer" starts the next step from the extrapolation: the attempt (of
-        ``iterations``) evaluated at least three iterates away from the committed state, and the
-        extrapolation came nearer its ``converged`` unknowns (n,) than the tangent predictor, on the ``free``
-        entries (``otherwise`` when the attempt did not make both). An extrapolated start costs two of those
-        at the least, itself and its correction, where the tangent predictor's may converge at its first:
-        it can only pay after a step that took more than two."""
-        if iterations + (1 if self.leads else 0) < 3:
-            return False
+    def extrapolation_leads(self, converged: np.ndarray, free: np.ndarray, otherwise: bool) -> bool:
+        """Whether predictor "nearer" starts the next step from the extrapolation: it came nearer the attempt's
+        ``converged`` unknowns (n,) than the tangent predictor, on the ``free`` entries; ``otherwise`` when the
+        attempt did not make both."""
         if self.extrapolated is None or self.tangent is None:
             return otherwise
         extrapolated = np.linalg.norm((converged - self.extrapolated)[free])

@@ -351,9 +351,7 @@ def _converged_step(
         previous_multipliers=state.multipliers.copy(),
         # Only a step whose response was smooth (easy) is a path to extrapolate along (NewtonSettings.predictor).
         previous_increment=float(step.increment) if easy else 0.0,
-        extrapolation_leads=step.starts.extrapolation_leads(
-            lin.u, disc.unknowns.free, result.iterations, state.extrapolation_leads
-        ),
+        extrapolation_leads=step.starts.extrapolation_leads(lin.u, disc.unknowns.free, state.extrapolation_leads),
         micro_gradient=micro.copy(),
     )
     record = StepRecord(

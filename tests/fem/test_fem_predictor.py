@@ -49,20 +49,14 @@ def _solve(material, predictor: str, start: SolverState | None = None, tolerance
     return result, states
 
 
-def test_the_extrapolation_leads_where_it_came_nearer_after_a_step_of_three_iterates():
+def test_the_extrapolation_leads_where_it_came_nearer_the_converged_state():
     converged, free = np.array([1.0, 2.0, 5.0]), np.array([0, 1])
     nearer = Starts(extrapolated=np.array([1.0, 2.1, 0.0]), tangent=np.array([1.2, 2.0, 5.0]))
-    assert nearer.extrapolation_leads(converged, free, 3, otherwise=False)  # the fixed entry does not count
-    # The tangent predictor's iterate converged at its first correction: an extrapolated start cannot pay.
-    assert not nearer.extrapolation_leads(converged, free, 2, otherwise=True)
-    # An extrapolated start and its correction are two iterates: one more, and it goes on leading.
-    led = Starts(extrapolated=nearer.extrapolated, tangent=nearer.tangent, leads=True)
-    assert led.extrapolation_leads(converged, free, 2, otherwise=False)
-    assert not led.extrapolation_leads(converged, free, 1, otherwise=True)
+    assert nearer.extrapolation_leads(converged, free, otherwise=False)  # the fixed entry does not count
     farther = Starts(extrapolated=np.array([1.3, 2.0, 5.0]), tangent=nearer.tangent)
-    assert not farther.extrapolation_leads(converged, free, 3, otherwise=True)
+    assert not farther.extrapolation_leads(converged, free, otherwise=True)
     for one_made in (Starts(tangent=nearer.tangent), Starts(extrapolated=nearer.extrapolated)):
-        assert one_made.extrapolation_leads(converged, free, 3, otherwise=True)  # no judgement: as before
+        assert one_made.extrapolation_leads(converged, free, otherwise=True)  # no judgement: as before
 
 
 def test_with_a_right_tangent_every_step_starts_from_the_tangent_predictor():
