@@ -2,7 +2,8 @@
 
 The iterations of a step are ``fem.newton``'s over ``fem.discretisation``'s callables. One material
 evaluation per Newton iterate (tangent included); reporting reuses the converged evaluation, so a step
-costs exactly (iterations + 1) evaluations, plus line-search trials when asked.
+costs exactly (iterations + 1) evaluations, plus line-search trials when asked (and, with predictor
+"nearer" starting from the extrapolation, the tangent predictor's made beside it at the committed state).
 """
 
 from __future__ import annotations
