@@ -11,6 +11,7 @@ from fem.boundary import Condition, Dirichlet, IsochoricSide, LinearConstraint, 
 from fem.errors import BoundaryError
 from fem.materials import NeoHookean
 from fem.mesh import Mesh, rectangle
+from fem.problem import Problem
 
 
 def distorted_rectangle(element: str, nx: int = 3, ny: int = 3, amplitude: float = 0.2, seed: int = 0) -> Mesh:
@@ -72,3 +73,13 @@ class Collapsing:
 
     def revert(self):
         """The collapse is the committed history's: nothing to undo within a step."""
+
+
+def rough_compression(material, strain: float, n: int = 2) -> Problem:
+    """A unit square of n x n Q8 compressed by ``strain`` between rough platens (both ends held in x, the top
+    moved down in y)."""
+    mesh = rectangle(1.0, 1.0, n, n, "Q8")
+    conditions = (
+        Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 0), Dirichlet("top", 1, -strain),
+    )  # fmt: skip
+    return Problem(mesh, material, conditions)

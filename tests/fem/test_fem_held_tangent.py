@@ -6,12 +6,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import rough_compression
 
-from fem.boundary import Dirichlet
 from fem.errors import ConvergenceError
 from fem.materials import NeoHookean
-from fem.mesh import rectangle
-from fem.solver import NewtonSettings, Problem, Stepping, solve
+from fem.solver import NewtonSettings, Stepping, solve
 
 MU, LAM = 1.0, 2.0
 STRAIN, STEPS = 0.04, 4  # 1e-2 of axial strain per step
@@ -57,23 +56,17 @@ class HeldTangent:
         return self.held
 
 
-def _compression(material) -> Problem:
-    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
-    conditions = (Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 0), Dirichlet("top", 1, -STRAIN))
-    return Problem(mesh, material, conditions)
-
-
 def test_a_held_tangent_whose_predictor_leaves_the_trust_region_is_dropped(caplog):
     """From the second step on the held tangent's predictor would leave the trust region: the predictor drops
     it and predicts again with the fresh tangent, so every step asks the material for the same first iterate
     as a material without a held tangent (the plain NeoHookean, which has no forget_tangent): it converges in
     as many iterates to the same state. Companion: without NewtonSettings.refresh_below the solve fails."""
     fresh = NeoHookean(MU, LAM)
-    plain = solve(_compression(fresh), Stepping(n_steps=STEPS), SETTINGS)
+    plain = solve(rough_compression(fresh, STRAIN), Stepping(n_steps=STEPS), SETTINGS)
 
     held = HeldTangent()
     with caplog.at_level("INFO", logger="fem.discretisation"):
-        result = solve(_compression(held), Stepping(n_steps=STEPS), SETTINGS)
+        result = solve(rough_compression(held, STRAIN), Stepping(n_steps=STEPS), SETTINGS)
     assert result.state.load_factor == 1.0 and sum(r.cuts for r in result.history) == 0
     assert held.forgotten == STEPS - 1
     assert sum("the held tangent's predictor left the trust region" in r.message for r in caplog.records) == STEPS - 1
@@ -83,7 +76,7 @@ def test_a_held_tangent_whose_predictor_leaves_the_trust_region_is_dropped(caplo
     # Companion (refresh_below 0: never; no retry either): the stale tangent's predictor, then Newton with it.
     neither = dataclasses.replace(SETTINGS, refresh_below=0.0, retry_fresh_tangent=False)
     with pytest.raises(ConvergenceError):
-        solve(_compression(HeldTangent()), Stepping(n_steps=STEPS), neither)
+        solve(rough_compression(HeldTangent(), STRAIN), Stepping(n_steps=STEPS), neither)
 
 
 def test_a_last_attempt_that_fails_with_a_held_tangent_is_tried_again_with_the_fresh_one(caplog):
@@ -93,12 +86,13 @@ def test_a_last_attempt_that_fails_with_a_held_tangent_is_tried_again_with_the_f
     stepping = Stepping(n_steps=STEPS, min_increment=1.0 / STEPS)
     no_refresh = dataclasses.replace(SETTINGS, refresh_below=0.0)
     with caplog.at_level("WARNING", logger="fem.solver"):
-        result = solve(_compression(HeldTangent()), stepping, no_refresh)
+        result = solve(rough_compression(HeldTangent(), STRAIN), stepping, no_refresh)
     assert result.state.load_factor == 1.0 and sum(r.cuts for r in result.history) == 0
     retries = [r for r in caplog.records if "trying it again with the material's fresh tangent" in r.message]
     assert len(retries) == STEPS - 1
     with pytest.raises(ConvergenceError, match="step 2 "):
-        solve(_compression(HeldTangent()), stepping, dataclasses.replace(no_refresh, retry_fresh_tangent=False))
+        never_fresh = dataclasses.replace(no_refresh, retry_fresh_tangent=False)
+        solve(rough_compression(HeldTangent(), STRAIN), stepping, never_fresh)
 
 
 class RemeasuredTangent(HeldTangent):
@@ -125,7 +119,7 @@ def _failed_attempts(caplog, stepping: Stepping, settings: NewtonSettings, held:
     material.held = held
     caplog.clear()
     with caplog.at_level("WARNING", logger="fem.solver"), pytest.raises(ConvergenceError, match="step 1 "):
-        solve(_compression(material), stepping, settings)
+        solve(rough_compression(material, STRAIN), stepping, settings)
     messages = [r.message for r in caplog.records]
     return (
         sum("trying it again with the material's fresh tangent" in m for m in messages),

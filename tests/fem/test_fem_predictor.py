@@ -7,12 +7,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import rough_compression
 
-from fem.boundary import Dirichlet
 from fem.materials import NeoHookean
-from fem.mesh import rectangle
 from fem.predictor import Starts
-from fem.solver import NewtonSettings, Problem, SolverState, Stepping, solve
+from fem.solver import NewtonSettings, SolverState, Stepping, solve
 
 SETTINGS = dict(criterion="residual", max_iterations=40)
 # Easy for the stale tangent's linear contraction: every step may be followed by the extrapolation.
@@ -31,19 +30,11 @@ class StaleTangent(NeoHookean):
         return P, A
 
 
-def _compression(material) -> Problem:
-    mesh = rectangle(1.0, 1.0, 2, 2, "Q8")
-    conditions = (
-        Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 0), Dirichlet("top", 1, -0.1),
-    )  # fmt: skip
-    return Problem(mesh, material, conditions)
-
-
 def _solve(material, predictor: str, start: SolverState | None = None, tolerance: float = 1e-6):
     states = []
     settings = NewtonSettings(predictor=predictor, **dict(SETTINGS, residual_tolerance=tolerance))
     result = solve(
-        _compression(material), STEPPING, settings, start=start,
+        rough_compression(material, 0.1), STEPPING, settings, start=start,
         on_step=lambda record, fields: states.append(fields.state),
     )  # fmt: skip
     return result, states
@@ -100,7 +91,7 @@ def test_an_extrapolated_start_is_corrected_once_before_it_is_accepted():
     assert leading.previous_increment  # the second step was easy: there is a path to extrapolate along
     runs = {
         predictor: solve(
-            _compression(StaleTangent(1.0, 2.0)), STEPPING,
+            rough_compression(StaleTangent(1.0, 2.0), 0.1), STEPPING,
             NewtonSettings(predictor=predictor, **dict(SETTINGS, residual_tolerance=1e-2)), start=leading.copy(),
         ).history[0]
         for predictor in ("extrapolate", "nearer")

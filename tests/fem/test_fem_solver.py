@@ -8,7 +8,7 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
-from helpers import distorted_rectangle, isochoric_rectangle
+from helpers import distorted_rectangle, isochoric_rectangle, rough_compression
 from scipy.optimize import fsolve
 
 from fem.assembly import Assembler
@@ -43,11 +43,7 @@ def test_patch_test_on_distorted_mesh(element, material):
 
 
 def _rough_compression(nx=4, strain=0.3):
-    mesh = rectangle(1.0, 1.0, nx, nx, "Q8")
-    conditions = (
-        Dirichlet("bottom", 0), Dirichlet("bottom", 1), Dirichlet("top", 0), Dirichlet("top", 1, -strain),
-    )  # fmt: skip
-    return Problem(mesh, NeoHookean(MU, LAM), conditions)
+    return rough_compression(NeoHookean(MU, LAM), strain, nx)
 
 
 @pytest.mark.parametrize("predictor", ["dirichlet", "tangent"])
