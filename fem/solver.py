@@ -263,7 +263,7 @@ def _attempt(
         first, residuals, energies = 1, (residual,), (0.0,)
         start = "the extrapolation's, corrected by the tangent" if starts.leads else "tangent predictor"
         logger.debug("  lam=%.6g iterate 0 (%s): residual %.3e", lam, start, residual)
-    if not starts.leads:
+    if starts.extrapolated is not None and not starts.leads:  # the hindsight's other start
         starts.tangent = u.copy()
     acceptance = None
     if settings.acceptable_residual is not None:
